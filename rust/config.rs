@@ -1,0 +1,297 @@
+//! Configuration: network sizes, meta-priors, softmax coding and training settings, read from TOML
+//! with serde. Unknown keys and invalid values are errors naming the key.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+use crate::error::{Error, Result};
+
+/// The PV-RNN's layers, bottom (next to the output) first (paper Sec. 3.1, eq. 3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LayersConfig {
+    /// Deterministic units per layer (bottom first).
+    pub d: Vec<usize>,
+    /// Stochastic units per layer.
+    pub z: Vec<usize>,
+    /// MTRNN time constants per layer (>= 1).
+    pub tau: Vec<f64>,
+    /// Meta-prior w per layer (weight of the KL term, eq. 8).
+    pub w: Vec<f64>,
+    /// Weight of the first step's KL (against N(0, 1)) in every layer.
+    #[serde(default = "default_w1")]
+    pub w1: f64,
+}
+
+/// The softmax quantisation of the raw output (eq. 7; spec/model.md "Softmax quantisation").
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputConfig {
+    /// Raw dimensions of the output (and of the data).
+    pub dims: usize,
+    /// Softmax bins per raw dimension.
+    #[serde(default = "default_bins")]
+    pub bins: usize,
+    /// Lower end of the raw range.
+    #[serde(default = "default_raw_min")]
+    pub raw_min: f64,
+    /// Upper end of the raw range.
+    #[serde(default = "default_raw_max")]
+    pub raw_max: f64,
+    /// Width of the target bumps (divides the squared distance directly).
+    #[serde(default = "default_sigma")]
+    pub sigma: f64,
+}
+
+/// Training settings (Adam, eq. 8 minimised once per epoch over all sequences).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    #[serde(default = "default_lr")]
+    pub lr: f64,
+    #[serde(default = "default_beta1")]
+    pub beta1: f64,
+    #[serde(default = "default_beta2")]
+    pub beta2: f64,
+    #[serde(default = "default_adam_eps")]
+    pub adam_eps: f64,
+    /// Epochs to train when none are given to the call.
+    #[serde(default = "default_epochs")]
+    pub epochs: u64,
+    /// Write a checkpoint every this many epochs (0: never).
+    #[serde(default)]
+    pub save_every: u64,
+}
+
+/// A whole network configuration: what a TOML file holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NetworkConfig {
+    pub layers: LayersConfig,
+    pub output: OutputConfig,
+    #[serde(default)]
+    pub train: TrainConfig,
+}
+
+fn default_w1() -> f64 {
+    1.0
+}
+fn default_bins() -> usize {
+    10
+}
+fn default_raw_min() -> f64 {
+    -1.25
+}
+fn default_raw_max() -> f64 {
+    1.25
+}
+fn default_sigma() -> f64 {
+    0.05
+}
+fn default_lr() -> f64 {
+    0.001
+}
+fn default_beta1() -> f64 {
+    0.9
+}
+fn default_beta2() -> f64 {
+    0.999
+}
+fn default_adam_eps() -> f64 {
+    1e-4
+}
+fn default_epochs() -> u64 {
+    100_000
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            lr: default_lr(),
+            beta1: default_beta1(),
+            beta2: default_beta2(),
+            adam_eps: default_adam_eps(),
+            epochs: default_epochs(),
+            save_every: 0,
+        }
+    }
+}
+
+impl NetworkConfig {
+    /// The paper's Experiment 1 network (Table 1): d 60/40/20, z 6/4/2, tau 2/4/8,
+    /// w 1e-4/5e-4/1e-3, w1 1, 5 raw dims x 10 bins on [-1.25, 1.25], sigma 0.05.
+    pub fn experiment1() -> Self {
+        NetworkConfig {
+            layers: LayersConfig {
+                d: vec![60, 40, 20],
+                z: vec![6, 4, 2],
+                tau: vec![2.0, 4.0, 8.0],
+                w: vec![1e-4, 5e-4, 1e-3],
+                w1: 1.0,
+            },
+            output: OutputConfig {
+                dims: 5,
+                bins: 10,
+                raw_min: -1.25,
+                raw_max: 1.25,
+                sigma: 0.05,
+            },
+            train: TrainConfig::default(),
+        }
+    }
+
+    /// The paper's Experiment 2 network: Experiment 1's sizes, tau 2/10/20, 20 raw dims.
+    pub fn experiment2() -> Self {
+        let mut c = Self::experiment1();
+        c.layers.tau = vec![2.0, 10.0, 20.0];
+        c.output.dims = 20;
+        c
+    }
+
+    /// Parses and validates a TOML document.
+    pub fn from_toml_str(text: &str) -> Result<Self> {
+        let cfg: NetworkConfig = toml::from_str(text).map_err(|e| Error::Config(e.to_string()))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Reads, parses and validates a TOML file.
+    pub fn from_toml_file(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Self::from_toml_str(&text).map_err(|e| match e {
+            Error::Config(msg) => Error::Config(format!("{}: {msg}", path.display())),
+            other => other,
+        })
+    }
+
+    /// Serialises to TOML (the form stored in checkpoints and results files).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("NetworkConfig always serialises")
+    }
+
+    /// Number of layers.
+    pub fn n_layers(&self) -> usize {
+        self.layers.d.len()
+    }
+
+    /// Softmax units of the output (dims x bins).
+    pub fn n_units(&self) -> usize {
+        self.output.dims * self.output.bins
+    }
+
+    /// Checks every value, naming the offending key.
+    pub fn validate(&self) -> Result<()> {
+        let l = &self.layers;
+        let n = l.d.len();
+        if n == 0 {
+            return Err(Error::Config(
+                "layers.d must list at least one layer".into(),
+            ));
+        }
+        for (key, len) in [
+            ("layers.z", l.z.len()),
+            ("layers.tau", l.tau.len()),
+            ("layers.w", l.w.len()),
+        ] {
+            if len != n {
+                return Err(Error::Config(format!(
+                    "{key} has {len} entries but layers.d has {n} (one per layer, bottom first)"
+                )));
+            }
+        }
+        if let Some(i) = l.d.iter().position(|&v| v == 0) {
+            return Err(Error::Config(format!("layers.d[{i}] must be >= 1")));
+        }
+        if let Some(i) = l.z.iter().position(|&v| v == 0) {
+            return Err(Error::Config(format!("layers.z[{i}] must be >= 1")));
+        }
+        if let Some(i) = l.tau.iter().position(|&v| !(v >= 1.0 && v.is_finite())) {
+            return Err(Error::Config(format!(
+                "layers.tau[{i}] = {} must be a finite value >= 1",
+                l.tau[i]
+            )));
+        }
+        if let Some(i) = l.w.iter().position(|&v| !(v >= 0.0 && v.is_finite())) {
+            return Err(Error::Config(format!(
+                "layers.w[{i}] = {} must be finite and >= 0",
+                l.w[i]
+            )));
+        }
+        if !(l.w1 >= 0.0 && l.w1.is_finite()) {
+            return Err(Error::Config(format!(
+                "layers.w1 = {} must be finite and >= 0",
+                l.w1
+            )));
+        }
+        let o = &self.output;
+        if o.dims == 0 {
+            return Err(Error::Config("output.dims must be >= 1".into()));
+        }
+        if o.bins < 2 {
+            return Err(Error::Config(format!(
+                "output.bins = {} must be >= 2",
+                o.bins
+            )));
+        }
+        if !(o.raw_min.is_finite() && o.raw_max.is_finite() && o.raw_min < o.raw_max) {
+            return Err(Error::Config(format!(
+                "output.raw_min = {} must be below output.raw_max = {} (both finite)",
+                o.raw_min, o.raw_max
+            )));
+        }
+        if !(o.sigma > 0.0 && o.sigma.is_finite()) {
+            return Err(Error::Config(format!(
+                "output.sigma = {} must be > 0",
+                o.sigma
+            )));
+        }
+        let t = &self.train;
+        if !(t.lr > 0.0 && t.lr.is_finite()) {
+            return Err(Error::Config(format!("train.lr = {} must be > 0", t.lr)));
+        }
+        for (key, v) in [("train.beta1", t.beta1), ("train.beta2", t.beta2)] {
+            if !(0.0..1.0).contains(&v) {
+                return Err(Error::Config(format!("{key} = {v} must be in [0, 1)")));
+            }
+        }
+        if !(t.adam_eps > 0.0 && t.adam_eps.is_finite()) {
+            return Err(Error::Config(format!(
+                "train.adam_eps = {} must be > 0",
+                t.adam_eps
+            )));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn experiment1_round_trips_through_toml() {
+        let c = NetworkConfig::experiment1();
+        let back = NetworkConfig::from_toml_str(&c.to_toml()).unwrap();
+        assert_eq!(c, back);
+    }
+
+    #[test]
+    fn unknown_key_is_named() {
+        let mut text = NetworkConfig::experiment1().to_toml();
+        text = text.replace("[output]", "[output]\nbinz = 3");
+        let err = NetworkConfig::from_toml_str(&text).unwrap_err().to_string();
+        assert!(err.contains("binz"), "{err}");
+    }
+
+    #[test]
+    fn invalid_value_is_named() {
+        let mut c = NetworkConfig::experiment1();
+        c.layers.tau[1] = 0.5;
+        let err = c.validate().unwrap_err().to_string();
+        assert!(err.contains("layers.tau[1]"), "{err}");
+        let mut c = NetworkConfig::experiment1();
+        c.layers.w.pop();
+        let err = c.validate().unwrap_err().to_string();
+        assert!(err.contains("layers.w"), "{err}");
+    }
+}

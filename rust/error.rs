@@ -1,0 +1,90 @@
+//! The one error type of the core. The binding layer (`rust/py/`) maps each variant to a Python
+//! exception; nothing in the core panics on user input.
+
+use std::path::PathBuf;
+
+/// Every failure the core can report to a caller.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A configuration key or value is wrong (unknown key, out-of-range value, inconsistent sizes).
+    #[error("invalid config: {0}")]
+    Config(String),
+    /// An array has the wrong shape; names the argument, the expected and the actual shape.
+    #[error("wrong shape for {name}: expected {expected}, got {got}")]
+    Shape {
+        name: String,
+        expected: String,
+        got: String,
+    },
+    /// An input holds NaN or infinity.
+    #[error("{name} contains a non-finite value (NaN or inf) at flat index {index}")]
+    NonFinite { name: String, index: usize },
+    /// An input value lies outside its allowed range (e.g. data outside the softmax range).
+    #[error(
+        "{name} value {value} at flat index {index} is outside the allowed range [{min}, {max}]"
+    )]
+    OutOfRange {
+        name: String,
+        value: f64,
+        index: usize,
+        min: f64,
+        max: f64,
+    },
+    /// Any other invalid argument.
+    #[error("invalid argument: {0}")]
+    InvalidArgument(String),
+    /// A file is missing or could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// A file exists but its content is not what it should be.
+    #[error("malformed file {path}: {reason}")]
+    Format { path: PathBuf, reason: String },
+    /// A long computation was stopped by its observer (e.g. Ctrl-C); the state is consistent.
+    #[error("interrupted")]
+    Interrupted,
+}
+
+/// Result with the core's error.
+pub type Result<T> = std::result::Result<T, Error>;
+
+impl Error {
+    /// An I/O error on `path`.
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Error::Io {
+            path: path.into(),
+            source,
+        }
+    }
+
+    /// A malformed-file error on `path`.
+    pub fn format(path: impl Into<PathBuf>, reason: impl Into<String>) -> Self {
+        Error::Format {
+            path: path.into(),
+            reason: reason.into(),
+        }
+    }
+
+    /// A shape mismatch on argument `name`.
+    pub fn shape(name: &str, expected: impl std::fmt::Debug, got: impl std::fmt::Debug) -> Self {
+        Error::Shape {
+            name: name.to_string(),
+            expected: format!("{expected:?}"),
+            got: format!("{got:?}"),
+        }
+    }
+}
+
+/// Fails with [`Error::NonFinite`] when `values` holds NaN or inf.
+pub fn check_finite<F: num_traits::Float>(name: &str, values: &[F]) -> Result<()> {
+    match values.iter().position(|v| !v.is_finite()) {
+        Some(index) => Err(Error::NonFinite {
+            name: name.to_string(),
+            index,
+        }),
+        None => Ok(()),
+    }
+}

@@ -1,0 +1,14 @@
+//! The PyO3 binding layer: `#[pyclass]` wrappers, numpy conversions and the exception mapping.
+//! The only code in the crate that knows Python. Each submodule registers its classes here.
+
+use pyo3::prelude::*;
+
+mod errors;
+
+/// The extension module `tglean_rs._core`.
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", crate::VERSION)?;
+    errors::register(m)?;
+    Ok(())
+}

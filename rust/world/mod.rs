@@ -1,0 +1,1 @@
+//! Physics worlds of the paper's robots and their scripted teachers (data generators).
