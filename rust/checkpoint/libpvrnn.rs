@@ -1,0 +1,185 @@
+//! Import of checkpoints written by the authors' library, LibPvrnn (format: spec/model.md
+//! "Checkpoints of the reference"): `layer1/` (bottom) .. `layerL/`, `smLayer/`, `metadata.toml`.
+//! The time constants and meta-priors are not stored there; they come from the given config.
+
+use std::fs::File;
+use std::io::Read;
+use std::path::Path;
+
+use crate::config::NetworkConfig;
+use crate::error::{Error, Result};
+use crate::pvrnn::data::to_time_major;
+use crate::pvrnn::network::{Network, TrainedLatent};
+
+/// Reads one float32 .npy array from any reader; returns (shape, values).
+fn read_npy<R: Read>(reader: R, path: &Path, name: &str) -> Result<(Vec<usize>, Vec<f32>)> {
+    let bad = |e: std::io::Error| Error::format(path, format!("{name}: {e}"));
+    let npy = npyz::NpyFile::new(reader).map_err(bad)?;
+    let shape: Vec<usize> = npy.shape().iter().map(|&s| s as usize).collect();
+    let values = npy.into_vec::<f32>().map_err(bad)?;
+    Ok((shape, values))
+}
+
+/// An .npz archive (stored, uncompressed zip, as LibPvrnn and `numpy.savez` write it).
+struct Npz {
+    path: std::path::PathBuf,
+    zip: zip::ZipArchive<File>,
+}
+
+impl Npz {
+    fn open(path: &Path) -> Result<Self> {
+        let file = File::open(path).map_err(|e| Error::io(path, e))?;
+        let zip = zip::ZipArchive::new(file).map_err(|e| Error::format(path, e.to_string()))?;
+        Ok(Npz {
+            path: path.to_path_buf(),
+            zip,
+        })
+    }
+
+    fn has(&self, name: &str) -> bool {
+        self.zip.index_for_name(&format!("{name}.npy")).is_some()
+    }
+
+    /// The array `name` with the expected shape.
+    fn array(&mut self, name: &str, shape: &[usize]) -> Result<Vec<f32>> {
+        let path = self.path.clone();
+        let entry = self
+            .zip
+            .by_name(&format!("{name}.npy"))
+            .map_err(|e| Error::format(&path, format!("array {name}: {e}")))?;
+        let (got, values) = read_npy(entry, &path, name)?;
+        if got != shape {
+            return Err(Error::format(
+                &path,
+                format!("array {name} has shape {got:?}, the config needs {shape:?}"),
+            ));
+        }
+        Ok(values)
+    }
+}
+
+/// The `[data]` block of metadata.toml (the sizes of the training data).
+#[derive(Debug, serde::Deserialize)]
+#[serde(rename_all = "camelCase")]
+struct DataBlock {
+    n_seq: usize,
+    seq_len: usize,
+    raw_dim: usize,
+    raw_min: f64,
+    raw_max: f64,
+}
+
+#[derive(Debug, serde::Deserialize)]
+struct Metadata {
+    data: DataBlock,
+}
+
+/// Reads `metadata.toml` from the checkpoint directory or, as the authors' runs lay it out,
+/// from its parent.
+fn read_metadata(dir: &Path) -> Result<DataBlock> {
+    let mut path = dir.join("metadata.toml");
+    if !path.exists() {
+        if let Some(parent) = dir
+            .parent()
+            .map(|p| p.join("metadata.toml"))
+            .filter(|p| p.exists())
+        {
+            path = parent;
+        }
+    }
+    let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+    let m: Metadata = toml::from_str(&text).map_err(|e| Error::format(&path, e.to_string()))?;
+    Ok(m.data)
+}
+
+/// Loads a LibPvrnn checkpoint directory into a [`Network`] with the given config.
+pub fn load(dir: &Path, config: NetworkConfig) -> Result<Network> {
+    if !dir.is_dir() {
+        return Err(Error::io(
+            dir,
+            std::io::Error::new(
+                std::io::ErrorKind::NotFound,
+                "checkpoint directory not found",
+            ),
+        ));
+    }
+    let meta = read_metadata(dir)?;
+    let o = &config.output;
+    if meta.raw_dim != o.dims || meta.raw_min != o.raw_min || meta.raw_max != o.raw_max {
+        return Err(Error::Config(format!(
+            "the checkpoint's data block (rawDim {}, rawMin {}, rawMax {}) disagrees with output.dims {}, \
+             output.raw_min {}, output.raw_max {}",
+            meta.raw_dim, meta.raw_min, meta.raw_max, o.dims, o.raw_min, o.raw_max
+        )));
+    }
+    let mut net = Network::new(config, 0)?;
+    let (n_seq, steps) = (meta.n_seq, meta.seq_len);
+    let rows = n_seq * steps;
+    let mut latent = vec![0.0f32; net.arch.latent_len(rows)];
+    for l in 0..net.arch.n_layers() {
+        let (la, s) = (net.arch.layers[l].clone(), net.arch.slots[l].clone());
+        let ldir = dir.join(format!("layer{}", l + 1));
+        let mut w = Npz::open(&ldir.join("W.npz"))?;
+        let mut b = Npz::open(&ldir.join("B.npz"))?;
+        let mut put =
+            |range: std::ops::Range<usize>, v: Vec<f32>| net.weights[range].copy_from_slice(&v);
+        put(s.w_dd, w.array("Wdh", &[la.d, la.d])?);
+        put(s.w_zd, w.array("Wzh", &[la.d, la.z])?);
+        if la.d_above > 0 {
+            put(s.w_top, w.array("Whdh", &[la.d, la.d_above])?);
+        } else if w.has("Whdh") {
+            return Err(Error::format(
+                ldir.join("W.npz"),
+                "Whdh present in the top layer: the config has too few layers",
+            ));
+        }
+        put(s.w_mu, w.array("Wdmp", &[la.z, la.d])?);
+        put(s.w_sigma, w.array("Wdsp", &[la.z, la.d])?);
+        put(s.b_h, b.array("Bh", &[la.d])?);
+        put(s.b_mu, b.array("Bmp", &[la.z])?);
+        put(s.b_sigma, b.array("Bsp", &[la.z])?);
+        let mut a = Npz::open(&ldir.join("A.npz"))?;
+        let (mut mu, mut sg) = (
+            Vec::with_capacity(rows * la.z),
+            Vec::with_capacity(rows * la.z),
+        );
+        for seq in 0..n_seq {
+            mu.extend(a.array(&format!("AMu_{seq}"), &[steps, la.z])?);
+            sg.extend(a.array(&format!("ASigma_{seq}"), &[steps, la.z])?);
+        }
+        let (rm, rs) = net.arch.latent_slots(rows, l);
+        latent[rm].copy_from_slice(&to_time_major(&mu, steps, n_seq, la.z));
+        latent[rs].copy_from_slice(&to_time_major(&sg, steps, n_seq, la.z));
+    }
+    let extra = dir.join(format!("layer{}", net.arch.n_layers() + 1));
+    if extra.exists() {
+        return Err(Error::format(
+            &extra,
+            "the checkpoint has more layers than the config",
+        ));
+    }
+    let units = net.arch.units();
+    let d0 = net.arch.layers[0].d;
+    let sm = dir.join("smLayer");
+    let wp = sm.join("W.npy");
+    let bp = sm.join("b.npy");
+    let (ws, wv) = read_npy(File::open(&wp).map_err(|e| Error::io(&wp, e))?, &wp, "W")?;
+    let (bs, bv) = read_npy(File::open(&bp).map_err(|e| Error::io(&bp, e))?, &bp, "b")?;
+    if ws != [units, d0] || bs != [units] {
+        return Err(Error::format(
+            &sm,
+            format!(
+                "output layer shapes {ws:?}, {bs:?}; the config needs [{units}, {d0}], [{units}]"
+            ),
+        ));
+    }
+    net.weights[net.arch.w_out.clone()].copy_from_slice(&wv);
+    net.weights[net.arch.b_out.clone()].copy_from_slice(&bv);
+    crate::error::check_finite("checkpoint weights", &net.weights)?;
+    net.posterior = Some(TrainedLatent {
+        n_seq,
+        steps,
+        a: latent,
+    });
+    Ok(net)
+}

@@ -1,0 +1,275 @@
+//! Hand-written BPTT of the free energy (spec/model.md "Gradients"): through the softmax output,
+//! the leaky integrator (1/tau on every path, the top-down error to layer l+1 included), the
+//! reparameterisation (dz/dsigma = eps), the tanh/exp parametrisations of A and of the prior, and
+//! the KL's dependence on the prior through d_{t-1} (eqs. 3-7, 11).
+//!
+//! Layers are processed bottom first: the output's error gives layer 1's dF/dd, each layer's
+//! recursion runs backwards in time, and its dF/du through W_top is the error of the layer above.
+
+use super::kernels::{atb_acc, col_sum_acc, xw};
+use super::objective::{kl_coeff, Objective};
+use super::params::Arch;
+use super::real::Real;
+use super::tape::{LayerTape, Tape};
+
+/// Gradient of `obj` over the tape's last forward pass.
+///
+/// Writes dF/dA into `g_latent` (layout of [`Arch::latent_slots`]); when `g_w` is given, writes
+/// dF/dweights into it (the planning engine skips them). `extra_gx`, when given, is an additional
+/// dF/dx on the softmax probabilities (rows x units), e.g. the travel-time cost (eq. 14).
+pub fn backward<F: Real>(
+    arch: &Arch,
+    w: &[F],
+    tape: &mut Tape<F>,
+    obj: &Objective<F>,
+    g_latent: &mut [F],
+    mut g_w: Option<&mut [F]>,
+    extra_gx: Option<&[F]>,
+) {
+    if let Some(g) = g_w.as_deref_mut() {
+        g.fill(F::zero());
+    }
+    output_error(arch, tape, obj, extra_gx);
+    let rows = tape.rows();
+    let (batch, initial) = (tape.batch, tape.initial);
+    {
+        let n0 = arch.layers[0].d;
+        let lt0 = &mut tape.layers[0];
+        xw(
+            rows,
+            arch.units(),
+            n0,
+            &tape.go,
+            &w[arch.w_out.clone()],
+            F::zero(),
+            &mut lt0.gd,
+        );
+        if let Some(g) = g_w.as_deref_mut() {
+            atb_acc(
+                rows,
+                arch.units(),
+                n0,
+                &tape.go,
+                &lt0.d[batch * n0..],
+                &mut g[arch.w_out.clone()],
+            );
+            col_sum_acc(arch.units(), &tape.go, &mut g[arch.b_out.clone()]);
+        }
+    }
+    for l in 0..arch.n_layers() {
+        let (lower, upper) = tape.layers.split_at_mut(l + 1);
+        let lt = &mut lower[l];
+        kl_grads(arch, l, rows, batch, initial, obj.kl_scale, lt);
+        prior_error(arch, l, w, rows, batch, lt, g_w.as_deref_mut());
+        recursion_back(arch, l, w, tape.steps, batch, lt);
+        let above = upper.first_mut();
+        layer_input_back(arch, l, w, rows, batch, lt, above, g_w.as_deref_mut());
+        let (rmu, rsig) = arch.latent_slots(rows, l);
+        let (g_mu, g_sigma) = g_latent[rmu.start..rsig.end].split_at_mut(rmu.len());
+        latent_grads(lt, g_mu, g_sigma);
+    }
+}
+
+/// dF/dlogits: rec_scale * m / units * (x - y) per block, plus the softmax Jacobian of `extra_gx`.
+fn output_error<F: Real>(
+    arch: &Arch,
+    tape: &mut Tape<F>,
+    obj: &Objective<F>,
+    extra_gx: Option<&[F]>,
+) {
+    let (units, bins, dims) = (arch.units(), arch.bins, arch.dims);
+    let scale = obj.rec_scale / F::c(units as f64);
+    for r in 0..tape.rows() {
+        for k in 0..dims {
+            let m = obj.mask[r * dims + k] * scale;
+            let base = r * units + k * bins;
+            let x = &tape.x[base..base + bins];
+            let go = &mut tape.go[base..base + bins];
+            for j in 0..bins {
+                go[j] = m * (x[j] - obj.targets[base + j]);
+            }
+            if let Some(gx) = extra_gx {
+                let g = &gx[base..base + bins];
+                let dot: F = x.iter().zip(g).map(|(&a, &b)| a * b).sum();
+                for j in 0..bins {
+                    go[j] += x[j] * (g[j] - dot);
+                }
+            }
+        }
+    }
+}
+
+/// Derivatives of the weighted KL of each row (eq. 11) with respect to the posterior
+/// (mu_q, log sigma_q) and the prior's pre-activations (zero on an initial window's first row).
+fn kl_grads<F: Real>(
+    arch: &Arch,
+    l: usize,
+    rows: usize,
+    batch: usize,
+    initial: bool,
+    kl_scale: F,
+    lt: &mut LayerTape<F>,
+) {
+    let z = arch.layers[l].z;
+    for r in 0..rows {
+        let c = kl_scale * F::c(kl_coeff(arch, l, r, batch, initial));
+        let fixed_prior = initial && r < batch;
+        for j in r * z..(r + 1) * z {
+            let inv_vp = F::one() / (lt.sigma_p[j] * lt.sigma_p[j]);
+            let diff = lt.mu_q[j] - lt.mu_p[j];
+            let vq = lt.sigma_q[j] * lt.sigma_q[j];
+            lt.dmu_q[j] = c * diff * inv_vp;
+            lt.ds_q[j] = c * (vq * inv_vp - F::one());
+            if fixed_prior {
+                lt.dpre_mu[j] = F::zero();
+                lt.dpre_s[j] = F::zero();
+            } else {
+                let mp = lt.mu_p[j];
+                lt.dpre_mu[j] = -c * diff * inv_vp * (F::one() - mp * mp);
+                lt.dpre_s[j] = c * (F::one() - (diff * diff + vq) * inv_vp);
+            }
+        }
+    }
+}
+
+/// The prior's error on d_{t-1} (added to dF/dd of the previous step) and on W_mu, W_sigma.
+#[allow(clippy::too_many_arguments)]
+fn prior_error<F: Real>(
+    arch: &Arch,
+    l: usize,
+    w: &[F],
+    rows: usize,
+    batch: usize,
+    lt: &mut LayerTape<F>,
+    g_w: Option<&mut [F]>,
+) {
+    let (la, s) = (&arch.layers[l], &arch.slots[l]);
+    xw(
+        rows,
+        la.z,
+        la.d,
+        &lt.dpre_mu,
+        &w[s.w_mu.clone()],
+        F::zero(),
+        &mut lt.gprev,
+    );
+    xw(
+        rows,
+        la.z,
+        la.d,
+        &lt.dpre_s,
+        &w[s.w_sigma.clone()],
+        F::one(),
+        &mut lt.gprev,
+    );
+    // Row r's prior reads slot r of d, the state after row r - 1 (gd index r - 1); slot 0 is
+    // the frozen start state.
+    let n = batch * la.d;
+    for (g, &p) in lt.gd[..(rows - batch) * la.d]
+        .iter_mut()
+        .zip(&lt.gprev[n..])
+    {
+        *g += p;
+    }
+    if let Some(g) = g_w {
+        atb_acc(rows, la.z, la.d, &lt.dpre_mu, &lt.d, &mut g[s.w_mu.clone()]);
+        col_sum_acc(la.z, &lt.dpre_mu, &mut g[s.b_mu.clone()]);
+        atb_acc(
+            rows,
+            la.z,
+            la.d,
+            &lt.dpre_s,
+            &lt.d,
+            &mut g[s.w_sigma.clone()],
+        );
+        col_sum_acc(la.z, &lt.dpre_s, &mut g[s.b_sigma.clone()]);
+    }
+}
+
+/// Backwards in time through h_t = (1 - 1/tau) h_{t-1} + (1/tau) u_t, d_t = tanh(h_t) (eq. 3):
+/// writes du_t = dF/du_t for every row.
+fn recursion_back<F: Real>(
+    arch: &Arch,
+    l: usize,
+    w: &[F],
+    steps: usize,
+    batch: usize,
+    lt: &mut LayerTape<F>,
+) {
+    let (la, s) = (&arch.layers[l], &arch.slots[l]);
+    let n = batch * la.d;
+    let inv = F::c(1.0 / la.tau);
+    let keep = F::one() - inv;
+    let w_dd = &w[s.w_dd.clone()];
+    lt.dh_next.fill(F::zero());
+    for t in (0..steps).rev() {
+        if t + 1 < steps {
+            let next = &lt.du[(t + 1) * n..(t + 2) * n];
+            xw(batch, la.d, la.d, next, w_dd, F::zero(), &mut lt.tmp);
+        } else {
+            lt.tmp.fill(F::zero());
+        }
+        let d = &lt.d[(t + 1) * n..(t + 2) * n];
+        let gd = &lt.gd[t * n..(t + 1) * n];
+        let du = &mut lt.du[t * n..(t + 1) * n];
+        for i in 0..n {
+            let dh = (gd[i] + lt.tmp[i]) * (F::one() - d[i] * d[i]) + keep * lt.dh_next[i];
+            lt.dh_next[i] = dh;
+            du[i] = inv * dh;
+        }
+    }
+}
+
+/// From du: the weight gradients of W_dd, W_zd, W_top, b_h, dF/dz, and the top-down error of the
+/// layer above (its dF/dd, through W_top: the 1/tau is already in du).
+#[allow(clippy::too_many_arguments)]
+fn layer_input_back<F: Real>(
+    arch: &Arch,
+    l: usize,
+    w: &[F],
+    rows: usize,
+    batch: usize,
+    lt: &mut LayerTape<F>,
+    above: Option<&mut LayerTape<F>>,
+    g_w: Option<&mut [F]>,
+) {
+    let (la, s) = (&arch.layers[l], &arch.slots[l]);
+    xw(
+        rows,
+        la.d,
+        la.z,
+        &lt.du,
+        &w[s.w_zd.clone()],
+        F::zero(),
+        &mut lt.dz,
+    );
+    if let Some(g) = g_w {
+        atb_acc(rows, la.d, la.d, &lt.du, &lt.d, &mut g[s.w_dd.clone()]);
+        col_sum_acc(la.d, &lt.du, &mut g[s.b_h.clone()]);
+        atb_acc(rows, la.d, la.z, &lt.du, &lt.zs, &mut g[s.w_zd.clone()]);
+        if let Some(up) = above.as_deref() {
+            let da = &up.d[batch * la.d_above..];
+            atb_acc(rows, la.d, la.d_above, &lt.du, da, &mut g[s.w_top.clone()]);
+        }
+    }
+    if let Some(up) = above {
+        xw(
+            rows,
+            la.d,
+            la.d_above,
+            &lt.du,
+            &w[s.w_top.clone()],
+            F::zero(),
+            &mut up.gd,
+        );
+    }
+}
+
+/// dF/dA_mu = (dz + dKL/dmu_q)(1 - mu_q^2); dF/dA_sigma = dz sigma_q eps + dKL/dlog sigma_q (eq. 5).
+fn latent_grads<F: Real>(lt: &LayerTape<F>, g_mu: &mut [F], g_sigma: &mut [F]) {
+    for i in 0..g_mu.len() {
+        let m = lt.mu_q[i];
+        g_mu[i] = (lt.dz[i] + lt.dmu_q[i]) * (F::one() - m * m);
+        g_sigma[i] = lt.dz[i] * lt.sigma_q[i] * lt.eps[i] + lt.ds_q[i];
+    }
+}

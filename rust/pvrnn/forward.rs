@@ -1,0 +1,306 @@
+//! The forward pass (paper eqs. 3-7; spec/model.md "Forward step").
+//!
+//! In posterior mode z comes from A and the noise, so everything but the W_dd recursion is
+//! independent of the recursion: each layer (top first) computes W_zd z + W_top d^{l+1} for all
+//! rows as one GEMM, runs the recursion step by step, then the prior of every row as one GEMM.
+//! Prior mode (generation from the prior) is sequential in every term.
+
+use super::kernels::{set_bias, tanh_inplace, xwt};
+use super::params::Arch;
+use super::real::Real;
+use super::tape::{LayerTape, Tape};
+
+/// Posterior-mode forward pass over the tape's rows from its start state (slot 0).
+///
+/// `latent` is the flat A vector of [`Arch::latent_slots`] for `tape.rows()` rows; the noise
+/// must already be in `tape.layers[l].eps`.
+pub fn forward_posterior<F: Real>(arch: &Arch, w: &[F], latent: &[F], tape: &mut Tape<F>) {
+    let (steps, batch, rows) = (tape.steps, tape.batch, tape.rows());
+    for l in (0..arch.n_layers()).rev() {
+        let (lower, upper) = tape.layers.split_at_mut(l + 1);
+        let lt = &mut lower[l];
+        let above = upper.first().map(|u| &u.d[batch * arch.layers[l + 1].d..]);
+        let (rmu, rsig) = arch.latent_slots(rows, l);
+        posterior_z(&latent[rmu], &latent[rsig], lt);
+        layer_inputs(arch, l, w, rows, above, lt);
+        recursion(arch, l, w, steps, batch, lt);
+        prior_rows(arch, l, w, rows, batch, tape.initial, lt);
+        kl_rows(arch.layers[l].z, lt);
+    }
+    output(arch, w, tape);
+}
+
+/// Prior-mode forward pass (generation from the prior, eq. 4): z = mu_p + sigma_p * eps.
+pub fn forward_prior<F: Real>(arch: &Arch, w: &[F], tape: &mut Tape<F>) {
+    let (steps, batch) = (tape.steps, tape.batch);
+    for t in 0..steps {
+        for l in (0..arch.n_layers()).rev() {
+            let (lower, upper) = tape.layers.split_at_mut(l + 1);
+            let lt = &mut lower[l];
+            let above = upper.first().map(|u| {
+                let n = arch.layers[l + 1].d;
+                &u.d[(t + 1) * batch * n..(t + 2) * batch * n]
+            });
+            prior_step(arch, l, w, t, batch, tape.initial, above, lt);
+        }
+    }
+    for lt in &mut tape.layers {
+        lt.kl.fill(F::zero());
+    }
+    output(arch, w, tape);
+}
+
+/// mu_q = tanh(A_mu), sigma_q = exp(A_sigma), z = mu_q + sigma_q * eps (eq. 5).
+fn posterior_z<F: Real>(a_mu: &[F], a_sigma: &[F], lt: &mut LayerTape<F>) {
+    for i in 0..a_mu.len() {
+        let m = a_mu[i].tanh();
+        let s = a_sigma[i].exp();
+        lt.mu_q[i] = m;
+        lt.sigma_q[i] = s;
+        lt.zs[i] = m + s * lt.eps[i];
+    }
+}
+
+/// pre = W_zd z + W_top d^{l+1} + b_h for all rows (the same-step top-down input of eq. 3).
+fn layer_inputs<F: Real>(
+    arch: &Arch,
+    l: usize,
+    w: &[F],
+    rows: usize,
+    above: Option<&[F]>,
+    lt: &mut LayerTape<F>,
+) {
+    let (la, s) = (&arch.layers[l], &arch.slots[l]);
+    set_bias(la.d, &w[s.b_h.clone()], &mut lt.pre);
+    xwt(
+        rows,
+        la.z,
+        la.d,
+        &lt.zs,
+        &w[s.w_zd.clone()],
+        F::one(),
+        &mut lt.pre,
+    );
+    if let Some(da) = above {
+        xwt(
+            rows,
+            la.d_above,
+            la.d,
+            da,
+            &w[s.w_top.clone()],
+            F::one(),
+            &mut lt.pre,
+        );
+    }
+}
+
+/// h_t = (1 - 1/tau) h_{t-1} + (1/tau)(W_dd d_{t-1} + pre_t), d_t = tanh(h_t) (eq. 3).
+fn recursion<F: Real>(
+    arch: &Arch,
+    l: usize,
+    w: &[F],
+    steps: usize,
+    batch: usize,
+    lt: &mut LayerTape<F>,
+) {
+    let (la, s) = (&arch.layers[l], &arch.slots[l]);
+    let n = batch * la.d;
+    let inv = F::c(1.0 / la.tau);
+    let keep = F::one() - inv;
+    let w_dd = &w[s.w_dd.clone()];
+    for t in 0..steps {
+        let (done, next) = lt.d.split_at_mut((t + 1) * n);
+        xwt(
+            batch,
+            la.d,
+            la.d,
+            &done[t * n..],
+            w_dd,
+            F::zero(),
+            &mut lt.tmp,
+        );
+        let (h_done, h_next) = lt.h.split_at_mut((t + 1) * n);
+        let pre = &lt.pre[t * n..(t + 1) * n];
+        for i in 0..n {
+            let h = keep * h_done[t * n + i] + inv * (lt.tmp[i] + pre[i]);
+            h_next[i] = h;
+            next[i] = h;
+        }
+        tanh_inplace(&mut next[..n]);
+    }
+}
+
+/// The prior of every row from d_{t-1} (eq. 4); row 0 of an initial window is N(0, 1).
+fn prior_rows<F: Real>(
+    arch: &Arch,
+    l: usize,
+    w: &[F],
+    rows: usize,
+    batch: usize,
+    initial: bool,
+    lt: &mut LayerTape<F>,
+) {
+    let (la, s) = (&arch.layers[l], &arch.slots[l]);
+    set_bias(la.z, &w[s.b_mu.clone()], &mut lt.mu_p);
+    xwt(
+        rows,
+        la.d,
+        la.z,
+        &lt.d,
+        &w[s.w_mu.clone()],
+        F::one(),
+        &mut lt.mu_p,
+    );
+    tanh_inplace(&mut lt.mu_p);
+    set_bias(la.z, &w[s.b_sigma.clone()], &mut lt.s_p);
+    xwt(
+        rows,
+        la.d,
+        la.z,
+        &lt.d,
+        &w[s.w_sigma.clone()],
+        F::one(),
+        &mut lt.s_p,
+    );
+    if initial {
+        lt.mu_p[..batch * la.z].fill(F::zero());
+        lt.s_p[..batch * la.z].fill(F::zero());
+    }
+    for (sg, &sp) in lt.sigma_p.iter_mut().zip(&lt.s_p) {
+        *sg = sp.exp();
+    }
+}
+
+/// KL[q || p] per row, summed over units (eq. 11).
+pub(crate) fn kl_rows<F: Real>(z: usize, lt: &mut LayerTape<F>) {
+    let half = F::c(0.5);
+    for (r, kl) in lt.kl.iter_mut().enumerate() {
+        let mut acc = F::zero();
+        for j in r * z..(r + 1) * z {
+            let sq = lt.sigma_q[j];
+            let sp = lt.sigma_p[j];
+            let diff = lt.mu_q[j] - lt.mu_p[j];
+            // log(sigma_p / sigma_q) = s_p - log sigma_q
+            acc += lt.s_p[j] - sq.ln() + (diff * diff + sq * sq) / (F::c(2.0) * sp * sp) - half;
+        }
+        *kl = acc;
+    }
+}
+
+/// One step of one layer in prior mode.
+#[allow(clippy::too_many_arguments)]
+fn prior_step<F: Real>(
+    arch: &Arch,
+    l: usize,
+    w: &[F],
+    t: usize,
+    batch: usize,
+    initial: bool,
+    above: Option<&[F]>,
+    lt: &mut LayerTape<F>,
+) {
+    let (la, s) = (&arch.layers[l], &arch.slots[l]);
+    let (nd, nz) = (batch * la.d, batch * la.z);
+    let zr = t * nz..(t + 1) * nz;
+    let d_prev = &lt.d[t * nd..(t + 1) * nd];
+    if t == 0 && initial {
+        lt.mu_p[zr.clone()].fill(F::zero());
+        lt.s_p[zr.clone()].fill(F::zero());
+    } else {
+        set_bias(la.z, &w[s.b_mu.clone()], &mut lt.mu_p[zr.clone()]);
+        xwt(
+            batch,
+            la.d,
+            la.z,
+            d_prev,
+            &w[s.w_mu.clone()],
+            F::one(),
+            &mut lt.mu_p[zr.clone()],
+        );
+        tanh_inplace(&mut lt.mu_p[zr.clone()]);
+        set_bias(la.z, &w[s.b_sigma.clone()], &mut lt.s_p[zr.clone()]);
+        xwt(
+            batch,
+            la.d,
+            la.z,
+            d_prev,
+            &w[s.w_sigma.clone()],
+            F::one(),
+            &mut lt.s_p[zr.clone()],
+        );
+    }
+    for j in zr.clone() {
+        lt.sigma_p[j] = lt.s_p[j].exp();
+        lt.zs[j] = lt.mu_p[j] + lt.sigma_p[j] * lt.eps[j];
+    }
+    let pre = &mut lt.pre[t * nd..(t + 1) * nd];
+    set_bias(la.d, &w[s.b_h.clone()], pre);
+    xwt(
+        batch,
+        la.z,
+        la.d,
+        &lt.zs[zr],
+        &w[s.w_zd.clone()],
+        F::one(),
+        pre,
+    );
+    if let Some(da) = above {
+        xwt(
+            batch,
+            la.d_above,
+            la.d,
+            da,
+            &w[s.w_top.clone()],
+            F::one(),
+            pre,
+        );
+    }
+    xwt(batch, la.d, la.d, d_prev, &w[s.w_dd.clone()], F::one(), pre);
+    let inv = F::c(1.0 / la.tau);
+    let keep = F::one() - inv;
+    for (i, &p) in pre.iter().enumerate() {
+        let h = keep * lt.h[t * nd + i] + inv * p;
+        lt.h[(t + 1) * nd + i] = h;
+        lt.d[(t + 1) * nd + i] = h.tanh();
+    }
+}
+
+/// Output logits o = W_out d^1 + b_out for all rows and the softmax per block (eqs. 6-7).
+fn output<F: Real>(arch: &Arch, w: &[F], tape: &mut Tape<F>) {
+    let rows = tape.rows();
+    let n0 = arch.layers[0].d;
+    let units = arch.units();
+    let d1 = &tape.layers[0].d[tape.batch * n0..];
+    set_bias(units, &w[arch.b_out.clone()], &mut tape.logits);
+    xwt(
+        rows,
+        n0,
+        units,
+        d1,
+        &w[arch.w_out.clone()],
+        F::one(),
+        &mut tape.logits,
+    );
+    softmax_blocks(arch.bins, &tape.logits, &mut tape.x, &mut tape.lse);
+}
+
+/// Softmax over each block of `bins` logits; writes probabilities and each block's log-sum-exp.
+pub fn softmax_blocks<F: Real>(bins: usize, logits: &[F], x: &mut [F], lse: &mut [F]) {
+    for ((o, p), l) in logits
+        .chunks_exact(bins)
+        .zip(x.chunks_exact_mut(bins))
+        .zip(lse.iter_mut())
+    {
+        let m = o.iter().fold(F::neg_infinity(), |a, &b| a.max(b));
+        let mut sum = F::zero();
+        for (pi, &oi) in p.iter_mut().zip(o) {
+            *pi = (oi - m).exp();
+            sum += *pi;
+        }
+        let inv = F::one() / sum;
+        for pi in p.iter_mut() {
+            *pi *= inv;
+        }
+        *l = m + sum.ln();
+    }
+}

@@ -1,0 +1,130 @@
+//! Softmax quantisation of raw values (paper eq. 7; spec/model.md "Softmax quantisation").
+//!
+//! A raw value is normalised to n in [0, 1] over [raw_min, raw_max]; its target over `bins`
+//! reference points r_i = linspace(-0.1, 1.1, bins) is y_i ∝ exp(-(r_i - n)^2 / sigma) (divided by
+//! sigma itself, not 2 sigma^2), normalised to sum 1. Decoding takes the expectation sum_i x_i r_i.
+
+use crate::config::OutputConfig;
+use crate::error::{Error, Result};
+
+/// Encoder/decoder between raw values and softmax blocks.
+#[derive(Debug, Clone)]
+pub struct Coding {
+    pub dims: usize,
+    pub bins: usize,
+    pub raw_min: f64,
+    pub raw_max: f64,
+    pub sigma: f64,
+    refs: Vec<f64>,
+}
+
+impl Coding {
+    pub fn new(cfg: &OutputConfig) -> Self {
+        let b = cfg.bins;
+        let refs = (0..b)
+            .map(|i| -0.1 + 1.2 * i as f64 / (b - 1) as f64)
+            .collect();
+        Coding {
+            dims: cfg.dims,
+            bins: b,
+            raw_min: cfg.raw_min,
+            raw_max: cfg.raw_max,
+            sigma: cfg.sigma,
+            refs,
+        }
+    }
+
+    /// Softmax units per row (dims x bins).
+    pub fn units(&self) -> usize {
+        self.dims * self.bins
+    }
+
+    /// The target distribution of one raw value into `out` (bins).
+    pub fn encode_value(&self, raw: f64, out: &mut [f64]) {
+        let n = (raw - self.raw_min) / (self.raw_max - self.raw_min);
+        let mut sum = 0.0;
+        for (o, r) in out.iter_mut().zip(&self.refs) {
+            *o = (-(r - n) * (r - n) / self.sigma).exp();
+            sum += *o;
+        }
+        for o in out.iter_mut() {
+            *o /= sum;
+        }
+    }
+
+    /// Decodes one block of `bins` probabilities to a raw value.
+    pub fn decode_block(&self, x: &[f64]) -> f64 {
+        let n: f64 = x.iter().zip(&self.refs).map(|(a, r)| a * r).sum();
+        n * (self.raw_max - self.raw_min) + self.raw_min
+    }
+
+    /// Derivative of the decoded raw value with respect to bin i's probability.
+    pub fn decode_weight(&self, i: usize) -> f64 {
+        self.refs[i] * (self.raw_max - self.raw_min)
+    }
+
+    /// Fails when any raw value is non-finite or outside [raw_min, raw_max]; names `what`.
+    pub fn check_raw(&self, what: &str, raw: &[f64]) -> Result<()> {
+        crate::error::check_finite(what, raw)?;
+        if let Some(index) = raw
+            .iter()
+            .position(|&v| v < self.raw_min || v > self.raw_max)
+        {
+            return Err(Error::OutOfRange {
+                name: format!("{what} (softmax range)"),
+                value: raw[index],
+                index,
+                min: self.raw_min,
+                max: self.raw_max,
+            });
+        }
+        Ok(())
+    }
+
+    /// Encodes rows of `dims` raw values into rows of `dims * bins` targets.
+    pub fn encode_rows(&self, raw: &[f64]) -> Vec<f64> {
+        let mut out = vec![0.0; raw.len() * self.bins];
+        for (v, block) in raw.iter().zip(out.chunks_exact_mut(self.bins)) {
+            self.encode_value(*v, block);
+        }
+        out
+    }
+
+    /// Decodes rows of `dims * bins` probabilities into rows of `dims` raw values.
+    pub fn decode_rows(&self, x: &[f64]) -> Vec<f64> {
+        x.chunks_exact(self.bins)
+            .map(|b| self.decode_block(b))
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::NetworkConfig;
+
+    #[test]
+    fn decode_bias_matches_spec() {
+        let c = Coding::new(&NetworkConfig::experiment1().output);
+        let mut y = vec![0.0; 10];
+        c.encode_value(1.0, &mut y);
+        assert!(
+            (c.decode_block(&y) - 0.963).abs() < 1e-3,
+            "{}",
+            c.decode_block(&y)
+        );
+        c.encode_value(-1.0, &mut y);
+        assert!((c.decode_block(&y) + 0.963).abs() < 1e-3);
+        c.encode_value(0.0, &mut y);
+        assert!(c.decode_block(&y).abs() < 1e-12);
+        assert!((y.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn out_of_range_is_named() {
+        let c = Coding::new(&NetworkConfig::experiment1().output);
+        let e = c.check_raw("data", &[0.0, 1.3]).unwrap_err().to_string();
+        assert!(e.contains("data") && e.contains("1.3"), "{e}");
+        assert!(c.check_raw("data", &[0.0, f64::NAN]).is_err());
+    }
+}

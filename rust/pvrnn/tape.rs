@@ -1,0 +1,135 @@
+//! The record of one forward pass over `steps` x `batch` rows, kept for BPTT, and the backward
+//! scratch buffers: preallocated once, reused every iteration (no allocation per step).
+//!
+//! Layout: every per-row quantity is time-major, row r = t * batch + b, and a row of a layer's
+//! deterministic state holds d units. `d` and `h` have one extra leading slot: slot 0 is the
+//! start state (zeros at t = 1, the saved state of a sliding window otherwise), slot t + 1 the
+//! state after step t.
+
+use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+use super::params::Arch;
+use super::real::Real;
+
+/// One layer's forward record and backward scratch.
+#[derive(Debug, Clone)]
+pub struct LayerTape<F> {
+    /// d and h, (steps + 1) x batch x d.
+    pub d: Vec<F>,
+    pub h: Vec<F>,
+    /// W_zd z_t + W_top d^{l+1}_t + b_h, steps x batch x d.
+    pub pre: Vec<F>,
+    /// Posterior mean tanh(A_mu), sigma exp(A_sigma), the noise and z (steps x batch x z).
+    pub mu_q: Vec<F>,
+    pub sigma_q: Vec<F>,
+    pub eps: Vec<F>,
+    pub zs: Vec<F>,
+    /// Prior mean, log-sigma and sigma at each step (eq. 4).
+    pub mu_p: Vec<F>,
+    pub s_p: Vec<F>,
+    pub sigma_p: Vec<F>,
+    /// KL[q || p] summed over this layer's z units, per row (eq. 11), unweighted.
+    pub kl: Vec<F>,
+    /// Backward: dF/dd of the state after each step (steps x batch x d).
+    pub gd: Vec<F>,
+    /// Backward: dF/du_t, u = W_dd d_{t-1} + pre (steps x batch x d).
+    pub du: Vec<F>,
+    /// Backward: dF/dd_{t-1} through the prior (steps x batch x d).
+    pub gprev: Vec<F>,
+    /// Backward: prior pre-activation grads and the KL's direct posterior grads (steps x batch x z).
+    pub dpre_mu: Vec<F>,
+    pub dpre_s: Vec<F>,
+    pub dmu_q: Vec<F>,
+    pub ds_q: Vec<F>,
+    pub dz: Vec<F>,
+    /// Backward scratch of one step (batch x d).
+    pub tmp: Vec<F>,
+    pub dh_next: Vec<F>,
+}
+
+/// The forward record of the whole network.
+#[derive(Debug, Clone)]
+pub struct Tape<F> {
+    pub steps: usize,
+    pub batch: usize,
+    /// Whether row 0 is the sequence's first step (prior N(0, 1), KL weight w1).
+    pub initial: bool,
+    pub layers: Vec<LayerTape<F>>,
+    /// Output logits and softmax probabilities, steps x batch x units (eqs. 6-7).
+    pub logits: Vec<F>,
+    pub x: Vec<F>,
+    /// log-sum-exp of each softmax block, steps x batch x dims.
+    pub lse: Vec<F>,
+    /// Backward: dF/dlogits.
+    pub go: Vec<F>,
+}
+
+impl<F: Real> Tape<F> {
+    /// Allocates a tape for `steps` x `batch` rows.
+    pub fn new(arch: &Arch, steps: usize, batch: usize) -> Self {
+        let rows = steps * batch;
+        let z = |n: usize| vec![F::zero(); n];
+        let layers = arch
+            .layers
+            .iter()
+            .map(|la| LayerTape {
+                d: z((steps + 1) * batch * la.d),
+                h: z((steps + 1) * batch * la.d),
+                pre: z(rows * la.d),
+                mu_q: z(rows * la.z),
+                sigma_q: z(rows * la.z),
+                eps: z(rows * la.z),
+                zs: z(rows * la.z),
+                mu_p: z(rows * la.z),
+                s_p: z(rows * la.z),
+                sigma_p: z(rows * la.z),
+                kl: z(rows),
+                gd: z(rows * la.d),
+                du: z(rows * la.d),
+                gprev: z(rows * la.d),
+                dpre_mu: z(rows * la.z),
+                dpre_s: z(rows * la.z),
+                dmu_q: z(rows * la.z),
+                ds_q: z(rows * la.z),
+                dz: z(rows * la.z),
+                tmp: z(batch * la.d),
+                dh_next: z(batch * la.d),
+            })
+            .collect();
+        Tape {
+            steps,
+            batch,
+            initial: true,
+            layers,
+            logits: z(rows * arch.units()),
+            x: z(rows * arch.units()),
+            lse: z(rows * arch.dims),
+            go: z(rows * arch.units()),
+        }
+    }
+
+    /// Rows (steps x batch).
+    pub fn rows(&self) -> usize {
+        self.steps * self.batch
+    }
+
+    /// Draws fresh N(0, 1) noise times `scale` for every unit, step and batch row.
+    pub fn fill_noise<R: Rng + ?Sized>(&mut self, rng: &mut R, scale: f64) {
+        for lt in &mut self.layers {
+            for e in &mut lt.eps {
+                let v: f64 = StandardNormal.sample(rng);
+                *e = F::c(v * scale);
+            }
+        }
+    }
+
+    /// Sets every layer's start state (slot 0 of d and h) to zero.
+    pub fn clear_start(&mut self, arch: &Arch) {
+        for (lt, la) in self.layers.iter_mut().zip(&arch.layers) {
+            let n = self.batch * la.d;
+            lt.d[..n].fill(F::zero());
+            lt.h[..n].fill(F::zero());
+        }
+    }
+}

@@ -1,0 +1,207 @@
+//! Training (paper Sec. 3.2, eq. 8): minimise the evidence free energy over all training
+//! sequences, one Adam update of weights and A per epoch, fresh noise each epoch.
+//!
+//! The noise of epoch e depends only on (seed, e), so a run resumed from a checkpoint follows
+//! exactly the path of one that never stopped.
+
+use std::path::Path;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use super::adam::Adam;
+use super::backward::backward;
+use super::data::Dataset;
+use super::forward::forward_posterior;
+use super::network::{Network, TrainState, TrainedLatent};
+use super::objective::{neg_entropy, rec_rows, Objective};
+use super::params::Arch;
+use super::tape::Tape;
+use crate::error::{Error, Result};
+
+/// The logged figures of one epoch, defined as the reference's learning curve
+/// (spec/model.md "Logged figures").
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpochLog {
+    /// The epoch number after this update (1-based).
+    pub epoch: u64,
+    /// sum y log(y/x) / (units * steps * sequences).
+    pub rec_err: f64,
+    /// Per layer (bottom first): w_l * sum KL / (z_l * steps * sequences).
+    pub kld: Vec<f64>,
+}
+
+/// What the observer tells the training loop after each epoch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Control {
+    Continue,
+    Stop,
+}
+
+/// Periodic checkpointing during training.
+#[derive(Debug, Clone, Copy)]
+pub struct Checkpointing<'a> {
+    pub path: &'a Path,
+    /// Save after every this many epochs (and at the end).
+    pub every: u64,
+}
+
+/// The noise generator of epoch `epoch` of a run seeded with `seed`.
+pub fn epoch_rng(seed: u64, epoch: u64) -> ChaCha8Rng {
+    let mut r = ChaCha8Rng::seed_from_u64(seed ^ 0x7472_6169_6e5f_6e7a);
+    r.set_stream(epoch);
+    r
+}
+
+/// The training buffers of one network and dataset (allocated once).
+pub struct Trainer {
+    tape: Tape<f32>,
+    targets: Vec<f32>,
+    mask: Vec<f32>,
+    ylogy: Vec<f32>,
+    g_w: Vec<f32>,
+    g_a: Vec<f32>,
+    rec: Vec<f64>,
+}
+
+impl Trainer {
+    /// Prepares `net` for training on `data`: A starts at 0 (mu_q = 0, sigma_q = 1) and Adam
+    /// fresh, unless the network already trained on data of this shape (resume).
+    pub fn new(net: &mut Network, data: &Dataset) -> Result<Self> {
+        if data.dims != net.arch.dims {
+            return Err(Error::shape(
+                "data",
+                format!("(.., .., {})", net.arch.dims),
+                [data.n_seq, data.steps, data.dims],
+            ));
+        }
+        let rows = data.n_seq * data.steps;
+        let fits = net
+            .posterior
+            .as_ref()
+            .is_some_and(|p| p.n_seq == data.n_seq && p.steps == data.steps);
+        if !fits {
+            if let Some(p) = net.posterior.as_ref().filter(|_| net.epoch > 0) {
+                return Err(Error::shape(
+                    "data (this network was trained on other data)",
+                    [p.n_seq, p.steps, net.arch.dims],
+                    [data.n_seq, data.steps, data.dims],
+                ));
+            }
+            net.posterior = Some(TrainedLatent {
+                n_seq: data.n_seq,
+                steps: data.steps,
+                a: vec![0.0; net.arch.latent_len(rows)],
+            });
+            net.train_state = None;
+        }
+        if net.train_state.is_none() {
+            net.train_state = Some(TrainState {
+                adam_w: Adam::new(net.arch.n_params),
+                adam_a: Adam::new(net.arch.latent_len(rows)),
+            });
+        }
+        let targets = data.targets_time_major(&net.coding);
+        let ylogy = neg_entropy(net.arch.bins, &targets);
+        Ok(Trainer {
+            tape: Tape::new(&net.arch, data.steps, data.n_seq),
+            mask: vec![1.0; rows * net.arch.dims],
+            ylogy,
+            targets,
+            g_w: vec![0.0; net.arch.n_params],
+            g_a: vec![0.0; net.arch.latent_len(rows)],
+            rec: vec![0.0; rows],
+        })
+    }
+
+    /// One epoch: forward with fresh noise, BPTT, one Adam step on weights and A.
+    pub fn epoch(&mut self, net: &mut Network) -> EpochLog {
+        let Trainer {
+            tape,
+            targets,
+            mask,
+            ylogy,
+            g_w,
+            g_a,
+            rec,
+        } = self;
+        let n = tape.batch as f32;
+        let cfg = net.adam_config();
+        let mut rng = epoch_rng(net.seed, net.epoch);
+        tape.fill_noise(&mut rng, 1.0);
+        let post = net
+            .posterior
+            .as_mut()
+            .expect("Trainer::new set the posterior");
+        forward_posterior(&net.arch, &net.weights, &post.a, tape);
+        let obj = Objective {
+            targets,
+            mask,
+            ylogy,
+            rec_scale: 1.0 / n,
+            kl_scale: 1.0 / n,
+        };
+        let (rec_err, kld) = logged_figures(&net.arch, tape, &obj, rec);
+        backward(&net.arch, &net.weights, tape, &obj, g_a, Some(g_w), None);
+        let ts = net
+            .train_state
+            .as_mut()
+            .expect("Trainer::new set the optimiser");
+        ts.adam_w.step(&cfg, &mut net.weights, g_w);
+        ts.adam_a.step(&cfg, &mut post.a, g_a);
+        net.epoch += 1;
+        EpochLog {
+            epoch: net.epoch,
+            rec_err,
+            kld,
+        }
+    }
+}
+
+/// rec_err and per-layer kld of a forward pass, as the reference logs them.
+fn logged_figures(
+    arch: &Arch,
+    tape: &Tape<f32>,
+    obj: &Objective<f32>,
+    rec: &mut [f64],
+) -> (f64, Vec<f64>) {
+    let cells = tape.rows() as f64;
+    rec_rows(arch, tape, obj, rec);
+    let kld = arch
+        .layers
+        .iter()
+        .zip(&tape.layers)
+        .map(|(la, lt)| la.w * lt.kl.iter().map(|&k| k as f64).sum::<f64>() / (la.z as f64 * cells))
+        .collect();
+    (rec.iter().sum::<f64>() / cells, kld)
+}
+
+/// Trains `net` on `data` for `epochs` more epochs, calling `observer` after each one (it may
+/// stop the run; the state stays consistent). Returns the learning curve of the epochs run.
+pub fn train(
+    net: &mut Network,
+    data: &Dataset,
+    epochs: u64,
+    checkpointing: Option<Checkpointing>,
+    observer: &mut dyn FnMut(&EpochLog) -> Control,
+) -> Result<Vec<EpochLog>> {
+    let mut trainer = Trainer::new(net, data)?;
+    let mut curve = Vec::with_capacity(epochs as usize);
+    for _ in 0..epochs {
+        let log = trainer.epoch(net);
+        let stop = observer(&log) == Control::Stop;
+        curve.push(log);
+        if let Some(c) = checkpointing {
+            if c.every > 0 && net.epoch % c.every == 0 {
+                crate::checkpoint::save(net, c.path)?;
+            }
+        }
+        if stop {
+            break;
+        }
+    }
+    if let Some(c) = checkpointing {
+        crate::checkpoint::save(net, c.path)?;
+    }
+    Ok(curve)
+}
