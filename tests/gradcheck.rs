@@ -73,7 +73,9 @@ impl Case {
     }
 
     fn f(&mut self, w: &[f64], latent: &[f64]) -> f64 {
-        forward_posterior(&self.arch, w, latent, &mut self.tape);
+        let mut wt = vec![0.0; w.len()];
+        self.arch.transpose_weights(w, &mut wt);
+        forward_posterior(&self.arch, &wt, latent, &mut self.tape);
         let obj = Objective {
             targets: &self.targets,
             mask: &self.mask,

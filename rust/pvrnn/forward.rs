@@ -5,16 +5,18 @@
 //! rows as one GEMM, runs the recursion step by step, then the prior of every row as one GEMM.
 //! Prior mode (generation from the prior) is sequential in every term.
 
-use super::kernels::{set_bias, tanh_inplace, xwt};
+use super::kernels::{exp_into, set_bias, tanh_inplace, xw};
 use super::params::Arch;
 use super::real::Real;
 use super::tape::{LayerTape, Tape};
 
 /// Posterior-mode forward pass over the tape's rows from its start state (slot 0).
 ///
-/// `latent` is the flat A vector of [`Arch::latent_slots`] for `tape.rows()` rows; the noise
-/// must already be in `tape.layers[l].eps`.
-pub fn forward_posterior<F: Real>(arch: &Arch, w: &[F], latent: &[F], tape: &mut Tape<F>) {
+/// `wt` holds the weights transposed ([`Arch::transpose_weights`]); `latent` is the flat A
+/// vector of [`Arch::latent_slots`] for `tape.rows()` rows; the noise must already be in
+/// `tape.layers[l].eps`.
+pub fn forward_posterior<F: Real>(arch: &Arch, wt: &[F], latent: &[F], tape: &mut Tape<F>) {
+    let w = wt;
     let (steps, batch, rows) = (tape.steps, tape.batch, tape.rows());
     for l in (0..arch.n_layers()).rev() {
         let (lower, upper) = tape.layers.split_at_mut(l + 1);
@@ -31,7 +33,9 @@ pub fn forward_posterior<F: Real>(arch: &Arch, w: &[F], latent: &[F], tape: &mut
 }
 
 /// Prior-mode forward pass (generation from the prior, eq. 4): z = mu_p + sigma_p * eps.
-pub fn forward_prior<F: Real>(arch: &Arch, w: &[F], tape: &mut Tape<F>) {
+/// `wt` holds the weights transposed ([`Arch::transpose_weights`]).
+pub fn forward_prior<F: Real>(arch: &Arch, wt: &[F], tape: &mut Tape<F>) {
+    let w = wt;
     let (steps, batch) = (tape.steps, tape.batch);
     for t in 0..steps {
         for l in (0..arch.n_layers()).rev() {
@@ -52,12 +56,11 @@ pub fn forward_prior<F: Real>(arch: &Arch, w: &[F], tape: &mut Tape<F>) {
 
 /// mu_q = tanh(A_mu), sigma_q = exp(A_sigma), z = mu_q + sigma_q * eps (eq. 5).
 fn posterior_z<F: Real>(a_mu: &[F], a_sigma: &[F], lt: &mut LayerTape<F>) {
-    for i in 0..a_mu.len() {
-        let m = a_mu[i].tanh();
-        let s = a_sigma[i].exp();
-        lt.mu_q[i] = m;
-        lt.sigma_q[i] = s;
-        lt.zs[i] = m + s * lt.eps[i];
+    lt.mu_q.copy_from_slice(a_mu);
+    tanh_inplace(&mut lt.mu_q);
+    exp_into(a_sigma, &mut lt.sigma_q);
+    for (((z, &m), &s), &e) in lt.zs.iter_mut().zip(&lt.mu_q).zip(&lt.sigma_q).zip(&lt.eps) {
+        *z = m + s * e;
     }
 }
 
@@ -72,7 +75,7 @@ fn layer_inputs<F: Real>(
 ) {
     let (la, s) = (&arch.layers[l], &arch.slots[l]);
     set_bias(la.d, &w[s.b_h.clone()], &mut lt.pre);
-    xwt(
+    xw(
         rows,
         la.z,
         la.d,
@@ -82,7 +85,7 @@ fn layer_inputs<F: Real>(
         &mut lt.pre,
     );
     if let Some(da) = above {
-        xwt(
+        xw(
             rows,
             la.d_above,
             la.d,
@@ -107,15 +110,15 @@ fn recursion<F: Real>(
     let n = batch * la.d;
     let inv = F::c(1.0 / la.tau);
     let keep = F::one() - inv;
-    let w_dd = &w[s.w_dd.clone()];
+    let w_dd_t = &w[s.w_dd.clone()];
     for t in 0..steps {
         let (done, next) = lt.d.split_at_mut((t + 1) * n);
-        xwt(
+        xw(
             batch,
             la.d,
             la.d,
             &done[t * n..],
-            w_dd,
+            w_dd_t,
             F::zero(),
             &mut lt.tmp,
         );
@@ -142,7 +145,7 @@ fn prior_rows<F: Real>(
 ) {
     let (la, s) = (&arch.layers[l], &arch.slots[l]);
     set_bias(la.z, &w[s.b_mu.clone()], &mut lt.mu_p);
-    xwt(
+    xw(
         rows,
         la.d,
         la.z,
@@ -153,7 +156,7 @@ fn prior_rows<F: Real>(
     );
     tanh_inplace(&mut lt.mu_p);
     set_bias(la.z, &w[s.b_sigma.clone()], &mut lt.s_p);
-    xwt(
+    xw(
         rows,
         la.d,
         la.z,
@@ -166,9 +169,7 @@ fn prior_rows<F: Real>(
         lt.mu_p[..batch * la.z].fill(F::zero());
         lt.s_p[..batch * la.z].fill(F::zero());
     }
-    for (sg, &sp) in lt.sigma_p.iter_mut().zip(&lt.s_p) {
-        *sg = sp.exp();
-    }
+    exp_into(&lt.s_p, &mut lt.sigma_p);
 }
 
 /// KL[q || p] per row, summed over units (eq. 11).
@@ -208,7 +209,7 @@ fn prior_step<F: Real>(
         lt.s_p[zr.clone()].fill(F::zero());
     } else {
         set_bias(la.z, &w[s.b_mu.clone()], &mut lt.mu_p[zr.clone()]);
-        xwt(
+        xw(
             batch,
             la.d,
             la.z,
@@ -219,7 +220,7 @@ fn prior_step<F: Real>(
         );
         tanh_inplace(&mut lt.mu_p[zr.clone()]);
         set_bias(la.z, &w[s.b_sigma.clone()], &mut lt.s_p[zr.clone()]);
-        xwt(
+        xw(
             batch,
             la.d,
             la.z,
@@ -235,7 +236,7 @@ fn prior_step<F: Real>(
     }
     let pre = &mut lt.pre[t * nd..(t + 1) * nd];
     set_bias(la.d, &w[s.b_h.clone()], pre);
-    xwt(
+    xw(
         batch,
         la.z,
         la.d,
@@ -245,7 +246,7 @@ fn prior_step<F: Real>(
         pre,
     );
     if let Some(da) = above {
-        xwt(
+        xw(
             batch,
             la.d_above,
             la.d,
@@ -255,7 +256,7 @@ fn prior_step<F: Real>(
             pre,
         );
     }
-    xwt(batch, la.d, la.d, d_prev, &w[s.w_dd.clone()], F::one(), pre);
+    xw(batch, la.d, la.d, d_prev, &w[s.w_dd.clone()], F::one(), pre);
     let inv = F::c(1.0 / la.tau);
     let keep = F::one() - inv;
     for (i, &p) in pre.iter().enumerate() {
@@ -272,7 +273,7 @@ fn output<F: Real>(arch: &Arch, w: &[F], tape: &mut Tape<F>) {
     let units = arch.units();
     let d1 = &tape.layers[0].d[tape.batch * n0..];
     set_bias(units, &w[arch.b_out.clone()], &mut tape.logits);
-    xwt(
+    xw(
         rows,
         n0,
         units,

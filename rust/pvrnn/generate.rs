@@ -63,7 +63,7 @@ pub fn posterior(net: &Network, eps_scale: f64, seed: u64) -> Result<Generation>
     let p = net.trained_posterior()?;
     let mut tape = Tape::<f32>::new(&net.arch, p.steps, p.n_seq);
     tape.fill_noise(&mut rng(seed), eps_scale);
-    forward_posterior(&net.arch, &net.weights, &p.a, &mut tape);
+    forward_posterior(&net.arch, &transposed(net), &p.a, &mut tape);
     Ok(collect(net, &tape, true))
 }
 
@@ -83,8 +83,14 @@ pub fn prior(
     }
     let mut tape = Tape::<f32>::new(&net.arch, steps, batch);
     tape.fill_noise(&mut rng(seed), eps_scale);
-    forward_prior(&net.arch, &net.weights, &mut tape);
+    forward_prior(&net.arch, &transposed(net), &mut tape);
     Ok(collect(net, &tape, false))
+}
+
+fn transposed(net: &Network) -> Vec<f32> {
+    let mut wt = vec![0.0; net.arch.n_params];
+    net.arch.transpose_weights(&net.weights, &mut wt);
+    wt
 }
 
 /// Decodes softmax rows (rows x dims*bins) into raw values (rows x dims).

@@ -1,89 +1,56 @@
 //! Dense kernels on row-major matrices: the three GEMM shapes of the forward and backward passes
 //! and the element-wise maps. Batches are stored as rows (one row per sequence and step).
 
+use super::gemm::Strided;
 use super::real::Real;
 
-/// Y (m x n) = X (m x k) W^T + beta Y, with W (n x k) row-major: a layer applied to m row vectors.
-#[inline]
-pub fn xwt<F: Real>(m: usize, k: usize, n: usize, x: &[F], w: &[F], beta: F, y: &mut [F]) {
-    assert!(x.len() >= m * k && w.len() >= n * k && y.len() >= m * n);
-    if m == 0 || n == 0 {
-        return;
-    }
-    // SAFETY: bounds asserted above; y does not alias x or w (distinct borrows).
-    unsafe {
-        F::gemm(
-            m,
-            k,
-            n,
-            F::one(),
-            x.as_ptr(),
-            k as isize,
-            1,
-            w.as_ptr(),
-            1,
-            k as isize,
-            beta,
-            y.as_mut_ptr(),
-            n as isize,
-            1,
-        )
-    }
-}
-
-/// Y (m x n) = X (m x k) W + beta Y, with W (k x n) row-major: the transposed layer (backward).
+/// Y (m x n) = X (m x k) W + beta Y with W (k x n) row-major. A layer applied to m row vectors
+/// takes its transposed weights here (see [`Arch::transpose_weights`](super::params::Arch)).
 #[inline]
 pub fn xw<F: Real>(m: usize, k: usize, n: usize, x: &[F], w: &[F], beta: F, y: &mut [F]) {
-    assert!(x.len() >= m * k && w.len() >= k * n && y.len() >= m * n);
-    if m == 0 || n == 0 {
-        return;
-    }
-    // SAFETY: bounds asserted above; y does not alias x or w.
-    unsafe {
-        F::gemm(
-            m,
-            k,
-            n,
-            F::one(),
-            x.as_ptr(),
-            k as isize,
-            1,
-            w.as_ptr(),
-            n as isize,
-            1,
-            beta,
-            y.as_mut_ptr(),
-            n as isize,
-            1,
-        )
-    }
+    assert!(x.len() >= m * k);
+    route(
+        m,
+        k,
+        n,
+        Strided {
+            data: x,
+            rs: k,
+            cs: 1,
+        },
+        w,
+        beta,
+        y,
+    )
 }
 
 /// C (m x n) += A^T B with A (k x m) and B (k x n) row-major: a weight gradient summed over k rows.
 #[inline]
 pub fn atb_acc<F: Real>(k: usize, m: usize, n: usize, a: &[F], b: &[F], c: &mut [F]) {
-    assert!(a.len() >= k * m && b.len() >= k * n && c.len() >= m * n);
-    if m == 0 || n == 0 || k == 0 {
-        return;
-    }
-    // SAFETY: bounds asserted above; c does not alias a or b.
-    unsafe {
-        F::gemm(
-            m,
-            k,
-            n,
-            F::one(),
-            a.as_ptr(),
-            1,
-            m as isize,
-            b.as_ptr(),
-            n as isize,
-            1,
-            F::one(),
-            c.as_mut_ptr(),
-            n as isize,
-            1,
-        )
+    assert!(a.len() >= k * m);
+    route(
+        m,
+        k,
+        n,
+        Strided {
+            data: a,
+            rs: 1,
+            cs: m,
+        },
+        b,
+        F::one(),
+        c,
+    )
+}
+
+/// The register-tiled kernel where it wins (few rows of Y), packing GEMM (matrixmultiply) otherwise
+/// (measured shape by shape with `cargo run --release --example gemm_shapes`).
+#[inline]
+fn route<F: Real>(m: usize, k: usize, n: usize, x: Strided<F>, w: &[F], beta: F, y: &mut [F]) {
+    if m <= 64 {
+        F::gemm(m, k, n, x, w, beta, y)
+    } else {
+        F::gemm_packed(m, k, n, x, w, beta, y)
     }
 }
 
@@ -118,16 +85,22 @@ pub fn set_bias<F: Real>(n: usize, b: &[F], y: &mut [F]) {
 /// In-place tanh.
 #[inline]
 pub fn tanh_inplace<F: Real>(x: &mut [F]) {
-    for v in x {
-        *v = v.tanh();
-    }
+    F::tanh_slice(x)
 }
 
 /// out = exp(x).
 #[inline]
 pub fn exp_into<F: Real>(x: &[F], out: &mut [F]) {
-    for (o, &v) in out.iter_mut().zip(x) {
-        *o = v.exp();
+    out.copy_from_slice(x);
+    F::exp_slice(out)
+}
+
+/// out (n x m) = transpose of w (m x n), row-major.
+pub fn transpose<F: Real>(m: usize, n: usize, w: &[F], out: &mut [F]) {
+    for i in 0..m {
+        for j in 0..n {
+            out[j * m + i] = w[i * n + j];
+        }
     }
 }
 
@@ -139,17 +112,8 @@ mod tests {
     fn gemm_shapes_agree_with_loops() {
         let (m, k, n) = (3, 4, 2);
         let x: Vec<f64> = (0..m * k).map(|i| i as f64 * 0.5 - 1.0).collect();
-        let w: Vec<f64> = (0..n * k).map(|i| (i as f64).sin()).collect();
-        let mut y = vec![0.0; m * n];
-        xwt(m, k, n, &x, &w, 0.0, &mut y);
-        for i in 0..m {
-            for j in 0..n {
-                let e: f64 = (0..k).map(|p| x[i * k + p] * w[j * k + p]).sum();
-                assert!((y[i * n + j] - e).abs() < 1e-12);
-            }
-        }
-        // xw with W (k x n)
         let w2: Vec<f64> = (0..k * n).map(|i| (i as f64).cos()).collect();
+        let mut y = vec![0.0; m * n];
         xw(m, k, n, &x, &w2, 0.0, &mut y);
         for i in 0..m {
             for j in 0..n {
@@ -157,7 +121,7 @@ mod tests {
                 assert!((y[i * n + j] - e).abs() < 1e-12);
             }
         }
-        // atb: C (k x n) += X^T (k x m)(m x n)... A is (m x k) here: C (k x n) += A^T B, B (m x n)
+        // C (k x n) += A^T B with A (m x k), B (m x n)
         let b: Vec<f64> = (0..m * n).map(|i| i as f64).collect();
         let mut c = vec![1.0; k * n];
         atb_acc(m, k, n, &x, &b, &mut c);
@@ -167,5 +131,9 @@ mod tests {
                 assert!((c[i * n + j] - e).abs() < 1e-12);
             }
         }
+        let mut t = vec![0.0; k * m];
+        transpose(m, k, &x, &mut t);
+        assert_eq!(t[k * m - 1], x[m * k - 1]);
+        assert_eq!(t[m], x[1]);
     }
 }

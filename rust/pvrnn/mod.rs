@@ -3,6 +3,7 @@
 pub mod adam;
 pub mod backward;
 pub mod forward;
+pub mod gemm;
 pub mod kernels;
 pub mod objective;
 pub mod params;
@@ -17,6 +18,7 @@ pub use params::Arch;
 pub use real::Real;
 pub use tape::Tape;
 pub mod data;
+pub mod fastmath;
 pub mod generate;
 pub mod network;
 pub mod train;

@@ -161,6 +161,18 @@ impl Arch {
         p
     }
 
+    /// Writes every weight matrix transposed into `wt` (same layout, each (r x c) tensor stored
+    /// as (c x r)); biases are copied. The forward pass applies layers through these.
+    pub fn transpose_weights<F: Real>(&self, w: &[F], wt: &mut [F]) {
+        for (_, range, shape) in self.tensors() {
+            if shape.len() == 2 {
+                super::kernels::transpose(shape[0], shape[1], &w[range.clone()], &mut wt[range]);
+            } else {
+                wt[range.clone()].copy_from_slice(&w[range]);
+            }
+        }
+    }
+
     /// Length of the flat posterior vector (A_mu and A_sigma of every layer) for `rows` rows.
     pub fn latent_len(&self, rows: usize) -> usize {
         self.layers.iter().map(|l| 2 * l.z * rows).sum()

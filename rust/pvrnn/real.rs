@@ -5,6 +5,8 @@ use std::fmt::Debug;
 use std::iter::Sum;
 use std::ops::{AddAssign, MulAssign, SubAssign};
 
+use super::gemm::Strided;
+
 /// A float the engine runs on. Implemented for `f32` and `f64`.
 pub trait Real:
     Float + Default + Debug + Sum + AddAssign + SubAssign + MulAssign + Send + Sync + 'static
@@ -13,26 +15,31 @@ pub trait Real:
     fn c(v: f64) -> Self;
     /// As f64 (for reporting).
     fn f64(self) -> f64;
-    /// General matrix multiply with strides: C (m x n) = alpha A (m x k) B (k x n) + beta C.
-    ///
-    /// # Safety
-    /// The pointers and strides must describe valid, non-overlapping (for C) matrices.
-    #[allow(clippy::too_many_arguments)]
-    unsafe fn gemm(
+    /// In-place tanh of a slice (vectorised for f32, libm for f64).
+    fn tanh_slice(x: &mut [Self]);
+    /// In-place exp of a slice (vectorised for f32, libm for f64).
+    fn exp_slice(x: &mut [Self]);
+    /// Y = X W + beta Y (see [`super::gemm`]).
+    fn gemm(
         m: usize,
         k: usize,
         n: usize,
-        alpha: Self,
-        a: *const Self,
-        rsa: isize,
-        csa: isize,
-        b: *const Self,
-        rsb: isize,
-        csb: isize,
+        x: Strided<Self>,
+        w: &[Self],
         beta: Self,
-        c: *mut Self,
-        rsc: isize,
-        csc: isize,
+        y: &mut [Self],
+    ) {
+        super::gemm::gemm_body(m, k, n, x, w, beta, y)
+    }
+    /// The same product through a packing GEMM (matrixmultiply), better for tall-and-narrow Y.
+    fn gemm_packed(
+        m: usize,
+        k: usize,
+        n: usize,
+        x: Strided<Self>,
+        w: &[Self],
+        beta: Self,
+        y: &mut [Self],
     );
 }
 
@@ -45,23 +52,52 @@ impl Real for f32 {
     fn f64(self) -> f64 {
         self as f64
     }
-    unsafe fn gemm(
+    fn tanh_slice(x: &mut [Self]) {
+        super::fastmath::tanh_f32(x)
+    }
+    fn exp_slice(x: &mut [Self]) {
+        super::fastmath::exp_f32(x)
+    }
+    fn gemm(
         m: usize,
         k: usize,
         n: usize,
-        alpha: Self,
-        a: *const Self,
-        rsa: isize,
-        csa: isize,
-        b: *const Self,
-        rsb: isize,
-        csb: isize,
+        x: Strided<Self>,
+        w: &[Self],
         beta: Self,
-        c: *mut Self,
-        rsc: isize,
-        csc: isize,
+        y: &mut [Self],
     ) {
-        matrixmultiply::sgemm(m, k, n, alpha, a, rsa, csa, b, rsb, csb, beta, c, rsc, csc)
+        super::gemm::gemm_f32(m, k, n, x, w, beta, y)
+    }
+    fn gemm_packed(
+        m: usize,
+        k: usize,
+        n: usize,
+        x: Strided<Self>,
+        w: &[Self],
+        beta: Self,
+        y: &mut [Self],
+    ) {
+        super::gemm::check(m, k, n, &x, w, y);
+        // SAFETY: shapes and lengths checked above; y is a distinct borrow.
+        unsafe {
+            matrixmultiply::sgemm(
+                m,
+                k,
+                n,
+                1.0,
+                x.data.as_ptr(),
+                x.rs as isize,
+                x.cs as isize,
+                w.as_ptr(),
+                n as isize,
+                1,
+                beta,
+                y.as_mut_ptr(),
+                n as isize,
+                1,
+            )
+        }
     }
 }
 
@@ -74,22 +110,40 @@ impl Real for f64 {
     fn f64(self) -> f64 {
         self
     }
-    unsafe fn gemm(
+    fn tanh_slice(x: &mut [Self]) {
+        x.iter_mut().for_each(|v| *v = v.tanh());
+    }
+    fn exp_slice(x: &mut [Self]) {
+        x.iter_mut().for_each(|v| *v = v.exp());
+    }
+    fn gemm_packed(
         m: usize,
         k: usize,
         n: usize,
-        alpha: Self,
-        a: *const Self,
-        rsa: isize,
-        csa: isize,
-        b: *const Self,
-        rsb: isize,
-        csb: isize,
+        x: Strided<Self>,
+        w: &[Self],
         beta: Self,
-        c: *mut Self,
-        rsc: isize,
-        csc: isize,
+        y: &mut [Self],
     ) {
-        matrixmultiply::dgemm(m, k, n, alpha, a, rsa, csa, b, rsb, csb, beta, c, rsc, csc)
+        super::gemm::check(m, k, n, &x, w, y);
+        // SAFETY: shapes and lengths checked above; y is a distinct borrow.
+        unsafe {
+            matrixmultiply::dgemm(
+                m,
+                k,
+                n,
+                1.0,
+                x.data.as_ptr(),
+                x.rs as isize,
+                x.cs as isize,
+                w.as_ptr(),
+                n as isize,
+                1,
+                beta,
+                y.as_mut_ptr(),
+                n as isize,
+                1,
+            )
+        }
     }
 }

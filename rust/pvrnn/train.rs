@@ -62,6 +62,8 @@ pub struct Trainer {
     g_w: Vec<f32>,
     g_a: Vec<f32>,
     rec: Vec<f64>,
+    /// The weights transposed, refreshed after every update.
+    wt: Vec<f32>,
 }
 
 impl Trainer {
@@ -111,6 +113,7 @@ impl Trainer {
             g_w: vec![0.0; net.arch.n_params],
             g_a: vec![0.0; net.arch.latent_len(rows)],
             rec: vec![0.0; rows],
+            wt: vec![0.0; net.arch.n_params],
         })
     }
 
@@ -124,6 +127,7 @@ impl Trainer {
             g_w,
             g_a,
             rec,
+            wt,
         } = self;
         let n = tape.batch as f32;
         let cfg = net.adam_config();
@@ -133,7 +137,8 @@ impl Trainer {
             .posterior
             .as_mut()
             .expect("Trainer::new set the posterior");
-        forward_posterior(&net.arch, &net.weights, &post.a, tape);
+        net.arch.transpose_weights(&net.weights, wt);
+        forward_posterior(&net.arch, wt, &post.a, tape);
         let obj = Objective {
             targets,
             mask,
