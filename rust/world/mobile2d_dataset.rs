@@ -1,0 +1,279 @@
+//! Teaching and observation datasets of Experiment 1 (paper Sec. 4.1; spec `world-2d.md`,
+//! "Datasets"), as `(sequences, steps, 5)` arrays with dims
+//! (bearing, distance, goal x, goal category, distal marker).
+//!
+//! Training sets (deterministic; they do not depend on the seed):
+//! - `a` (Exp 1B/1C): 25 reaching rows, goal x = 0.2 + 0.025 i, via side alternating (even i
+//!   left, odd i right), then counter-clockwise (row 25) and clockwise (row 26) cycling; 70 steps.
+//! - `ar` (Exp 1D): `a` without the cycling rows.
+//! - `lr` (Exp 1A): the 25 goals by their short paths (left for gx <= 0.5, right otherwise).
+//! - `lr2`, `lr4`, `lr8`: every 2nd, 4th, 8th row of `lr`.
+//!
+//! Goal-inference observation sets (Exp 1C; "made like the training data, with untrained goals";
+//! drawn from the seed):
+//! - `gi_reach`: 2 x 40 steps, reaching a left goal (gx in [0.2, 0.45]) by the left and a right
+//!   goal (gx in [0.55, 0.8]) by the right, goals off the training grid. Each is the first 40
+//!   steps of a 70-step teaching trajectory (so a late arrival may be cut off).
+//! - `gi_cycle`: 2 x 91 steps, clockwise then counter-clockwise cycling with every waypoint
+//!   jittered uniformly by up to +-0.01 in x and y.
+//! - `gi_composite`: 1 x 190 steps: one clockwise lap, one counter-clockwise lap, then reaching a
+//!   left goal (gx in [0.2, 0.45]), with the goal dims labelling the leg active at each step.
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::mobile2d::to_polar;
+use super::mobile2d_teacher::{cycle_waypoint, drive, Category, Route, Side, Trajectory};
+use crate::error::{Error, Result};
+
+/// Dims per step: bearing, distance, goal x, goal category, distal marker.
+pub const DIMS: usize = 5;
+/// Steps of a teaching sequence.
+pub const TEACH_STEPS: usize = 70;
+/// Number of reaching goals on the goal line.
+pub const N_GOALS: usize = 25;
+/// Standard deviation (steps) of the distal marker's Gaussian.
+pub const MARKER_SD: f64 = 0.5;
+/// Names of every dataset [`dataset`] knows.
+pub const DATASET_NAMES: [&str; 9] = [
+    "a",
+    "ar",
+    "lr",
+    "lr2",
+    "lr4",
+    "lr8",
+    "gi_reach",
+    "gi_cycle",
+    "gi_composite",
+];
+
+/// A dataset: `data` is row-major `(sequences, steps, DIMS)`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Dataset {
+    pub sequences: usize,
+    pub steps: usize,
+    pub data: Vec<f64>,
+}
+
+impl Dataset {
+    /// The shape `(sequences, steps, DIMS)`.
+    pub fn shape(&self) -> [usize; 3] {
+        [self.sequences, self.steps, DIMS]
+    }
+
+    /// Row `t` of sequence `s`.
+    pub fn row(&self, s: usize, t: usize) -> &[f64] {
+        let start = (s * self.steps + t) * DIMS;
+        &self.data[start..start + DIMS]
+    }
+
+    fn from_sequences(seqs: Vec<Vec<[f64; DIMS]>>) -> Self {
+        let steps = seqs.first().map_or(0, |s| s.len());
+        let data = seqs.iter().flatten().flatten().copied().collect();
+        Dataset {
+            sequences: seqs.len(),
+            steps,
+            data,
+        }
+    }
+}
+
+/// Goal x of the `i`-th training goal: 0.2 + 0.025 i.
+pub fn goal_x(i: usize) -> f64 {
+    0.2 + 0.025 * i as f64
+}
+
+/// The distal marker at step `t` for arrival step `arrival`: the density N(t; arrival, 0.5).
+pub fn marker(t: usize, arrival: Option<usize>) -> f64 {
+    match arrival {
+        Some(a) => {
+            let z = (t as f64 - a as f64) / MARKER_SD;
+            (-0.5 * z * z).exp() / (MARKER_SD * (2.0 * std::f64::consts::PI).sqrt())
+        }
+        None => 0.0,
+    }
+}
+
+/// Encodes a driven trajectory as rows; `goal_x` is written on the rows whose leg is a reach.
+pub fn encode(traj: &Trajectory, goal_x: f64) -> Vec<[f64; DIMS]> {
+    traj.positions
+        .iter()
+        .zip(&traj.categories)
+        .enumerate()
+        .map(|(t, (&p, &cat))| {
+            let [theta, delta] = to_polar(p);
+            let gx = if cat == Category::Reach { goal_x } else { 0.0 };
+            [theta, delta, gx, cat.value(), marker(t, traj.arrival)]
+        })
+        .collect()
+}
+
+/// One teaching reach: goal (gx, 0.9) via `side`, `steps` rows.
+pub fn reach_sequence(gx: f64, side: Side, steps: usize) -> Result<Vec<[f64; DIMS]>> {
+    let traj = drive(&Route::reach(gx, side), steps)?;
+    Ok(encode(&traj, gx))
+}
+
+/// One teaching cycle (one lap and the start of the next within 70 steps).
+pub fn cycle_sequence(category: Category, steps: usize) -> Result<Vec<[f64; DIMS]>> {
+    let laps = steps / 40 + 1;
+    let traj = drive(&Route::cycle(category, laps), steps)?;
+    Ok(encode(&traj, 0.0))
+}
+
+/// The short-path side for goal x: left for gx <= 0.5, right otherwise.
+pub fn short_side(gx: f64) -> Side {
+    if gx <= 0.5 + 1e-9 {
+        Side::Left
+    } else {
+        Side::Right
+    }
+}
+
+/// The named dataset; `seed` drives the goal-inference sets only.
+pub fn dataset(name: &str, seed: u64) -> Result<Dataset> {
+    let seqs = match name {
+        "a" => set_a(true)?,
+        "ar" => set_a(false)?,
+        "lr" => set_lr(1)?,
+        "lr2" => set_lr(2)?,
+        "lr4" => set_lr(4)?,
+        "lr8" => set_lr(8)?,
+        "gi_reach" => gi_reach(seed)?,
+        "gi_cycle" => gi_cycle(seed)?,
+        "gi_composite" => gi_composite(seed)?,
+        _ => {
+            return Err(Error::InvalidArgument(format!(
+                "unknown dataset {name:?}; known: {}",
+                DATASET_NAMES.join(", ")
+            )))
+        }
+    };
+    Ok(Dataset::from_sequences(seqs))
+}
+
+fn set_a(with_cycles: bool) -> Result<Vec<Vec<[f64; DIMS]>>> {
+    let mut seqs = Vec::with_capacity(N_GOALS + 2);
+    for i in 0..N_GOALS {
+        let side = if i % 2 == 0 { Side::Left } else { Side::Right };
+        seqs.push(reach_sequence(goal_x(i), side, TEACH_STEPS)?);
+    }
+    if with_cycles {
+        seqs.push(cycle_sequence(Category::CounterClockwise, TEACH_STEPS)?);
+        seqs.push(cycle_sequence(Category::Clockwise, TEACH_STEPS)?);
+    }
+    Ok(seqs)
+}
+
+fn set_lr(every: usize) -> Result<Vec<Vec<[f64; DIMS]>>> {
+    (0..N_GOALS)
+        .step_by(every)
+        .map(|i| reach_sequence(goal_x(i), short_side(goal_x(i)), TEACH_STEPS))
+        .collect()
+}
+
+/// A goal x uniform in `[lo, hi]` that is at least 0.004 from every training goal.
+fn untrained_goal(rng: &mut ChaCha8Rng, lo: f64, hi: f64) -> f64 {
+    loop {
+        let gx: f64 = rng.random_range(lo..=hi);
+        let nearest = ((gx - 0.2) / 0.025)
+            .round()
+            .clamp(0.0, (N_GOALS - 1) as f64);
+        if (gx - goal_x(nearest as usize)).abs() >= 0.004 {
+            return gx;
+        }
+    }
+}
+
+fn gi_reach(seed: u64) -> Result<Vec<Vec<[f64; DIMS]>>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let left = untrained_goal(&mut rng, 0.2, 0.45);
+    let right = untrained_goal(&mut rng, 0.55, 0.8);
+    let mut seqs = Vec::new();
+    for (gx, side) in [(left, Side::Left), (right, Side::Right)] {
+        let mut seq = reach_sequence(gx, side, TEACH_STEPS)?;
+        seq.truncate(40);
+        seqs.push(seq);
+    }
+    Ok(seqs)
+}
+
+/// Jitters a waypoint uniformly by up to +-0.01 per coordinate.
+fn jitter(rng: &mut ChaCha8Rng, p: [f64; 2]) -> [f64; 2] {
+    let dx: f64 = rng.random_range(-0.01..=0.01);
+    let dy: f64 = rng.random_range(-0.01..=0.01);
+    [p[0] + dx, p[1] + dy]
+}
+
+fn gi_cycle(seed: u64) -> Result<Vec<Vec<[f64; DIMS]>>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut seqs = Vec::new();
+    for cat in [Category::Clockwise, Category::CounterClockwise] {
+        let mut route = Route::default();
+        route.push(super::mobile2d_teacher::BRANCH, cat);
+        for k in 0..12 {
+            let p = jitter(&mut rng, cycle_waypoint(cat, k));
+            route.push(p, cat);
+        }
+        seqs.push(encode(&drive(&route, 91)?, 0.0));
+    }
+    Ok(seqs)
+}
+
+fn gi_composite(seed: u64) -> Result<Vec<Vec<[f64; DIMS]>>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let gx = untrained_goal(&mut rng, 0.2, 0.45);
+    let mut route = Route::default();
+    route.push(super::mobile2d_teacher::BRANCH, Category::Clockwise);
+    // One clockwise lap: left, top, right, bottom, back to the left.
+    route.push_laps(Category::Clockwise, 1, 0);
+    route.push(cycle_waypoint(Category::Clockwise, 0), Category::Clockwise);
+    // One counter-clockwise lap from the left: bottom, right, top, left.
+    for k in [3usize, 2, 1, 0] {
+        route.push(
+            cycle_waypoint(Category::Clockwise, k),
+            Category::CounterClockwise,
+        );
+    }
+    route.finish([gx, super::mobile2d_teacher::GOAL_Y], Category::Reach);
+    Ok(vec![encode(&drive(&route, 190)?, gx)])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn marker_values_match_the_spec() {
+        assert!((marker(39, Some(39)) - 0.79788).abs() < 1e-5);
+        assert!((marker(40, Some(39)) - 0.10798).abs() < 1e-5);
+        assert!(marker(45, Some(39)) < 1e-10);
+        assert_eq!(marker(39, None), 0.0);
+    }
+
+    #[test]
+    fn shapes_of_every_set() {
+        let expect = [
+            ("a", 27, 70),
+            ("ar", 25, 70),
+            ("lr", 25, 70),
+            ("lr2", 13, 70),
+            ("lr4", 7, 70),
+            ("lr8", 4, 70),
+            ("gi_reach", 2, 40),
+            ("gi_cycle", 2, 91),
+            ("gi_composite", 1, 190),
+        ];
+        for (name, n, t) in expect {
+            let d = dataset(name, 0).unwrap();
+            assert_eq!(d.shape(), [n, t, DIMS], "{name}");
+            assert_eq!(d.data.len(), n * t * DIMS);
+        }
+    }
+
+    #[test]
+    fn unknown_name_is_an_error() {
+        let err = dataset("b", 0).unwrap_err();
+        assert!(err.to_string().contains("unknown dataset"));
+    }
+}
