@@ -8,12 +8,15 @@
 //! - Exteroception: bearing and distance to the reference point (0, 0.5) ([`to_polar`]).
 //!
 //! **Contact rule** (ours; the reference used a point agent with a hand-written push-back): every
-//! commanded displacement is handed to rapier's [`KinematicCharacterController::move_shape`], which
-//! shape-casts the agent's ball along it against the fixed colliders (obstacle and walls). When
-//! the cast hits something, the agent stops where the ball touches the surface (less the
-//! controller's small `offset` gap), does not slide, and its speed becomes 0; the step is flagged
-//! as a collision. When nothing is hit the displacement is applied exactly (in f64, so that the
-//! teacher reproduces the authors' data to rounding). The world, not a box test, decides contact.
+//! commanded displacement is handed to rapier's [`KinematicCharacterController::move_shape`], in
+//! sub-moves no longer than the agent radius, which shape-casts the agent's ball along it against
+//! the fixed colliders (obstacle and walls). When the cast hits something, the agent stops where
+//! the ball touches the surface (less the controller's small `offset` gap), does not slide, and
+//! its speed becomes 0; the step is flagged as a collision. Each sub-move's end is also checked
+//! with rapier's overlap query (parry's f32 ball-cuboid cast was seen to miss a grazing corner
+//! hit); an overlap stops the agent at the previous sub-move's end, also as a collision. When
+//! nothing is hit the displacement is applied exactly (in f64, so that the teacher reproduces the
+//! authors' data to rounding). The physics world, not a hand-written box test, decides contact.
 
 use rapier2d::control::{CharacterLength, KinematicCharacterController};
 use rapier2d::prelude::*;
@@ -35,6 +38,9 @@ pub const START: [f64; 2] = [0.5, 0.1];
 pub const AGENT_RADIUS: f64 = 0.005;
 /// Gap the character controller keeps between the ball and any surface.
 const CONTACT_OFFSET: f32 = 1.0e-4;
+/// Longest sub-move resolved by one shape-cast: the agent radius, far below the obstacle's
+/// thickness, so that no move can pass through it between two overlap checks.
+pub const MAX_SUB_MOVE: f64 = AGENT_RADIUS;
 /// Thickness of the wall colliders placed just outside the workspace.
 const WALL_THICKNESS: f32 = 0.1;
 
@@ -55,7 +61,8 @@ pub fn from_polar(obs: [f64; 2]) -> [f64; 2] {
     ]
 }
 
-/// Euclidean distance from `p` to the obstacle box (0 inside it).
+/// Euclidean distance from `p` to the obstacle box (0 inside it). An independent geometric
+/// check for tests and callers; the world itself decides contact through rapier.
 pub fn distance_to_obstacle(p: [f64; 2]) -> f64 {
     let dx = ((p[0] - OBSTACLE_CENTER[0]).abs() - OBSTACLE_HALF[0]).max(0.0);
     let dy = ((p[1] - OBSTACLE_CENTER[1]).abs() - OBSTACLE_HALF[1]).max(0.0);
@@ -150,18 +157,10 @@ impl Mobile2D {
     pub fn reset(&mut self, position: [f64; 2], heading: f64) -> Result<()> {
         check_in_workspace("position", position)?;
         crate::error::check_finite("heading", &[heading])?;
-        if distance_to_obstacle(position) < AGENT_RADIUS {
+        if self.overlaps_at(position) {
             return Err(Error::InvalidArgument(format!(
-                "position {position:?} lies in (or within the agent radius {AGENT_RADIUS} of) the \
-                 obstacle 0.35 < x < 0.65, 0.475 < y < 0.525"
-            )));
-        }
-        if position
-            .iter()
-            .any(|&c| c < AGENT_RADIUS || c > WORKSPACE - AGENT_RADIUS)
-        {
-            return Err(Error::InvalidArgument(format!(
-                "position {position:?} is within the agent radius {AGENT_RADIUS} of a wall"
+                "position {position:?} puts the agent (radius {AGENT_RADIUS}) into the obstacle \
+                 (0.35 < x < 0.65, 0.475 < y < 0.525) or a wall"
             )));
         }
         self.state = AgentState {
@@ -256,31 +255,63 @@ impl Mobile2D {
     fn apply_displacement(&mut self, delta: [f64; 2]) {
         let length = delta[0].hypot(delta[1]);
         let [x, y] = self.state.position;
-        let mut blocked = false;
-        let effective = {
-            let filter = QueryFilter::default().exclude_rigid_body(self.agent);
-            let queries = self.physics.query_pipeline_with_filter(filter);
-            let pose = Pose::from_translation(to_vec(self.state.position));
-            self.mover.move_shape(
+        match self.resolve(delta) {
+            None => {
+                self.state.position = [x + delta[0], y + delta[1]];
+                self.state.speed = length;
+                self.collided = false;
+            }
+            Some(stop) => {
+                self.state.position = stop;
+                self.state.speed = 0.0;
+                self.collided = true;
+            }
+        }
+        self.history.push(self.state.position);
+        self.sync_body(false);
+    }
+
+    /// Moves the ball along `delta` in sub-moves of at most [`MAX_SUB_MOVE`], each through the
+    /// character controller's shape-cast, and checks each sub-move's end with rapier's overlap
+    /// query (parry's f32 ball-cuboid cast can miss a grazing corner hit). Returns `None` when the
+    /// whole move is free, else where the agent stops.
+    fn resolve(&self, delta: [f64; 2]) -> Option<[f64; 2]> {
+        let length = delta[0].hypot(delta[1]);
+        let n = (length / MAX_SUB_MOVE).ceil().max(1.0) as usize;
+        let sub = [delta[0] / n as f64, delta[1] / n as f64];
+        let filter = QueryFilter::default().exclude_rigid_body(self.agent);
+        let queries = self.physics.query_pipeline_with_filter(filter);
+        let mut pos = self.state.position;
+        for _ in 0..n {
+            let mut hit = false;
+            let pose = Pose::from_translation(to_vec(pos));
+            let moved = self.mover.move_shape(
                 1.0,
                 &queries,
                 &*self.agent_shape,
                 &pose,
-                to_vec(delta),
-                |_| blocked = true,
-            )
-        };
-        if blocked {
-            let t = effective.translation;
-            self.state.position = [x + t.x as f64, y + t.y as f64];
-            self.state.speed = 0.0;
-        } else {
-            self.state.position = [x + delta[0], y + delta[1]];
-            self.state.speed = length;
+                to_vec(sub),
+                |_| hit = true,
+            );
+            if hit {
+                let t = moved.translation;
+                return Some([pos[0] + t.x as f64, pos[1] + t.y as f64]);
+            }
+            let next = [pos[0] + sub[0], pos[1] + sub[1]];
+            if overlaps(&queries, &*self.agent_shape, next) {
+                return Some(pos);
+            }
+            pos = next;
         }
-        self.collided = blocked;
-        self.history.push(self.state.position);
-        self.sync_body(false);
+        None
+    }
+
+    /// Whether the agent's ball at `position` would overlap the obstacle or a wall, as the
+    /// physics world sees it.
+    pub fn overlaps_at(&self, position: [f64; 2]) -> bool {
+        let filter = QueryFilter::default().exclude_rigid_body(self.agent);
+        let queries = self.physics.query_pipeline_with_filter(filter);
+        overlaps(&queries, &*self.agent_shape, position)
     }
 
     /// Moves the rapier body to the agent's position: teleport on reset, otherwise the next
@@ -325,6 +356,13 @@ fn insert_fixed_box(physics: &mut PhysicsWorld, center: [f64; 2], half: [f64; 2]
     physics.insert(body, collider);
 }
 
+fn overlaps(queries: &QueryPipeline<'_>, shape: &dyn Shape, position: [f64; 2]) -> bool {
+    queries
+        .intersect_shape(Pose::from_translation(to_vec(position)), shape)
+        .next()
+        .is_some()
+}
+
 fn to_vec(p: [f64; 2]) -> Vector {
     Vector::new(p[0] as f32, p[1] as f32)
 }
@@ -365,6 +403,18 @@ mod tests {
         w.step_heading(std::f64::consts::PI, 0.02).unwrap();
         assert!(!w.collided());
         assert!(w.position()[1] < y - 0.019);
+    }
+
+    #[test]
+    fn grazing_corner_move_is_still_blocked() {
+        // A single shape-cast over this move misses the corner at (0.65, 0.475) in f32.
+        let mut w = Mobile2D::new();
+        w.reset([0.7042541732611441, 0.47038008918015894], 0.0)
+            .unwrap();
+        w.step_toward([0.6396660335135591, 0.4762873297645561], 0.2)
+            .unwrap();
+        assert!(w.collided());
+        assert!(distance_to_obstacle(w.position()) >= AGENT_RADIUS - 1e-5);
     }
 
     #[test]

@@ -16,8 +16,8 @@
 //!   steps of a 70-step teaching trajectory (so a late arrival may be cut off).
 //! - `gi_cycle`: 2 x 91 steps, clockwise then counter-clockwise cycling with every waypoint
 //!   jittered uniformly by up to +-0.01 in x and y.
-//! - `gi_composite`: 1 x 190 steps: one clockwise lap, one counter-clockwise lap, then reaching a
-//!   left goal (gx in [0.2, 0.45]), with the goal dims labelling the leg active at each step.
+//! - `gi_composite`: 1 x 190 steps: one clockwise lap, a switch loop west of the left waypoint,
+//!   one counter-clockwise lap, then reaching a left goal (gx in [0.2, 0.45]), with the goal dims labelling the leg active at each step.
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -34,6 +34,8 @@ pub const TEACH_STEPS: usize = 70;
 pub const N_GOALS: usize = 25;
 /// Standard deviation (steps) of the distal marker's Gaussian.
 pub const MARKER_SD: f64 = 0.5;
+/// Waypoints of the clockwise -> counter-clockwise switch of `gi_composite`.
+const COMPOSITE_SWITCH: [[f64; 2]; 2] = [[0.15, 0.6], [0.12, 0.42]];
 /// Names of every dataset [`dataset`] knows.
 pub const DATASET_NAMES: [&str; 9] = [
     "a",
@@ -78,9 +80,16 @@ impl Dataset {
     }
 }
 
-/// Goal x of the `i`-th training goal: 0.2 + 0.025 i.
+/// Goal x of the `i`-th training goal: 0.2 + 0.025 i, computed as numpy's
+/// `linspace(0.2, 0.8, 25)` does (the authors' goal dims are bit-identical to it).
 pub fn goal_x(i: usize) -> f64 {
-    0.2 + 0.025 * i as f64
+    const LO: f64 = 0.2;
+    const HI: f64 = 0.8;
+    if i + 1 == N_GOALS {
+        HI
+    } else {
+        i as f64 * ((HI - LO) / (N_GOALS - 1) as f64) + LO
+    }
 }
 
 /// The distal marker at step `t` for arrival step `arrival`: the density N(t; arrival, 0.5).
@@ -92,6 +101,17 @@ pub fn marker(t: usize, arrival: Option<usize>) -> f64 {
         }
         None => 0.0,
     }
+}
+
+/// Drives `route` and fails if the teacher ever touched the obstacle or a wall (a bad route).
+fn drive_clear(route: &Route, steps: usize) -> Result<Trajectory> {
+    let traj = drive(route, steps)?;
+    if traj.collided {
+        return Err(Error::InvalidArgument(format!(
+            "teacher route {route:?} touches the obstacle or a wall"
+        )));
+    }
+    Ok(traj)
 }
 
 /// Encodes a driven trajectory as rows; `goal_x` is written on the rows whose leg is a reach.
@@ -110,14 +130,14 @@ pub fn encode(traj: &Trajectory, goal_x: f64) -> Vec<[f64; DIMS]> {
 
 /// One teaching reach: goal (gx, 0.9) via `side`, `steps` rows.
 pub fn reach_sequence(gx: f64, side: Side, steps: usize) -> Result<Vec<[f64; DIMS]>> {
-    let traj = drive(&Route::reach(gx, side), steps)?;
+    let traj = drive_clear(&Route::reach(gx, side), steps)?;
     Ok(encode(&traj, gx))
 }
 
 /// One teaching cycle (one lap and the start of the next within 70 steps).
 pub fn cycle_sequence(category: Category, steps: usize) -> Result<Vec<[f64; DIMS]>> {
     let laps = steps / 40 + 1;
-    let traj = drive(&Route::cycle(category, laps), steps)?;
+    let traj = drive_clear(&Route::cycle(category, laps), steps)?;
     Ok(encode(&traj, 0.0))
 }
 
@@ -215,7 +235,7 @@ fn gi_cycle(seed: u64) -> Result<Vec<Vec<[f64; DIMS]>>> {
             let p = jitter(&mut rng, cycle_waypoint(cat, k));
             route.push(p, cat);
         }
-        seqs.push(encode(&drive(&route, 91)?, 0.0));
+        seqs.push(encode(&drive_clear(&route, 91)?, 0.0));
     }
     Ok(seqs)
 }
@@ -228,7 +248,11 @@ fn gi_composite(seed: u64) -> Result<Vec<Vec<[f64; DIMS]>>> {
     // One clockwise lap: left, top, right, bottom, back to the left.
     route.push_laps(Category::Clockwise, 1, 0);
     route.push(cycle_waypoint(Category::Clockwise, 0), Category::Clockwise);
-    // One counter-clockwise lap from the left: bottom, right, top, left.
+    // Switch: a small loop west of the left waypoint (turning left, away from the obstacle),
+    // then one counter-clockwise lap: bottom, right, top, left.
+    for p in COMPOSITE_SWITCH {
+        route.push(p, Category::CounterClockwise);
+    }
     for k in [3usize, 2, 1, 0] {
         route.push(
             cycle_waypoint(Category::Clockwise, k),
@@ -236,7 +260,7 @@ fn gi_composite(seed: u64) -> Result<Vec<Vec<[f64; DIMS]>>> {
         );
     }
     route.finish([gx, super::mobile2d_teacher::GOAL_Y], Category::Reach);
-    Ok(vec![encode(&drive(&route, 190)?, gx)])
+    Ok(vec![encode(&drive_clear(&route, 190)?, gx)])
 }
 
 #[cfg(test)]

@@ -10,7 +10,8 @@
 //!   right (0.75, 0.51), bottom (0.5, 0.40), repeated; counter-clockwise is its mirror in x.
 //!
 //! Arrival at a waypoint (fitted to the authors' data, which it reproduces for every row): after
-//! a step, the waypoint counts as reached when it lies within half the step just taken. On the
+//! a step, the waypoint counts as reached when it lies within half the step just taken, or (our
+//! fallback, for longer sequences) when the agent has passed its closest approach to it. On the
 //! final leg the agent slows to a stop (speed / 1.4 per step) once within two steps of the goal.
 
 use super::mobile2d::Mobile2D;
@@ -169,6 +170,7 @@ pub fn drive_in(world: &mut Mobile2D, route: &Route, steps: usize) -> Result<Tra
     }
     let mut controller = Controller::new();
     let mut leg_index = 0;
+    let mut previous_dist = f64::INFINITY;
     let mut out = Trajectory {
         positions: vec![world.position()],
         categories: vec![route.legs[0].category],
@@ -186,12 +188,16 @@ pub fn drive_in(world: &mut Mobile2D, route: &Route, steps: usize) -> Result<Tra
         out.collided |= world.collided();
         out.positions.push(world.position());
         out.categories.push(leg.category);
-        if arrived(world, leg.target) {
+        let dist = distance(world.position(), leg.target);
+        if arrived(world, leg.target) || passed(dist, previous_dist) {
+            previous_dist = f64::INFINITY;
             leg_index += 1;
             if leg.last {
                 out.arrival = Some(out.positions.len() - 1);
                 leg_index = route.legs.len();
             }
+        } else {
+            previous_dist = dist;
         }
     }
     Ok(out)
@@ -211,6 +217,13 @@ fn step_leg(world: &mut Mobile2D, controller: &mut Controller, leg: &Leg) {
 fn arrived(world: &Mobile2D, target: [f64; 2]) -> bool {
     let s = world.state();
     distance(s.position, target) < 0.5 * s.speed
+}
+
+/// The fallback arrival rule: the agent passed its closest approach to the target near it (the
+/// distance grew again after being below two cruise steps), so that a missed waypoint is not
+/// orbited forever. It never fires on the authors' training rows before their last step.
+fn passed(dist: f64, previous: f64) -> bool {
+    previous < 2.0 * CRUISE && dist > previous
 }
 
 fn distance(a: [f64; 2], b: [f64; 2]) -> f64 {
