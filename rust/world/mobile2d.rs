@@ -229,7 +229,7 @@ impl Mobile2D {
     pub fn step_toward(&mut self, target: [f64; 2], max_step: f64) -> Result<()> {
         check_in_workspace("target", target)?;
         crate::error::check_finite("max_step", &[max_step])?;
-        if !(max_step >= 0.0) {
+        if max_step < 0.0 {
             return Err(Error::OutOfRange {
                 name: "max_step".into(),
                 value: max_step,
