@@ -191,16 +191,16 @@ pub fn train(
     observer: &mut dyn FnMut(&EpochLog) -> Control,
 ) -> Result<Vec<EpochLog>> {
     let mut trainer = Trainer::new(net, data)?;
-    let mut curve = Vec::with_capacity(epochs as usize);
+    let mut curve = Vec::with_capacity(epochs.min(1 << 16) as usize);
     for _ in 0..epochs {
         let log = trainer.epoch(net);
-        let stop = observer(&log) == Control::Stop;
-        curve.push(log);
         if let Some(c) = checkpointing {
             if c.every > 0 && net.epoch % c.every == 0 {
                 crate::checkpoint::save(net, c.path)?;
             }
         }
+        let stop = observer(&log) == Control::Stop;
+        curve.push(log);
         if stop {
             break;
         }

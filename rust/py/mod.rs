@@ -3,7 +3,9 @@
 
 use pyo3::prelude::*;
 
+mod convert;
 mod errors;
+mod network;
 mod world2d;
 
 /// The extension module `tglean_rs._core`.
@@ -11,6 +13,7 @@ mod world2d;
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", crate::VERSION)?;
     errors::register(m)?;
+    network::register(m)?;
     world2d::register(m)?;
     Ok(())
 }

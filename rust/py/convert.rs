@@ -1,0 +1,61 @@
+//! numpy <-> Rust conversions shared by the bindings.
+
+use numpy::prelude::*;
+use numpy::{PyArray1, PyArrayDyn, PyReadonlyArrayDyn};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use super::errors::to_py;
+use crate::error::Error;
+
+/// Any array-like as a float64 array: (values in C order, shape). Fails with a ShapeError naming
+/// `name` when it is not `ndim`-dimensional (ndim = None: any).
+pub fn f64_array(
+    obj: &Bound<'_, PyAny>,
+    name: &str,
+    ndim: Option<usize>,
+) -> PyResult<(Vec<f64>, Vec<usize>)> {
+    let np = obj.py().import("numpy")?;
+    let arr = np
+        .call_method1("ascontiguousarray", (obj, "float64"))
+        .map_err(|e| {
+            to_py(Error::InvalidArgument(format!(
+                "{name} is not a float array: {e}"
+            )))
+        })?;
+    let arr: PyReadonlyArrayDyn<f64> = arr.extract()?;
+    let shape = arr.shape().to_vec();
+    if let Some(n) = ndim {
+        if shape.len() != n {
+            return Err(to_py(Error::shape(
+                name,
+                format!("{n}-dimensional array"),
+                &shape,
+            )));
+        }
+    }
+    Ok((arr.as_array().iter().copied().collect(), shape))
+}
+
+/// A flat f32 vector as a numpy array of `shape`.
+pub fn array_f32<'py>(
+    py: Python<'py>,
+    v: Vec<f32>,
+    shape: &[usize],
+) -> PyResult<Bound<'py, PyArrayDyn<f32>>> {
+    PyArray1::from_vec(py, v).reshape(shape.to_vec())
+}
+
+/// A flat f64 vector as a numpy array of `shape`.
+pub fn array_f64<'py>(
+    py: Python<'py>,
+    v: Vec<f64>,
+    shape: &[usize],
+) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+    PyArray1::from_vec(py, v).reshape(shape.to_vec())
+}
+
+/// A new dict.
+pub fn dict(py: Python<'_>) -> Bound<'_, PyDict> {
+    PyDict::new(py)
+}

@@ -1,0 +1,425 @@
+//! Python classes of the PV-RNN: `NetworkConfig` and `Network` (training, generation,
+//! checkpoints, the authors' checkpoint import).
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use pyo3::exceptions::PyKeyboardInterrupt;
+use pyo3::prelude::*;
+use pyo3::types::{IntoPyDict, PyDict};
+
+use super::convert::{array_f32, array_f64, dict, f64_array};
+use super::errors::{to_py, IntoPy};
+use crate::checkpoint::{self, libpvrnn};
+use crate::config::NetworkConfig;
+use crate::error::Error;
+use crate::pvrnn::data::Dataset;
+use crate::pvrnn::generate::{self, Generation};
+use crate::pvrnn::train::{train, Checkpointing, Control, EpochLog};
+use crate::pvrnn::Network;
+
+/// A network configuration (sizes, meta-priors, softmax coding, training settings).
+#[pyclass(name = "NetworkConfig", module = "tglean_rs._core", from_py_object)]
+#[derive(Clone)]
+pub struct PyNetworkConfig {
+    pub inner: NetworkConfig,
+}
+
+#[pymethods]
+impl PyNetworkConfig {
+    /// The paper's Experiment 1 network (Table 1).
+    #[staticmethod]
+    fn experiment1() -> Self {
+        Self {
+            inner: NetworkConfig::experiment1(),
+        }
+    }
+
+    /// The paper's Experiment 2 network (Table 4): tau 2/10/20, 20 raw dims.
+    #[staticmethod]
+    fn experiment2() -> Self {
+        Self {
+            inner: NetworkConfig::experiment2(),
+        }
+    }
+
+    /// Reads a TOML file; unknown keys and invalid values raise ConfigError naming the key.
+    #[staticmethod]
+    fn from_toml(path: PathBuf) -> PyResult<Self> {
+        Ok(Self {
+            inner: NetworkConfig::from_toml_file(&path).py_err()?,
+        })
+    }
+
+    /// Parses a TOML document.
+    #[staticmethod]
+    fn from_toml_str(text: &str) -> PyResult<Self> {
+        Ok(Self {
+            inner: NetworkConfig::from_toml_str(text).py_err()?,
+        })
+    }
+
+    /// The configuration as a TOML document.
+    fn to_toml(&self) -> String {
+        self.inner.to_toml()
+    }
+
+    #[getter]
+    fn d(&self) -> Vec<usize> {
+        self.inner.layers.d.clone()
+    }
+    #[getter]
+    fn z(&self) -> Vec<usize> {
+        self.inner.layers.z.clone()
+    }
+    #[getter]
+    fn tau(&self) -> Vec<f64> {
+        self.inner.layers.tau.clone()
+    }
+    #[getter]
+    fn w(&self) -> Vec<f64> {
+        self.inner.layers.w.clone()
+    }
+    #[getter]
+    fn w1(&self) -> f64 {
+        self.inner.layers.w1
+    }
+    #[getter]
+    fn dims(&self) -> usize {
+        self.inner.output.dims
+    }
+    #[getter]
+    fn bins(&self) -> usize {
+        self.inner.output.bins
+    }
+    #[getter]
+    fn raw_range(&self) -> (f64, f64) {
+        (self.inner.output.raw_min, self.inner.output.raw_max)
+    }
+
+    fn __eq__(&self, other: &Self) -> bool {
+        self.inner == other.inner
+    }
+
+    fn __repr__(&self) -> String {
+        let l = &self.inner.layers;
+        format!(
+            "NetworkConfig(d={:?}, z={:?}, tau={:?}, w={:?}, w1={}, dims={}, bins={})",
+            l.d, l.z, l.tau, l.w, l.w1, self.inner.output.dims, self.inner.output.bins
+        )
+    }
+}
+
+/// A PV-RNN: train it, generate from it, save and load it.
+#[pyclass(name = "Network", module = "tglean_rs._core")]
+pub struct PyNetwork {
+    pub inner: Network,
+}
+
+/// Calls the Python side of a training run every so often, with the GIL taken only then.
+struct TrainObserver {
+    callback: Option<Py<PyAny>>,
+    callback_every: u64,
+    bar: Option<Py<PyAny>>,
+    last_poll: Instant,
+    pending: u64,
+    interrupted: Option<PyErr>,
+}
+
+impl TrainObserver {
+    fn observe(&mut self, log: &EpochLog) -> Control {
+        self.pending += 1;
+        let due_callback = self.callback.is_some() && log.epoch % self.callback_every == 0;
+        let due_poll = self.last_poll.elapsed() >= Duration::from_millis(100);
+        if !due_callback && !due_poll {
+            return Control::Continue;
+        }
+        self.last_poll = Instant::now();
+        Python::attach(|py| {
+            if let Err(e) = py.check_signals() {
+                self.interrupted = Some(e);
+                return Control::Stop;
+            }
+            if let Some(bar) = &self.bar {
+                let _ = bar.call_method1(py, "update", (self.pending,));
+                let _ = bar.call_method1(
+                    py,
+                    "set_postfix_str",
+                    (format!("rec_err={:.3e}", log.rec_err),),
+                );
+                self.pending = 0;
+            }
+            if due_callback {
+                if let Some(cb) = &self.callback {
+                    match cb.call1(py, (log.epoch, log.rec_err, log.kld.clone())) {
+                        Ok(r) if r.bind(py).is(pyo3::types::PyBool::new(py, false)) => {
+                            return Control::Stop
+                        }
+                        Ok(_) => {}
+                        Err(e) => {
+                            self.interrupted = Some(e);
+                            return Control::Stop;
+                        }
+                    }
+                }
+            }
+            Control::Continue
+        })
+    }
+}
+
+fn generation_dict<'py>(
+    py: Python<'py>,
+    g: Generation,
+    net: &Network,
+    with_q: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    let (b, t) = (g.batch, g.steps);
+    let out = dict(py);
+    out.set_item("x", array_f32(py, g.x, &[b, t, net.arch.dims])?)?;
+    out.set_item("softmax", array_f32(py, g.sm, &[b, t, net.arch.units()])?)?;
+    let layers = pyo3::types::PyList::empty(py);
+    for (lt, la) in g.layers.into_iter().zip(&net.arch.layers) {
+        let l = dict(py);
+        l.set_item("d", array_f32(py, lt.d, &[b, t, la.d])?)?;
+        l.set_item("mu_p", array_f32(py, lt.mu_p, &[b, t, la.z])?)?;
+        l.set_item("sigma_p", array_f32(py, lt.sigma_p, &[b, t, la.z])?)?;
+        if with_q {
+            l.set_item("mu_q", array_f32(py, lt.mu_q, &[b, t, la.z])?)?;
+            l.set_item("sigma_q", array_f32(py, lt.sigma_q, &[b, t, la.z])?)?;
+            l.set_item("kl", array_f32(py, lt.kl, &[b, t])?)?;
+        }
+        layers.append(l)?;
+    }
+    out.set_item("layers", layers)?;
+    Ok(out)
+}
+
+#[pymethods]
+impl PyNetwork {
+    /// A freshly initialised network (Glorot-normal weights, zero biases).
+    #[new]
+    #[pyo3(signature = (config, seed = 0))]
+    fn new(config: &PyNetworkConfig, seed: u64) -> PyResult<Self> {
+        Ok(Self {
+            inner: Network::new(config.inner.clone(), seed).py_err()?,
+        })
+    }
+
+    /// Imports a checkpoint directory of the authors' library (LibPvrnn); tau and w are not
+    /// stored there and come from `config` (default: Experiment 1's).
+    #[staticmethod]
+    #[pyo3(signature = (directory, config = None))]
+    fn from_libpvrnn(directory: PathBuf, config: Option<PyNetworkConfig>) -> PyResult<Self> {
+        let cfg = config.map_or_else(NetworkConfig::experiment1, |c| c.inner);
+        Ok(Self {
+            inner: libpvrnn::load(&directory, cfg).py_err()?,
+        })
+    }
+
+    /// Writes the checkpoint (config, weights, A, optimiser state, epoch, seed, version)
+    /// atomically: a crash mid-save leaves the previous file intact.
+    fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
+        let net = &self.inner;
+        py.detach(|| checkpoint::save(net, &path)).py_err()
+    }
+
+    /// Reads a checkpoint written by `save`.
+    #[staticmethod]
+    fn load(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
+        let net = py.detach(|| checkpoint::load(&path)).py_err()?;
+        Ok(Self { inner: net })
+    }
+
+    /// Trains on `data` (sequences, steps, dims) for `epochs` more epochs (default: the config's).
+    ///
+    /// Returns the learning curve {"epoch", "rec_err", "kld" (epochs x layers)}. The GIL is
+    /// released; `callback(epoch, rec_err, kld)` runs every `callback_every` epochs and may
+    /// return False to stop; `progress=True` shows a tqdm bar when tqdm is installed. Ctrl-C
+    /// stops after the current epoch with the trained state kept (and saved, with `checkpoint`),
+    /// then raises KeyboardInterrupt. With `checkpoint`, saves every `save_every` epochs and at
+    /// the end.
+    #[pyo3(signature = (data, epochs = None, callback = None, callback_every = 100, progress = false, checkpoint = None, save_every = 0))]
+    #[allow(clippy::too_many_arguments)]
+    fn train<'py>(
+        &mut self,
+        py: Python<'py>,
+        data: &Bound<'py, PyAny>,
+        epochs: Option<u64>,
+        callback: Option<Py<PyAny>>,
+        callback_every: u64,
+        progress: bool,
+        checkpoint: Option<PathBuf>,
+        save_every: u64,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let (raw, shape) = f64_array(data, "data", Some(3))?;
+        let dataset =
+            Dataset::new(raw, [shape[0], shape[1], shape[2]], &self.inner.coding).py_err()?;
+        let epochs = epochs.unwrap_or(self.inner.config.train.epochs);
+        if callback_every == 0 {
+            return Err(to_py(Error::InvalidArgument(
+                "callback_every must be >= 1".into(),
+            )));
+        }
+        let bar = if progress {
+            match py.import("tqdm") {
+                Ok(m) => Some(
+                    m.getattr("tqdm")?
+                        .call((), Some(&[("total", epochs)].into_py_dict(py)?))?
+                        .unbind(),
+                ),
+                Err(_) => None,
+            }
+        } else {
+            None
+        };
+        let mut obs = TrainObserver {
+            callback,
+            callback_every,
+            bar,
+            last_poll: Instant::now(),
+            pending: 0,
+            interrupted: None,
+        };
+        let net = &mut self.inner;
+        let every = if save_every > 0 { save_every } else { u64::MAX };
+        let result = py.detach(|| {
+            let ck = checkpoint
+                .as_deref()
+                .map(|path| Checkpointing { path, every });
+            train(net, &dataset, epochs, ck, &mut |log| obs.observe(log))
+        });
+        if let Some(bar) = &obs.bar {
+            let _ = bar.call_method0(py, "close");
+        }
+        let curve = result.py_err()?;
+        if let Some(err) = obs.interrupted.take() {
+            if err.is_instance_of::<PyKeyboardInterrupt>(py) {
+                eprintln!(
+                    "tglean_rs: training stopped at epoch {} (Ctrl-C); the trained state is kept",
+                    self.inner.epoch
+                );
+            }
+            return Err(err);
+        }
+        let n = curve.len();
+        let layers = self.inner.arch.n_layers();
+        let out = dict(py);
+        out.set_item("epoch", curve.iter().map(|l| l.epoch).collect::<Vec<_>>())?;
+        out.set_item(
+            "rec_err",
+            array_f64(py, curve.iter().map(|l| l.rec_err).collect(), &[n])?,
+        )?;
+        out.set_item(
+            "kld",
+            array_f64(
+                py,
+                curve.iter().flat_map(|l| l.kld.clone()).collect(),
+                &[n, layers],
+            )?,
+        )?;
+        Ok(out)
+    }
+
+    /// Regenerates every training sequence from its trained posterior A. Returns {"x" (decoded),
+    /// "softmax", "layers": [{"d", "mu_p", "sigma_p", "mu_q", "sigma_q", "kl"} per layer, bottom
+    /// first]}, arrays (sequences, steps, ...). `eps_scale=0` gives z = mu.
+    #[pyo3(signature = (eps_scale = 1.0, seed = 0))]
+    fn posterior<'py>(
+        &self,
+        py: Python<'py>,
+        eps_scale: f64,
+        seed: u64,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let net = &self.inner;
+        let g = py
+            .detach(|| generate::posterior(net, eps_scale, seed))
+            .py_err()?;
+        generation_dict(py, g, net, true)
+    }
+
+    /// Generates `steps` steps from the prior for `samples` samples. Returns {"x", "softmax",
+    /// "layers": [{"d", "mu_p", "sigma_p"}]}, arrays (samples, steps, ...).
+    #[pyo3(signature = (steps, eps_scale = 1.0, seed = 0, samples = 1))]
+    fn prior<'py>(
+        &self,
+        py: Python<'py>,
+        steps: usize,
+        eps_scale: f64,
+        seed: u64,
+        samples: usize,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let net = &self.inner;
+        let g = py
+            .detach(|| generate::prior(net, steps, samples, eps_scale, seed))
+            .py_err()?;
+        generation_dict(py, g, net, false)
+    }
+
+    /// Every weight tensor by name ("layer1.W_dd", ..., "out.W", "out.b"), as float32 copies.
+    fn parameters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let out = dict(py);
+        for (name, range, shape) in self.inner.arch.tensors() {
+            out.set_item(
+                name,
+                array_f32(py, self.inner.weights[range].to_vec(), &shape)?,
+            )?;
+        }
+        Ok(out)
+    }
+
+    /// The trained posterior A per layer: [(A_mu, A_sigma)] each (sequences, steps, z).
+    fn latent<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<
+        Vec<(
+            Bound<'py, numpy::PyArrayDyn<f32>>,
+            Bound<'py, numpy::PyArrayDyn<f32>>,
+        )>,
+    > {
+        let p = self.inner.trained_posterior().py_err()?;
+        (0..self.inner.arch.n_layers())
+            .map(|l| {
+                let (mu, sg) = self.inner.latent_arrays(l).py_err()?;
+                let shape = [p.n_seq, p.steps, self.inner.arch.layers[l].z];
+                Ok((array_f32(py, mu, &shape)?, array_f32(py, sg, &shape)?))
+            })
+            .collect()
+    }
+
+    #[getter]
+    fn config(&self) -> PyNetworkConfig {
+        PyNetworkConfig {
+            inner: self.inner.config.clone(),
+        }
+    }
+    #[getter]
+    fn epoch(&self) -> u64 {
+        self.inner.epoch
+    }
+    #[getter]
+    fn seed(&self) -> u64 {
+        self.inner.seed
+    }
+    #[getter]
+    fn n_params(&self) -> usize {
+        self.inner.arch.n_params
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Network(d={:?}, z={:?}, epoch={}, seed={})",
+            self.inner.config.layers.d,
+            self.inner.config.layers.z,
+            self.inner.epoch,
+            self.inner.seed
+        )
+    }
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyNetworkConfig>()?;
+    m.add_class::<PyNetwork>()?;
+    Ok(())
+}

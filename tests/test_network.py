@@ -1,0 +1,250 @@
+"""The PV-RNN's Python API: reference reproduction, training, checkpoints, bad input."""
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+
+import tglean_rs
+from tglean_rs import Network, NetworkConfig
+
+
+def small_config(dims=3, bins=6):
+    return NetworkConfig.from_toml_str(
+        textwrap.dedent(
+            f"""
+            [layers]
+            d = [12, 8]
+            z = [3, 2]
+            tau = [2.0, 4.0]
+            w = [0.001, 0.001]
+            [output]
+            dims = {dims}
+            bins = {bins}
+            """
+        )
+    )
+
+
+def toy_data(n=4, steps=15, dims=3, seed=0):
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0, 2 * np.pi, steps)
+    phase = rng.uniform(0, 2 * np.pi, size=(n, 1, dims))
+    return 0.8 * np.sin(t[None, :, None] + phase)
+
+
+# ---- 1. the forward pass against the authors' outputs -------------------------------------
+
+
+def test_reference_outputs_reproduced(reference_dir):
+    net = Network.from_libpvrnn(reference_dir / "parameters", NetworkConfig.experiment1())
+    out = reference_dir / "outputs_eps0"
+    post = net.posterior(eps_scale=0.0)
+    prior = net.prior(70, eps_scale=0.0, samples=27)
+    worst = {}
+    for mode, g, qs in (("post", post, True), ("prior", prior, False)):
+        pairs = [("x", g["x"]), ("sm", g["softmax"])]
+        for l, lay in enumerate(g["layers"], start=1):
+            names = ["d", "mup", "sigmap"] + (["muq", "sigmaq"] if qs else [])
+            keys = ["d", "mu_p", "sigma_p"] + (["mu_q", "sigma_q"] if qs else [])
+            pairs += [(f"layer{l}_{n}", lay[k]) for n, k in zip(names, keys)]
+        for name, ours in pairs:
+            ref = np.load(out / f"{mode}_{name}.npy")
+            assert ours.shape == ref.shape, name
+            err = np.abs(ours - ref)
+            if "sigma" in name:  # relative above 1 (values reach 36): see tests/reference.rs
+                err = err / np.maximum(np.abs(ref), 1.0)
+            worst[f"{mode}_{name}"] = float(err.max())
+    bad = {k: v for k, v in worst.items() if v > 1e-5}
+    assert not bad, bad
+
+
+# ---- 3. training follows (or beats) the reference's learning curve ------------------------
+
+
+def test_training_beats_reference_curve_short(data_dir, reference_dir):
+    data = np.load(data_dir / "2dagent_a.npy")
+    ref = np.genfromtxt(reference_dir / "learning_curve.csv", delimiter=",", names=True)
+    ref_at = {int(e): r for e, r in zip(ref["epoch"], ref["rec_err"])}
+    curves = []
+    for seed in (0, 1, 2):
+        net = Network(NetworkConfig.experiment1(), seed=seed)
+        c = net.train(data, epochs=300)
+        assert c["epoch"][-1] == 300 and net.epoch == 300
+        curves.append(c["rec_err"])
+    med = np.median(np.array(curves), axis=0)
+    for epoch in (100, 200, 300):
+        assert med[epoch - 1] <= ref_at[epoch], (epoch, med[epoch - 1], ref_at[epoch])
+    assert np.all(np.isfinite(med))
+
+
+def test_learning_curve_figures_are_consistent():
+    net = Network(small_config(), seed=3)
+    c = net.train(toy_data(), epochs=5)
+    assert c["rec_err"].shape == (5,) and c["kld"].shape == (5, 2)
+    assert np.all(c["kld"] >= 0) and np.all(c["rec_err"] > 0)
+
+
+# ---- 4. checkpoints -------------------------------------------------------------------------
+
+
+def test_checkpoint_round_trip_is_bit_exact(tmp_path):
+    net = Network(small_config(), seed=5)
+    net.train(toy_data(), epochs=7)
+    path = tmp_path / "net.tgl"
+    net.save(path)
+    back = Network.load(path)
+    assert back.epoch == 7 and back.seed == 5 and back.config == net.config
+    for k, v in net.parameters().items():
+        assert np.array_equal(v, back.parameters()[k]), k
+    for (m1, s1), (m2, s2) in zip(net.latent(), back.latent()):
+        assert np.array_equal(m1, m2) and np.array_equal(s1, s2)
+    g1, g2 = net.posterior(seed=9), back.posterior(seed=9)
+    assert np.array_equal(g1["x"], g2["x"])
+
+
+def test_resume_equals_uninterrupted(tmp_path):
+    data = toy_data()
+    straight = Network(small_config(), seed=11)
+    c_straight = straight.train(data, epochs=40)
+    first = Network(small_config(), seed=11)
+    c1 = first.train(data, epochs=25)
+    first.save(tmp_path / "half.tgl")
+    resumed = Network.load(tmp_path / "half.tgl")
+    c2 = resumed.train(data, epochs=15)
+    assert resumed.epoch == 40
+    assert np.array_equal(np.concatenate([c1["rec_err"], c2["rec_err"]]), c_straight["rec_err"])
+    for k, v in straight.parameters().items():
+        assert np.array_equal(v, resumed.parameters()[k]), k
+
+
+def test_periodic_checkpoints(tmp_path):
+    path = tmp_path / "ck.tgl"
+    net = Network(small_config(), seed=1)
+    seen = []
+    net.train(toy_data(), epochs=10, checkpoint=path, save_every=4,
+              callback=lambda e, r, k: seen.append(Network.load(path).epoch if path.exists() else 0),
+              callback_every=1)
+    # After epochs 4 and 8 the file holds those epochs; at the end it holds 10.
+    assert seen[3] == 4 and seen[7] == 8 and Network.load(path).epoch == 10
+
+
+def test_killed_save_leaves_previous_checkpoint(tmp_path):
+    path = tmp_path / "ck.tgl"
+    net = Network(NetworkConfig.experiment1(), seed=0)
+    net.save(path)
+    script = textwrap.dedent(
+        f"""
+        import tglean_rs
+        net = tglean_rs.Network(tglean_rs.NetworkConfig.experiment1(), seed=1)
+        print("ready", flush=True)
+        while True:
+            net.save({str(path)!r})
+        """
+    )
+    for delay in (0.3, 0.45, 0.6):
+        proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE)
+        assert proc.stdout.readline().strip() == b"ready"
+        time.sleep(delay)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        back = Network.load(path)  # never torn: either the old or a complete new file
+        assert back.seed in (0, 1)
+
+
+def test_ctrl_c_stops_cleanly_and_keeps_state(tmp_path):
+    path = tmp_path / "ck.tgl"
+    script = textwrap.dedent(
+        f"""
+        import numpy as np, tglean_rs
+        cfg = tglean_rs.NetworkConfig.experiment1()
+        net = tglean_rs.Network(cfg, seed=2)
+        data = np.zeros((4, 30, 5))
+        print("ready", flush=True)
+        try:
+            net.train(data, epochs=10**9, checkpoint={str(path)!r})
+        except KeyboardInterrupt:
+            print("stopped", net.epoch, flush=True)
+        """
+    )
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert proc.stdout.readline().strip() == b"ready"
+    time.sleep(1.5)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=30)
+    words = out.decode().split()
+    assert words[0] == "stopped", (out, err)
+    epoch = int(words[1])
+    assert epoch > 0
+    assert Network.load(path).epoch == epoch
+
+
+def test_callback_can_stop_training():
+    net = Network(small_config(), seed=0)
+    c = net.train(toy_data(), epochs=100, callback=lambda e, r, k: e < 10, callback_every=1)
+    assert net.epoch == 10 and len(c["rec_err"]) == 10
+
+
+# ---- 5. bad input ---------------------------------------------------------------------------
+
+
+def test_bad_inputs_raise_named_errors(tmp_path):
+    net = Network(small_config(), seed=0)
+    with pytest.raises(tglean_rs.ShapeError, match="data"):
+        net.train(np.zeros((15, 3)), epochs=1)
+    with pytest.raises(tglean_rs.ShapeError, match="data"):
+        net.train(np.zeros((2, 15, 4)), epochs=1)
+    bad = toy_data()
+    bad[1, 3, 2] = np.nan
+    with pytest.raises(tglean_rs.NonFiniteError, match="data"):
+        net.train(bad, epochs=1)
+    bad = toy_data()
+    bad[0, 0, 0] = 1.3
+    with pytest.raises(tglean_rs.RangeError, match="softmax range"):
+        net.train(bad, epochs=1)
+    with pytest.raises(ValueError, match="float array"):
+        net.train([["a"]], epochs=1)
+    with pytest.raises(FileNotFoundError):
+        Network.load(tmp_path / "missing.tgl")
+    (tmp_path / "junk.tgl").write_bytes(b"\x10\x00\x00\x00\x00\x00\x00\x00{not json}" + bytes(40))
+    with pytest.raises(tglean_rs.CheckpointError):
+        Network.load(tmp_path / "junk.tgl")
+    with pytest.raises(FileNotFoundError):
+        Network.from_libpvrnn(tmp_path / "nowhere")
+    with pytest.raises(tglean_rs.ConfigError, match="binz"):
+        NetworkConfig.from_toml_str("[layers]\nd=[2]\nz=[1]\ntau=[1.0]\nw=[0.1]\n[output]\ndims=1\nbinz=3\n")
+    with pytest.raises(tglean_rs.ConfigError, match="layers.tau"):
+        NetworkConfig.from_toml_str("[layers]\nd=[2]\nz=[1]\ntau=[0.5]\nw=[0.1]\n[output]\ndims=1\n")
+    cfg_file = tmp_path / "c.toml"
+    cfg_file.write_text(NetworkConfig.experiment1().to_toml())
+    assert NetworkConfig.from_toml(cfg_file) == NetworkConfig.experiment1()
+    with pytest.raises(FileNotFoundError):
+        NetworkConfig.from_toml(tmp_path / "none.toml")
+    with pytest.raises(ValueError, match="posterior"):
+        net.posterior()
+    with pytest.raises(ValueError, match="eps_scale"):
+        net.prior(5, eps_scale=float("nan"))
+
+
+def test_wrong_config_for_authors_checkpoint(reference_dir):
+    with pytest.raises(tglean_rs.CheckpointError, match="shape"):
+        Network.from_libpvrnn(reference_dir / "parameters", small_config(dims=5, bins=10))
+
+
+def test_prior_and_posterior_shapes_and_seeds():
+    net = Network(small_config(), seed=0)
+    net.train(toy_data(n=3, steps=9), epochs=2)
+    p = net.posterior(seed=1)
+    assert p["x"].shape == (3, 9, 3) and p["softmax"].shape == (3, 9, 18)
+    assert [l["d"].shape for l in p["layers"]] == [(3, 9, 12), (3, 9, 8)]
+    assert np.array_equal(p["x"], net.posterior(seed=1)["x"])
+    assert not np.array_equal(p["x"], net.posterior(seed=2)["x"])
+    q = net.prior(11, samples=4, seed=3)
+    assert q["x"].shape == (4, 11, 3)
+    z = net.prior(11, samples=2, eps_scale=0.0)
+    assert np.array_equal(z["x"][0], z["x"][1])
