@@ -95,14 +95,19 @@ fn transposed(net: &Network) -> Vec<f32> {
 
 /// Decodes softmax rows (rows x dims*bins) into raw values (rows x dims).
 pub fn decode_rows<F: Real>(net: &Network, x: &[F]) -> Vec<f64> {
-    let bins = net.coding.bins;
+    decode_rows_with(&net.coding, x)
+}
+
+/// [`decode_rows`] with a coding.
+pub fn decode_rows_with<F: Real>(coding: &super::softmax::Coding, x: &[F]) -> Vec<f64> {
+    let bins = coding.bins;
     let mut block = vec![0.0f64; bins];
     x.chunks_exact(bins)
         .map(|b| {
             for (o, v) in block.iter_mut().zip(b) {
                 *o = v.f64();
             }
-            net.coding.decode_block(&block)
+            coding.decode_block(&block)
         })
         .collect()
 }

@@ -1,0 +1,368 @@
+//! The window engine: one mechanism for planning and goal inference (spec/planning.md "One
+//! call"). Each call appends an observation (sliding the window when its past part is full),
+//! builds the masked targets, resets Adam on A and iterates forward -> F_plan -> BPTT into A
+//! only -> Adam, with fresh noise each iteration and the weights frozen. B independent samples
+//! (own noise, same targets) run together as the batch of one forward pass.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use super::distal::{distal_probs, marker_values, DISTAL_TEMPERATURE};
+use super::objective::{gammas, plan_grad, PlanObjective, Ttm};
+use super::window::{slide, WindowPos};
+use crate::error::{check_finite, Error, Result};
+use crate::pvrnn::adam::{Adam, AdamConfig};
+use crate::pvrnn::objective::{kl_coeff, neg_entropy, rec_rows};
+use crate::pvrnn::softmax::Coding;
+use crate::pvrnn::{forward_posterior, Arch, Network, Objective, Tape};
+
+/// Settings of a regression engine.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RegressConfig {
+    /// Window length W (the training sequence length).
+    pub window: usize,
+    /// Optimisation iterations per call.
+    pub iterations: usize,
+    pub adam: AdamConfig,
+    /// Complexity scale kappa; None = 1 / W (the reference's).
+    pub kappa: Option<f64>,
+    /// Independent samples optimised together.
+    pub samples: usize,
+    /// TTM weight k (0 = off).
+    pub ttm: f64,
+    /// The raw dim of the distal marker (None: no distal step, TTM unavailable).
+    pub marker_dim: Option<usize>,
+    /// Minimum peak distal probability for a distal-step estimate to be accepted.
+    pub distal_threshold: f64,
+    pub seed: u64,
+}
+
+impl RegressConfig {
+    /// Experiment 1's planning settings: W 70, 500 iterations, lr 0.04, Adam eps 1e-4.
+    pub fn experiment1() -> Self {
+        RegressConfig {
+            window: 70,
+            iterations: 500,
+            adam: AdamConfig {
+                lr: 0.04,
+                ..AdamConfig::default()
+            },
+            kappa: None,
+            samples: 1,
+            ttm: 0.0,
+            marker_dim: Some(4),
+            distal_threshold: 0.5,
+            seed: 0,
+        }
+    }
+
+    fn validate(&self, dims: usize) -> Result<()> {
+        let bad = |m: String| Err(Error::InvalidArgument(m));
+        if self.window < 2 {
+            return bad(format!("window = {} must be >= 2", self.window));
+        }
+        if self.iterations == 0 {
+            return bad("iterations must be >= 1".into());
+        }
+        if self.samples == 0 {
+            return bad("samples must be >= 1".into());
+        }
+        if !(self.adam.lr > 0.0 && self.adam.lr.is_finite()) {
+            return bad(format!("lr = {} must be > 0", self.adam.lr));
+        }
+        if let Some(k) = self.kappa {
+            if !(k >= 0.0 && k.is_finite()) {
+                return bad(format!("kappa = {k} must be finite and >= 0"));
+            }
+        }
+        if !(self.ttm >= 0.0 && self.ttm.is_finite()) {
+            return bad(format!("ttm = {} must be finite and >= 0", self.ttm));
+        }
+        if self.ttm > 0.0 && self.marker_dim.is_none() {
+            return bad("ttm needs a distal marker dim".into());
+        }
+        if let Some(m) = self.marker_dim {
+            if m >= dims {
+                return bad(format!("marker_dim = {m} but the network has {dims} dims"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What one call returns. Arrays are sample-major: (samples, W, ...).
+#[derive(Debug, Clone)]
+pub struct StepResult {
+    /// Global index (0-based) of the window's first row, observed rows in it, and whether its
+    /// first row is the episode's first step.
+    pub window_start: usize,
+    pub past: usize,
+    pub initial: bool,
+    pub samples: usize,
+    pub window: usize,
+    pub dims: usize,
+    pub layers: usize,
+    /// Decoded output of every window row (samples, W, dims): future rows are the plan.
+    pub plan: Vec<f64>,
+    /// F_plan per sample, and its parts: evidence (past rows) and expected (future rows)
+    /// reconstruction, and per-layer complexity (samples x layers), as they enter F_plan.
+    pub free_energy: Vec<f64>,
+    pub evidence_rec: Vec<f64>,
+    pub evidence_kl: Vec<f64>,
+    pub expected_rec: Vec<f64>,
+    pub expected_kl: Vec<f64>,
+    /// KL[q || N(0, 1)] per layer and row (samples, layers, W): the "Z information".
+    pub z_info: Vec<f64>,
+    /// Distal probability per row (samples, W) and TTM gamma per sample (empty without a marker).
+    pub distal_p: Vec<f64>,
+    pub gamma: Vec<f64>,
+    /// The sample with the lowest F_plan.
+    pub best: usize,
+}
+
+/// A regression engine over a trained network (weights frozen).
+pub struct Regressor {
+    arch: Arch,
+    coding: Coding,
+    w: Vec<f32>,
+    wt: Vec<f32>,
+    pub cfg: RegressConfig,
+    pos: WindowPos,
+    tape: Tape<f32>,
+    latent: Vec<f32>,
+    grad: Vec<f32>,
+    adam: Adam<f32>,
+    targets: Vec<f32>,
+    mask: Vec<f32>,
+    ylogy: Vec<f32>,
+    gx: Vec<f32>,
+    scratch_p: Vec<f64>,
+    scratch_m: Vec<f64>,
+    /// Observed raw rows so far (per dim: Some(value) or not observed).
+    history: Vec<Vec<Option<f64>>>,
+    rng: ChaCha8Rng,
+}
+
+impl Regressor {
+    pub fn new(net: &Network, cfg: RegressConfig) -> Result<Self> {
+        cfg.validate(net.arch.dims)?;
+        let (arch, w) = (net.arch.clone(), net.weights.clone());
+        let mut wt = vec![0.0; w.len()];
+        arch.transpose_weights(&w, &mut wt);
+        let (steps, batch) = (cfg.window, cfg.samples);
+        let rows = steps * batch;
+        let n = arch.latent_len(rows);
+        Ok(Regressor {
+            tape: Tape::new(&arch, steps, batch),
+            latent: vec![0.0; n],
+            grad: vec![0.0; n],
+            adam: Adam::new(n),
+            targets: vec![0.0; rows * arch.units()],
+            mask: vec![0.0; rows * arch.dims],
+            ylogy: vec![0.0; rows * arch.dims],
+            gx: vec![0.0; rows * arch.units()],
+            scratch_p: vec![0.0; steps],
+            scratch_m: vec![0.0; steps],
+            coding: net.coding.clone(),
+            pos: WindowPos::new(steps),
+            history: Vec::new(),
+            rng: ChaCha8Rng::seed_from_u64(cfg.seed),
+            arch,
+            w,
+            wt,
+            cfg,
+        })
+    }
+
+    /// Raw dims of a row.
+    pub fn dims(&self) -> usize {
+        self.arch.dims
+    }
+
+    /// Observations taken so far.
+    pub fn observed(&self) -> usize {
+        self.pos.observed()
+    }
+
+    /// Forgets the episode: empty history, window at t = 1, A = 0.
+    pub fn reset(&mut self) {
+        self.pos = WindowPos::new(self.cfg.window);
+        self.history.clear();
+        self.latent.fill(0.0);
+        self.tape.clear_start(&self.arch);
+        self.rng = ChaCha8Rng::seed_from_u64(self.cfg.seed);
+    }
+
+    fn check_row(&self, name: &str, row: &[Option<f64>]) -> Result<()> {
+        if row.len() != self.arch.dims {
+            return Err(Error::shape(name, self.arch.dims, row.len()));
+        }
+        let vals: Vec<f64> = row.iter().flatten().copied().collect();
+        check_finite(name, &vals)?;
+        self.coding.check_raw(name, &vals)
+    }
+
+    /// One sensorimotor step: append `observed` (per raw dim, None = not observed) and optimise
+    /// the window against it, with `goal` (per raw dim, None = free) as the target of every row.
+    pub fn step(&mut self, observed: &[Option<f64>], goal: &[Option<f64>]) -> Result<StepResult> {
+        self.check_row("observation", observed)?;
+        self.check_row("goal", goal)?;
+        self.history.push(observed.to_vec());
+        if self.pos.past > 0 && self.pos.advance() {
+            slide(&self.arch, &mut self.tape, &mut self.latent);
+        } else if self.pos.past == 0 {
+            self.pos.advance();
+        }
+        self.build_targets(goal);
+        self.tape.initial = self.pos.initial();
+        self.adam.reset();
+        let kappa = self.cfg.kappa.unwrap_or(1.0 / self.cfg.window as f64) as f32;
+        let ttm = (self.cfg.ttm > 0.0).then(|| Ttm {
+            k: self.cfg.ttm,
+            marker_dim: self.cfg.marker_dim.unwrap_or(0),
+        });
+        let mut result = None;
+        for it in 0..self.cfg.iterations {
+            self.tape.fill_noise(&mut self.rng, 1.0);
+            forward_posterior(&self.arch, &self.wt, &self.latent, &mut self.tape);
+            let po = PlanObjective {
+                obj: Objective {
+                    targets: &self.targets,
+                    mask: &self.mask,
+                    ylogy: &self.ylogy,
+                    rec_scale: 1.0,
+                    kl_scale: kappa,
+                },
+                ttm,
+            };
+            if it + 1 == self.cfg.iterations {
+                result = Some(self.collect(&po));
+            }
+            plan_grad(
+                &self.arch,
+                &self.coding,
+                &self.w,
+                &mut self.tape,
+                &po,
+                &mut self.grad,
+                &mut self.gx,
+                &mut self.scratch_p,
+                &mut self.scratch_m,
+            );
+            self.adam.step(&self.cfg.adam, &mut self.latent, &self.grad);
+        }
+        Ok(result.expect("iterations >= 1"))
+    }
+
+    /// Targets and masks of every window row for every sample.
+    fn build_targets(&mut self, goal: &[Option<f64>]) {
+        let (dims, bins, units) = (self.arch.dims, self.arch.bins, self.arch.units());
+        let batch = self.cfg.samples;
+        let mut block = vec![0.0; bins];
+        for t in 0..self.cfg.window {
+            let hist = (t < self.pos.past).then(|| &self.history[self.pos.start + t]);
+            for k in 0..dims {
+                let v = hist.and_then(|h| h[k]).or(goal[k]);
+                if let Some(v) = v {
+                    self.coding.encode_value(v, &mut block);
+                }
+                for b in 0..batch {
+                    let r = t * batch + b;
+                    self.mask[r * dims + k] = if v.is_some() { 1.0 } else { 0.0 };
+                    let tb = &mut self.targets[r * units + k * bins..r * units + (k + 1) * bins];
+                    match v {
+                        Some(_) => tb.iter_mut().zip(&block).for_each(|(o, &y)| *o = y as f32),
+                        None => tb.fill(0.0),
+                    }
+                }
+            }
+        }
+        self.ylogy = neg_entropy(bins, &self.targets);
+    }
+
+    /// Scores the last forward pass and decodes it.
+    fn collect(&self, po: &PlanObjective<f32>) -> StepResult {
+        let (w, batch, dims, nl) = (
+            self.cfg.window,
+            self.cfg.samples,
+            self.arch.dims,
+            self.arch.n_layers(),
+        );
+        let past = self.pos.past;
+        let tape = &self.tape;
+        let mut rec = vec![0.0; w * batch];
+        rec_rows(&self.arch, tape, &po.obj, &mut rec);
+        let kappa = po.obj.kl_scale as f64;
+        let mut res = StepResult {
+            window_start: self.pos.start,
+            past,
+            initial: tape.initial,
+            samples: batch,
+            window: w,
+            dims,
+            layers: nl,
+            plan: vec![0.0; batch * w * dims],
+            free_energy: vec![0.0; batch],
+            evidence_rec: vec![0.0; batch],
+            evidence_kl: vec![0.0; batch * nl],
+            expected_rec: vec![0.0; batch],
+            expected_kl: vec![0.0; batch * nl],
+            z_info: vec![0.0; batch * nl * w],
+            distal_p: Vec::new(),
+            gamma: vec![0.0; batch],
+            best: 0,
+        };
+        let decoded = crate::pvrnn::generate::decode_rows_with(&self.coding, &tape.x);
+        for t in 0..w {
+            for b in 0..batch {
+                let r = t * batch + b;
+                res.plan[(b * w + t) * dims..(b * w + t + 1) * dims]
+                    .copy_from_slice(&decoded[r * dims..(r + 1) * dims]);
+                let (rec_slot, kl_slot) = if t < past {
+                    (&mut res.evidence_rec, &mut res.evidence_kl)
+                } else {
+                    (&mut res.expected_rec, &mut res.expected_kl)
+                };
+                rec_slot[b] += rec[r];
+                for l in 0..nl {
+                    let lt = &tape.layers[l];
+                    let c = kappa * kl_coeff(&self.arch, l, r, batch, tape.initial);
+                    kl_slot[b * nl + l] += c * lt.kl[r] as f64;
+                    let z = self.arch.layers[l].z;
+                    let zi: f64 = (r * z..(r + 1) * z)
+                        .map(|j| {
+                            let (m, s) = (lt.mu_q[j] as f64, lt.sigma_q[j] as f64);
+                            -s.ln() + 0.5 * (m * m + s * s) - 0.5
+                        })
+                        .sum();
+                    res.z_info[(b * nl + l) * w + t] = zi;
+                }
+            }
+        }
+        let (mut sp, mut sm) = (vec![0.0; w], vec![0.0; w]);
+        if let Some(md) = self.cfg.marker_dim {
+            res.distal_p = vec![0.0; batch * w];
+            for b in 0..batch {
+                marker_values(&self.coding, &tape.x, w, batch, b, md, &mut sm);
+                distal_probs(
+                    &sm,
+                    DISTAL_TEMPERATURE,
+                    &mut res.distal_p[b * w..(b + 1) * w],
+                );
+            }
+        }
+        let ttm = po.ttm;
+        let k = ttm.map_or(0.0, |t| t.k);
+        res.gamma = gammas(&self.coding, tape, ttm, &mut sp, &mut sm);
+        for b in 0..batch {
+            let kl: f64 = (0..nl)
+                .map(|l| res.evidence_kl[b * nl + l] + res.expected_kl[b * nl + l])
+                .sum();
+            res.free_energy[b] = res.evidence_rec[b] + res.expected_rec[b] + kl + k * res.gamma[b];
+        }
+        res.best = (0..batch)
+            .min_by(|&a, &b| res.free_energy[a].total_cmp(&res.free_energy[b]))
+            .unwrap_or(0);
+        res
+    }
+}

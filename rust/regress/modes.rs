@@ -1,0 +1,234 @@
+//! The two modes on the window engine (spec/planning.md "Targets and masks"):
+//! planning (observed rows carry the observation and the preferred goal, future rows the goal;
+//! paper eq. 12) and goal inference (only the observed exteroception; eq. 13). Both track the
+//! distal step with the spec's acceptance and stop rules.
+
+use super::engine::{RegressConfig, Regressor, StepResult};
+use crate::error::{Error, Result};
+use crate::pvrnn::Network;
+
+/// Which raw dims of a row play which role.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Roles {
+    /// Sensory dims (exteroception and proprioception), in the order observations give them.
+    pub sensory: Vec<usize>,
+    /// Goal dims, in the order goals give them.
+    pub goal: Vec<usize>,
+    /// The distal marker dim (never a target).
+    pub marker: Option<usize>,
+    /// Goal inference observes only these dims (a subset of `sensory`).
+    pub inferred_from: Vec<usize>,
+}
+
+impl Roles {
+    /// Experiment 1: bearing, distance | goal x, goal category | distal marker.
+    pub fn experiment1() -> Self {
+        Roles {
+            sensory: vec![0, 1],
+            goal: vec![2, 3],
+            marker: Some(4),
+            inferred_from: vec![0, 1],
+        }
+    }
+
+    fn validate(&self, dims: usize) -> Result<()> {
+        let all: Vec<usize> = self
+            .sensory
+            .iter()
+            .chain(&self.goal)
+            .chain(self.marker.iter())
+            .copied()
+            .collect();
+        if let Some(&d) = all.iter().find(|&&d| d >= dims) {
+            return Err(Error::InvalidArgument(format!(
+                "dim {d} out of range: the network has {dims} dims"
+            )));
+        }
+        let mut sorted = all.clone();
+        sorted.sort_unstable();
+        sorted.dedup();
+        if sorted.len() != all.len() {
+            return Err(Error::InvalidArgument(
+                "sensory, goal and marker dims overlap".into(),
+            ));
+        }
+        if let Some(&d) = self
+            .inferred_from
+            .iter()
+            .find(|d| !self.sensory.contains(d))
+        {
+            return Err(Error::InvalidArgument(format!(
+                "inferred_from dim {d} is not a sensory dim"
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// The distal-step estimate across calls (spec "Distal step and stopping").
+#[derive(Debug, Clone, Default)]
+pub struct DistalTracker {
+    /// Accepted expected distal step (1-based global step), if any yet.
+    pub estimate: Option<f64>,
+}
+
+impl DistalTracker {
+    /// Updates from a call's best sample: accept when the peak probability reaches `threshold`.
+    pub fn update(&mut self, r: &StepResult, threshold: f64) -> Option<f64> {
+        if r.distal_p.is_empty() {
+            return self.estimate;
+        }
+        let p = &r.distal_p[r.best * r.window..(r.best + 1) * r.window];
+        let peak = p.iter().fold(0.0f64, |a, &b| a.max(b));
+        if peak >= threshold {
+            let e: f64 = p
+                .iter()
+                .enumerate()
+                .map(|(t, &pt)| (r.window_start + t + 1) as f64 * pt)
+                .sum();
+            self.estimate = Some(e);
+        }
+        self.estimate
+    }
+}
+
+/// One planning or inference call's outcome.
+#[derive(Debug, Clone)]
+pub struct ModeStep {
+    pub result: StepResult,
+    /// Observations so far (the current row's 1-based global step).
+    pub current: usize,
+    /// The accepted distal-step estimate (1-based global step).
+    pub distal_step: Option<f64>,
+    /// Whether the stop rule fires: the current step has reached the distal step.
+    pub stop: bool,
+}
+
+fn finish(
+    engine: &Regressor,
+    tracker: &mut DistalTracker,
+    threshold: f64,
+    result: StepResult,
+) -> ModeStep {
+    let distal_step = tracker.update(&result, threshold);
+    let current = engine.observed();
+    ModeStep {
+        stop: distal_step.is_some_and(|d| current as f64 >= d.round()),
+        result,
+        current,
+        distal_step,
+    }
+}
+
+/// Online goal-directed planning (paper Sec. 3.3).
+pub struct Planner {
+    pub engine: Regressor,
+    pub roles: Roles,
+    pub tracker: DistalTracker,
+}
+
+impl Planner {
+    pub fn new(net: &Network, mut cfg: RegressConfig, roles: Roles) -> Result<Self> {
+        roles.validate(net.arch.dims)?;
+        cfg.marker_dim = roles.marker;
+        Ok(Planner {
+            engine: Regressor::new(net, cfg)?,
+            roles,
+            tracker: DistalTracker::default(),
+        })
+    }
+
+    /// Appends `observation` (the sensory dims) and plans toward `goal` (the goal dims).
+    pub fn step(&mut self, observation: &[f64], goal: &[f64]) -> Result<ModeStep> {
+        let dims = self.engine.dims();
+        check_len("observation", observation, self.roles.sensory.len())?;
+        check_len("goal", goal, self.roles.goal.len())?;
+        let mut obs = vec![None; dims];
+        let mut g = vec![None; dims];
+        for (&d, &v) in self.roles.sensory.iter().zip(observation) {
+            obs[d] = Some(v);
+        }
+        for (&d, &v) in self.roles.goal.iter().zip(goal) {
+            g[d] = Some(v);
+        }
+        let result = self.engine.step(&obs, &g)?;
+        let threshold = self.engine.cfg.distal_threshold;
+        Ok(finish(&self.engine, &mut self.tracker, threshold, result))
+    }
+
+    pub fn reset(&mut self) {
+        self.engine.reset();
+        self.tracker = DistalTracker::default();
+    }
+}
+
+/// Goal inference from observed sensory dims only (paper Sec. 3.4).
+pub struct GoalInferencer {
+    pub engine: Regressor,
+    pub roles: Roles,
+    pub tracker: DistalTracker,
+}
+
+impl GoalInferencer {
+    pub fn new(net: &Network, mut cfg: RegressConfig, roles: Roles) -> Result<Self> {
+        roles.validate(net.arch.dims)?;
+        cfg.marker_dim = roles.marker;
+        if cfg.ttm > 0.0 {
+            return Err(Error::InvalidArgument(
+                "goal inference takes no travel-time cost (ttm must be 0)".into(),
+            ));
+        }
+        Ok(GoalInferencer {
+            engine: Regressor::new(net, cfg)?,
+            roles,
+            tracker: DistalTracker::default(),
+        })
+    }
+
+    /// Appends `observation` (the `inferred_from` dims) and infers the goal.
+    pub fn step(&mut self, observation: &[f64]) -> Result<ModeStep> {
+        check_len("observation", observation, self.roles.inferred_from.len())?;
+        let dims = self.engine.dims();
+        let mut obs = vec![None; dims];
+        for (&d, &v) in self.roles.inferred_from.iter().zip(observation) {
+            obs[d] = Some(v);
+        }
+        let result = self.engine.step(&obs, &vec![None; dims])?;
+        let threshold = self.engine.cfg.distal_threshold;
+        Ok(finish(&self.engine, &mut self.tracker, threshold, result))
+    }
+
+    pub fn reset(&mut self) {
+        self.engine.reset();
+        self.tracker = DistalTracker::default();
+    }
+}
+
+fn check_len(name: &str, v: &[f64], n: usize) -> Result<()> {
+    if v.len() != n {
+        return Err(Error::shape(name, n, v.len()));
+    }
+    Ok(())
+}
+
+/// The categories of Experiment 1's goal dim: +1 reach, 0 clockwise, -1 counter-clockwise.
+pub const CATEGORIES: [(&str, f64); 3] = [("reach", 1.0), ("cw", 0.0), ("ccw", -1.0)];
+
+/// Nearest category of a decoded category value and the soft assignment to the three centres
+/// (p_c proportional to exp(-(g - c)^2 / 0.33), the reference's display temperature).
+pub fn classify(g: f64) -> (&'static str, [f64; 3]) {
+    let e: Vec<f64> = CATEGORIES
+        .iter()
+        .map(|(_, c)| (-(g - c) * (g - c) / 0.33).exp())
+        .collect();
+    let s: f64 = e.iter().sum();
+    let p = [e[0] / s, e[1] / s, e[2] / s];
+    let best = (0..3)
+        .min_by(|&a, &b| {
+            (g - CATEGORIES[a].1)
+                .abs()
+                .total_cmp(&(g - CATEGORIES[b].1).abs())
+        })
+        .unwrap();
+    (CATEGORIES[best].0, p)
+}

@@ -1,0 +1,123 @@
+//! The regression window's bookkeeping (spec/planning.md "The window"): a fixed length W, the past
+//! part growing by one row per sensorimotor step up to W/2 rows, then the whole window sliding
+//! one step per call. Sliding keeps the state after the dropped row as the start state and shifts
+//! A by one row, the new last row starting as a copy of the previous last row.
+
+use crate::pvrnn::{Arch, Real, Tape};
+
+/// Where a window stands in the episode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WindowPos {
+    /// Length W.
+    pub length: usize,
+    /// Global index (0-based) of the window's first row.
+    pub start: usize,
+    /// Observed rows at the front of the window.
+    pub past: usize,
+}
+
+impl WindowPos {
+    pub fn new(length: usize) -> Self {
+        WindowPos {
+            length,
+            start: 0,
+            past: 0,
+        }
+    }
+
+    /// The most past rows the window holds (W/2).
+    pub fn max_past(&self) -> usize {
+        self.length / 2
+    }
+
+    /// Whether the window still starts at t = 1 (row 0's prior is N(0, 1), KL weight w1).
+    pub fn initial(&self) -> bool {
+        self.start == 0
+    }
+
+    /// Advances by one observed row; returns true when the window slid.
+    pub fn advance(&mut self) -> bool {
+        if self.past < self.max_past() {
+            self.past += 1;
+            false
+        } else {
+            self.start += 1;
+            true
+        }
+    }
+
+    /// Observations taken so far (the global index of the next row).
+    pub fn observed(&self) -> usize {
+        self.start + self.past
+    }
+}
+
+/// Slides the network side of a window by one row: the state after row 0 of the last forward
+/// pass becomes the start state (tape slot 0), and A moves up one row (the last row kept).
+pub fn slide<F: Real>(arch: &Arch, tape: &mut Tape<F>, latent: &mut [F]) {
+    let (steps, batch) = (tape.steps, tape.batch);
+    for (l, (lt, la)) in tape.layers.iter_mut().zip(&arch.layers).enumerate() {
+        let n = batch * la.d;
+        lt.d.copy_within(n..2 * n, 0);
+        lt.h.copy_within(n..2 * n, 0);
+        let (rm, rs) = arch.latent_slots(steps * batch, l);
+        let row = batch * la.z;
+        for r in [rm, rs] {
+            latent[r.clone()].copy_within(row.., 0);
+            // The last row keeps its old value: a copy of the previous last row.
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::NetworkConfig;
+
+    #[test]
+    fn past_grows_to_half_then_slides() {
+        let mut w = WindowPos::new(6);
+        let slid: Vec<bool> = (0..5).map(|_| w.advance()).collect();
+        assert_eq!(slid, [false, false, false, true, true]);
+        assert_eq!((w.start, w.past, w.observed()), (2, 3, 5));
+        assert!(!w.initial());
+        let mut w = WindowPos::new(70);
+        for _ in 0..35 {
+            assert!(!w.advance());
+        }
+        assert!(w.initial() && w.past == 35);
+        assert!(w.advance() && w.start == 1 && w.past == 35);
+    }
+
+    #[test]
+    fn slide_moves_state_and_latent() {
+        let mut cfg = NetworkConfig::experiment1();
+        cfg.layers.d = vec![2, 1];
+        cfg.layers.z = vec![1, 1];
+        cfg.layers.tau = vec![2.0, 4.0];
+        cfg.layers.w = vec![0.1, 0.1];
+        let arch = Arch::new(&cfg);
+        let (steps, batch) = (4, 2);
+        let mut tape = Tape::<f64>::new(&arch, steps, batch);
+        for (i, v) in tape.layers[0].d.iter_mut().enumerate() {
+            *v = i as f64;
+        }
+        let mut latent: Vec<f64> = (0..arch.latent_len(steps * batch))
+            .map(|i| i as f64)
+            .collect();
+        let before = latent.clone();
+        slide(&arch, &mut tape, &mut latent);
+        // start state <- state after row 0 (slot 1: batch * d = 4 values from index 4)
+        assert_eq!(&tape.layers[0].d[..4], &[4.0, 5.0, 6.0, 7.0]);
+        let (rm, _) = arch.latent_slots(steps * batch, 0);
+        let row = batch; // z = 1
+        for t in 0..steps - 1 {
+            assert_eq!(latent[rm.start + t * row], before[rm.start + (t + 1) * row]);
+        }
+        // last row = copy of the previous last row
+        assert_eq!(
+            latent[rm.start + (steps - 1) * row],
+            before[rm.start + (steps - 1) * row]
+        );
+    }
+}

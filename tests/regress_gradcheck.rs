@@ -1,0 +1,132 @@
+//! Finite-difference check (f64, fixed noise) of the plan objective's gradient with respect to A:
+//! masked targets per raw dim, kappa-scaled complexity, the travel-time cost (eq. 14), initial
+//! and slid windows, two samples in one batch.
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use tglean_rs::config::NetworkConfig;
+use tglean_rs::pvrnn::objective::neg_entropy;
+use tglean_rs::pvrnn::softmax::Coding;
+use tglean_rs::pvrnn::{forward_posterior, Arch, Objective, Tape};
+use tglean_rs::regress::objective::{plan_grad, plan_loss, PlanObjective, Ttm};
+
+fn run(cfg: &NetworkConfig, steps: usize, batch: usize, initial: bool, k: f64, seed: u64) -> f64 {
+    let arch = Arch::new(cfg);
+    let coding = Coding::new(&cfg.output);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut w: Vec<f64> = arch.init_weights(seed);
+    w.iter_mut()
+        .for_each(|v| *v += 0.2 * (rng.random::<f64>() - 0.5));
+    let mut wt = vec![0.0; w.len()];
+    arch.transpose_weights(&w, &mut wt);
+    let rows = steps * batch;
+    let latent: Vec<f64> = (0..arch.latent_len(rows))
+        .map(|_| rng.random::<f64>() - 0.5)
+        .collect();
+    let mut tape = Tape::<f64>::new(&arch, steps, batch);
+    tape.initial = initial;
+    tape.fill_noise(&mut rng, 1.0);
+    if !initial {
+        for (lt, la) in tape.layers.iter_mut().zip(&arch.layers) {
+            for i in 0..batch * la.d {
+                lt.h[i] = rng.random::<f64>() - 0.5;
+                lt.d[i] = lt.h[i].tanh();
+            }
+        }
+    }
+    let mut targets = vec![0.0; rows * arch.units()];
+    let mut block = vec![0.0; arch.bins];
+    for blk in targets.chunks_exact_mut(arch.bins) {
+        coding.encode_value(2.0 * rng.random::<f64>() - 1.0, &mut block);
+        blk.copy_from_slice(&block);
+    }
+    // Past rows observe every dim but the marker; future rows only the goal dims.
+    let past = steps / 2;
+    let marker = arch.dims - 1;
+    let mask: Vec<f64> = (0..rows * arch.dims)
+        .map(|i| {
+            let (r, d) = (i / arch.dims, i % arch.dims);
+            let t = r / batch;
+            if d == marker || (t >= past && d < 2) {
+                0.0
+            } else {
+                1.0
+            }
+        })
+        .collect();
+    let ylogy = neg_entropy(arch.bins, &targets);
+    let po = PlanObjective {
+        obj: Objective {
+            targets: &targets,
+            mask: &mask,
+            ylogy: &ylogy,
+            rec_scale: 1.0,
+            kl_scale: 1.0 / steps as f64,
+        },
+        ttm: (k > 0.0).then_some(Ttm {
+            k,
+            marker_dim: marker,
+        }),
+    };
+    let mut f = |lat: &[f64], tape: &mut Tape<f64>| {
+        forward_posterior(&arch, &wt, lat, tape);
+        plan_loss(&arch, &coding, tape, &po)
+    };
+    f(&latent, &mut tape);
+    let mut g = vec![0.0; latent.len()];
+    let (mut gx, mut p, mut m) = (
+        vec![0.0; rows * arch.units()],
+        vec![0.0; steps],
+        vec![0.0; steps],
+    );
+    plan_grad(
+        &arch, &coding, &w, &mut tape, &po, &mut g, &mut gx, &mut p, &mut m,
+    );
+    let gmax = g.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+    assert!(gmax > 0.0);
+    let h = 1e-3;
+    let mut worst = 0.0f64;
+    let mut probe = tape.clone();
+    for i in 0..latent.len() {
+        let mut at = |d: f64| {
+            let mut l = latent.clone();
+            l[i] += d;
+            f(&l, &mut probe)
+        };
+        let num = (8.0 * (at(h) - at(-h)) - (at(2.0 * h) - at(-2.0 * h))) / (12.0 * h);
+        let rel = (g[i] - num).abs() / g[i].abs().max(num.abs()).max(1e-3 * gmax);
+        worst = worst.max(rel);
+    }
+    worst
+}
+
+fn small() -> NetworkConfig {
+    let mut c = NetworkConfig::experiment1();
+    c.layers.d = vec![7, 5, 4];
+    c.layers.z = vec![3, 2, 2];
+    c.layers.tau = vec![2.0, 3.0, 5.0];
+    c.layers.w = vec![0.3, 0.5, 0.8];
+    c.output.bins = 6;
+    c
+}
+
+#[test]
+fn plan_objective_gradient_initial_window_with_ttm() {
+    let e = run(&small(), 8, 2, true, 0.1, 1);
+    eprintln!("max rel err {e:.2e}");
+    assert!(e <= 1e-6, "{e}");
+}
+
+#[test]
+fn plan_objective_gradient_slid_window_strong_ttm() {
+    let e = run(&small(), 7, 2, false, 2.0, 2);
+    eprintln!("max rel err {e:.2e}");
+    assert!(e <= 1e-6, "{e}");
+}
+
+#[test]
+fn plan_objective_gradient_without_ttm_experiment1_sizes() {
+    let e = run(&NetworkConfig::experiment1(), 6, 1, true, 0.0, 3);
+    eprintln!("max rel err {e:.2e}");
+    assert!(e <= 1e-6, "{e}");
+}
