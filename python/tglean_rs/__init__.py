@@ -8,20 +8,29 @@ from tglean_rs._core import (
     __version__,
     CheckpointError,
     ConfigError,
+    GoalInferencer,
     Network,
     NetworkConfig,
     NonFiniteError,
+    Planner,
     RangeError,
     ShapeError,
+    StepResult,
 )
+from tglean_rs.episode import Episode, run_episode
 
 __all__ = [
     "__version__",
     "CheckpointError",
     "ConfigError",
+    "Episode",
+    "GoalInferencer",
     "Network",
     "NetworkConfig",
     "NonFiniteError",
+    "Planner",
     "RangeError",
     "ShapeError",
+    "StepResult",
+    "run_episode",
 ]

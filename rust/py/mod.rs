@@ -6,6 +6,7 @@ use pyo3::prelude::*;
 mod convert;
 mod errors;
 mod network;
+mod regress;
 mod world2d;
 
 /// The extension module `tglean_rs._core`.
@@ -14,6 +15,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", crate::VERSION)?;
     errors::register(m)?;
     network::register(m)?;
+    regress::register(m)?;
     world2d::register(m)?;
     Ok(())
 }

@@ -1,0 +1,125 @@
+"""Closed-loop episodes: a planner (or an observing goal inferencer) against the 2D world."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import List, Optional, Sequence
+
+import numpy as np
+
+from tglean_rs._core import GoalInferencer, Planner, StepResult
+
+
+@dataclass
+class Episode:
+    """What :func:`run_episode` returns. Arrays are per call (step) unless noted."""
+
+    positions: np.ndarray  # (steps + 1, 2): the start and every position after a move
+    observations: np.ndarray  # (steps, sensory dims): what each call observed
+    results: List[StepResult] = field(default_factory=list)
+    stopped: bool = False  # the stop rule fired (a reach arrived)
+
+    @property
+    def goal_x(self) -> np.ndarray:
+        return np.array([r.goal_x for r in self.results])
+
+    @property
+    def categories(self) -> List[Optional[str]]:
+        return [r.category for r in self.results]
+
+    @property
+    def distal_steps(self) -> np.ndarray:
+        return np.array([np.nan if r.distal_step is None else r.distal_step for r in self.results])
+
+    @property
+    def evidence_fe(self) -> np.ndarray:
+        return np.array([r.evidence_fe for r in self.results])
+
+    @property
+    def expected_fe(self) -> np.ndarray:
+        return np.array([r.expected_fe for r in self.results])
+
+    @property
+    def free_energy(self) -> np.ndarray:
+        return np.array([r.free_energy for r in self.results])
+
+    @property
+    def plans(self) -> np.ndarray:
+        return np.stack([r.plan for r in self.results])
+
+    @property
+    def final_position(self) -> np.ndarray:
+        return self.positions[-1]
+
+
+def run_episode(
+    agent,
+    world,
+    goal: Optional[Sequence[float]] = None,
+    max_steps: int = 100,
+    step_size: float = 0.025,
+    trajectory: Optional[np.ndarray] = None,
+    callback=None,
+) -> Episode:
+    """Runs ``agent`` against ``world`` (a :class:`tglean_rs.worlds.Mobile2D`) from its start.
+
+    - A :class:`Planner` observes (bearing, distance), plans toward ``goal`` (goal x, category)
+      and the agent moves ``step_size`` straight toward the plan's next position (the reference's
+      plan-following mode), until the stop rule fires or ``max_steps`` calls.
+    - A :class:`GoalInferencer` observes an agent that someone else drives: ``trajectory`` (steps,
+      2) gives the positions it moves through (the world resolves contact); one call per step.
+
+    ``callback(step, result)`` runs after every call; it may return False to stop.
+    """
+    from tglean_rs.worlds.mobile2d import from_polar
+
+    if isinstance(agent, Planner):
+        if goal is None:
+            raise ValueError("a Planner needs a goal (goal x, category)")
+        goal = np.asarray(goal, dtype=np.float64)
+        steps = max_steps
+    elif isinstance(agent, GoalInferencer):
+        if trajectory is None:
+            raise ValueError("a GoalInferencer observes a driven agent: give trajectory=(steps, 2) positions")
+        trajectory = np.asarray(trajectory, dtype=np.float64)
+        if trajectory.ndim != 2 or trajectory.shape[1] != 2:
+            raise ValueError(f"trajectory must be (steps, 2) positions, got shape {trajectory.shape}")
+        steps = min(max_steps, len(trajectory))
+    else:
+        raise TypeError(f"agent must be a Planner or a GoalInferencer, got {type(agent).__name__}")
+    if max_steps < 1:
+        raise ValueError("max_steps must be >= 1")
+    agent.reset()
+    world.reset()
+    positions = [np.asarray(world.position, dtype=np.float64)]
+    observations, results = [], []
+    stopped = False
+    for step in range(steps):
+        obs = np.asarray(world.observe(), dtype=np.float64)
+        observations.append(obs)
+        if isinstance(agent, Planner):
+            r = agent.step(obs, goal)
+        else:
+            r = agent.step(obs)
+        results.append(r)
+        if callback is not None and callback(step, r) is False:
+            break
+        if isinstance(agent, Planner):
+            if r.stop:
+                stopped = True
+                break
+            if r.next_sensory is None:
+                break
+            target = from_polar(r.next_sensory)
+        else:
+            if step + 1 >= len(trajectory):
+                break
+            target = trajectory[step + 1]
+        world.step_toward(float(target[0]), float(target[1]), step_size if isinstance(agent, Planner) else 1.0)
+        positions.append(np.asarray(world.position, dtype=np.float64))
+    return Episode(
+        positions=np.array(positions),
+        observations=np.array(observations),
+        results=results,
+        stopped=stopped,
+    )

@@ -1,0 +1,288 @@
+//! Python classes of the error-regression engine: `Planner`, `GoalInferencer` and the result of
+//! one call, `StepResult`.
+
+use numpy::PyArrayDyn;
+use pyo3::prelude::*;
+
+use super::convert::{array_f64, f64_array};
+use super::errors::{to_py, IntoPy};
+use super::network::PyNetwork;
+use crate::error::Error;
+use crate::pvrnn::adam::AdamConfig;
+use crate::regress::modes::{classify, GoalInferencer, ModeStep, Planner, Roles};
+use crate::regress::RegressConfig;
+
+/// One planning or inference call's outcome (arrays are numpy; the best sample's unless
+/// plural: `plans`, `free_energies`).
+#[pyclass(name = "StepResult", module = "tglean_rs._core", get_all)]
+pub struct PyStepResult {
+    /// Decoded window of the best sample (W, dims); rows from `past` on are the plan.
+    plan: Py<PyArrayDyn<f64>>,
+    /// Every sample's decoded window (samples, W, dims).
+    plans: Py<PyArrayDyn<f64>>,
+    /// Index of the sample with the lowest free energy.
+    best: usize,
+    /// F_plan of the best sample and of every sample.
+    free_energy: f64,
+    free_energies: Py<PyArrayDyn<f64>>,
+    /// Evidence FE (past rows) and expected FE (future rows) of the best sample, their
+    /// reconstruction parts and per-layer complexity (layers,).
+    evidence_fe: f64,
+    expected_fe: f64,
+    evidence_rec: f64,
+    expected_rec: f64,
+    evidence_kl: Py<PyArrayDyn<f64>>,
+    expected_kl: Py<PyArrayDyn<f64>>,
+    /// KL[q || N(0, 1)] per layer and window row (layers, W).
+    z_info: Py<PyArrayDyn<f64>>,
+    /// Distal probability per window row (W,), the accepted distal step (1-based global step or
+    /// None) and whether the stop rule fires.
+    distal_p: Option<Py<PyArrayDyn<f64>>>,
+    distal_step: Option<f64>,
+    stop: bool,
+    /// TTM gamma of the best sample.
+    gamma: f64,
+    /// Expected goal per window row (W, goal dims).
+    expected_goal: Py<PyArrayDyn<f64>>,
+    /// The expected goal at the current row: goal x, category ("reach", "cw", "ccw") and its
+    /// confidence (soft assignment to the three category values), Experiment 1's goal layout.
+    goal_x: f64,
+    category: Option<String>,
+    category_confidence: f64,
+    category_probs: Option<Py<PyArrayDyn<f64>>>,
+    /// The sensory prediction of the next step (the motor target), or None at the window's end.
+    next_sensory: Option<Py<PyArrayDyn<f64>>>,
+    /// Window bookkeeping: first row's global index, observed rows, current 1-based step.
+    window_start: usize,
+    past: usize,
+    current: usize,
+}
+
+#[pymethods]
+impl PyStepResult {
+    fn __repr__(&self) -> String {
+        format!(
+            "StepResult(current={}, category={:?}, goal_x={:.4}, distal_step={:?}, free_energy={:.4e})",
+            self.current, self.category, self.goal_x, self.distal_step, self.free_energy
+        )
+    }
+}
+
+fn result_to_py(py: Python<'_>, s: ModeStep, roles: &Roles) -> PyResult<PyStepResult> {
+    let r = &s.result;
+    let (w, dims, nl, b) = (r.window, r.dims, r.layers, r.best);
+    let plan: Vec<f64> = r.plan[b * w * dims..(b + 1) * w * dims].to_vec();
+    let row = |t: usize, d: usize| plan[t * dims + d];
+    let cur = r.past.saturating_sub(1);
+    let expected_goal: Vec<f64> = (0..w).flat_map(|t| roles.goal.iter().map(move |&d| (t, d))).map(|(t, d)| row(t, d)).collect();
+    let (goal_x, category, conf, probs) = match roles.goal.as_slice() {
+        [gx, gc] => {
+            let (name, p) = classify(row(cur, *gc));
+            let i = crate::regress::modes::CATEGORIES.iter().position(|c| c.0 == name).unwrap_or(0);
+            (row(cur, *gx), Some(name.to_string()), p[i], Some(array_f64(py, p.to_vec(), &[3])?.unbind()))
+        }
+        [gx, ..] => (row(cur, *gx), None, f64::NAN, None),
+        [] => (f64::NAN, None, f64::NAN, None),
+    };
+    let next_sensory = if r.past < w {
+        Some(array_f64(py, roles.sensory.iter().map(|&d| row(r.past, d)).collect(), &[roles.sensory.len()])?.unbind())
+    } else {
+        None
+    };
+    let ekl = r.evidence_kl[b * nl..(b + 1) * nl].to_vec();
+    let xkl = r.expected_kl[b * nl..(b + 1) * nl].to_vec();
+    Ok(PyStepResult {
+        plans: array_f64(py, r.plan.clone(), &[r.samples, w, dims])?.unbind(),
+        plan: array_f64(py, plan.clone(), &[w, dims])?.unbind(),
+        best: b,
+        free_energy: r.free_energy[b],
+        free_energies: array_f64(py, r.free_energy.clone(), &[r.samples])?.unbind(),
+        evidence_fe: r.evidence_rec[b] + ekl.iter().sum::<f64>(),
+        expected_fe: r.expected_rec[b] + xkl.iter().sum::<f64>(),
+        evidence_rec: r.evidence_rec[b],
+        expected_rec: r.expected_rec[b],
+        evidence_kl: array_f64(py, ekl, &[nl])?.unbind(),
+        expected_kl: array_f64(py, xkl, &[nl])?.unbind(),
+        z_info: array_f64(py, r.z_info[b * nl * w..(b + 1) * nl * w].to_vec(), &[nl, w])?.unbind(),
+        distal_p: if r.distal_p.is_empty() { None } else { Some(array_f64(py, r.distal_p[b * w..(b + 1) * w].to_vec(), &[w])?.unbind()) },
+        distal_step: s.distal_step,
+        stop: s.stop,
+        gamma: r.gamma[b],
+        expected_goal: array_f64(py, expected_goal, &[w, roles.goal.len()])?.unbind(),
+        goal_x,
+        category,
+        category_confidence: conf,
+        category_probs: probs,
+        next_sensory,
+        window_start: r.window_start,
+        past: r.past,
+        current: s.current,
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn make_config(window: usize, iterations: usize, lr: f64, samples: usize, ttm: f64, seed: u64, kappa: Option<f64>, distal_threshold: f64) -> RegressConfig {
+    RegressConfig {
+        window,
+        iterations,
+        adam: AdamConfig { lr, ..AdamConfig::default() },
+        kappa,
+        samples,
+        ttm,
+        marker_dim: None,
+        distal_threshold,
+        seed,
+    }
+}
+
+fn roles_for(net: &PyNetwork, sensory: Option<Vec<usize>>, goal: Option<Vec<usize>>, marker: Option<usize>, observed: Option<Vec<usize>>) -> PyResult<Roles> {
+    let dims = net.inner.arch.dims;
+    let base = match dims {
+        5 => Roles::experiment1(),
+        _ if sensory.is_none() || goal.is_none() => {
+            return Err(to_py(Error::InvalidArgument(format!(
+                "a {dims}-dim network needs sensory_dims and goal_dims (the defaults are Experiment 1's 5-dim layout)"
+            ))))
+        }
+        _ => Roles { sensory: vec![], goal: vec![], marker: None, inferred_from: vec![] },
+    };
+    let sensory = sensory.unwrap_or(base.sensory);
+    let inferred_from = observed.unwrap_or_else(|| sensory.clone());
+    Ok(Roles { sensory, goal: goal.unwrap_or(base.goal), marker: marker.or(base.marker), inferred_from })
+}
+
+/// Online goal-directed planning (paper Sec. 3.3) over a trained network.
+#[pyclass(name = "Planner", module = "tglean_rs._core")]
+pub struct PyPlanner {
+    inner: Planner,
+}
+
+#[pymethods]
+impl PyPlanner {
+    #[new]
+    #[pyo3(signature = (network, window = 70, iterations = 500, lr = 0.04, samples = 1, ttm = 0.0, seed = 0, kappa = None, distal_threshold = 0.5, sensory_dims = None, goal_dims = None, marker_dim = None))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        network: &PyNetwork,
+        window: usize,
+        iterations: usize,
+        lr: f64,
+        samples: usize,
+        ttm: f64,
+        seed: u64,
+        kappa: Option<f64>,
+        distal_threshold: f64,
+        sensory_dims: Option<Vec<usize>>,
+        goal_dims: Option<Vec<usize>>,
+        marker_dim: Option<usize>,
+    ) -> PyResult<Self> {
+        let roles = roles_for(network, sensory_dims, goal_dims, marker_dim, None)?;
+        let cfg = make_config(window, iterations, lr, samples, ttm, seed, kappa, distal_threshold);
+        Ok(Self { inner: Planner::new(&network.inner, cfg, roles).py_err()? })
+    }
+
+    /// Appends `observation` (the sensory dims) and plans toward `goal` (the goal dims, e.g.
+    /// (goal x, category) in Experiment 1). Releases the GIL while it optimises.
+    fn step(&mut self, py: Python<'_>, observation: &Bound<'_, PyAny>, goal: &Bound<'_, PyAny>) -> PyResult<PyStepResult> {
+        let (obs, _) = f64_array(observation, "observation", Some(1))?;
+        let (g, _) = f64_array(goal, "goal", Some(1))?;
+        let inner = &mut self.inner;
+        let s = py.detach(|| inner.step(&obs, &g)).py_err()?;
+        result_to_py(py, s, &self.inner.roles)
+    }
+
+    /// Starts a new episode (empty window, A = 0, the seed's noise).
+    fn reset(&mut self) {
+        self.inner.reset()
+    }
+
+    #[getter]
+    fn sensory_dims(&self) -> Vec<usize> {
+        self.inner.roles.sensory.clone()
+    }
+    #[getter]
+    fn goal_dims(&self) -> Vec<usize> {
+        self.inner.roles.goal.clone()
+    }
+    #[getter]
+    fn window(&self) -> usize {
+        self.inner.engine.cfg.window
+    }
+    #[getter]
+    fn observed(&self) -> usize {
+        self.inner.engine.observed()
+    }
+}
+
+/// Goal inference from observed sensory dims only (paper Sec. 3.4).
+#[pyclass(name = "GoalInferencer", module = "tglean_rs._core")]
+pub struct PyGoalInferencer {
+    inner: GoalInferencer,
+}
+
+#[pymethods]
+impl PyGoalInferencer {
+    #[new]
+    #[pyo3(signature = (network, window = 70, iterations = 500, lr = 0.04, samples = 1, seed = 0, kappa = None, distal_threshold = 0.5, observed_dims = None, goal_dims = None, marker_dim = None))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        network: &PyNetwork,
+        window: usize,
+        iterations: usize,
+        lr: f64,
+        samples: usize,
+        seed: u64,
+        kappa: Option<f64>,
+        distal_threshold: f64,
+        observed_dims: Option<Vec<usize>>,
+        goal_dims: Option<Vec<usize>>,
+        marker_dim: Option<usize>,
+    ) -> PyResult<Self> {
+        let roles = roles_for(network, observed_dims.clone(), goal_dims, marker_dim, observed_dims)?;
+        let cfg = make_config(window, iterations, lr, samples, 0.0, seed, kappa, distal_threshold);
+        Ok(Self { inner: GoalInferencer::new(&network.inner, cfg, roles).py_err()? })
+    }
+
+    /// Appends `observation` (the observed dims) and infers the goal.
+    fn step(&mut self, py: Python<'_>, observation: &Bound<'_, PyAny>) -> PyResult<PyStepResult> {
+        let (obs, _) = f64_array(observation, "observation", Some(1))?;
+        let inner = &mut self.inner;
+        let s = py.detach(|| inner.step(&obs)).py_err()?;
+        result_to_py(py, s, &self.inner.roles)
+    }
+
+    /// Runs over a recorded trajectory (steps, observed dims) from a fresh episode; returns the
+    /// per-step results. Checks for Ctrl-C between steps.
+    fn run(&mut self, py: Python<'_>, observations: &Bound<'_, PyAny>) -> PyResult<Vec<PyStepResult>> {
+        let (obs, shape) = f64_array(observations, "observations", Some(2))?;
+        let n = self.inner.roles.inferred_from.len();
+        if shape[1] != n {
+            return Err(to_py(Error::shape("observations", format!("(steps, {n})"), &shape)));
+        }
+        self.inner.reset();
+        let mut out = Vec::with_capacity(shape[0]);
+        for row in obs.chunks_exact(n) {
+            py.check_signals()?;
+            let inner = &mut self.inner;
+            let s = py.detach(|| inner.step(row)).py_err()?;
+            out.push(result_to_py(py, s, &self.inner.roles)?);
+        }
+        Ok(out)
+    }
+
+    fn reset(&mut self) {
+        self.inner.reset()
+    }
+
+    #[getter]
+    fn observed_dims(&self) -> Vec<usize> {
+        self.inner.roles.inferred_from.clone()
+    }
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyStepResult>()?;
+    m.add_class::<PyPlanner>()?;
+    m.add_class::<PyGoalInferencer>()?;
+    Ok(())
+}
