@@ -1,0 +1,325 @@
+//! The scripted teacher (spec "Goals and teaching trajectories"): inverse kinematics for both
+//! hands, phases approach -> grasp -> lift -> carry/place or swing, run in the physics world,
+//! so the data are what the simulated robot really did.
+//!
+//! The teacher plans a path for the *hand pair*: a centre point `c` (between the palms) and a
+//! half gap `w` (palm centre to `c`, along y); the left palm sits at `c + (0, w, 0)` facing -y,
+//! the right at `c - (0, w, 0)` facing +y, fingers forward and slightly down. The rotation
+//! about the palm normal (which tilts a held object) is only weakly constrained while carrying;
+//! while putting the object down the finger direction is pulled strongly back to the one it had
+//! at the grasp, so the object lands upright as it was picked up. `c` is [`GRASP_DZ`] above the
+//! object's centre. Between keyframes
+//! the path follows a minimum-jerk profile; every control step the hip angles follow from `c`
+//! (a fixed heuristic: lean toward and turn to the hands), then each arm is solved by
+//! [`super::ik::solve_arm`] (warm-started from the previous step) and the 14 angles are sent as
+//! motor targets. From and back to the home posture the targets blend in joint space.
+//!
+//! While the object is held, `c` is the object's desired centre and the teacher closes a slow
+//! loop on the measured object position (an integral correction, bounded to 5 cm), which
+//! removes the arm's sag and the grasp offset.
+//!
+//! Timing, in control steps of 0.1 s ([`SEQ_LEN`] = 100 rows, 10 s):
+//! - 0-2 hold home; 3-17 approach above the object (hands open); 18-25 descend;
+//!   26-31 close (the grasp forms on firm contact); 32-39 lift by 12 cm;
+//! - place: 40-59 carry above the goal; 60-67 lower onto the platform; 68-72 open the hands
+//!   (this releases the object); 73-80 raise the hands; 81-92 back to home; hold;
+//! - swing: 40-99 swing up and down about the lift point, 10 cm peak to peak, period 12 steps
+//!   (5 cycles; the amplitude ramps in over the first half period).
+
+use nalgebra::Vector3;
+
+use super::ik::{solve_arm, HandTarget, IkParams};
+use super::robot::{
+    clamp_to_limits, forward_kinematics, palm_frame, BASE, LEFT_ARM, LEFT_HAND, N_CMD, N_JOINTS,
+    RIGHT_ARM, RIGHT_HAND,
+};
+use super::scene::{goal_xy, rest_z_platform, OBJ_HALF_HEIGHT, OBJ_RADIUS, TABLE_TOP};
+use super::sim::{Goal, HumanoidWorld, Observation, HOME};
+use crate::error::Result;
+
+/// Rows per teaching trajectory (row 0 = the initial state, then one row per control step).
+pub const SEQ_LEN: usize = 100;
+/// Squeeze: the commanded half gap while grasping is the radius minus this (the motors press).
+pub const SQUEEZE: f64 = 0.012;
+/// Opening beyond the radius when approaching and after releasing.
+pub const OPEN: f64 = 0.06;
+/// The palms grasp this far above the object's centre (keeps the paddles clear of the table).
+pub const GRASP_DZ: f64 = 0.0;
+/// Lift height of the object above its rest height.
+pub const LIFT: f64 = 0.12;
+/// Swing amplitude (peak to peak) and period in control steps.
+pub const SWING_PP: f64 = 0.10;
+pub const SWING_PERIOD: usize = 12;
+
+/// Minimum-jerk interpolation factor for s in [0, 1].
+pub fn min_jerk(s: f64) -> f64 {
+    let s = s.clamp(0.0, 1.0);
+    s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
+}
+
+/// A hand-pair keyframe.
+#[derive(Debug, Clone, Copy)]
+struct Key {
+    t: usize,
+    c: Vector3<f64>,
+    w: f64,
+}
+
+/// Piecewise min-jerk path through keyframes (held before the first and after the last).
+fn path(keys: &[Key], t: usize) -> (Vector3<f64>, f64) {
+    if t <= keys[0].t {
+        return (keys[0].c, keys[0].w);
+    }
+    for k in keys.windows(2) {
+        if t <= k[1].t {
+            let s = min_jerk((t - k[0].t) as f64 / (k[1].t - k[0].t) as f64);
+            return (
+                k[0].c + (k[1].c - k[0].c) * s,
+                k[0].w + (k[1].w - k[0].w) * s,
+            );
+        }
+    }
+    let last = keys[keys.len() - 1];
+    (last.c, last.w)
+}
+
+/// The hip angles for hands centred at `c` (a fixed heuristic).
+pub fn hip_for(c: &Vector3<f64>) -> [f64; 2] {
+    let yaw = 0.6 * c.y.atan2(c.x - BASE[0]);
+    let pitch = 0.15 + 1.0 * (c.x - 0.2) + 0.6 * (0.15 - c.z);
+    [yaw.clamp(-0.5, 0.5), pitch.clamp(0.0, 0.65)]
+}
+
+/// Solves both arms for the hand pair (c, w); `q` is the warm start and the output.
+/// Returns the larger palm position error.
+/// `fingers`: (left, right) finger directions and their weight (`None`: the default,
+/// forward and slightly down, weakly weighted).
+pub fn solve_pair(
+    q: &mut [f64; N_JOINTS],
+    c: &Vector3<f64>,
+    w: f64,
+    fingers: Option<([Vector3<f64>; 2], f64)>,
+) -> f64 {
+    let hip = hip_for(c);
+    q[0] = hip[0];
+    q[1] = hip[1];
+    let mut params = IkParams::default();
+    let (fl, fr) = match fingers {
+        Some((f, weight)) => {
+            params.w_finger = weight;
+            (f[0], f[1])
+        }
+        None => {
+            let f = Vector3::new(1.0, 0.0, -0.15).normalize();
+            (f, f)
+        }
+    };
+    let rest = [
+        HOME[LEFT_ARM],
+        HOME[LEFT_ARM + 1],
+        HOME[LEFT_ARM + 2],
+        0.0,
+        0.0,
+        0.0,
+    ];
+    let left = HandTarget {
+        position: c + Vector3::new(0.0, w, 0.0),
+        normal: Vector3::new(0.0, -1.0, 0.0),
+        fingers: fl,
+    };
+    let right = HandTarget {
+        position: c - Vector3::new(0.0, w, 0.0),
+        normal: Vector3::new(0.0, 1.0, 0.0),
+        fingers: fr,
+    };
+    let el = solve_arm(q, LEFT_ARM, LEFT_HAND, &left, &rest, &params);
+    let er = solve_arm(q, RIGHT_ARM, RIGHT_HAND, &right, &rest, &params);
+    clamp_to_limits(&mut q[..]);
+    el.position_error.max(er.position_error)
+}
+
+/// The hand-pair centre and half gap of a posture (FK).
+pub fn pair_of(q: &[f64; N_JOINTS]) -> (Vector3<f64>, f64) {
+    let p = forward_kinematics(q);
+    let (l, _, _) = palm_frame(&p[LEFT_HAND], LEFT_HAND);
+    let (r, _, _) = palm_frame(&p[RIGHT_HAND], RIGHT_HAND);
+    ((l + r) / 2.0, (l - r).norm() / 2.0)
+}
+
+/// What the teacher recorded for one episode.
+#[derive(Debug, Clone)]
+pub struct Episode {
+    pub object_start: [f64; 2],
+    pub goal: Goal,
+    /// One observation per row ([`SEQ_LEN`] rows; row 0 before the first step).
+    pub observations: Vec<Observation>,
+    /// The 14 motor targets sent at each step (`SEQ_LEN - 1` rows).
+    pub targets: Vec<[f64; N_CMD]>,
+    /// (step, grasped?) grasp/release events.
+    pub grasp_events: Vec<(usize, bool)>,
+    /// Largest IK palm error over the episode, metres.
+    pub max_ik_error: f64,
+    /// IK palm error per step (0 on the joint-space blend back home), metres.
+    pub ik_errors: Vec<f64>,
+}
+
+/// Runs the teacher for one episode in a fresh world.
+pub fn run_episode(world: &mut HumanoidWorld) -> Result<Episode> {
+    let obs0 = world.observe();
+    let goal = world.goal();
+    let start = [obs0.object_position[0], obs0.object_position[1]];
+    let zg = TABLE_TOP + OBJ_HALF_HEIGHT + GRASP_DZ;
+    let r = OBJ_RADIUS;
+    let o = Vector3::new(start[0], start[1], zg);
+    let pre = o + Vector3::new(0.0, 0.0, 0.08);
+    let lifted = o + Vector3::new(0.0, 0.0, LIFT);
+    let mut keys = vec![
+        Key {
+            t: 17,
+            c: pre,
+            w: r + OPEN,
+        },
+        Key {
+            t: 25,
+            c: o,
+            w: r + OPEN,
+        },
+        Key {
+            t: 31,
+            c: o,
+            w: r - SQUEEZE,
+        },
+        Key {
+            t: 39,
+            c: lifted,
+            w: r - SQUEEZE,
+        },
+    ];
+    let mut back_home_from = None;
+    match goal {
+        Goal::Place(a) => {
+            let [gx, gy] = goal_xy(a);
+            let zp = rest_z_platform() + GRASP_DZ;
+            let above = Vector3::new(gx, gy, zp + 0.10);
+            let down = Vector3::new(gx, gy, zp + 0.003);
+            keys.push(Key {
+                t: 59,
+                c: above,
+                w: r - SQUEEZE,
+            });
+            keys.push(Key {
+                t: 67,
+                c: down,
+                w: r - SQUEEZE,
+            });
+            keys.push(Key {
+                t: 72,
+                c: down,
+                w: r + OPEN,
+            });
+            keys.push(Key {
+                t: 80,
+                c: down + Vector3::new(0.0, 0.0, 0.10),
+                w: r + OPEN,
+            });
+            back_home_from = Some(80);
+        }
+        Goal::Swing => {}
+    }
+
+    let mut q = HOME;
+    let mut observations = vec![obs0];
+    let mut targets = Vec::with_capacity(SEQ_LEN - 1);
+    let mut bias = Vector3::zeros();
+    let mut max_ik_error: f64 = 0.0;
+    let mut last_ik = HOME;
+    let mut grasp_fingers = None;
+    let mut ik_errors = Vec::with_capacity(SEQ_LEN - 1);
+    for t in 1..SEQ_LEN {
+        let (mut c, w) = match goal {
+            Goal::Swing if t > 39 => (swing_point(lifted, t), r - SQUEEZE),
+            _ => path(&keys, t),
+        };
+        let obs = world.observe();
+        let swinging = matches!(goal, Goal::Swing) && t > 39;
+        if obs.grasped && t > 31 && !swinging {
+            let p = Vector3::from(obs.object_position) + Vector3::new(0.0, 0.0, GRASP_DZ);
+            let desired_prev = path_or_swing(&keys, goal, lifted, t - 1);
+            bias += (desired_prev - p) * 0.5;
+            let n = bias.norm();
+            if n > 0.05 {
+                bias *= 0.05 / n;
+            }
+            c += bias;
+        } else if swinging {
+            // the correction is frozen while swinging (a lagging loop would amplify the swing)
+            c += bias;
+        } else if t <= 31 {
+            bias = Vector3::zeros();
+        }
+        let cmd: [f64; N_JOINTS] = match back_home_from {
+            Some(t0) if t > t0 => {
+                ik_errors.push(0.0);
+                let s = min_jerk((t - t0) as f64 / 12.0);
+                std::array::from_fn(|i| last_ik[i] + (HOME[i] - last_ik[i]) * s)
+            }
+            _ => {
+                if t == 32 {
+                    grasp_fingers = Some(finger_dirs(&q));
+                }
+                let fingers = match (goal, grasp_fingers) {
+                    (Goal::Place(_), Some(f)) if t > 59 => Some((f, 0.5)),
+                    _ => None,
+                };
+                let e = solve_pair(&mut q, &c, w, fingers);
+                max_ik_error = max_ik_error.max(e);
+                ik_errors.push(e);
+                last_ik = q;
+                if t <= 17 {
+                    let s = min_jerk((t - 2) as f64 / 15.0);
+                    std::array::from_fn(|i| HOME[i] + (q[i] - HOME[i]) * s)
+                } else {
+                    q
+                }
+            }
+        };
+        let tgt: [f64; N_CMD] = std::array::from_fn(|i| cmd[i]);
+        world.step(&tgt)?;
+        targets.push(tgt);
+        observations.push(world.observe());
+    }
+    Ok(Episode {
+        object_start: start,
+        goal,
+        observations,
+        targets,
+        grasp_events: world.grasp_events().to_vec(),
+        max_ik_error,
+        ik_errors,
+    })
+}
+
+fn path_or_swing(keys: &[Key], goal: Goal, lifted: Vector3<f64>, t: usize) -> Vector3<f64> {
+    match goal {
+        Goal::Swing if t > 39 => swing_point(lifted, t),
+        _ => path(keys, t).0,
+    }
+}
+
+/// The swing path: up and down about the lift point, `SWING_PP` peak to peak, the amplitude
+/// ramping in over the first half period.
+fn swing_point(lifted: Vector3<f64>, t: usize) -> Vector3<f64> {
+    let s = (t - 39) as f64;
+    let ph = 2.0 * std::f64::consts::PI * s / SWING_PERIOD as f64;
+    let ramp = (s / (SWING_PERIOD as f64 / 2.0)).min(1.0);
+    lifted + Vector3::new(0.0, 0.0, 0.5 * SWING_PP * ramp * ph.sin())
+}
+
+/// The two hands' finger directions of a posture (FK).
+fn finger_dirs(q: &[f64; N_JOINTS]) -> [Vector3<f64>; 2] {
+    let p = forward_kinematics(q);
+    [
+        palm_frame(&p[LEFT_HAND], LEFT_HAND).2,
+        palm_frame(&p[RIGHT_HAND], RIGHT_HAND).2,
+    ]
+}
