@@ -20,4 +20,4 @@ pub mod scene;
 pub mod sim;
 pub mod teacher;
 
-pub use sim::{Goal, HumanoidWorld, Observation, WorldConfig, CONTROL_HZ, SUBSTEPS};
+pub use sim::{Diagnostics, Goal, HumanoidWorld, Observation, WorldConfig, CONTROL_HZ, SUBSTEPS};

@@ -106,6 +106,17 @@ pub struct HumanoidWorld {
     rng: ChaCha8Rng,
     steps: usize,
     grasp_events: Vec<(usize, bool)>,
+    surfaces: [ColliderHandle; 2],
+    diag: Diagnostics,
+}
+
+/// Physics sanity measurements, worst case over every substep since the reset.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Diagnostics {
+    /// Deepest hand-object penetration, metres.
+    pub max_hand_penetration: f64,
+    /// Deepest object-table or object-platform penetration, metres.
+    pub max_surface_penetration: f64,
 }
 
 fn v3(v: [f64; 3]) -> Vector {
@@ -172,7 +183,7 @@ impl HumanoidWorld {
             InteractionGroups::new(G_SCENE, G_HANDS.union(G_OBJECT), InteractionTestMode::And);
         // table
         let table = pw.insert_body(RigidBodyBuilder::fixed());
-        pw.insert_collider(
+        let table_collider = pw.insert_collider(
             ColliderBuilder::cuboid(
                 ((TABLE_X[1] - TABLE_X[0]) / 2.0) as f32,
                 TABLE_HALF_Y as f32,
@@ -188,7 +199,7 @@ impl HumanoidWorld {
             Some(table),
         );
         // platform
-        pw.insert_collider(
+        let platform_collider = pw.insert_collider(
             ColliderBuilder::cuboid(
                 ((PLATFORM_X[1] - PLATFORM_X[0]) / 2.0) as f32,
                 PLATFORM_HALF_Y as f32,
@@ -339,6 +350,8 @@ impl HumanoidWorld {
             rng,
             steps: 0,
             grasp_events: Vec::new(),
+            surfaces: [table_collider, platform_collider],
+            diag: Diagnostics::default(),
         };
         let head = w.desired_head(0.0, 0.0);
         w.targets[HEAD_PAN] = head[0];
@@ -476,9 +489,27 @@ impl HumanoidWorld {
             self.set_motor(HEAD_TILT, head[1]);
             self.pw.step();
             self.update_grasp();
+            self.update_diagnostics();
         }
         self.steps += 1;
         Ok(())
+    }
+
+    /// Worst-case penetrations since the reset.
+    pub fn diagnostics(&self) -> Diagnostics {
+        self.diag
+    }
+
+    fn update_diagnostics(&mut self) {
+        let obj = &self.pw.colliders[self.object_collider];
+        for h in self.hands {
+            let p = penetration(&self.pw.colliders[h], obj);
+            self.diag.max_hand_penetration = self.diag.max_hand_penetration.max(p);
+        }
+        for c in self.surfaces {
+            let p = penetration(&self.pw.colliders[c], obj);
+            self.diag.max_surface_penetration = self.diag.max_surface_penetration.max(p);
+        }
     }
 
     fn update_grasp(&mut self) {

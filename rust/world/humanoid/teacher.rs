@@ -40,7 +40,7 @@ use crate::error::Result;
 /// Rows per teaching trajectory (row 0 = the initial state, then one row per control step).
 pub const SEQ_LEN: usize = 100;
 /// Squeeze: the commanded half gap while grasping is the radius minus this (the motors press).
-pub const SQUEEZE: f64 = 0.012;
+pub const SQUEEZE: f64 = 0.006;
 /// Opening beyond the radius when approaching and after releasing.
 pub const OPEN: f64 = 0.06;
 /// The palms grasp this far above the object's centre (keeps the paddles clear of the table).
@@ -159,6 +159,8 @@ pub struct Episode {
     pub grasp_events: Vec<(usize, bool)>,
     /// Largest IK palm error over the episode, metres.
     pub max_ik_error: f64,
+    /// Physics sanity measurements of the episode.
+    pub diagnostics: super::sim::Diagnostics,
     /// IK palm error per step (0 on the joint-space blend back home), metres.
     pub ik_errors: Vec<f64>,
 }
@@ -296,6 +298,7 @@ pub fn run_episode(world: &mut HumanoidWorld) -> Result<Episode> {
         grasp_events: world.grasp_events().to_vec(),
         max_ik_error,
         ik_errors,
+        diagnostics: world.diagnostics(),
     })
 }
 
