@@ -4,11 +4,13 @@
 use pyo3::prelude::*;
 
 mod errors;
+mod humanoid;
 
 /// The extension module `tglean_rs._core`.
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", crate::VERSION)?;
     errors::register(m)?;
+    humanoid::register(m)?;
     Ok(())
 }

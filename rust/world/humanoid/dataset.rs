@@ -1,5 +1,5 @@
 //! Dataset generation (spec "Goals and teaching trajectories"; paper Sec. 4.2: 120 grasp-place
-//! + 80 grasp-swing trajectories, object at a random workspace position, place goal uniform
+//! and 80 grasp-swing trajectories, object at a random workspace position, place goal uniform
 //! along the platform) and the generator report (success counts and every failure, with why).
 //!
 //! Sequence length [`SEQ_LEN`] = 100 rows at the control rate of 10 Hz (10 s; Experiment 1 used

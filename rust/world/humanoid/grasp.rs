@@ -16,6 +16,7 @@
 //!   surface below it (it is being put down: loosening the hands lets go, so the held hand does
 //!   not drag the object sideways), [`RELEASE_MARGIN`] in the air. Placing is therefore "lower the
 //!   object, then open the hands"; opening wide in the air drops it.
+//!
 //! Otherwise the object moves only by contact and gravity.
 
 /// Minimum normal force per hand for a firm grasp, newtons.

@@ -1,0 +1,65 @@
+"""Python face of the Experiment 2 world: API, errors, determinism, rendering."""
+
+import numpy as np
+import pytest
+
+from tglean_rs import NonFiniteError, RangeError, ShapeError
+from tglean_rs.worlds import humanoid
+
+
+def test_reset_step_observe():
+    h = humanoid.Humanoid((0.3, 0.05), 0.5)
+    o = h.observe()
+    assert o["joints"].shape == (14,) and o["head"].shape == (2,)
+    assert np.allclose(o["object_position"][:2], [0.3, 0.05], atol=1e-3)
+    home = humanoid.constants()["home"][:14]
+    for _ in range(3):
+        o = h.step(home)
+    assert h.steps == 3
+    assert not o["grasped"]
+    assert h.link_poses().shape == (16, 7)
+    o = h.reset((0.2, -0.1), "swing")
+    assert h.steps == 0 and abs(o["object_position"][1] + 0.1) < 1e-3
+
+
+def test_bad_input_raises_python_exceptions():
+    h = humanoid.Humanoid()
+    with pytest.raises(ShapeError):
+        h.step([0.0] * 13)
+    t = [0.0] * 14
+    t[2] = float("nan")
+    with pytest.raises(NonFiniteError):
+        h.step(t)
+    with pytest.raises(RangeError):
+        h.reset((1.0, 0.0), 0.0)
+    with pytest.raises(RangeError):
+        h.reset((0.3, 0.0), 2.0)
+    with pytest.raises(ValueError):
+        h.reset((0.3,), 0.0)
+    with pytest.raises(ValueError):
+        h.reset((0.3, 0.0), "dance")
+    with pytest.raises(ValueError):
+        humanoid.dataset(n_place=0, n_swing=0)
+
+
+def test_dataset_layout_determinism_and_replay():
+    d = humanoid.dataset(seed=5, n_place=2, n_swing=1)
+    assert d["raw"].shape == (3, 100, 20) and d["scaled"].shape == (3, 100, 20)
+    assert np.all(np.abs(d["scaled"]) <= 1.0)
+    assert np.allclose(humanoid.unscale(d["scaled"], d["lo"], d["hi"]), d["raw"])
+    assert d["goal"][2] is None and d["raw"][2, :, 19].max() == 0.0
+    assert all(d["success"]), d["report"]
+    d2 = humanoid.dataset(seed=5, n_place=2, n_swing=1, threads=1)
+    assert d["raw"].tobytes() == d2["raw"].tobytes()
+    # replaying the recorded targets reproduces the recorded joint angles exactly
+    frames = list(humanoid.replay(d, 0))
+    assert np.array_equal(frames[-1].observe()["joints"], d["raw"][0, -1, :14])
+
+
+def test_render_png_and_gif(tmp_path):
+    pytest.importorskip("matplotlib")
+    pytest.importorskip("PIL")
+    d = humanoid.dataset(seed=1, n_place=1, n_swing=0)
+    gif = tmp_path / "place.gif"
+    paths = humanoid.render_frames(humanoid.replay(d, 0), str(tmp_path), every=33, gif=str(gif))
+    assert len(paths) == 4 and gif.stat().st_size > 1000
