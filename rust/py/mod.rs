@@ -5,6 +5,7 @@ use pyo3::prelude::*;
 
 mod convert;
 mod errors;
+mod humanoid;
 mod network;
 mod regress;
 mod world2d;
@@ -17,5 +18,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     network::register(m)?;
     regress::register(m)?;
     world2d::register(m)?;
+    humanoid::register(m)?;
     Ok(())
 }

@@ -74,18 +74,36 @@ fn result_to_py(py: Python<'_>, s: ModeStep, roles: &Roles) -> PyResult<PyStepRe
     let plan: Vec<f64> = r.plan[b * w * dims..(b + 1) * w * dims].to_vec();
     let row = |t: usize, d: usize| plan[t * dims + d];
     let cur = r.past.saturating_sub(1);
-    let expected_goal: Vec<f64> = (0..w).flat_map(|t| roles.goal.iter().map(move |&d| (t, d))).map(|(t, d)| row(t, d)).collect();
+    let expected_goal: Vec<f64> = (0..w)
+        .flat_map(|t| roles.goal.iter().map(move |&d| (t, d)))
+        .map(|(t, d)| row(t, d))
+        .collect();
     let (goal_x, category, conf, probs) = match roles.goal.as_slice() {
         [gx, gc] => {
             let (name, p) = classify(row(cur, *gc));
-            let i = crate::regress::modes::CATEGORIES.iter().position(|c| c.0 == name).unwrap_or(0);
-            (row(cur, *gx), Some(name.to_string()), p[i], Some(array_f64(py, p.to_vec(), &[3])?.unbind()))
+            let i = crate::regress::modes::CATEGORIES
+                .iter()
+                .position(|c| c.0 == name)
+                .unwrap_or(0);
+            (
+                row(cur, *gx),
+                Some(name.to_string()),
+                p[i],
+                Some(array_f64(py, p.to_vec(), &[3])?.unbind()),
+            )
         }
         [gx, ..] => (row(cur, *gx), None, f64::NAN, None),
         [] => (f64::NAN, None, f64::NAN, None),
     };
     let next_sensory = if r.past < w {
-        Some(array_f64(py, roles.sensory.iter().map(|&d| row(r.past, d)).collect(), &[roles.sensory.len()])?.unbind())
+        Some(
+            array_f64(
+                py,
+                roles.sensory.iter().map(|&d| row(r.past, d)).collect(),
+                &[roles.sensory.len()],
+            )?
+            .unbind(),
+        )
     } else {
         None
     };
@@ -103,8 +121,17 @@ fn result_to_py(py: Python<'_>, s: ModeStep, roles: &Roles) -> PyResult<PyStepRe
         expected_rec: r.expected_rec[b],
         evidence_kl: array_f64(py, ekl, &[nl])?.unbind(),
         expected_kl: array_f64(py, xkl, &[nl])?.unbind(),
-        z_info: array_f64(py, r.z_info[b * nl * w..(b + 1) * nl * w].to_vec(), &[nl, w])?.unbind(),
-        distal_p: if r.distal_p.is_empty() { None } else { Some(array_f64(py, r.distal_p[b * w..(b + 1) * w].to_vec(), &[w])?.unbind()) },
+        z_info: array_f64(
+            py,
+            r.z_info[b * nl * w..(b + 1) * nl * w].to_vec(),
+            &[nl, w],
+        )?
+        .unbind(),
+        distal_p: if r.distal_p.is_empty() {
+            None
+        } else {
+            Some(array_f64(py, r.distal_p[b * w..(b + 1) * w].to_vec(), &[w])?.unbind())
+        },
         distal_step: s.distal_step,
         stop: s.stop,
         gamma: r.gamma[b],
@@ -121,11 +148,23 @@ fn result_to_py(py: Python<'_>, s: ModeStep, roles: &Roles) -> PyResult<PyStepRe
 }
 
 #[allow(clippy::too_many_arguments)]
-fn make_config(window: usize, iterations: usize, lr: f64, samples: usize, ttm: f64, seed: u64, kappa: Option<f64>, distal_threshold: f64) -> RegressConfig {
+fn make_config(
+    window: usize,
+    iterations: usize,
+    lr: f64,
+    samples: usize,
+    ttm: f64,
+    seed: u64,
+    kappa: Option<f64>,
+    distal_threshold: f64,
+) -> RegressConfig {
     RegressConfig {
         window,
         iterations,
-        adam: AdamConfig { lr, ..AdamConfig::default() },
+        adam: AdamConfig {
+            lr,
+            ..AdamConfig::default()
+        },
         kappa,
         samples,
         ttm,
@@ -135,7 +174,13 @@ fn make_config(window: usize, iterations: usize, lr: f64, samples: usize, ttm: f
     }
 }
 
-fn roles_for(net: &PyNetwork, sensory: Option<Vec<usize>>, goal: Option<Vec<usize>>, marker: Option<usize>, observed: Option<Vec<usize>>) -> PyResult<Roles> {
+fn roles_for(
+    net: &PyNetwork,
+    sensory: Option<Vec<usize>>,
+    goal: Option<Vec<usize>>,
+    marker: Option<usize>,
+    observed: Option<Vec<usize>>,
+) -> PyResult<Roles> {
     let dims = net.inner.arch.dims;
     let base = match dims {
         5 => Roles::experiment1(),
@@ -148,7 +193,12 @@ fn roles_for(net: &PyNetwork, sensory: Option<Vec<usize>>, goal: Option<Vec<usiz
     };
     let sensory = sensory.unwrap_or(base.sensory);
     let inferred_from = observed.unwrap_or_else(|| sensory.clone());
-    Ok(Roles { sensory, goal: goal.unwrap_or(base.goal), marker: marker.or(base.marker), inferred_from })
+    Ok(Roles {
+        sensory,
+        goal: goal.unwrap_or(base.goal),
+        marker: marker.or(base.marker),
+        inferred_from,
+    })
 }
 
 /// Online goal-directed planning (paper Sec. 3.3) over a trained network.
@@ -177,13 +227,29 @@ impl PyPlanner {
         marker_dim: Option<usize>,
     ) -> PyResult<Self> {
         let roles = roles_for(network, sensory_dims, goal_dims, marker_dim, None)?;
-        let cfg = make_config(window, iterations, lr, samples, ttm, seed, kappa, distal_threshold);
-        Ok(Self { inner: Planner::new(&network.inner, cfg, roles).py_err()? })
+        let cfg = make_config(
+            window,
+            iterations,
+            lr,
+            samples,
+            ttm,
+            seed,
+            kappa,
+            distal_threshold,
+        );
+        Ok(Self {
+            inner: Planner::new(&network.inner, cfg, roles).py_err()?,
+        })
     }
 
     /// Appends `observation` (the sensory dims) and plans toward `goal` (the goal dims, e.g.
     /// (goal x, category) in Experiment 1). Releases the GIL while it optimises.
-    fn step(&mut self, py: Python<'_>, observation: &Bound<'_, PyAny>, goal: &Bound<'_, PyAny>) -> PyResult<PyStepResult> {
+    fn step(
+        &mut self,
+        py: Python<'_>,
+        observation: &Bound<'_, PyAny>,
+        goal: &Bound<'_, PyAny>,
+    ) -> PyResult<PyStepResult> {
         let (obs, _) = f64_array(observation, "observation", Some(1))?;
         let (g, _) = f64_array(goal, "goal", Some(1))?;
         let inner = &mut self.inner;
@@ -238,9 +304,26 @@ impl PyGoalInferencer {
         goal_dims: Option<Vec<usize>>,
         marker_dim: Option<usize>,
     ) -> PyResult<Self> {
-        let roles = roles_for(network, observed_dims.clone(), goal_dims, marker_dim, observed_dims)?;
-        let cfg = make_config(window, iterations, lr, samples, 0.0, seed, kappa, distal_threshold);
-        Ok(Self { inner: GoalInferencer::new(&network.inner, cfg, roles).py_err()? })
+        let roles = roles_for(
+            network,
+            observed_dims.clone(),
+            goal_dims,
+            marker_dim,
+            observed_dims,
+        )?;
+        let cfg = make_config(
+            window,
+            iterations,
+            lr,
+            samples,
+            0.0,
+            seed,
+            kappa,
+            distal_threshold,
+        );
+        Ok(Self {
+            inner: GoalInferencer::new(&network.inner, cfg, roles).py_err()?,
+        })
     }
 
     /// Appends `observation` (the observed dims) and infers the goal.
@@ -253,11 +336,19 @@ impl PyGoalInferencer {
 
     /// Runs over a recorded trajectory (steps, observed dims) from a fresh episode; returns the
     /// per-step results. Checks for Ctrl-C between steps.
-    fn run(&mut self, py: Python<'_>, observations: &Bound<'_, PyAny>) -> PyResult<Vec<PyStepResult>> {
+    fn run(
+        &mut self,
+        py: Python<'_>,
+        observations: &Bound<'_, PyAny>,
+    ) -> PyResult<Vec<PyStepResult>> {
         let (obs, shape) = f64_array(observations, "observations", Some(2))?;
         let n = self.inner.roles.inferred_from.len();
         if shape[1] != n {
-            return Err(to_py(Error::shape("observations", format!("(steps, {n})"), &shape)));
+            return Err(to_py(Error::shape(
+                "observations",
+                format!("(steps, {n})"),
+                &shape,
+            )));
         }
         self.inner.reset();
         let mut out = Vec::with_capacity(shape[0]);
