@@ -110,7 +110,7 @@ fn tile<F: Real, const RB: usize, const CB: usize>(
             // SAFETY: (r0 + r, j) is inside X, checked once in gemm_body.
             let xv = unsafe { *x.data.get_unchecked((r0 + r) * x.rs + j * x.cs) };
             for c in 0..CB {
-                a[c] += xv * wr[c];
+                a[c] = F::madd(xv, wr[c], a[c]);
             }
         }
     }
@@ -126,18 +126,203 @@ fn tile<F: Real, const RB: usize, const CB: usize>(
     }
 }
 
+/// The f32 kernel in AVX2+FMA intrinsics: tiles of 4 rows x 16 columns (8 ymm accumulators),
+/// then 4 x 8, 4 x 4 and scalar columns; the same blocking as [`gemm_body`].
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn gemm_avx2(
-    m: usize,
-    k: usize,
-    n: usize,
-    x: Strided<f32>,
-    w: &[f32],
-    beta: f32,
-    y: &mut [f32],
-) {
-    gemm_body(m, k, n, x, w, beta, y)
+mod avx2 {
+    use super::Strided;
+    use std::arch::x86_64::*;
+
+    #[target_feature(enable = "avx2,fma")]
+    pub unsafe fn gemm(
+        m: usize,
+        k: usize,
+        n: usize,
+        x: Strided<f32>,
+        w: &[f32],
+        beta: f32,
+        y: &mut [f32],
+    ) {
+        super::check(m, k, n, &x, w, y);
+        const KC: usize = 256;
+        let mut k0 = 0;
+        let mut beta = beta;
+        while k0 < k || (k == 0 && k0 == 0) {
+            let kc = KC.min(k - k0);
+            let xp = x.data.as_ptr().add(k0 * x.cs);
+            let wp = w.as_ptr().add(k0 * n);
+            let mut r0 = 0;
+            while r0 < m {
+                let rb = if m - r0 >= 4 { 4 } else { 1 };
+                let mut c0 = 0;
+                while c0 < n {
+                    let left = n - c0;
+                    let cb = if left >= 16 { 16 } else { left.min(8) };
+                    match (rb, cb) {
+                        (4, 16) => tile4x16(r0, c0, kc, n, xp, x.rs, x.cs, wp, beta, y),
+                        (4, 8) => tile::<4, 1>(r0, c0, kc, n, xp, x.rs, x.cs, wp, beta, y),
+                        (1, 16) => tile::<1, 2>(r0, c0, kc, n, xp, x.rs, x.cs, wp, beta, y),
+                        (1, 8) => tile::<1, 1>(r0, c0, kc, n, xp, x.rs, x.cs, wp, beta, y),
+                        (4, c) => masked::<4>(r0, c0, c, kc, n, xp, x.rs, x.cs, wp, beta, y),
+                        (_, c) => masked::<1>(r0, c0, c, kc, n, xp, x.rs, x.cs, wp, beta, y),
+                    }
+                    c0 += cb;
+                }
+                r0 += rb;
+            }
+            k0 += kc;
+            beta = 1.0;
+            if k == 0 {
+                break;
+            }
+        }
+    }
+
+    /// The main tile, 4 rows x 16 columns, unrolled by hand so the 8 accumulators stay in
+    /// registers.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn tile4x16(
+        r0: usize,
+        c0: usize,
+        k: usize,
+        n: usize,
+        xp: *const f32,
+        rs: usize,
+        cs: usize,
+        wp: *const f32,
+        beta: f32,
+        y: &mut [f32],
+    ) {
+        let z = _mm256_setzero_ps();
+        let (mut a0, mut a1, mut b0, mut b1, mut c0v, mut c1v, mut d0, mut d1) =
+            (z, z, z, z, z, z, z, z);
+        let (x0, x1, x2, x3) = (
+            xp.add(r0 * rs),
+            xp.add((r0 + 1) * rs),
+            xp.add((r0 + 2) * rs),
+            xp.add((r0 + 3) * rs),
+        );
+        let mut wrow = wp.add(c0);
+        for j in 0..k {
+            let w0 = _mm256_loadu_ps(wrow);
+            let w1 = _mm256_loadu_ps(wrow.add(8));
+            let o = j * cs;
+            let v = _mm256_set1_ps(*x0.add(o));
+            a0 = _mm256_fmadd_ps(v, w0, a0);
+            a1 = _mm256_fmadd_ps(v, w1, a1);
+            let v = _mm256_set1_ps(*x1.add(o));
+            b0 = _mm256_fmadd_ps(v, w0, b0);
+            b1 = _mm256_fmadd_ps(v, w1, b1);
+            let v = _mm256_set1_ps(*x2.add(o));
+            c0v = _mm256_fmadd_ps(v, w0, c0v);
+            c1v = _mm256_fmadd_ps(v, w1, c1v);
+            let v = _mm256_set1_ps(*x3.add(o));
+            d0 = _mm256_fmadd_ps(v, w0, d0);
+            d1 = _mm256_fmadd_ps(v, w1, d1);
+            wrow = wrow.add(n);
+        }
+        let bv = _mm256_set1_ps(beta);
+        for (r, (lo, hi)) in [(a0, a1), (b0, b1), (c0v, c1v), (d0, d1)]
+            .into_iter()
+            .enumerate()
+        {
+            let yp = y.as_mut_ptr().add((r0 + r) * n + c0);
+            if beta == 0.0 {
+                _mm256_storeu_ps(yp, lo);
+                _mm256_storeu_ps(yp.add(8), hi);
+            } else {
+                _mm256_storeu_ps(yp, _mm256_fmadd_ps(bv, _mm256_loadu_ps(yp), lo));
+                _mm256_storeu_ps(
+                    yp.add(8),
+                    _mm256_fmadd_ps(bv, _mm256_loadu_ps(yp.add(8)), hi),
+                );
+            }
+        }
+    }
+
+    /// RB rows x (8 * NV) columns of Y in registers across the k loop.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn tile<const RB: usize, const NV: usize>(
+        r0: usize,
+        c0: usize,
+        k: usize,
+        n: usize,
+        xp: *const f32,
+        rs: usize,
+        cs: usize,
+        wp: *const f32,
+        beta: f32,
+        y: &mut [f32],
+    ) {
+        let mut acc = [[_mm256_setzero_ps(); NV]; RB];
+        for j in 0..k {
+            let wrow = wp.add(j * n + c0);
+            let mut wv = [_mm256_setzero_ps(); NV];
+            for (v, wvv) in wv.iter_mut().enumerate() {
+                *wvv = _mm256_loadu_ps(wrow.add(8 * v));
+            }
+            for (r, a) in acc.iter_mut().enumerate() {
+                let xv = _mm256_set1_ps(*xp.add((r0 + r) * rs + j * cs));
+                for v in 0..NV {
+                    a[v] = _mm256_fmadd_ps(xv, wv[v], a[v]);
+                }
+            }
+        }
+        let bv = _mm256_set1_ps(beta);
+        for (r, a) in acc.iter().enumerate() {
+            let yp = y.as_mut_ptr().add((r0 + r) * n + c0);
+            for (v, &av) in a.iter().enumerate() {
+                let out = if beta == 0.0 {
+                    av
+                } else {
+                    _mm256_fmadd_ps(bv, _mm256_loadu_ps(yp.add(8 * v)), av)
+                };
+                _mm256_storeu_ps(yp.add(8 * v), out);
+            }
+        }
+    }
+
+    /// RB rows x `cols` (< 8) columns: one ymm accumulator per row with masked loads/stores.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn masked<const RB: usize>(
+        r0: usize,
+        c0: usize,
+        cols: usize,
+        k: usize,
+        n: usize,
+        xp: *const f32,
+        rs: usize,
+        cs: usize,
+        wp: *const f32,
+        beta: f32,
+        y: &mut [f32],
+    ) {
+        let mask = _mm256_cmpgt_epi32(
+            _mm256_set1_epi32(cols as i32),
+            _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+        );
+        let mut acc = [_mm256_setzero_ps(); RB];
+        for j in 0..k {
+            let wv = _mm256_maskload_ps(wp.add(j * n + c0), mask);
+            for (r, a) in acc.iter_mut().enumerate() {
+                let xv = _mm256_set1_ps(*xp.add((r0 + r) * rs + j * cs));
+                *a = _mm256_fmadd_ps(xv, wv, *a);
+            }
+        }
+        let bv = _mm256_set1_ps(beta);
+        for (r, &a) in acc.iter().enumerate() {
+            let yp = y.as_mut_ptr().add((r0 + r) * n + c0);
+            let out = if beta == 0.0 {
+                a
+            } else {
+                _mm256_fmadd_ps(bv, _mm256_maskload_ps(yp, mask), a)
+            };
+            _mm256_maskstore_ps(yp, mask, out);
+        }
+    }
 }
 
 /// Y = X W + beta Y for f32 with the AVX2+FMA build of the kernel when the CPU has it.
@@ -153,7 +338,7 @@ pub fn gemm_f32(
     #[cfg(target_arch = "x86_64")]
     if super::fastmath::has_avx2_fma() {
         // SAFETY: the CPU supports AVX2 and FMA (checked above).
-        return unsafe { gemm_avx2(m, k, n, x, w, beta, y) };
+        return unsafe { avx2::gemm(m, k, n, x, w, beta, y) };
     }
     gemm_body(m, k, n, x, w, beta, y)
 }
@@ -161,6 +346,41 @@ pub fn gemm_f32(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn f32_kernel_matches_the_generic_one() {
+        for (m, k, n) in [
+            (1, 60, 60),
+            (27, 60, 60),
+            (70, 6, 60),
+            (5, 300, 21),
+            (9, 17, 50),
+            (6, 600, 2),
+            (4, 0, 3),
+        ] {
+            let x: Vec<f32> = (0..m * k)
+                .map(|i| ((i * 7 % 13) as f32 - 6.0) * 0.1)
+                .collect();
+            let w: Vec<f32> = (0..k * n)
+                .map(|i| ((i * 5 % 11) as f32 - 5.0) * 0.2)
+                .collect();
+            for (rs, cs) in [(k, 1), (1, m)] {
+                for beta in [0.0f32, 1.0, 0.5] {
+                    let y0: Vec<f32> = (0..m * n).map(|i| (i % 3) as f32).collect();
+                    let (mut a, mut b) = (y0.clone(), y0.clone());
+                    let xs = Strided { data: &x, rs, cs };
+                    gemm_f32(m, k, n, xs, &w, beta, &mut a);
+                    gemm_body(m, k, n, xs, &w, beta, &mut b);
+                    for (p, q) in a.iter().zip(&b) {
+                        assert!(
+                            (p - q).abs() <= 1e-4 * (1.0 + q.abs()),
+                            "{m}x{k}x{n}: {p} vs {q}"
+                        );
+                    }
+                }
+            }
+        }
+    }
 
     #[test]
     fn matches_a_plain_loop_for_every_tile_shape_and_stride() {

@@ -47,7 +47,7 @@ pub fn atb_acc<F: Real>(k: usize, m: usize, n: usize, a: &[F], b: &[F], c: &mut 
 /// (measured shape by shape with `cargo run --release --example gemm_shapes`).
 #[inline]
 fn route<F: Real>(m: usize, k: usize, n: usize, x: Strided<F>, w: &[F], beta: F, y: &mut [F]) {
-    if m <= 64 {
+    if m <= 512 {
         F::gemm(m, k, n, x, w, beta, y)
     } else {
         F::gemm_packed(m, k, n, x, w, beta, y)

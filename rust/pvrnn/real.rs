@@ -15,6 +15,9 @@ pub trait Real:
     fn c(v: f64) -> Self;
     /// As f64 (for reporting).
     fn f64(self) -> f64;
+    /// a * b + c: fused for f32 (the kernels' AVX2+FMA builds turn it into one instruction),
+    /// plain for f64 (whose libm fma would be slow; f64 serves the gradient checks).
+    fn madd(a: Self, b: Self, c: Self) -> Self;
     /// In-place tanh of a slice (vectorised for f32, libm for f64).
     fn tanh_slice(x: &mut [Self]);
     /// In-place exp of a slice (vectorised for f32, libm for f64).
@@ -51,6 +54,10 @@ impl Real for f32 {
     #[inline]
     fn f64(self) -> f64 {
         self as f64
+    }
+    #[inline(always)]
+    fn madd(a: Self, b: Self, c: Self) -> Self {
+        a.mul_add(b, c)
     }
     fn tanh_slice(x: &mut [Self]) {
         super::fastmath::tanh_f32(x)
@@ -109,6 +116,10 @@ impl Real for f64 {
     #[inline]
     fn f64(self) -> f64 {
         self
+    }
+    #[inline(always)]
+    fn madd(a: Self, b: Self, c: Self) -> Self {
+        a * b + c
     }
     fn tanh_slice(x: &mut [Self]) {
         x.iter_mut().for_each(|v| *v = v.tanh());
