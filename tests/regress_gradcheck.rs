@@ -68,7 +68,7 @@ fn run(cfg: &NetworkConfig, steps: usize, batch: usize, initial: bool, k: f64, s
             marker_dim: marker,
         }),
     };
-    let mut f = |lat: &[f64], tape: &mut Tape<f64>| {
+    let f = |lat: &[f64], tape: &mut Tape<f64>| {
         forward_posterior(&arch, &wt, lat, tape);
         plan_loss(&arch, &coding, tape, &po)
     };

@@ -8,6 +8,159 @@ class NonFiniteError(ValueError): ...
 class RangeError(ValueError): ...
 class CheckpointError(ValueError): ...
 
+# --- PV-RNN (rust/py/network.rs) ---
+from os import PathLike
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
+
+import numpy as _np
+import numpy.typing as _npt
+
+_Path = Union[str, "PathLike[str]"]
+_F32 = _npt.NDArray[_np.float32]
+_F64 = _npt.NDArray[_np.float64]
+
+class NetworkConfig:
+    """Network sizes (bottom layer first), meta-priors, softmax coding, training settings."""
+
+    @staticmethod
+    def experiment1() -> NetworkConfig: ...
+    @staticmethod
+    def experiment2() -> NetworkConfig: ...
+    @staticmethod
+    def from_toml(path: _Path) -> NetworkConfig: ...
+    @staticmethod
+    def from_toml_str(text: str) -> NetworkConfig: ...
+    def to_toml(self) -> str: ...
+    @property
+    def d(self) -> List[int]: ...
+    @property
+    def z(self) -> List[int]: ...
+    @property
+    def tau(self) -> List[float]: ...
+    @property
+    def w(self) -> List[float]: ...
+    @property
+    def w1(self) -> float: ...
+    @property
+    def dims(self) -> int: ...
+    @property
+    def bins(self) -> int: ...
+    @property
+    def raw_range(self) -> Tuple[float, float]: ...
+
+class Network:
+    """A PV-RNN: train, generate, save/load, import of LibPvrnn checkpoints."""
+
+    def __init__(self, config: NetworkConfig, seed: int = 0) -> None: ...
+    @staticmethod
+    def from_libpvrnn(directory: _Path, config: Optional[NetworkConfig] = None) -> Network: ...
+    @staticmethod
+    def load(path: _Path) -> Network: ...
+    def save(self, path: _Path, optimizer: bool = True) -> None: ...
+    def train(
+        self,
+        data: _npt.ArrayLike,
+        epochs: Optional[int] = None,
+        callback: Optional[Callable[[int, float, List[float]], Optional[bool]]] = None,
+        callback_every: int = 100,
+        progress: bool = False,
+        checkpoint: Optional[_Path] = None,
+        save_every: int = 0,
+    ) -> Dict[str, Any]:
+        """Returns {"epoch": list[int], "rec_err": (epochs,), "kld": (epochs, layers)}."""
+    def posterior(self, eps_scale: float = 1.0, seed: int = 0) -> Dict[str, Any]:
+        """{"x", "softmax", "layers": [{"d", "mu_p", "sigma_p", "mu_q", "sigma_q", "kl"}]}."""
+    def prior(self, steps: int, eps_scale: float = 1.0, seed: int = 0, samples: int = 1) -> Dict[str, Any]:
+        """{"x", "softmax", "layers": [{"d", "mu_p", "sigma_p"}]}."""
+    def parameters(self) -> Dict[str, _F32]: ...
+    def latent(self) -> List[Tuple[_F32, _F32]]: ...
+    @property
+    def config(self) -> NetworkConfig: ...
+    @property
+    def epoch(self) -> int: ...
+    @property
+    def seed(self) -> int: ...
+    @property
+    def n_params(self) -> int: ...
+
+# --- error regression (rust/py/regress.rs) ---
+class StepResult:
+    """One planning/inference call; the best sample's arrays unless plural."""
+
+    plan: _F64
+    plans: _F64
+    best: int
+    free_energy: float
+    free_energies: _F64
+    evidence_fe: float
+    expected_fe: float
+    evidence_rec: float
+    expected_rec: float
+    evidence_kl: _F64
+    expected_kl: _F64
+    z_info: _F64
+    distal_p: Optional[_F64]
+    distal_step: Optional[float]
+    stop: bool
+    gamma: float
+    expected_goal: _F64
+    goal_x: float
+    category: Optional[str]
+    category_confidence: float
+    category_probs: Optional[_F64]
+    next_sensory: Optional[_F64]
+    window_start: int
+    past: int
+    current: int
+
+class Planner:
+    def __init__(
+        self,
+        network: Network,
+        window: int = 70,
+        iterations: int = 500,
+        lr: float = 0.04,
+        samples: int = 1,
+        ttm: float = 0.0,
+        seed: int = 0,
+        kappa: Optional[float] = None,
+        distal_threshold: float = 0.5,
+        sensory_dims: Optional[Sequence[int]] = None,
+        goal_dims: Optional[Sequence[int]] = None,
+        marker_dim: Optional[int] = None,
+    ) -> None: ...
+    def step(self, observation: _npt.ArrayLike, goal: _npt.ArrayLike) -> StepResult: ...
+    def reset(self) -> None: ...
+    @property
+    def sensory_dims(self) -> List[int]: ...
+    @property
+    def goal_dims(self) -> List[int]: ...
+    @property
+    def window(self) -> int: ...
+    @property
+    def observed(self) -> int: ...
+
+class GoalInferencer:
+    def __init__(
+        self,
+        network: Network,
+        window: int = 70,
+        iterations: int = 500,
+        lr: float = 0.04,
+        samples: int = 1,
+        seed: int = 0,
+        kappa: Optional[float] = None,
+        distal_threshold: float = 0.5,
+        observed_dims: Optional[Sequence[int]] = None,
+        goal_dims: Optional[Sequence[int]] = None,
+        marker_dim: Optional[int] = None,
+    ) -> None: ...
+    def step(self, observation: _npt.ArrayLike) -> StepResult: ...
+    def run(self, observations: _npt.ArrayLike) -> List[StepResult]: ...
+    def reset(self) -> None: ...
+    @property
+    def observed_dims(self) -> List[int]: ...
+
 # --- 2D mobile agent world (rust/py/world2d.rs) ---
 import numpy as np
 import numpy.typing as npt

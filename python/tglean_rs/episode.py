@@ -14,8 +14,9 @@ from tglean_rs._core import GoalInferencer, Planner, StepResult
 class Episode:
     """What :func:`run_episode` returns. Arrays are per call (step) unless noted."""
 
-    positions: np.ndarray  # (steps + 1, 2): the start and every position after a move
-    observations: np.ndarray  # (steps, sensory dims): what each call observed
+    positions: np.ndarray  # (moves + 1, 2): the start and every position after a move
+    observations: np.ndarray  # (calls, sensory dims): what each call observed (a stopping call
+    # observes without moving, so calls = moves + 1 then)
     results: List[StepResult] = field(default_factory=list)
     stopped: bool = False  # the stop rule fired (a reach arrived)
 

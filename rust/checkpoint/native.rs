@@ -29,8 +29,14 @@ fn floats(b: &[u8]) -> Vec<f32> {
         .collect()
 }
 
-/// Serialises a network to checkpoint bytes.
+/// Serialises a network to checkpoint bytes (with its optimiser state when it has one).
 pub fn to_bytes(net: &Network) -> Result<Vec<u8>> {
+    to_bytes_with(net, true)
+}
+
+/// Serialises a network; `optimizer = false` leaves the Adam state out (a smaller file for
+/// shipping or planning; training resumes from it with fresh moments).
+pub fn to_bytes_with(net: &Network, optimizer: bool) -> Result<Vec<u8>> {
     let mut owned: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::new();
     for (name, range, shape) in net.arch.tensors() {
         owned.push((name, shape, bytes(&net.weights[range])));
@@ -52,7 +58,7 @@ pub fn to_bytes(net: &Network) -> Result<Vec<u8>> {
             owned.push((format!("layer{}.A_sigma", l + 1), shape, bytes(&sg)));
         }
     }
-    if let Some(ts) = &net.train_state {
+    if let Some(ts) = net.train_state.as_ref().filter(|_| optimizer) {
         meta.insert("adam_weights_t".to_string(), ts.adam_w.t.to_string());
         meta.insert("adam_latent_t".to_string(), ts.adam_a.t.to_string());
         for (name, v) in [
@@ -83,6 +89,11 @@ fn st_err(e: safetensors::SafeTensorError) -> Error {
 /// Writes a checkpoint atomically (the previous file survives a crash mid-save).
 pub fn save(net: &Network, path: &Path) -> Result<()> {
     write_atomic(path, &to_bytes(net)?)
+}
+
+/// [`save`] with or without the optimiser state.
+pub fn save_with(net: &Network, path: &Path, optimizer: bool) -> Result<()> {
+    write_atomic(path, &to_bytes_with(net, optimizer)?)
 }
 
 /// Reads a checkpoint written by [`save`].

@@ -218,10 +218,12 @@ impl PyNetwork {
     }
 
     /// Writes the checkpoint (config, weights, A, optimiser state, epoch, seed, version)
-    /// atomically: a crash mid-save leaves the previous file intact.
-    fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
+    /// atomically: a crash mid-save leaves the previous file intact. `optimizer=False` leaves
+    /// the Adam state out (a third of the size; further training restarts its moments).
+    #[pyo3(signature = (path, optimizer = true))]
+    fn save(&self, py: Python<'_>, path: PathBuf, optimizer: bool) -> PyResult<()> {
         let net = &self.inner;
-        py.detach(|| checkpoint::save(net, &path)).py_err()
+        py.detach(|| checkpoint::native::save_with(net, &path, optimizer)).py_err()
     }
 
     /// Reads a checkpoint written by `save`.

@@ -74,9 +74,9 @@ pub fn add_ttm_grad<F: Real>(
     let w = p.len();
     let gamma = ttm_gamma(p);
     let (units, bins) = (coding.units(), coding.bins);
-    for t in 1..w {
+    for (t, &pt) in p.iter().enumerate().skip(1) {
         let r = t as f64 / (w - 1) as f64;
-        let dm = k * p[t] * (r - gamma) / temperature;
+        let dm = k * pt * (r - gamma) / temperature;
         let base = (t * batch + b) * units + marker_dim * bins;
         for i in 0..bins {
             gx[base + i] += F::c(dm * coding.decode_weight(i));

@@ -1,0 +1,136 @@
+"""The regression engine through the Python API: closed-loop reaching and goal inference with
+the authors' network and with a network trained by this project, batched samples, bad input."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import tglean_rs
+from tglean_rs import GoalInferencer, Network, NetworkConfig, Planner, run_episode
+from tglean_rs.worlds import Mobile2D, mobile2d
+
+SHIPPED = Path(tglean_rs.__file__).parent / "data" / "exp1b.tgl"
+
+
+@pytest.fixture(scope="module")
+def authors_net(reference_dir):
+    return Network.from_libpvrnn(reference_dir / "parameters", NetworkConfig.experiment1())
+
+
+@pytest.fixture(scope="module")
+def our_net():
+    if not SHIPPED.exists():
+        pytest.skip(f"{SHIPPED} (the shipped 1B network) is not in this checkout")
+    return Network.load(SHIPPED)
+
+
+def reach(net, gx, seed=0):
+    ep = run_episode(Planner(net, seed=seed), Mobile2D(), goal=(gx, 1.0), max_steps=80)
+    return ep, float(np.hypot(*(ep.final_position - (gx, 0.9))))
+
+
+def infer_reach(net, row):
+    data = mobile2d.dataset("gi_reach", seed=0)
+    results = GoalInferencer(net).run(data[row, :, :2])
+    return results, float(data[row, 0, 2])
+
+
+def test_closed_loop_reach_authors_network(authors_net):
+    ep, err = reach(authors_net, 0.35)
+    assert ep.stopped, "the stop rule never fired"
+    assert err <= 0.02, err
+    # One observation per call; the stopping call does not move: moves + 1 positions.
+    assert ep.positions.shape == (len(ep.results), 2) and ep.observations.shape == (len(ep.results), 2)
+    assert all(c == "reach" for c in ep.categories[-5:])
+    assert np.isfinite(ep.free_energy).all() and np.isfinite(ep.expected_fe).all()
+
+
+def test_goal_inference_reach_left_authors_network(authors_net):
+    results, true_x = infer_reach(authors_net, 0)
+    last = results[-1]
+    assert last.category == "reach", last
+    assert abs(last.goal_x - true_x) <= 0.03, (last.goal_x, true_x)
+
+
+def test_closed_loop_reach_our_network(our_net):
+    _, err = reach(our_net, 0.35)
+    assert err <= 0.02, err
+
+
+def test_goal_inference_reach_left_our_network(our_net):
+    results, true_x = infer_reach(our_net, 0)
+    assert results[-1].category == "reach"
+    assert abs(results[-1].goal_x - true_x) <= 0.03, (results[-1].goal_x, true_x)
+
+
+def small_net():
+    cfg = NetworkConfig.from_toml_str(
+        "[layers]\nd=[10,6]\nz=[2,2]\ntau=[2.0,4.0]\nw=[0.001,0.001]\n[output]\ndims=5\n"
+    )
+    net = Network(cfg, seed=0)
+    net.train(mobile2d.dataset("lr8"), epochs=3)
+    return net
+
+
+def test_step_result_fields_and_batched_samples():
+    net = small_net()
+    p = Planner(net, window=70, iterations=5, samples=4, seed=1)
+    r = p.step([-0.6747, 0.6403], [0.4, 1.0])
+    assert r.plans.shape == (4, 70, 5) and r.plan.shape == (70, 5)
+    assert r.best == int(np.argmin(r.free_energies))
+    assert np.isclose(r.free_energy, r.free_energies[r.best])
+    assert np.isclose(r.free_energy, r.evidence_fe + r.expected_fe + 0.0 * r.gamma)
+    assert r.z_info.shape == (2, 70) and np.all(r.z_info >= -1e-9)
+    assert r.distal_p.shape == (70,) and np.isclose(r.distal_p.sum(), 1.0)
+    assert r.expected_goal.shape == (70, 2) and r.next_sensory.shape == (2,)
+    assert r.category in ("reach", "cw", "ccw") and 0 <= r.category_confidence <= 1
+    assert (r.window_start, r.past, r.current) == (0, 1, 1)
+    # Same seed, same result; another seed, another.
+    q = Planner(net, window=70, iterations=5, samples=4, seed=1).step([-0.6747, 0.6403], [0.4, 1.0])
+    assert np.array_equal(q.plans, r.plans)
+    s = Planner(net, window=70, iterations=5, samples=4, seed=2).step([-0.6747, 0.6403], [0.4, 1.0])
+    assert not np.array_equal(s.plans, r.plans)
+
+
+def test_window_slides_after_half():
+    net = small_net()
+    p = Planner(net, window=10, iterations=2)
+    for i in range(7):
+        r = p.step([-0.6747, 0.6403], [0.4, 1.0])
+    assert (r.window_start, r.past, r.current) == (2, 5, 7)
+
+
+def test_ttm_adds_gamma_to_the_free_energy():
+    net = small_net()
+    r = Planner(net, iterations=3, ttm=0.1).step([-0.6747, 0.6403], [0.4, 1.0])
+    parts = r.evidence_fe + r.expected_fe + 0.1 * r.gamma
+    assert np.isclose(r.free_energy, parts) and 0 <= r.gamma <= 1
+
+
+def test_bad_planner_inputs():
+    net = small_net()
+    p = Planner(net, iterations=2)
+    with pytest.raises(tglean_rs.ShapeError, match="observation"):
+        p.step([0.1, 0.2, 0.3], [0.4, 1.0])
+    with pytest.raises(tglean_rs.ShapeError, match="goal"):
+        p.step([0.1, 0.2], [0.4])
+    with pytest.raises(tglean_rs.NonFiniteError, match="observation"):
+        p.step([np.nan, 0.2], [0.4, 1.0])
+    with pytest.raises(tglean_rs.RangeError, match="goal"):
+        p.step([0.1, 0.2], [0.4, 2.0])
+    with pytest.raises(ValueError, match="iterations"):
+        Planner(net, iterations=0)
+    with pytest.raises(ValueError, match="samples"):
+        Planner(net, samples=0)
+    with pytest.raises(ValueError, match="window"):
+        Planner(net, window=1)
+    with pytest.raises(ValueError, match="lr"):
+        Planner(net, lr=-1.0)
+    gi = GoalInferencer(net, iterations=2)
+    with pytest.raises(tglean_rs.ShapeError, match="observations"):
+        gi.run(np.zeros((5, 3)))
+    with pytest.raises(TypeError):
+        run_episode(object(), Mobile2D(), goal=(0.4, 1.0))
+    with pytest.raises(ValueError, match="goal"):
+        run_episode(p, Mobile2D())
