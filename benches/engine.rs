@@ -13,7 +13,9 @@ use tglean_rs::regress::RegressConfig;
 /// Smooth in-range training data of the Experiment 1 shape (no file needed).
 fn data(n_seq: usize, steps: usize, net: &Network) -> Dataset {
     let raw: Vec<f64> = (0..n_seq * steps * 5)
-        .map(|i| 0.9 * ((i % 5) as f64 + 0.07 * (i / 5) as f64 + 0.3 * (i / (5 * steps)) as f64).sin())
+        .map(|i| {
+            0.9 * ((i % 5) as f64 + 0.07 * (i / 5) as f64 + 0.3 * (i / (5 * steps)) as f64).sin()
+        })
         .collect();
     Dataset::new(raw, [n_seq, steps, 5], &net.coding).unwrap()
 }
@@ -25,9 +27,11 @@ fn train_epoch(c: &mut Criterion) {
         let mut net = Network::new(NetworkConfig::experiment1(), 0).unwrap();
         let d = data(n_seq, steps, &net);
         let mut trainer = Trainer::new(&mut net, &d).unwrap();
-        g.bench_with_input(BenchmarkId::new("exp1", format!("{n_seq}x{steps}")), &(), |b, _| {
-            b.iter(|| trainer.epoch(&mut net))
-        });
+        g.bench_with_input(
+            BenchmarkId::new("exp1", format!("{n_seq}x{steps}")),
+            &(),
+            |b, _| b.iter(|| trainer.epoch(&mut net)),
+        );
     }
     g.finish();
 }
@@ -39,7 +43,12 @@ fn planner(window: usize, samples: usize, iterations: usize) -> Planner {
     for _ in 0..5 {
         t.epoch(&mut net);
     }
-    let cfg = RegressConfig { window, samples, iterations, ..RegressConfig::experiment1() };
+    let cfg = RegressConfig {
+        window,
+        samples,
+        iterations,
+        ..RegressConfig::experiment1()
+    };
     Planner::new(&net, cfg, Roles::experiment1()).unwrap()
 }
 
@@ -49,9 +58,11 @@ fn plan_iteration(c: &mut Criterion) {
     // A call with 10 iterations; criterion reports per call, divide by 10 for one iteration.
     for (window, samples) in [(70, 1), (35, 1), (140, 1), (70, 32)] {
         let mut p = planner(window, samples, 10);
-        g.bench_with_input(BenchmarkId::new("10_iterations", format!("w{window}_b{samples}")), &(), |b, _| {
-            b.iter(|| p.step(&[-0.6747, 0.6403], &[0.35, 1.0]).unwrap())
-        });
+        g.bench_with_input(
+            BenchmarkId::new("10_iterations", format!("w{window}_b{samples}")),
+            &(),
+            |b, _| b.iter(|| p.step(&[-0.6747, 0.6403], &[0.35, 1.0]).unwrap()),
+        );
     }
     g.finish();
 }

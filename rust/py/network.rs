@@ -223,7 +223,8 @@ impl PyNetwork {
     #[pyo3(signature = (path, optimizer = true))]
     fn save(&self, py: Python<'_>, path: PathBuf, optimizer: bool) -> PyResult<()> {
         let net = &self.inner;
-        py.detach(|| checkpoint::native::save_with(net, &path, optimizer)).py_err()
+        py.detach(|| checkpoint::native::save_with(net, &path, optimizer))
+            .py_err()
     }
 
     /// Reads a checkpoint written by `save`.

@@ -366,3 +366,95 @@ impl Regressor {
         res
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::NetworkConfig;
+
+    fn engine(window: usize, samples: usize) -> Regressor {
+        let mut cfg = NetworkConfig::experiment1();
+        cfg.layers.d = vec![6, 4];
+        cfg.layers.z = vec![2, 2];
+        cfg.layers.tau = vec![2.0, 4.0];
+        cfg.layers.w = vec![0.01, 0.01];
+        let net = Network::new(cfg, 0).unwrap();
+        let rc = RegressConfig {
+            window,
+            samples,
+            iterations: 1,
+            ..RegressConfig::experiment1()
+        };
+        Regressor::new(&net, rc).unwrap()
+    }
+
+    /// mask[t][dim] of sample `b`.
+    fn masks(e: &Regressor, b: usize) -> Vec<Vec<f32>> {
+        let (dims, batch) = (e.arch.dims, e.cfg.samples);
+        (0..e.cfg.window)
+            .map(|t| e.mask[(t * batch + b) * dims..(t * batch + b + 1) * dims].to_vec())
+            .collect()
+    }
+
+    #[test]
+    fn planning_masks_observed_rows_and_goal_on_every_row() {
+        let mut e = engine(8, 2);
+        let obs = [Some(-0.6), Some(0.6), None, None, None];
+        let goal = [None, None, Some(0.4), Some(1.0), None];
+        for _ in 0..3 {
+            e.step(&obs, &goal).unwrap();
+        }
+        for b in 0..2 {
+            let m = masks(&e, b);
+            for (t, row) in m.iter().enumerate() {
+                let want: [f32; 5] = if t < 3 {
+                    [1., 1., 1., 1., 0.]
+                } else {
+                    [0., 0., 1., 1., 0.]
+                };
+                assert_eq!(row.as_slice(), want, "row {t}");
+            }
+        }
+        // The goal's targets sit on future rows too; unobserved blocks are zero.
+        let units = e.arch.units();
+        let bins = e.arch.bins;
+        let future = &e.targets[(7 * 2) * units..(7 * 2 + 1) * units];
+        assert!((future[2 * bins..3 * bins].iter().sum::<f32>() - 1.0).abs() < 1e-5);
+        assert!(future[..2 * bins].iter().all(|&v| v == 0.0));
+    }
+
+    #[test]
+    fn inference_masks_only_observed_exteroception() {
+        let mut e = engine(6, 1);
+        let obs = [Some(-0.6), Some(0.6), None, None, None];
+        let none = [None; 5];
+        for _ in 0..5 {
+            e.step(&obs, &none).unwrap();
+        }
+        // W = 6: past grows to 3, then slides: after 5 observations start = 2, past = 3.
+        assert_eq!((e.pos.start, e.pos.past), (2, 3));
+        for (t, row) in masks(&e, 0).iter().enumerate() {
+            let want: [f32; 5] = if t < 3 { [1., 1., 0., 0., 0.] } else { [0.; 5] };
+            assert_eq!(row.as_slice(), want, "row {t}");
+        }
+        assert!(!e.tape.initial);
+    }
+
+    #[test]
+    fn bad_rows_are_rejected() {
+        let mut e = engine(6, 1);
+        assert!(matches!(
+            e.step(&[None; 4], &[None; 5]),
+            Err(Error::Shape { .. })
+        ));
+        assert!(matches!(
+            e.step(&[Some(f64::NAN), None, None, None, None], &[None; 5]),
+            Err(Error::NonFinite { .. })
+        ));
+        assert!(matches!(
+            e.step(&[None; 5], &[Some(3.0), None, None, None, None]),
+            Err(Error::OutOfRange { .. })
+        ));
+        assert_eq!(e.observed(), 0, "a rejected row is not appended");
+    }
+}
