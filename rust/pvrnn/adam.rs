@@ -57,13 +57,16 @@ impl<F: Real> Adam<F> {
         let c2 = F::c(1.0 / (1.0 - cfg.beta2.powi(t)));
         let (lr, eps) = (F::c(cfg.lr), F::c(cfg.eps));
         let (one_b1, one_b2) = (F::one() - b1, F::one() - b2);
-        for i in 0..params.len() {
-            let g = grads[i];
-            let m = b1 * self.m[i] + one_b1 * g;
-            let v = b2 * self.v[i] + one_b2 * g * g;
-            self.m[i] = m;
-            self.v[i] = v;
-            params[i] -= lr * (m * c1) / ((v * c2).sqrt() + eps);
+        let lr1 = lr * c1;
+        for (((p, &g), m), v) in params
+            .iter_mut()
+            .zip(grads)
+            .zip(&mut self.m)
+            .zip(&mut self.v)
+        {
+            *m = b1 * *m + one_b1 * g;
+            *v = b2 * *v + one_b2 * g * g;
+            *p -= lr1 * *m / ((*v * c2).sqrt() + eps);
         }
     }
 }

@@ -23,11 +23,11 @@ pub fn forward_posterior<F: Real>(arch: &Arch, wt: &[F], latent: &[F], tape: &mu
         let lt = &mut lower[l];
         let above = upper.first().map(|u| &u.d[batch * arch.layers[l + 1].d..]);
         let (rmu, rsig) = arch.latent_slots(rows, l);
-        posterior_z(&latent[rmu], &latent[rsig], lt);
+        posterior_z(&latent[rmu], &latent[rsig.clone()], lt);
         layer_inputs(arch, l, w, rows, above, lt);
         recursion(arch, l, w, steps, batch, lt);
         prior_rows(arch, l, w, rows, batch, tape.initial, lt);
-        kl_rows(arch.layers[l].z, lt);
+        kl_rows(arch.layers[l].z, &latent[rsig], lt);
     }
     output(arch, w, tape);
 }
@@ -172,8 +172,8 @@ fn prior_rows<F: Real>(
     exp_into(&lt.s_p, &mut lt.sigma_p);
 }
 
-/// KL[q || p] per row, summed over units (eq. 11).
-pub(crate) fn kl_rows<F: Real>(z: usize, lt: &mut LayerTape<F>) {
+/// KL[q || p] per row, summed over units (eq. 11); `a_sigma` = log sigma_q.
+fn kl_rows<F: Real>(z: usize, a_sigma: &[F], lt: &mut LayerTape<F>) {
     let half = F::c(0.5);
     for (r, kl) in lt.kl.iter_mut().enumerate() {
         let mut acc = F::zero();
@@ -181,8 +181,8 @@ pub(crate) fn kl_rows<F: Real>(z: usize, lt: &mut LayerTape<F>) {
             let sq = lt.sigma_q[j];
             let sp = lt.sigma_p[j];
             let diff = lt.mu_q[j] - lt.mu_p[j];
-            // log(sigma_p / sigma_q) = s_p - log sigma_q
-            acc += lt.s_p[j] - sq.ln() + (diff * diff + sq * sq) / (F::c(2.0) * sp * sp) - half;
+            // log(sigma_p / sigma_q) = s_p - A_sigma
+            acc += lt.s_p[j] - a_sigma[j] + (diff * diff + sq * sq) / (F::c(2.0) * sp * sp) - half;
         }
         *kl = acc;
     }
@@ -286,6 +286,7 @@ fn output<F: Real>(arch: &Arch, w: &[F], tape: &mut Tape<F>) {
 }
 
 /// Softmax over each block of `bins` logits; writes probabilities and each block's log-sum-exp.
+/// The exponentials run as one vectorised pass over all blocks.
 pub fn softmax_blocks<F: Real>(bins: usize, logits: &[F], x: &mut [F], lse: &mut [F]) {
     for ((o, p), l) in logits
         .chunks_exact(bins)
@@ -293,15 +294,18 @@ pub fn softmax_blocks<F: Real>(bins: usize, logits: &[F], x: &mut [F], lse: &mut
         .zip(lse.iter_mut())
     {
         let m = o.iter().fold(F::neg_infinity(), |a, &b| a.max(b));
-        let mut sum = F::zero();
         for (pi, &oi) in p.iter_mut().zip(o) {
-            *pi = (oi - m).exp();
-            sum += *pi;
+            *pi = oi - m;
         }
+        *l = m;
+    }
+    F::exp_slice(x);
+    for (p, l) in x.chunks_exact_mut(bins).zip(lse.iter_mut()) {
+        let sum: F = p.iter().copied().sum();
         let inv = F::one() / sum;
         for pi in p.iter_mut() {
             *pi *= inv;
         }
-        *l = m + sum.ln();
+        *l += sum.ln();
     }
 }
