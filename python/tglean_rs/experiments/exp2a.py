@@ -1,0 +1,190 @@
+"""Experiment 2A (paper Sec. 4.2.1): goal-directed plan generation and execution on the
+simulated humanoid.
+
+- Grasp-place: ``n_place`` random goal positions g_alpha ~ U(-1, 1) along the platform and random
+  object positions in the workspace (continuous draws from ``seed``: not in the teaching set; the
+  distance to the nearest teaching goal/start is reported). The planner runs online for 99 control
+  steps (the teaching length), the world then settles 10 steps with the last targets held.
+  NRMSD = RMS over trials of the distance (x, y) between the object's final centre and the goal
+  point, divided by the teaching data's goal range along the platform (metres).
+- Grasp-swing: ``n_swing`` random object positions; NRMSD of the swinging phase (rows 40-99, the
+  teacher's swing phase) of the 14 measured joint angles against the closest teaching swing
+  trajectory (same rows), each joint normalised by its range over the teaching data.
+
+Motor target = unscale(next_sensory[:14]) + the squeeze offset estimated from the teaching data
+(``humanoid_loop.squeeze_offset_from_data``; ``offset=False`` to send the bare prediction).
+The simulation waits for the planner (the physics step follows each planning call), so the
+accuracy numbers do not depend on the machine's speed; the planning and physics step times are
+measured and reported against the 0.1 s control period.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from typing import Optional
+
+import numpy as np
+
+from tglean_rs.experiments import humanoid_loop as hl
+from tglean_rs.worlds import humanoid as hw
+
+SWING_ROWS = (40, 100)
+
+
+def _planner(net, iterations, seed):
+    import tglean_rs
+
+    return tglean_rs.Planner(net, window=100, iterations=iterations, lr=0.1, samples=1, seed=seed,
+                             sensory_dims=list(range(16)), goal_dims=hl.GOAL_DIMS,
+                             marker_dim=hl.MARKER_DIM)
+
+
+def swing_nrmsd(joints: np.ndarray, teach_raw: np.ndarray, rng_lo: np.ndarray, rng_hi: np.ndarray,
+                rows=SWING_ROWS):
+    """(NRMSD to the closest teaching trajectory, its index) for measured ``joints`` (>= 100, 14)
+    against ``teach_raw`` (n, 100, >= 14)."""
+    a, b = rows
+    span = (rng_hi[:14] - rng_lo[:14])
+    d = (joints[None, a:b, :14] - teach_raw[:, a:b, :14]) / span
+    e = np.sqrt((d ** 2).mean(axis=(1, 2)))
+    j = int(np.argmin(e))
+    return float(e[j]), j
+
+
+def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing: int = 3,
+        seed: int = 0, iterations: int = 100, steps: int = 99, offset: bool = True,
+        gif: bool = True, data: Optional[dict] = None, scaling: Optional[dict] = None,
+        verbose: bool = True) -> dict:
+    import tglean_rs
+
+    t_start = time.time()
+    if network is None or isinstance(network, str):
+        net_path = network or hl.SHIPPED_NET
+        net = tglean_rs.Network.load(net_path)
+    else:
+        net, net_path = network, None
+    data = data if data is not None else hl.teaching_data()
+    raw = np.asarray(data["raw"])
+    lo, hi = (np.asarray(scaling["lo"]), np.asarray(scaling["hi"])) if scaling else (np.asarray(data["lo"]), np.asarray(data["hi"]))
+    goals_t = np.array([np.nan if g is None else g for g in data["goal"]], float)
+    place_idx, swing_idx = np.where(~np.isnan(goals_t))[0], np.where(np.isnan(goals_t))[0]
+    starts = np.asarray(data["object_start"])
+    dmin, dmax = raw.reshape(-1, raw.shape[-1]).min(0), raw.reshape(-1, raw.shape[-1]).max(0)
+    c = hw.constants()
+    goal_range_m = (np.nanmax(goals_t) - np.nanmin(goals_t)) * c["goal_y_max"]
+    off = hl.squeeze_offset_from_data(data) if offset else None
+    rng = np.random.default_rng(seed + 2000)
+    s_lo, s_hi = starts.min(0), starts.max(0)
+
+    rows, timings = [], []
+    gif_path = None
+    place_err = []
+    for k in range(n_place):
+        g = float(rng.uniform(-1, 1))
+        xy = rng.uniform(s_lo, s_hi)
+        w = hw.Humanoid(xy, g)
+        frames = [] if (gif and k == 0) else None
+        t0 = time.time()
+        res = hl.run_closed_loop(_planner(net, iterations, seed + k), w, g, lo, hi, steps=steps,
+                                 target_offset=off, frames=frames)
+        p = res.object_position[-1]
+        gx, gy = c["goal_x"], g * c["goal_y_max"]
+        err = float(np.hypot(p[0] - gx, p[1] - gy))
+        place_err.append(err)
+        timings.append(res.timing())
+        on_platform = bool(c["platform_x"][0] <= p[0] <= c["platform_x"][1] and abs(p[1]) <= c["platform_half_y"]
+                           and p[2] > c["platform_height"])
+        row = {"kind": "place", "trial": k, "goal": g, "object_x": xy[0], "object_y": xy[1],
+               "nearest_teach_goal": float(np.nanmin(np.abs(goals_t - g))),
+               "nearest_teach_start_m": float(np.min(np.linalg.norm(starts - xy, axis=1))),
+               "final_x": p[0], "final_y": p[1], "final_z": p[2], "goal_px": gx, "goal_py": gy,
+               "error_m": err, "error_y_m": float(abs(p[1] - gy)), "on_platform": on_platform,
+               "grasp_events": str(res.grasp_events), "stopped_at": res.stopped_at,
+               "distal_step": res.distal_step[-1] if res.distal_step else None,
+               "plan_mean_s": timings[-1]["plan_mean_s"], "physics_mean_s": timings[-1]["physics_mean_s"],
+               "wall_s": time.time() - t0}
+        rows.append(row)
+        if verbose:
+            print(f"place {k}: goal {g:+.3f} obj ({xy[0]:.3f},{xy[1]:+.3f}) final ({p[0]:.3f},{p[1]:+.3f},{p[2]:.3f}) "
+                  f"err {100 * err:.2f} cm events {res.grasp_events} plan {timings[-1]['plan_mean_s'] * 1e3:.0f} ms", flush=True)
+        if frames:
+            os.makedirs(out_dir, exist_ok=True)
+            snaps = [hl.Snapshot(P, o, g) for P, o in frames]
+            gif_path = os.path.join(out_dir, "place_episode.gif")
+            hw.render_frames(snaps, os.path.join(out_dir, "frames"), every=5, gif=gif_path, prefix="place")
+    swing_err = []
+    for k in range(n_swing):
+        xy = rng.uniform(s_lo, s_hi)
+        w = hw.Humanoid(xy, "swing")
+        t0 = time.time()
+        res = hl.run_closed_loop(_planner(net, iterations, seed + 100 + k), w, "swing", lo, hi,
+                                 steps=steps, target_offset=off, settle_steps=0)
+        timings.append(res.timing())
+        if len(res.joints) >= SWING_ROWS[1]:
+            e, j = swing_nrmsd(res.joints, raw[swing_idx], dmin, dmax)
+            j = int(swing_idx[j])
+        else:
+            e, j = float("nan"), -1
+        swing_err.append(e)
+        held = bool(res.grasped[SWING_ROWS[0]:].all()) if len(res.grasped) > SWING_ROWS[0] else False
+        z = res.object_position[:, 2]
+        rows.append({"kind": "swing", "trial": k, "goal": None, "object_x": xy[0], "object_y": xy[1],
+                     "nearest_teach_goal": None,
+                     "nearest_teach_start_m": float(np.min(np.linalg.norm(starts - xy, axis=1))),
+                     "final_x": res.object_position[-1, 0], "final_y": res.object_position[-1, 1],
+                     "final_z": res.object_position[-1, 2], "swing_nrmsd": e, "closest_teach": j,
+                     "held_through_swing": held,
+                     "object_z_pp_swing": float(z[SWING_ROWS[0]:].max() - z[SWING_ROWS[0]:].min()) if len(z) > SWING_ROWS[0] else None,
+                     "grasp_events": str(res.grasp_events), "stopped_at": res.stopped_at,
+                     "plan_mean_s": timings[-1]["plan_mean_s"], "physics_mean_s": timings[-1]["physics_mean_s"],
+                     "wall_s": time.time() - t0})
+        if verbose:
+            print(f"swing {k}: obj ({xy[0]:.3f},{xy[1]:+.3f}) NRMSD {e:.5f} (closest teach {j}) held {held} "
+                  f"events {res.grasp_events}", flush=True)
+    plan = np.array([t["plan_mean_s"] for t in timings]) if timings else np.array([np.nan])
+    phys = np.array([t["physics_mean_s"] for t in timings]) if timings else np.array([np.nan])
+    summary = {
+        "network": net_path, "network_epoch": None, "seed": seed, "iterations": iterations,
+        "window": 100, "lr": 0.1, "steps": steps, "squeeze_offset": off.tolist() if off is not None else None,
+        "place_nrmsd": float(np.sqrt(np.mean(np.square(place_err))) / goal_range_m) if place_err else None,
+        "place_rms_error_m": float(np.sqrt(np.mean(np.square(place_err)))) if place_err else None,
+        "goal_range_m": float(goal_range_m),
+        "place_on_platform": int(sum(r["on_platform"] for r in rows if r["kind"] == "place")),
+        "swing_nrmsd": float(np.mean(swing_err)) if swing_err else None,
+        "swing_nrmsd_each": swing_err,
+        "timing": {"plan_mean_s": float(plan.mean()), "physics_mean_s": float(phys.mean()),
+                   "plan_max_s": float(max(t["plan_max_s"] for t in timings)) if timings else None,
+                   "physics_max_s": float(max(t["physics_max_s"] for t in timings)) if timings else None,
+                   "period_s": hw.CONTROL_PERIOD},
+        "paper": {"place_nrmsd": 0.10053, "swing_nrmsd": 0.01514},
+        "gif": gif_path, "wall_s": time.time() - t_start,
+    }
+    hl.write_results(out_dir, "exp2a", rows, summary)
+    if verbose:
+        print(f"2A: place NRMSD {summary['place_nrmsd']} (paper 0.10053), swing NRMSD {summary['swing_nrmsd']} (paper 0.01514)")
+    return summary
+
+
+def main(argv=None):
+    import argparse
+
+    ap = argparse.ArgumentParser(description="Experiment 2A on the simulated humanoid")
+    ap.add_argument("--network", default=None, help="checkpoint (default: the shipped network)")
+    ap.add_argument("--out", default="results/exp2a")
+    ap.add_argument("--n-place", type=int, default=10)
+    ap.add_argument("--n-swing", type=int, default=3)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--iterations", type=int, default=100)
+    ap.add_argument("--steps", type=int, default=99)
+    ap.add_argument("--no-offset", action="store_true")
+    ap.add_argument("--no-gif", action="store_true")
+    ap.add_argument("--quick", action="store_true", help="1 place + 1 swing, 20 iterations")
+    a = ap.parse_args(argv)
+    if a.quick:
+        a.n_place, a.n_swing, a.iterations = 1, 1, 20
+    run(a.network, a.out, a.n_place, a.n_swing, a.seed, a.iterations, a.steps, not a.no_offset, not a.no_gif)
+
+
+if __name__ == "__main__":
+    main()

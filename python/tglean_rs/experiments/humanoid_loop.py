@@ -1,0 +1,299 @@
+"""Closed-loop helper for Experiment 2: the planner drives the simulated humanoid online.
+
+Each control step (0.1 s, 10 Hz): observe 14 joint angles + 2 head angles, scale them with the
+teaching data's ``lo``/``hi``, run one planning call (``Planner.step``: a fixed number of error
+regression iterations), unscale the next row's predicted joints -> 14 motor targets, step the
+physics world once. Per step the wall-clock time of the planning call and of the physics step are
+measured; the loop reports them against the control period.
+
+Bounding the planning iterations by the control period: ``Planner`` takes a fixed iteration count
+at construction (no per-call budget in the API), so :func:`calibrate_iterations` measures the cost
+of one iteration on this machine and picks the largest count (at most the paper's 100) whose
+planning step plus physics step fits into the period with a safety margin. With
+``realtime=True`` the loop also paces itself to the wall clock (sleeps the rest of each period)
+and counts overruns.
+
+Motor target: the teaching data record *measured* joint angles; while holding the object they show
+the hands touching it, not squeezing it, and the world's grasp rule needs a commanded squeeze (see
+``rust/world/humanoid/grasp.rs``). ``target_offset`` (14 radians, or a callable of the predicted
+row) is added to the unscaled prediction; :func:`squeeze_offset_from_data` estimates it from the
+teaching data (commanded minus measured, per joint, over the rows where the object is held).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable, List, Optional, Sequence, Union
+
+import numpy as np
+
+from tglean_rs.worlds import humanoid as hw
+
+N_SENSORY = 16  # 14 joints + head pan/tilt
+GOAL_DIMS = [16, 17, 18]
+MARKER_DIM = 19
+
+
+def goal_vector(goal) -> np.ndarray:
+    """The 3-dim goal (g_alpha, place, swing) of a place position in [-1, 1] or ``"swing"``."""
+    if goal is None or (isinstance(goal, str) and goal == "swing"):
+        return np.array([0.0, 0.0, 1.0])
+    return np.array([float(goal), 1.0, 0.0])
+
+
+def sensory_row(obs: dict, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """An observation dict -> the 16 scaled sensory values."""
+    raw = np.concatenate([np.asarray(obs["joints"], float), np.asarray(obs["head"], float)])
+    return -1.0 + 2.0 * (raw - lo[:N_SENSORY]) / (hi[:N_SENSORY] - lo[:N_SENSORY])
+
+
+def unscale_joints(pred: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Scaled predicted joints (14) -> radians."""
+    return lo[:14] + (np.asarray(pred[:14], float) + 1.0) * 0.5 * (hi[:14] - lo[:14])
+
+
+def squeeze_offset_from_data(data: dict, rows=(33, 58)) -> np.ndarray:
+    """Mean (commanded target at row t-1) - (measured joints at row t) per joint over the rows
+    where the teacher holds the object (default rows 33-58, between grasp and putting down),
+    grasp-place and grasp-swing trajectories alike: the part of the command that the measured
+    angles do not show (squeeze and gravity sag)."""
+    raw, tg = np.asarray(data["raw"]), np.asarray(data["targets"])
+    a, b = rows
+    diff = tg[:, a - 1:b, :] - raw[:, a:b + 1, :14]
+    return diff.reshape(-1, 14).mean(0)
+
+
+@dataclass
+class LoopResult:
+    """What :func:`run_closed_loop` returns (per control step unless noted)."""
+
+    joints: np.ndarray  # (steps + 1, 14) measured joint angles, radians
+    head: np.ndarray  # (steps + 1, 2)
+    targets: np.ndarray  # (steps, 14) motor targets sent
+    object_position: np.ndarray  # (steps + 1, 3)
+    grasped: np.ndarray  # (steps + 1,) bool
+    plan_seconds: np.ndarray  # (steps,)
+    physics_seconds: np.ndarray  # (steps,)
+    distal_step: List[Optional[float]] = field(default_factory=list)
+    expected_goal: np.ndarray = None  # (steps, 3) at the current row
+    free_energy: np.ndarray = None  # (steps,)
+    evidence_fe: np.ndarray = None
+    expected_fe: np.ndarray = None
+    plans: Optional[np.ndarray] = None  # (steps, W, dims) if keep_plans
+    stopped_at: Optional[int] = None  # step at which the stop rule first fired
+    overruns: int = 0  # steps whose planning + physics exceeded the period
+    period: float = hw.CONTROL_PERIOD
+    grasp_events: list = field(default_factory=list)
+
+    @property
+    def step_seconds(self) -> np.ndarray:
+        return self.plan_seconds + self.physics_seconds
+
+    def timing(self) -> dict:
+        p, s, t = self.plan_seconds, self.physics_seconds, self.step_seconds
+        return {
+            "period_s": self.period,
+            "plan_mean_s": float(p.mean()), "plan_max_s": float(p.max()),
+            "plan_p95_s": float(np.percentile(p, 95)),
+            "physics_mean_s": float(s.mean()), "physics_max_s": float(s.max()),
+            "step_mean_s": float(t.mean()), "step_max_s": float(t.max()),
+            "fraction_within_period": float((t < self.period).mean()),
+            "overruns": int(self.overruns), "steps": int(len(p)),
+        }
+
+
+def run_closed_loop(
+    planner,
+    world: "hw.Humanoid",
+    goal,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    steps: int = 99,
+    target_offset: Union[None, np.ndarray, Callable[[np.ndarray], np.ndarray]] = None,
+    stop_on_distal: bool = False,
+    settle_steps: int = 10,
+    realtime: bool = False,
+    keep_plans: bool = False,
+    callback: Optional[Callable] = None,
+    frames: Optional[list] = None,
+) -> LoopResult:
+    """Runs ``planner`` (a :class:`tglean_rs.Planner` for the Experiment 2 network) against
+    ``world`` (already reset to its object position and goal) for ``steps`` control steps.
+
+    ``goal``: a place position in [-1, 1] or ``"swing"`` (or a 3-vector). With ``stop_on_distal``
+    the loop ends when the stop rule fires; either way, ``settle_steps`` more physics steps
+    follow with the last targets held (so a released object comes to rest; not timed).
+    ``callback(step, result, obs)`` may return False to stop. ``frames``: pass a list to collect
+    (``world.link_poses()``, observation) of the start and of every step, for rendering (see
+    :class:`Snapshot`).
+    """
+    g = np.asarray(goal, float) if np.ndim(goal) == 1 else goal_vector(goal)
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    planner.reset()
+    obs = world.observe()
+    J, H, O, G = [obs["joints"]], [obs["head"]], [obs["object_position"]], [obs["grasped"]]
+    T, tp, ts, ds, eg, fe, efe, xfe, plans = [], [], [], [], [], [], [], [], []
+    stopped_at, overruns = None, 0
+    if frames is not None:
+        frames.append((world.link_poses().copy(), obs))
+    t_next = time.perf_counter()
+    for k in range(steps):
+        row = sensory_row(obs, lo, hi)
+        t0 = time.perf_counter()
+        r = planner.step(row, g)
+        t1 = time.perf_counter()
+        ds.append(r.distal_step)
+        egw = np.asarray(r.expected_goal)
+        eg.append(egw[max(0, r.past - 1)])
+        fe.append(r.free_energy)
+        efe.append(r.evidence_fe)
+        xfe.append(r.expected_fe)
+        if keep_plans:
+            plans.append(np.asarray(r.plan))
+        if r.stop and stopped_at is None:
+            stopped_at = k
+        if callback is not None and callback(k, r, obs) is False:
+            break
+        if r.next_sensory is None or (stop_on_distal and r.stop):
+            tp.append(t1 - t0)
+            ts.append(0.0)
+            break
+        tgt = unscale_joints(np.asarray(r.next_sensory), lo, hi)
+        if target_offset is not None:
+            tgt = tgt + (target_offset(tgt) if callable(target_offset) else np.asarray(target_offset))
+        t2 = time.perf_counter()
+        obs = world.step(tgt)
+        t3 = time.perf_counter()
+        tp.append(t1 - t0)
+        ts.append(t3 - t2)
+        if (t1 - t0) + (t3 - t2) > world.control_period:
+            overruns += 1
+        T.append(tgt)
+        J.append(obs["joints"]); H.append(obs["head"]); O.append(obs["object_position"]); G.append(obs["grasped"])
+        if frames is not None:
+            frames.append((world.link_poses().copy(), obs))
+        if realtime:
+            t_next += world.control_period
+            rest = t_next - time.perf_counter()
+            if rest > 0:
+                time.sleep(rest)
+            else:
+                t_next = time.perf_counter()
+    last = T[-1] if T else np.asarray(obs["joints"])
+    for _ in range(settle_steps):
+        obs = world.step(last)
+        J.append(obs["joints"]); H.append(obs["head"]); O.append(obs["object_position"]); G.append(obs["grasped"])
+        if frames is not None:
+            frames.append((world.link_poses().copy(), obs))
+    return LoopResult(
+        joints=np.array(J), head=np.array(H), targets=np.array(T), object_position=np.array(O),
+        grasped=np.array(G, bool), plan_seconds=np.array(tp), physics_seconds=np.array(ts),
+        distal_step=ds, expected_goal=np.array(eg), free_energy=np.array(fe),
+        evidence_fe=np.array(efe), expected_fe=np.array(xfe),
+        plans=np.stack(plans) if keep_plans and plans else None, stopped_at=stopped_at,
+        overruns=overruns, period=world.control_period, grasp_events=list(world.grasp_events()),
+    )
+
+
+def calibrate_iterations(network, world_factory: Callable[[], "hw.Humanoid"], lo, hi,
+                         max_iterations: int = 100, window: int = 100, margin: float = 0.8,
+                         probe_steps: int = 8, goal=0.0, **planner_kw) -> dict:
+    """Chooses the planning iterations per step so that planning + physics fit in
+    ``margin`` x the control period: probes ``probe_steps`` steps (past 1..probe_steps, i.e. the
+    full-length forward/backward over the window) with ``max_iterations``, measures seconds per
+    iteration (the window cost is the same at every step) and the physics step, and returns
+    ``{"iterations", "seconds_per_iteration", "physics_s", "budget_s"}``."""
+    import tglean_rs
+
+    pl = tglean_rs.Planner(network, window=window, iterations=max_iterations, lr=0.1,
+                           sensory_dims=list(range(N_SENSORY)), goal_dims=GOAL_DIMS,
+                           marker_dim=MARKER_DIM, **planner_kw)
+    w = world_factory()
+    res = run_closed_loop(pl, w, goal, lo, hi, steps=probe_steps, settle_steps=0)
+    per_it = float(np.median(res.plan_seconds)) / max_iterations
+    phys = float(np.median(res.physics_seconds))
+    budget = margin * w.control_period - phys
+    its = int(max(1, min(max_iterations, budget // per_it))) if per_it > 0 else max_iterations
+    return {"iterations": its, "seconds_per_iteration": per_it, "physics_s": phys,
+            "budget_s": budget, "margin": margin}
+
+
+# ---------------------------------------------------------------- shared by exp2a / exp2b
+
+DATA_DIR = __import__("os").path.join(__import__("os").path.dirname(__file__), "..", "data")
+SHIPPED_NET = __import__("os").path.join(DATA_DIR, "exp2_net.tgl")
+SHIPPED_SCALING = __import__("os").path.join(DATA_DIR, "exp2_scaling.json")
+
+
+def load_scaling(path: Optional[str] = None) -> dict:
+    """``lo``/``hi`` (20) of the teaching data's scaling and the per-dim data range (``min``,
+    ``max`` of the raw teaching data), as written by ``scripts/train_exp2.py`` next to the
+    shipped network."""
+    import json
+
+    with open(path or SHIPPED_SCALING) as f:
+        s = json.load(f)
+    return {k: np.asarray(v, float) if isinstance(v, list) else v for k, v in s.items()}
+
+
+def teaching_data(path: Optional[str] = None, seed: int = 0) -> dict:
+    """The teaching data: ``results/exp2/dataset.npz`` written by the training script if it
+    exists (or ``path``), else regenerated (deterministic from ``seed``; about 1-2 minutes)."""
+    import os
+
+    p = path or os.path.join("results", "exp2", "dataset.npz")
+    if os.path.exists(p):
+        d = dict(np.load(p))
+        d["goal"] = [None if np.isnan(g) else float(g) for g in d["goal"]]
+        return d
+    d = hw.dataset(seed=seed)
+    return d
+
+
+class Snapshot:
+    """A recorded world state that :func:`tglean_rs.worlds.humanoid.draw` can render."""
+
+    def __init__(self, poses, obs, goal):
+        self._poses, self._obs, self.goal = poses, obs, goal
+
+    def observe(self):
+        return self._obs
+
+    def link_poses(self):
+        return self._poses
+
+
+def write_results(out_dir: str, name: str, rows: List[dict], summary: dict) -> dict:
+    """Writes ``name.csv`` (one row per trial) and ``name.json`` (summary + rows + version)."""
+    import csv
+    import json
+    import os
+    import platform
+
+    import tglean_rs
+
+    os.makedirs(out_dir, exist_ok=True)
+    if rows:
+        keys = list(rows[0].keys())
+        with open(os.path.join(out_dir, f"{name}.csv"), "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=keys)
+            w.writeheader()
+            for r in rows:
+                w.writerow({k: r.get(k) for k in keys})
+    doc = {"experiment": name, "tglean_rs_version": tglean_rs.__version__,
+           "python": platform.python_version(), "machine": platform.machine(),
+           "time": time.strftime("%Y-%m-%d %H:%M:%S"), **summary, "trials": rows}
+
+    def conv(o):
+        if isinstance(o, (np.floating, np.integer)):
+            return o.item()
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+        if isinstance(o, np.bool_):
+            return bool(o)
+        raise TypeError(type(o))
+
+    with open(os.path.join(out_dir, f"{name}.json"), "w") as f:
+        json.dump(doc, f, indent=2, default=conv)
+    return doc

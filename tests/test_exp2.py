@@ -1,0 +1,116 @@
+"""Experiment 2A/2B helpers at quick size: the closed loop runs and times itself, the runners
+write sane outputs, the metrics behave. Uses the shipped network when present, else a fresh
+(untrained) one; nothing here asserts a paper number (see docs/results-exp2.md for the runs)."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+import tglean_rs
+from tglean_rs.experiments import exp2a, exp2b
+from tglean_rs.experiments import humanoid_loop as hl
+from tglean_rs.worlds import humanoid as hw
+
+
+@pytest.fixture(scope="module")
+def small_data():
+    return hw.dataset(seed=3, n_place=2, n_swing=2)
+
+
+@pytest.fixture(scope="module")
+def net():
+    if os.path.exists(hl.SHIPPED_NET):
+        return tglean_rs.Network.load(hl.SHIPPED_NET)
+    return tglean_rs.Network(tglean_rs.NetworkConfig.experiment2(), 0)
+
+
+def _planner(net, iterations=5):
+    return tglean_rs.Planner(net, window=100, iterations=iterations, lr=0.1, sensory_dims=list(range(16)),
+                             goal_dims=[16, 17, 18], marker_dim=19)
+
+
+def test_goal_vector_and_scaling_roundtrip(small_data):
+    assert np.allclose(hl.goal_vector(0.3), [0.3, 1, 0])
+    assert np.allclose(hl.goal_vector("swing"), [0, 0, 1])
+    lo, hi = small_data["lo"], small_data["hi"]
+    obs = {"joints": small_data["raw"][0, 5, :14], "head": small_data["raw"][0, 5, 14:16]}
+    row = hl.sensory_row(obs, lo, hi)
+    assert np.allclose(row, small_data["scaled"][0, 5, :16], atol=1e-9)
+    assert np.allclose(hl.unscale_joints(row, lo, hi), small_data["raw"][0, 5, :14], atol=1e-9)
+
+
+def test_squeeze_offset_is_small(small_data):
+    off = hl.squeeze_offset_from_data(small_data)
+    assert off.shape == (14,) and np.all(np.isfinite(off))
+    assert np.abs(off).max() < 0.1  # radians: commanded and measured angles differ by a little
+
+
+def test_closed_loop_runs_and_reports_timing(net, small_data):
+    w = hw.Humanoid((0.3, 0.0), 0.4)
+    frames = []
+    r = hl.run_closed_loop(_planner(net), w, 0.4, small_data["lo"], small_data["hi"], steps=4,
+                           settle_steps=2, frames=frames)
+    assert r.targets.shape == (4, 14) and np.all(np.isfinite(r.targets))
+    assert r.joints.shape == (4 + 1 + 2, 14)
+    assert r.expected_goal.shape == (4, 3)
+    assert len(frames) == 1 + 4 + 2
+    t = r.timing()
+    assert t["steps"] == 4 and t["plan_mean_s"] > 0 and t["physics_mean_s"] > 0
+    # a measurement, not an assertion: the machine may be loaded
+    print(f"\nplanning step (5 iterations, window 100): {1e3 * t['plan_mean_s']:.1f} ms; "
+          f"physics step {1e3 * t['physics_mean_s']:.1f} ms; period {1e3 * t['period_s']:.0f} ms")
+
+
+def test_calibrate_iterations_bounds_by_period(net, small_data):
+    c = hl.calibrate_iterations(net, lambda: hw.Humanoid((0.3, 0.0), 0.0), small_data["lo"],
+                                small_data["hi"], max_iterations=10, probe_steps=2)
+    assert 1 <= c["iterations"] <= 10
+    print(f"\ncalibration: {1e3 * c['seconds_per_iteration']:.2f} ms/iteration, physics {1e3 * c['physics_s']:.1f} ms "
+          f"-> {c['iterations']} iterations (cap 10)")
+
+
+def test_swing_nrmsd_zero_on_itself(small_data):
+    raw = small_data["raw"]
+    lo, hi = raw.reshape(-1, 20).min(0), raw.reshape(-1, 20).max(0)
+    e, j = exp2a.swing_nrmsd(raw[3, :, :14], raw[2:4], lo, hi)
+    assert e == pytest.approx(0.0) and j == 1
+    e2, _ = exp2a.swing_nrmsd(raw[3, :, :14] + 0.05, raw[2:4], lo, hi)
+    assert e2 > 0
+
+
+def test_stable_from():
+    assert exp2b.stable_from(np.array([0, 1, 1, 0, 1, 1, 1], bool), 7) == 4
+    assert exp2b.stable_from(np.array([1, 1, 0], bool), 3) is None
+    assert exp2b.stable_from(np.array([1, 1, 0], bool), 2) == 0
+
+
+def test_still_head_angles_match_world_tracking():
+    w = hw.Humanoid((0.25, -0.1), "swing")
+    home = hw.constants()["home"][:14]
+    for _ in range(20):
+        o = w.step(home)
+    a = exp2b.still_head_angles(np.asarray([o["object_position"]]))[0]
+    assert np.allclose(a, o["head"], atol=5e-3)
+
+
+def test_exp2a_quick_writes_results(net, small_data, tmp_path):
+    s = exp2a.run(net, str(tmp_path), n_place=1, n_swing=1, iterations=3, steps=99, gif=True,
+                  data=small_data, verbose=False)
+    doc = json.loads((tmp_path / "exp2a.json").read_text())
+    assert doc["tglean_rs_version"] == tglean_rs.__version__
+    assert len(doc["trials"]) == 2 and (tmp_path / "exp2a.csv").exists()
+    assert np.isfinite(s["place_nrmsd"]) and s["place_nrmsd"] >= 0
+    assert np.isfinite(s["swing_nrmsd"]) and s["swing_nrmsd"] >= 0
+    assert s["gif"] and os.path.exists(s["gif"])
+
+
+def test_exp2b_quick_writes_results(net, small_data, tmp_path):
+    sc = {"lo": small_data["lo"], "hi": small_data["hi"]}
+    for source in ("teacher", "still"):
+        s = exp2b.run(net, str(tmp_path), n_each=2, source=source, iterations=3, steps=30,
+                      demos=small_data, scaling=sc, verbose=False)
+        assert 0 <= s["place_correct"] <= 2 and 0 <= s["swing_correct"] <= 2
+        doc = json.loads((tmp_path / f"exp2b_{source}.json").read_text())
+        assert len(doc["trials"]) == 4
