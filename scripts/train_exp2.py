@@ -28,6 +28,35 @@ import time
 import numpy as np
 
 
+def strip_checkpoint(src: str, dst: str) -> dict:
+    """Writes a copy of checkpoint ``src`` (a safetensors file) without the per-sequence posterior
+    A and the Adam state: the weights and config only, enough for planning and inference (the
+    file to ship). Returns {"bytes_in", "bytes_out", "tensors"}."""
+    import struct
+
+    with open(src, "rb") as f:
+        blob = f.read()
+    (n,) = struct.unpack("<Q", blob[:8])
+    header = json.loads(blob[8:8 + n])
+    data = blob[8 + n:]
+    meta = {k: v for k, v in header.pop("__metadata__", {}).items()
+            if not (k.startswith("posterior_") or k.startswith("adam_"))}
+    keep = [k for k in header if not (".A_" in k or k.startswith("adam."))]
+    out_header, chunks, off = {"__metadata__": meta}, [], 0
+    for k in sorted(keep, key=lambda k: header[k]["data_offsets"][0]):
+        a, b = header[k]["data_offsets"]
+        chunks.append(data[a:b])
+        out_header[k] = {"dtype": header[k]["dtype"], "shape": header[k]["shape"], "data_offsets": [off, off + b - a]}
+        off += b - a
+    hb = json.dumps(out_header, separators=(",", ":")).encode()
+    hb += b" " * (-len(hb) % 8)
+    tmp = dst + ".tmp"
+    with open(tmp, "wb") as f:
+        f.write(struct.pack("<Q", len(hb)) + hb + b"".join(chunks))
+    os.replace(tmp, dst)
+    return {"bytes_in": len(blob), "bytes_out": 8 + len(hb) + off, "tensors": len(keep)}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--epochs", type=int, default=20000)
@@ -39,7 +68,12 @@ def main(argv=None) -> int:
     ap.add_argument("--save-every", type=int, default=500)
     ap.add_argument("--log-every", type=int, default=100)
     ap.add_argument("--resume", action="store_true")
+    ap.add_argument("--ship", nargs=2, metavar=("SRC", "DST"),
+                    help="only strip checkpoint SRC to the weights (no A, no Adam state) into DST")
     args = ap.parse_args(argv)
+    if args.ship:
+        print(strip_checkpoint(*args.ship))
+        return 0
 
     import tglean_rs
     from tglean_rs.worlds import humanoid as hw
@@ -78,13 +112,15 @@ def main(argv=None) -> int:
     if new_curve:
         fh.write("epoch,rec_err," + ",".join(f"kld{l}" for l in range(len(cfg.d))) + ",seconds\n")
     start = time.time()
+    last = {"epoch": None, "rec": None, "kld": None, "n": 0}
 
     def cb(epoch, rec, kld):
         el = time.time() - start
+        last.update(epoch=int(epoch), rec=float(rec), kld=[float(k) for k in kld], n=last["n"] + args.log_every)
         fh.write(f"{epoch},{rec:.6g}," + ",".join(f"{k:.6g}" for k in kld) + f",{el:.1f}\n")
         fh.flush()
         if epoch % (10 * args.log_every) == 0:
-            print(f"epoch {epoch} rec {rec:.5g} kld {list(np.round(kld, 4))} {el:.0f} s", flush=True)
+            print(f"epoch {epoch} rec {rec:.5g} kld {[round(float(k), 6) for k in kld]} {el:.0f} s", flush=True)
         return True
 
     data_arr = np.ascontiguousarray(data["scaled"], dtype=np.float64)
@@ -103,10 +139,13 @@ def main(argv=None) -> int:
         "seed": args.seed, "data_seed": args.data_seed,
         "n_place": args.n_place, "n_swing": args.n_swing,
         "epochs_requested": args.epochs, "interrupted": interrupted,
-        "train_seconds": elapsed, "seconds_per_epoch": elapsed / max(1, args.epochs),
+        "train_seconds": elapsed, "epochs_this_run": last["n"],
+        "seconds_per_epoch": elapsed / max(1, last["n"]),
         "dataset_seconds": t_data, "place_rate": data["place_rate"], "swing_rate": data["swing_rate"],
         "argv": sys.argv,
     }
+    if last["epoch"] is not None:
+        info["final_epoch"], info["final_rec_err"], info["final_kld"] = last["epoch"], last["rec"], last["kld"]
     if curve is not None and len(curve["epoch"]):
         info["final_epoch"] = int(curve["epoch"][-1])
         info["final_rec_err"] = float(curve["rec_err"][-1])

@@ -166,6 +166,40 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
     return summary
 
 
+def realtime_run(network=None, out_dir: str = "results/exp2a", goal=0.3, object_xy=(0.3, 0.0),
+                 seed: int = 0, margin: float = 0.8, max_iterations: int = 100, data=None,
+                 verbose: bool = True) -> dict:
+    """One grasp-place episode paced to the wall clock: the iterations per step are calibrated so
+    that planning + physics fit into ``margin`` x the control period (at most ``max_iterations``),
+    then the loop sleeps the rest of each period. Returns the calibration, the timing and the
+    placement error."""
+    import tglean_rs
+
+    net = tglean_rs.Network.load(network or hl.SHIPPED_NET) if (network is None or isinstance(network, str)) else network
+    data = data if data is not None else hl.teaching_data()
+    lo, hi = np.asarray(data["lo"]), np.asarray(data["hi"])
+    cal = hl.calibrate_iterations(net, lambda: hw.Humanoid(object_xy, goal), lo, hi,
+                                  max_iterations=max_iterations, margin=margin, goal=goal)
+    w = hw.Humanoid(object_xy, goal)
+    t0 = time.time()
+    res = hl.run_closed_loop(_planner(net, cal["iterations"], seed), w, goal, lo, hi, steps=99,
+                             target_offset=hl.squeeze_offset_from_data(data), realtime=True)
+    c = hw.constants()
+    p = res.object_position[-1]
+    out = {"calibration": cal, "timing": res.timing(), "wall_s": time.time() - t0, "goal": goal,
+           "object_xy": list(object_xy),
+           "error_m": float(np.hypot(p[0] - c["goal_x"], p[1] - goal * c["goal_y_max"])),
+           "grasp_events": res.grasp_events}
+    hl.write_results(out_dir, "exp2a_realtime", [], out)
+    if verbose:
+        t = out["timing"]
+        print(f"real time: {cal['iterations']} iterations/step; plan {1e3 * t['plan_mean_s']:.1f} ms "
+              f"(max {1e3 * t['plan_max_s']:.1f}), physics {1e3 * t['physics_mean_s']:.1f} ms "
+              f"(max {1e3 * t['physics_max_s']:.1f}), within period {100 * t['fraction_within_period']:.0f}%, "
+              f"episode wall {out['wall_s']:.1f} s, error {100 * out['error_m']:.1f} cm")
+    return out
+
+
 def main(argv=None):
     import argparse
 
@@ -180,9 +214,12 @@ def main(argv=None):
     ap.add_argument("--no-offset", action="store_true")
     ap.add_argument("--no-gif", action="store_true")
     ap.add_argument("--quick", action="store_true", help="1 place + 1 swing, 20 iterations")
+    ap.add_argument("--realtime", action="store_true", help="also one wall-clock-paced episode")
     a = ap.parse_args(argv)
     if a.quick:
         a.n_place, a.n_swing, a.iterations = 1, 1, 20
+    if a.realtime:
+        realtime_run(a.network, a.out, seed=a.seed)
     run(a.network, a.out, a.n_place, a.n_swing, a.seed, a.iterations, a.steps, not a.no_offset, not a.no_gif)
 
 

@@ -42,10 +42,16 @@ def goal_vector(goal) -> np.ndarray:
     return np.array([float(goal), 1.0, 0.0])
 
 
-def sensory_row(obs: dict, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """An observation dict -> the 16 scaled sensory values."""
+SOFTMAX_LIMIT = 1.25
+
+
+def sensory_row(obs: dict, lo: np.ndarray, hi: np.ndarray, clip: bool = True) -> np.ndarray:
+    """An observation dict -> the 16 scaled sensory values; with ``clip`` (default) clipped to
+    the softmax coding's range [-1.25, 1.25] (the engine rejects values outside it; a robot that
+    wanders outside the teaching data's range, e.g. the head turning far, saturates)."""
     raw = np.concatenate([np.asarray(obs["joints"], float), np.asarray(obs["head"], float)])
-    return -1.0 + 2.0 * (raw - lo[:N_SENSORY]) / (hi[:N_SENSORY] - lo[:N_SENSORY])
+    row = -1.0 + 2.0 * (raw - lo[:N_SENSORY]) / (hi[:N_SENSORY] - lo[:N_SENSORY])
+    return np.clip(row, -SOFTMAX_LIMIT, SOFTMAX_LIMIT) if clip else row
 
 
 def unscale_joints(pred: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -83,6 +89,7 @@ class LoopResult:
     plans: Optional[np.ndarray] = None  # (steps, W, dims) if keep_plans
     stopped_at: Optional[int] = None  # step at which the stop rule first fired
     overruns: int = 0  # steps whose planning + physics exceeded the period
+    clipped_steps: int = 0  # steps whose observation was clipped to the softmax range
     period: float = hw.CONTROL_PERIOD
     grasp_events: list = field(default_factory=list)
 
@@ -100,6 +107,7 @@ class LoopResult:
             "step_mean_s": float(t.mean()), "step_max_s": float(t.max()),
             "fraction_within_period": float((t < self.period).mean()),
             "overruns": int(self.overruns), "steps": int(len(p)),
+            "clipped_steps": int(self.clipped_steps),
         }
 
 
@@ -134,12 +142,13 @@ def run_closed_loop(
     obs = world.observe()
     J, H, O, G = [obs["joints"]], [obs["head"]], [obs["object_position"]], [obs["grasped"]]
     T, tp, ts, ds, eg, fe, efe, xfe, plans = [], [], [], [], [], [], [], [], []
-    stopped_at, overruns = None, 0
+    stopped_at, overruns, clipped = None, 0, 0
     if frames is not None:
         frames.append((world.link_poses().copy(), obs))
     t_next = time.perf_counter()
     for k in range(steps):
         row = sensory_row(obs, lo, hi)
+        clipped += int(np.any(np.abs(sensory_row(obs, lo, hi, clip=False)) > SOFTMAX_LIMIT))
         t0 = time.perf_counter()
         r = planner.step(row, g)
         t1 = time.perf_counter()
@@ -192,7 +201,7 @@ def run_closed_loop(
         distal_step=ds, expected_goal=np.array(eg), free_energy=np.array(fe),
         evidence_fe=np.array(efe), expected_fe=np.array(xfe),
         plans=np.stack(plans) if keep_plans and plans else None, stopped_at=stopped_at,
-        overruns=overruns, period=world.control_period, grasp_events=list(world.grasp_events()),
+        overruns=overruns, clipped_steps=clipped, period=world.control_period, grasp_events=list(world.grasp_events()),
     )
 
 
