@@ -52,6 +52,48 @@ def swing_nrmsd(joints: np.ndarray, teach_raw: np.ndarray, rng_lo: np.ndarray, r
     return float(e[j]), j
 
 
+def _plot(rows, traces, path, c):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    a = ax[0]
+    px, hy = c["platform_x"], c["platform_half_y"]
+    a.add_patch(plt.Rectangle((px[0], -hy), px[1] - px[0], 2 * hy, color="#7fa7d9", alpha=0.4))
+    for r in rows:
+        if r["kind"] != "place":
+            continue
+        o = traces[f"place{r['trial']}_object"]
+        a.plot(o[:, 0], o[:, 1], lw=0.8)
+        a.plot([r["goal_px"]], [r["goal_py"]], "gx")
+        a.plot([o[-1, 0]], [o[-1, 1]], "ko", ms=3)
+        a.plot([r["goal_px"], o[-1, 0]], [r["goal_py"], o[-1, 1]], "r-", lw=0.5)
+    a.set_aspect("equal")
+    a.set_xlabel("x (m)")
+    a.set_ylabel("y (m)")
+    a.set_title("grasp-place: object paths, goals (x), final (dot)", fontsize=9)
+    a = ax[1]
+    for r in rows:
+        if r["kind"] != "swing":
+            continue
+        o = traces[f"swing{r['trial']}_object"]
+        a.plot(o[:, 2], lw=1, label=f"swing {r['trial']} object z")
+        j = traces[f"swing{r['trial']}_joints"]
+        t = traces[f"swing{r['trial']}_closest_teach"]
+        if t.size:
+            a.plot(np.arange(len(t)), 0.3 + 0.1 * t[:, 3], "--", lw=0.8, label=f"teach l_sh_roll (closest)")
+            a.plot(np.arange(len(j)), 0.3 + 0.1 * j[:, 3], lw=0.8, label=f"run l_sh_roll")
+    a.axvline(SWING_ROWS[0], color="gray", lw=0.5, ls=":")
+    a.set_xlabel("step")
+    a.set_title("grasp-swing: object height; a joint (scaled x0.1, +0.3)", fontsize=9)
+    a.legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
 def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing: int = 3,
         seed: int = 0, iterations: int = 100, steps: int = 99, offset: bool = True,
         gif: bool = True, data: Optional[dict] = None, scaling: Optional[dict] = None,
@@ -77,7 +119,7 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
     rng = np.random.default_rng(seed + 2000)
     s_lo, s_hi = starts.min(0), starts.max(0)
 
-    rows, timings = [], []
+    rows, timings, traces = [], [], {}
     gif_path = None
     place_err = []
     for k in range(n_place):
@@ -93,6 +135,7 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
         err = float(np.hypot(p[0] - gx, p[1] - gy))
         place_err.append(err)
         timings.append(res.timing())
+        traces[f"place{k}_object"], traces[f"place{k}_joints"] = res.object_position, res.joints
         on_platform = bool(c["platform_x"][0] <= p[0] <= c["platform_x"][1] and abs(p[1]) <= c["platform_half_y"]
                            and p[2] > c["platform_height"])
         row = {"kind": "place", "trial": k, "goal": g, "object_x": xy[0], "object_y": xy[1],
@@ -127,6 +170,8 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
         else:
             e, j = float("nan"), -1
         swing_err.append(e)
+        traces[f"swing{k}_object"], traces[f"swing{k}_joints"] = res.object_position, res.joints
+        traces[f"swing{k}_closest_teach"] = raw[j] if j >= 0 else np.zeros((0,))
         held = bool(res.grasped[SWING_ROWS[0]:].all()) if len(res.grasped) > SWING_ROWS[0] else False
         z = res.object_position[:, 2]
         rows.append({"kind": "swing", "trial": k, "goal": None, "object_x": xy[0], "object_y": xy[1],
@@ -161,6 +206,11 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
         "gif": gif_path, "wall_s": time.time() - t_start,
     }
     hl.write_results(out_dir, "exp2a", rows, summary)
+    np.savez_compressed(os.path.join(out_dir, "exp2a_traces.npz"), **traces)
+    try:
+        _plot(rows, traces, os.path.join(out_dir, "exp2a.png"), c)
+    except Exception as e:  # a figure is a convenience; the numbers are in the JSON
+        print(f"(no figure: {e})")
     if verbose:
         print(f"2A: place NRMSD {summary['place_nrmsd']} (paper 0.10053), swing NRMSD {summary['swing_nrmsd']} (paper 0.01514)")
     return summary

@@ -62,6 +62,30 @@ def stable_from(correct: np.ndarray, end: int) -> Optional[int]:
     return int(bad[-1] + 1) if bad.size else 0
 
 
+def _plot(rows, traces, path, source):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    for r in rows:
+        eg = traces[f"expected_goal_{r['trial']}"]
+        a = ax[0] if r["kind"] == "place" else ax[1]
+        a.plot(eg[:, 1] - eg[:, 2], lw=1, label=f"{r['kind']} {r['trial']}" + (" ok" if r["correct"] else ""))
+        if r["kind"] == "place":
+            a.axvline(r["motion_end"], color="gray", lw=0.5, ls=":")
+    for a, t in zip(ax, ["place demonstrations", "swing demonstrations"]):
+        a.axhline(0, color="k", lw=0.5)
+        a.set_ylabel("place - swing")
+        a.set_title(f"{t} ({source} head angles)", fontsize=9)
+        a.legend(fontsize=6, ncol=3)
+    ax[1].set_xlabel("step")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
 def run(network=None, out_dir: str = "results/exp2b", n_each: int = 5, data_seed: int = 1,
         source: str = "teacher", iterations: int = 100, seed: int = 0, steps: int = 100,
         alpha_tol: float = 0.25, min_stable: int = 5, demos: Optional[dict] = None,
@@ -134,6 +158,10 @@ def run(network=None, out_dir: str = "results/exp2b", n_each: int = 5, data_seed
                "paper": {"place": 0.6, "swing": 1.0}, "wall_s": time.time() - t_start}
     hl.write_results(out_dir, f"exp2b_{source}", rows, summary)
     np.savez_compressed(f"{out_dir}/exp2b_{source}_traces.npz", **traces)
+    try:
+        _plot(rows, traces, f"{out_dir}/exp2b_{source}.png", source)
+    except Exception as e:  # a figure is a convenience; the numbers are in the JSON
+        print(f"(no figure: {e})")
     if verbose:
         print(f"2B ({source}): place {np_}/{n_each} (category {summary['place_category_correct']}), swing {ns}/{n_each}")
     return summary
