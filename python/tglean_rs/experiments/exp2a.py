@@ -96,6 +96,7 @@ def _plot(rows, traces, path, c):
 
 def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing: int = 3,
         seed: int = 0, iterations: int = 100, steps: int = 99, offset: bool = True,
+        hold_gain: float = 0.0,
         gif: bool = True, data: Optional[dict] = None, scaling: Optional[dict] = None,
         verbose: bool = True) -> dict:
     import tglean_rs
@@ -116,6 +117,7 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
     c = hw.constants()
     goal_range_m = (np.nanmax(goals_t) - np.nanmin(goals_t)) * c["goal_y_max"]
     off = hl.squeeze_offset_from_data(data) if offset else None
+    hold = hold_gain * hl.squeeze_offset_from_data(data) if hold_gain else None
     rng = np.random.default_rng(seed + 2000)
     s_lo, s_hi = starts.min(0), starts.max(0)
 
@@ -129,7 +131,7 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
         frames = [] if (gif and k == 0) else None
         t0 = time.time()
         res = hl.run_closed_loop(_planner(net, iterations, seed + k), w, g, lo, hi, steps=steps,
-                                 target_offset=off, frames=frames)
+                                 target_offset=off, hold_offset=hold, frames=frames)
         p = res.object_position[-1]
         gx, gy = c["goal_x"], g * c["goal_y_max"]
         err = float(np.hypot(p[0] - gx, p[1] - gy))
@@ -162,7 +164,7 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
         w = hw.Humanoid(xy, "swing")
         t0 = time.time()
         res = hl.run_closed_loop(_planner(net, iterations, seed + 100 + k), w, "swing", lo, hi,
-                                 steps=steps, target_offset=off, settle_steps=0)
+                                 steps=steps, target_offset=off, hold_offset=hold, settle_steps=0)
         timings.append(res.timing())
         if len(res.joints) >= SWING_ROWS[1]:
             e, j = swing_nrmsd(res.joints, raw[swing_idx], dmin, dmax)
@@ -191,7 +193,7 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
     phys = np.array([t["physics_mean_s"] for t in timings]) if timings else np.array([np.nan])
     summary = {
         "network": net_path, "network_epoch": None, "seed": seed, "iterations": iterations,
-        "window": 100, "lr": 0.1, "steps": steps, "squeeze_offset": off.tolist() if off is not None else None,
+        "window": 100, "lr": 0.1, "steps": steps, "hold_gain": hold_gain, "squeeze_offset": off.tolist() if off is not None else None,
         "place_nrmsd": float(np.sqrt(np.mean(np.square(place_err))) / goal_range_m) if place_err else None,
         "place_rms_error_m": float(np.sqrt(np.mean(np.square(place_err)))) if place_err else None,
         "goal_range_m": float(goal_range_m),
@@ -262,6 +264,8 @@ def main(argv=None):
     ap.add_argument("--iterations", type=int, default=100)
     ap.add_argument("--steps", type=int, default=99)
     ap.add_argument("--no-offset", action="store_true")
+    ap.add_argument("--hold-gain", type=float, default=0.0,
+                    help="extra squeeze while grasped: this many times the squeeze offset")
     ap.add_argument("--no-gif", action="store_true")
     ap.add_argument("--quick", action="store_true", help="1 place + 1 swing, 20 iterations")
     ap.add_argument("--realtime", action="store_true", help="also one wall-clock-paced episode")
@@ -270,7 +274,8 @@ def main(argv=None):
         a.n_place, a.n_swing, a.iterations = 1, 1, 20
     if a.realtime:
         realtime_run(a.network, a.out, seed=a.seed)
-    run(a.network, a.out, a.n_place, a.n_swing, a.seed, a.iterations, a.steps, not a.no_offset, not a.no_gif)
+    run(a.network, a.out, a.n_place, a.n_swing, a.seed, a.iterations, a.steps, not a.no_offset,
+        a.hold_gain, not a.no_gif)
 
 
 if __name__ == "__main__":

@@ -119,6 +119,7 @@ def run_closed_loop(
     hi: np.ndarray,
     steps: int = 99,
     target_offset: Union[None, np.ndarray, Callable[[np.ndarray], np.ndarray]] = None,
+    hold_offset: Optional[np.ndarray] = None,
     stop_on_distal: bool = False,
     settle_steps: int = 10,
     realtime: bool = False,
@@ -130,6 +131,9 @@ def run_closed_loop(
     ``world`` (already reset to its object position and goal) for ``steps`` control steps.
 
     ``goal``: a place position in [-1, 1] or ``"swing"`` (or a 3-vector). With ``stop_on_distal``
+    ``hold_offset`` (14 radians) is added on top while the world reports the object grasped: a
+    controller-side squeeze that keeps a formed grasp from opening by the prediction's
+    errors (off by default; see docs/results-exp2.md). With ``stop_on_distal``
     the loop ends when the stop rule fires; either way, ``settle_steps`` more physics steps
     follow with the last targets held (so a released object comes to rest; not timed).
     ``callback(step, result, obs)`` may return False to stop. ``frames``: pass a list to collect
@@ -171,6 +175,8 @@ def run_closed_loop(
         tgt = unscale_joints(np.asarray(r.next_sensory), lo, hi)
         if target_offset is not None:
             tgt = tgt + (target_offset(tgt) if callable(target_offset) else np.asarray(target_offset))
+        if hold_offset is not None and obs["grasped"]:
+            tgt = tgt + np.asarray(hold_offset)
         t2 = time.perf_counter()
         obs = world.step(tgt)
         t3 = time.perf_counter()
