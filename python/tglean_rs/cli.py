@@ -33,8 +33,319 @@ def add_generate(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_generate)
 
 
+# ------------------------------------------------------------------------------------ train
+
+def _load_data(spec: str):
+    import numpy as np
+    from pathlib import Path
+
+    from tglean_rs.worlds import mobile2d
+
+    if Path(spec).suffix == ".npy" or Path(spec).exists():
+        return np.load(spec)
+    return mobile2d.dataset(spec)
+
+
+def _train(args: argparse.Namespace) -> int:
+    import json
+    import time
+
+    from tglean_rs import Network, NetworkConfig
+
+    cfg = NetworkConfig.from_toml(args.config) if args.config else NetworkConfig.experiment1()
+    data = _load_data(args.data)
+    if args.resume:
+        net = Network.load(args.resume)
+    else:
+        net = Network(cfg, seed=args.seed)
+    t0 = time.perf_counter()
+    curve = net.train(data, epochs=args.epochs, progress=not args.quiet, checkpoint=args.out,
+                      save_every=args.save_every)
+    dt = time.perf_counter() - t0
+    net.save(args.out)
+    n = len(curve["rec_err"])
+    print(f"trained {n} epochs on {args.data} {tuple(data.shape)} in {dt:.1f} s "
+          f"({1e3 * dt / max(n, 1):.2f} ms/epoch); final rec_err {curve['rec_err'][-1]:.3e}; wrote {args.out}")
+    if args.curve:
+        import numpy as np
+
+        np.savetxt(args.curve, np.column_stack([curve["epoch"], curve["rec_err"], curve["kld"]]), delimiter=",",
+                   header="epoch,rec_err," + ",".join(f"kld_layer{i + 1}" for i in range(curve["kld"].shape[1])),
+                   comments="", fmt="%.6e")
+        print(f"wrote {args.curve}")
+    return 0
+
+
+def add_train(subparsers: argparse._SubParsersAction) -> None:
+    """``tglean train --data a [--config net.toml] [--epochs N] [--seed S] --out net.tgl``."""
+    p = subparsers.add_parser("train", help="train a network (config from a TOML file, default Experiment 1)")
+    p.add_argument("--data", required=True, help="dataset name (a, ar, lr, lr2, lr4, lr8) or a .npy file")
+    p.add_argument("--config", default=None, help="network config TOML (default: NetworkConfig.experiment1())")
+    p.add_argument("--epochs", type=int, default=None, help="epochs (default: the config's)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, help="checkpoint to write")
+    p.add_argument("--resume", default=None, help="continue training this checkpoint")
+    p.add_argument("--save-every", type=int, default=1000, help="periodic checkpoint every N epochs (0: off)")
+    p.add_argument("--curve", default=None, help="write the learning curve CSV here")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_train)
+
+
+# ------------------------------------------------------------------------------- plan / infer
+
+CATEGORIES = {"reach": 1.0, "cw": 0.0, "ccw": -1.0}
+
+
+def _network(spec: Optional[str]):
+    from pathlib import Path
+
+    from tglean_rs import Network
+    from tglean_rs.experiments import common
+
+    if spec in (None, "1b", "exp1b"):
+        return common.load_shipped("exp1b")
+    if spec in ("1a", "exp1a"):
+        return common.load_shipped("exp1a")
+    if Path(spec).is_dir():
+        return Network.from_libpvrnn(Path(spec))
+    return Network.load(Path(spec))
+
+
+def _plan(args: argparse.Namespace) -> int:
+    import time
+    from pathlib import Path
+
+    import numpy as np
+
+    from tglean_rs import Planner, run_episode
+    from tglean_rs.experiments import figures
+    from tglean_rs.worlds import Mobile2D
+
+    net = _network(args.network)
+    cat = CATEGORIES[args.category]
+    gx = args.goal_x if cat == 1.0 else 0.0
+    planner = Planner(net, iterations=args.iterations, seed=args.seed, ttm=args.ttm, samples=args.samples)
+    steps = args.steps or (70 if cat == 1.0 else 69)
+    t0 = time.perf_counter()
+    ep = run_episode(planner, Mobile2D(), goal=(gx, cat), max_steps=steps)
+    dt = time.perf_counter() - t0
+    fp = ep.final_position
+    msg = f"{args.category}: {len(ep.results)} steps in {dt:.1f} s, final position ({fp[0]:.4f}, {fp[1]:.4f})"
+    if cat == 1.0:
+        err = float(np.hypot(fp[0] - gx, fp[1] - 0.9))
+        msg += f", error to ({gx:.4f}, 0.9) {err:.4f} (NRMSD {err / 0.6:.5f}), stopped={ep.stopped}"
+    print(msg)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    png = out / f"plan_{args.category}.png"
+    figures.episode_frame(ep.positions, ep.results, len(ep.results) - 1, (gx, cat), path=str(png))
+    np.savetxt(out / f"plan_{args.category}_positions.csv", ep.positions, delimiter=",", header="x,y", comments="")
+    print(f"wrote {png} and plan_{args.category}_positions.csv")
+    if args.gif:
+        from tglean_rs.experiments import animate
+
+        files = animate.write_gif(animate.episode_frames(ep.positions, ep.results, (gx, cat), every=2),
+                                  out / f"plan_{args.category}.gif")
+        print("wrote " + ", ".join(map(str, files)))
+    return 0
+
+
+def add_plan(subparsers: argparse._SubParsersAction) -> None:
+    """``tglean plan [--network net.tgl] --category reach --goal-x 0.35``: a closed-loop episode."""
+    p = subparsers.add_parser("plan", help="plan and execute one goal in the 2D world")
+    p.add_argument("--network", default=None, help="checkpoint (.tgl), LibPvrnn directory, or 1b/1a (shipped; default 1b)")
+    p.add_argument("--category", choices=sorted(CATEGORIES), default="reach")
+    p.add_argument("--goal-x", type=float, default=0.35, help="goal x of a reach (on y = 0.9)")
+    p.add_argument("--iterations", type=int, default=500)
+    p.add_argument("--samples", type=int, default=1, help="plan samples per call (the best is executed)")
+    p.add_argument("--ttm", type=float, default=0.0, help="travel-time minimisation weight k (paper: 0.1)")
+    p.add_argument("--steps", type=int, default=None, help="max calls (default 70 reach, 69 cycling)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default="tglean_plan")
+    p.add_argument("--gif", action="store_true", help="also write an animation")
+    p.set_defaults(func=_plan)
+
+
+def _infer(args: argparse.Namespace) -> int:
+    import time
+    from pathlib import Path
+
+    import numpy as np
+
+    from tglean_rs import GoalInferencer
+    from tglean_rs.experiments import figures
+    from tglean_rs.worlds import mobile2d
+
+    net = _network(args.network)
+    data = np.load(args.data) if args.data else mobile2d.dataset(args.set, args.data_seed)
+    seq = data[args.index] if data.ndim == 3 else data
+    t0 = time.perf_counter()
+    results = GoalInferencer(net, iterations=args.iterations, seed=args.seed).run(np.ascontiguousarray(seq[:, :2]))
+    dt = time.perf_counter() - t0
+    for r in results[:: args.every]:
+        print(f"  step {r.current:3d}: {r.category:5s} ({r.category_confidence:.2f}) goal x {r.goal_x:.4f}  F {r.free_energy:.4f}")
+    last = results[-1]
+    truth = ""
+    if seq.shape[1] >= 4:
+        truth = f" (observed goal: category {seq[-1, 3]:+.0f}, x {seq[-1, 2]:.4f})"
+    print(f"inferred after {len(results)} steps in {dt:.1f} s: {last.category} (confidence "
+          f"{last.category_confidence:.2f}), goal x {last.goal_x:.4f}{truth}")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    figures.inference_timeline(results, str(out / "infer_timeline.png"),
+                               truth_x=seq[:, 2] if seq.shape[1] >= 3 else None)
+    figures.episode_frame(mobile2d.from_polar(seq[:, :2]), results, len(results) - 1, None, observed_only=True,
+                          path=str(out / "infer_last.png"))
+    print(f"wrote {out}/infer_timeline.png and infer_last.png")
+    return 0
+
+
+def add_infer(subparsers: argparse._SubParsersAction) -> None:
+    """``tglean infer [--network net.tgl] --set gi_reach --index 0``: online goal inference."""
+    p = subparsers.add_parser("infer", help="infer the goal of an observed trajectory")
+    p.add_argument("--network", default=None, help="checkpoint, LibPvrnn directory, or 1b (shipped, default)")
+    p.add_argument("--set", default="gi_reach", choices=["gi_reach", "gi_cycle", "gi_composite"])
+    p.add_argument("--index", type=int, default=0, help="which trajectory of the set")
+    p.add_argument("--data-seed", type=int, default=0, help="seed of the generated set")
+    p.add_argument("--data", default=None, help="a .npy (steps, >=2) or (n, steps, >=2) instead of --set")
+    p.add_argument("--iterations", type=int, default=500)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--every", type=int, default=5, help="print every N-th step")
+    p.add_argument("--out", default="tglean_infer")
+    p.set_defaults(func=_infer)
+
+
+# ------------------------------------------------------------------------------ experiments
+
+def _experiment(name: str):
+    def run(args: argparse.Namespace) -> int:
+        import importlib
+        import time
+
+        from pathlib import Path
+
+        t0 = time.perf_counter()
+        names = ["exp1a", "exp1b", "exp1c", "exp1d"] if name == "exp1" else [name]
+        for n in names:
+            mod = importlib.import_module(f"tglean_rs.experiments.{n}")
+            kw = {}
+            for k in ("epochs", "iterations", "seeds", "goals", "samples", "networks", "cycles"):
+                v = getattr(args, k, None)
+                if v is not None and k in (mod.FULL if hasattr(mod, "FULL") else {}):
+                    kw[k] = v
+            if getattr(args, "network", None) and n in ("exp1b", "exp1c"):
+                kw["network"] = args.network
+            if getattr(args, "cache", None) and n in ("exp1a", "exp1b", "exp1d"):
+                kw["cache"] = Path(args.cache)
+            out = Path(args.out) / n if name == "exp1" else Path(args.out)
+            ts = time.perf_counter()
+            mod.run(out, quick=args.quick, **kw)
+            print(f"{n}: done in {time.perf_counter() - ts:.1f} s, results in {out}", flush=True)
+        if name == "exp1":
+            print(f"Experiment 1 done in {time.perf_counter() - t0:.1f} s")
+        return 0
+
+    return run
+
+
+def _add_experiment(subparsers: argparse._SubParsersAction, name: str, help_: str) -> None:
+    p = subparsers.add_parser(name, help=help_)
+    p.add_argument("--quick", action="store_true", help="reduced size (seconds; for tests)")
+    p.add_argument("--out", default=f"results/{name}", help="output directory")
+    p.add_argument("--epochs", type=int, default=None, help="training epochs per network (full default 10000)")
+    p.add_argument("--iterations", type=int, default=None, help="planning iterations per step (full default 500)")
+    if name in ("exp1a", "exp1"):
+        p.add_argument("--seeds", type=int, default=None, help="networks per dataset (1A)")
+    if name in ("exp1a", "exp1b", "exp1"):
+        p.add_argument("--goals", type=int, default=None, help="untrained goals")
+    if name in ("exp1b", "exp1"):
+        p.add_argument("--cycles", type=int, default=None, help="runs per cycling direction (1B)")
+    if name in ("exp1d", "exp1"):
+        p.add_argument("--samples", type=int, default=None, help="plan samples per goal (1D)")
+        p.add_argument("--networks", type=int, default=None, help="networks (1D)")
+    if name in ("exp1b", "exp1c"):
+        p.add_argument("--network", default=None, help="use this checkpoint instead of training (1C default: shipped 1B)")
+    if name in ("exp1a", "exp1b", "exp1d", "exp1"):
+        p.add_argument("--cache", default=None, help="directory of trained networks to reuse/save")
+    p.set_defaults(func=_experiment(name))
+
+
+def add_experiments(subparsers: argparse._SubParsersAction) -> None:
+    """``tglean exp1a|exp1b|exp1c|exp1d|exp1 [--quick] [--out DIR]``."""
+    _add_experiment(subparsers, "exp1a", "Experiment 1A: generalisation vs number of training goals (Fig. 8)")
+    _add_experiment(subparsers, "exp1b", "Experiment 1B: reaching and cycling NRMSD (Table 2, Fig. 10)")
+    _add_experiment(subparsers, "exp1c", "Experiment 1C: goal inference (Figs. 12-14)")
+    _add_experiment(subparsers, "exp1d", "Experiment 1D: travel-time minimisation (Fig. 17)")
+    _add_experiment(subparsers, "exp1", "all of Experiment 1 (1A-1D), timed")
+
+
+# ------------------------------------------------------------------------------ bench / demo
+
+def _bench(args: argparse.Namespace) -> int:
+    import runpy
+    import time
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[2] / "benches" / "bench.py"
+    if script.exists() and not args.builtin:
+        sys.argv = [str(script)] + args.rest
+        runpy.run_path(str(script), run_name="__main__")
+        return 0
+    from tglean_rs import Network, NetworkConfig, Planner
+    from tglean_rs.worlds import Mobile2D, mobile2d
+
+    data = mobile2d.dataset("a")
+    net = Network(NetworkConfig.experiment1(), seed=0)
+    net.train(data, epochs=5)
+    t0 = time.perf_counter()
+    net.train(data, epochs=args.epochs)
+    tr = (time.perf_counter() - t0) / args.epochs
+    pl = Planner(net, iterations=args.iterations)
+    obs = Mobile2D().observe()
+    pl.step(obs, (0.35, 1.0))
+    t0 = time.perf_counter()
+    for _ in range(3):
+        pl.step(obs, (0.35, 1.0))
+    it = (time.perf_counter() - t0) / (3 * args.iterations)
+    print(f"training (Experiment 1, dataset a, 27 x 70): {1e3 * tr:.2f} ms/epoch")
+    print(f"planning (window 70, 1 sample): {1e3 * it:.3f} ms/iteration ({1e3 * it * 500:.0f} ms per 500-iteration step)")
+    return 0
+
+
+def add_bench(subparsers: argparse._SubParsersAction) -> None:
+    """``tglean bench``: runs benches/bench.py when present (a source checkout), else a small
+    built-in timing of training and planning."""
+    p = subparsers.add_parser("bench", help="time training and planning")
+    p.add_argument("--builtin", action="store_true", help="the built-in timing even when benches/bench.py exists")
+    p.add_argument("--epochs", type=int, default=200)
+    p.add_argument("--iterations", type=int, default=200)
+    p.add_argument("rest", nargs=argparse.REMAINDER, help="arguments for benches/bench.py")
+    p.set_defaults(func=_bench)
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from tglean_rs.experiments import demo
+
+    demo.run(Path(args.out), seed=args.seed, iterations=args.iterations, network=args.network)
+    return 0
+
+
+def add_demo(subparsers: argparse._SubParsersAction) -> None:
+    """``tglean demo``: the shipped 1B network reaches, cycles both ways and infers a goal."""
+    p = subparsers.add_parser("demo", help="plan, act and infer with the shipped network (under a minute)")
+    p.add_argument("--out", default="tglean_demo")
+    p.add_argument("--seed", type=int, default=None, help="seed of the random untrained goal (default: random)")
+    p.add_argument("--iterations", type=int, default=300, help="planning iterations per step (paper: 500)")
+    p.add_argument("--network", default=None, help="another checkpoint instead of the shipped one")
+    p.set_defaults(func=_demo)
+
+
 #: Functions adding one subcommand each.
-COMMANDS: List[Callable[[argparse._SubParsersAction], None]] = [add_generate]
+COMMANDS: List[Callable[[argparse._SubParsersAction], None]] = [
+    add_generate, add_train, add_plan, add_infer, add_experiments, add_bench, add_demo,
+]
 
 
 def build_parser() -> argparse.ArgumentParser:

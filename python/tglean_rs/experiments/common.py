@@ -1,0 +1,307 @@
+"""Shared pieces of the Experiment 1 scripts: results writing, metrics, parallel training and
+closed-loop episodes.
+
+Every experiment writes into its output directory:
+- ``<name>.csv``: one row per trial (the raw numbers every summary is computed from);
+- ``<name>.json``: the configuration, seeds, package version, timing and the summary;
+- figures (PNG) and, where the paper shows motion, a GIF.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import platform
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence
+
+import numpy as np
+
+import tglean_rs
+from tglean_rs import Network, NetworkConfig, Planner, run_episode
+from tglean_rs.worlds import Mobile2D
+from tglean_rs.worlds import mobile2d
+
+#: Where the shipped checkpoints live.
+DATA_DIR = Path(__file__).resolve().parent.parent / "data"
+#: The shipped checkpoints (trained by this project, see docs/results-exp1.md).
+SHIPPED = {
+    "exp1b": DATA_DIR / "exp1b_a.tgl",
+    "exp1a": DATA_DIR / "exp1a_lr4.tgl",
+}
+#: Goal line and its range (the NRMSD normaliser of reaching).
+GOAL_Y = 0.9
+GOAL_RANGE = 0.6
+#: Goal vectors (goal x, category) of Experiment 1.
+REACH, CW, CCW = 1.0, 0.0, -1.0
+#: Rows of dataset ``a`` holding the teaching cycles.
+A_CCW_ROW, A_CW_ROW = 25, 26
+#: Default worker count: the machine's cores (2 here).
+WORKERS = max(1, min(2, os.cpu_count() or 1))
+
+
+def workers() -> int:
+    """Worker threads for independent networks/episodes (``TGLEAN_WORKERS`` overrides)."""
+    return int(os.environ.get("TGLEAN_WORKERS", WORKERS))
+
+
+class Results:
+    """Collects trial rows and a summary, writes ``<name>.csv`` and ``<name>.json`` in ``out``."""
+
+    def __init__(self, out: Path, name: str, config: Dict[str, Any]):
+        self.out = Path(out)
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.name = name
+        self.config = dict(config)
+        self.rows: List[Dict[str, Any]] = []
+        self.summary: Dict[str, Any] = {}
+        self.timing: Dict[str, float] = {}
+        self.files: List[str] = []
+        self._t0 = time.perf_counter()
+
+    def add(self, **row: Any) -> None:
+        self.rows.append(row)
+
+    def time(self, key: str, seconds: float) -> None:
+        self.timing[key] = round(float(seconds), 3)
+
+    def file(self, path: Path) -> Path:
+        self.files.append(Path(path).name)
+        return Path(path)
+
+    def write(self) -> Path:
+        self.timing["total_seconds"] = round(time.perf_counter() - self._t0, 3)
+        if self.rows:
+            keys: List[str] = []
+            for r in self.rows:
+                keys += [k for k in r if k not in keys]
+            with open(self.out / f"{self.name}.csv", "w", newline="") as fh:
+                w = csv.DictWriter(fh, fieldnames=keys)
+                w.writeheader()
+                for r in self.rows:
+                    w.writerow({k: _plain(v) for k, v in r.items()})
+        doc = {
+            "experiment": self.name,
+            "package_version": tglean_rs.__version__,
+            "python": platform.python_version(),
+            "machine": platform.machine(),
+            "cpus": os.cpu_count(),
+            "workers": workers(),
+            "load_average_at_end": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
+            "config": _plain(self.config),
+            "timing": self.timing,
+            "summary": _plain(self.summary),
+            "files": sorted(set(self.files + [f"{self.name}.csv"] if self.rows else self.files)),
+        }
+        path = self.out / f"{self.name}.json"
+        path.write_text(json.dumps(doc, indent=2))
+        return path
+
+
+def _plain(v: Any) -> Any:
+    if isinstance(v, dict):
+        return {str(k): _plain(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_plain(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return _plain(v.tolist())
+    if isinstance(v, (np.floating,)):
+        return float(v)
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    if isinstance(v, Path):
+        return str(v)
+    if isinstance(v, float) and not np.isfinite(v):
+        return None
+    return v
+
+
+# ---------------------------------------------------------------------------------- metrics
+
+def reach_nrmsd(final_positions: np.ndarray, goal_xs: Sequence[float]) -> float:
+    """RMS over trials of the final-position error to (gx, 0.9), divided by the goal range 0.6."""
+    p = np.asarray(final_positions, dtype=np.float64).reshape(-1, 2)
+    g = np.column_stack([np.asarray(goal_xs, dtype=np.float64), np.full(len(p), GOAL_Y)])
+    return float(np.sqrt(np.mean(np.sum((p - g) ** 2, axis=1))) / GOAL_RANGE)
+
+
+def reach_errors(final_positions: np.ndarray, goal_xs: Sequence[float]) -> np.ndarray:
+    p = np.asarray(final_positions, dtype=np.float64).reshape(-1, 2)
+    g = np.column_stack([np.asarray(goal_xs, dtype=np.float64), np.full(len(p), GOAL_Y)])
+    return np.linalg.norm(p - g, axis=1)
+
+
+def dataset_ranges(data: np.ndarray) -> np.ndarray:
+    """Range (max - min) of each exteroception dim (bearing, distance) over the whole dataset."""
+    ext = np.asarray(data)[..., :2].reshape(-1, 2)
+    return ext.max(axis=0) - ext.min(axis=0)
+
+
+def cycle_nrmsd(positions: np.ndarray, teacher: np.ndarray, ranges: np.ndarray) -> float:
+    """RMS over the teaching sequence's steps and the two exteroception dims of the executed
+    minus the teaching trajectory, each dim divided by its dataset range. ``positions`` are the
+    executed positions (>= len(teacher) rows: the start, then one per move)."""
+    teacher = np.asarray(teacher)
+    n = len(teacher)
+    obs = mobile2d.to_polar(np.asarray(positions)[:n])
+    if len(obs) < n:  # a shorter run is padded with its last position (the agent stayed)
+        obs = np.vstack([obs, np.repeat(obs[-1:], n - len(obs), axis=0)])
+    d = (obs - teacher[:, :2]) / ranges
+    return float(np.sqrt(np.mean(d ** 2)))
+
+
+def untrained_goals(n: int, seed: int, trained: Optional[np.ndarray] = None, lo: float = 0.2,
+                    hi: float = 0.8, min_gap: float = 0.002) -> np.ndarray:
+    """``n`` goal x drawn uniformly from [lo, hi] (seeded), redrawn when within ``min_gap`` of a
+    trained goal (so every test goal is untrained)."""
+    rng = np.random.default_rng(seed)
+    trained = np.arange(25) * 0.025 + 0.2 if trained is None else np.asarray(trained)
+    out: List[float] = []
+    while len(out) < n:
+        g = float(rng.uniform(lo, hi))
+        if np.min(np.abs(trained - g)) >= min_gap:
+            out.append(g)
+    return np.array(out)
+
+
+def trained_goal_xs(data: np.ndarray) -> np.ndarray:
+    d = np.asarray(data)
+    reach = d[:, 0, 3] == REACH
+    return d[reach, 0, 2]
+
+
+# -------------------------------------------------------------------------------- networks
+
+def load_shipped(which: str = "exp1b") -> Network:
+    path = SHIPPED[which]
+    if not path.exists():
+        raise FileNotFoundError(f"the shipped checkpoint {path} is missing")
+    return Network.load(path)
+
+
+def train_one(dataset: str, seed: int, epochs: int, path: Optional[Path] = None,
+              log: Optional[Callable[[str], None]] = None) -> Dict[str, Any]:
+    """Trains one Experiment 1 network on a named dataset; saves it to ``path`` when given."""
+    data = mobile2d.dataset(dataset)
+    net = Network(NetworkConfig.experiment1(), seed=seed)
+    t0 = time.perf_counter()
+    curve = net.train(data, epochs=epochs)
+    dt = time.perf_counter() - t0
+    if path is not None:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        net.save(Path(path))
+    rec = float(curve["rec_err"][-1]) if len(curve["rec_err"]) else float("nan")
+    if log:
+        log(f"  trained {dataset} seed {seed}: {epochs} epochs in {dt:.1f} s, rec_err {rec:.3e}")
+    return {"dataset": dataset, "seed": seed, "epochs": epochs, "seconds": dt, "rec_err": rec,
+            "network": net, "path": str(path) if path else None}
+
+
+def parallel(fn: Callable[..., Any], jobs: Iterable[tuple], n: Optional[int] = None) -> List[Any]:
+    """Runs ``fn(*job)`` for every job over ``n`` threads (the core releases the GIL in
+    training and planning, so threads use the cores); results in job order."""
+    jobs = list(jobs)
+    n = n or workers()
+    if n <= 1 or len(jobs) <= 1:
+        return [fn(*j) for j in jobs]
+    with ThreadPoolExecutor(max_workers=n) as ex:
+        futs = [ex.submit(fn, *j) for j in jobs]
+        return [f.result() for f in futs]
+
+
+def get_network(dataset: str, seed: int, epochs: int, cache: Optional[Path],
+                log: Optional[Callable[[str], None]] = None) -> Network:
+    """A trained network: loaded from ``cache/<dataset>_seed<seed>_e<epochs>.tgl`` when there,
+    else trained (and saved there)."""
+    path = None
+    if cache is not None:
+        path = Path(cache) / f"{dataset}_seed{seed}_e{epochs}.tgl"
+        if path.exists():
+            if log:
+                log(f"  loaded {path}")
+            return Network.load(path)
+    return train_one(dataset, seed, epochs, path, log)["network"]
+
+
+# -------------------------------------------------------------------------------- episodes
+
+def reach(net: Network, gx: float, iterations: int = 500, seed: int = 0, max_steps: int = 70,
+          **planner_kw: Any):
+    """One closed-loop reach to (gx, 0.9); returns the :class:`Episode`."""
+    planner = Planner(net, iterations=iterations, seed=seed, **planner_kw)
+    return run_episode(planner, Mobile2D(), goal=(gx, REACH), max_steps=max_steps)
+
+
+def cycle(net: Network, category: float, iterations: int = 500, seed: int = 0,
+          steps: int = 69, **planner_kw: Any):
+    """One closed-loop cycling run (``category`` 0 cw, -1 ccw) of ``steps`` moves.
+
+    The cycling protocol executes all ``steps`` moves: a cycling goal has no distal step, so a
+    stop-rule firing (a spurious marker peak in an unconverged plan) does not end the run; the
+    steps at which it fired are returned in ``episode.stop_fired``."""
+    from tglean_rs.episode import Episode
+
+    planner = Planner(net, iterations=iterations, seed=seed, **planner_kw)
+    world = Mobile2D()
+    goal = np.array([0.0, category])
+    positions = [np.asarray(world.position, dtype=np.float64)]
+    observations, results, fired = [], [], []
+    for step in range(steps):
+        obs = np.asarray(world.observe(), dtype=np.float64)
+        observations.append(obs)
+        r = planner.step(obs, goal)
+        results.append(r)
+        if r.stop:
+            fired.append(step + 1)
+        if r.next_sensory is None:
+            break
+        target = mobile2d.from_polar(np.asarray(r.next_sensory))
+        world.step_toward(float(target[0]), float(target[1]), 0.025)
+        positions.append(np.asarray(world.position, dtype=np.float64))
+    ep = Episode(positions=np.array(positions), observations=np.array(observations), results=results,
+                 stopped=False)
+    ep.stop_fired = fired
+    return ep
+
+
+def log_to_stdout(quiet: bool = False) -> Callable[[str], None]:
+    def log(msg: str) -> None:
+        if not quiet:
+            print(msg, flush=True)
+    return log
+
+
+def strip_optimizer(src: Path, dst: Path) -> int:
+    """Copies a checkpoint without its Adam state (the shipped files need only the weights and
+    the trained posterior A; training can continue from them with a fresh optimiser). The
+    checkpoint is a safetensors file: an 8-byte little-endian header length, a JSON header
+    (tensor name -> dtype/shape/offsets, and ``__metadata__``), then the tensor bytes. Returns
+    the new size in bytes."""
+    import struct
+
+    raw = Path(src).read_bytes()
+    n = struct.unpack("<Q", raw[:8])[0]
+    header = json.loads(raw[8:8 + n])
+    body = raw[8 + n:]
+    meta = header.pop("__metadata__", {})
+    meta = {k: v for k, v in meta.items() if not k.startswith("adam_")}
+    keep = sorted(((k, v) for k, v in header.items() if not k.startswith("adam.")),
+                  key=lambda kv: kv[1]["data_offsets"][0])
+    out_header: Dict[str, Any] = {"__metadata__": meta}
+    chunks, off = [], 0
+    for k, v in keep:
+        a, b = v["data_offsets"]
+        chunks.append(body[a:b])
+        out_header[k] = {"dtype": v["dtype"], "shape": v["shape"], "data_offsets": [off, off + (b - a)]}
+        off += b - a
+    hb = json.dumps(out_header, separators=(",", ":")).encode()
+    hb += b" " * ((8 - len(hb) % 8) % 8)
+    data = struct.pack("<Q", len(hb)) + hb + b"".join(chunks)
+    tmp = Path(str(dst) + ".tmp")
+    tmp.write_bytes(data)
+    os.replace(tmp, dst)
+    Network.load(Path(dst))  # it must load
+    return len(data)

@@ -1,0 +1,99 @@
+"""The demo: what the package does, in under a minute, with the shipped 1B network.
+
+1. plans and executes a reach to a random untrained goal, a clockwise and a counter-clockwise
+   cycle (closed loop in the 2D world);
+2. infers the goal online while observing one generated reach trajectory;
+3. writes the Fig. 10-style figures, an inference figure and one GIF of all four, and prints the
+   NRMSD figures (a single reach/cycle each: the experiment ``tglean exp1b`` averages 10 + 10).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any, Dict, Optional
+
+import numpy as np
+
+from tglean_rs import GoalInferencer, Network
+from tglean_rs.experiments import common
+from tglean_rs.experiments.common import A_CCW_ROW, A_CW_ROW, CCW, CW, Results
+from tglean_rs.worlds import mobile2d
+
+
+def run(out: Path = Path("tglean_demo"), seed: Optional[int] = None, iterations: int = 300,
+        network: Optional[str] = None, animate_every: int = 1, quiet: bool = False,
+        cycle_steps: int = 69) -> Dict[str, Any]:
+    log = common.log_to_stdout(quiet)
+    t_start = time.perf_counter()
+    if seed is None:
+        seed = int(np.random.default_rng().integers(0, 2**31 - 1))
+    out = Path(out)
+    res = Results(out, "demo", dict(seed=seed, iterations=iterations, network=network or "shipped exp1b_a.tgl",
+                                    cycle_steps=cycle_steps))
+    net = Network.load(Path(network)) if network else common.load_shipped("exp1b")
+    data = mobile2d.dataset("a")
+    gx = float(common.untrained_goals(1, seed, common.trained_goal_xs(data))[0])
+    obs_set = mobile2d.dataset("gi_reach", seed % 1000)
+    watched = obs_set[seed % len(obs_set)]
+    log(f"tglean demo (seed {seed}, {iterations} planning iterations per step): reach to x={gx:.4f}, "
+        f"a cw and a ccw cycle, and goal inference on a reach to x={watched[0, 2]:.4f}")
+
+    def job(kind: str):
+        ts = time.perf_counter()
+        if kind == "reach":
+            r = common.reach(net, gx, iterations=iterations, seed=seed)
+        elif kind in ("cw", "ccw"):
+            r = common.cycle(net, CW if kind == "cw" else CCW, iterations=iterations, seed=seed, steps=cycle_steps)
+        else:
+            r = GoalInferencer(net, iterations=iterations, seed=seed).run(np.ascontiguousarray(watched[:, :2]))
+        return kind, r, time.perf_counter() - ts
+
+    # the two longest first so both workers stay busy
+    done = dict((k, (r, dt)) for k, r, dt in common.parallel(job, [("cw",), ("ccw",), ("reach",), ("infer",)]))
+    res.time("episodes_seconds", time.perf_counter() - t_start)
+    reach_ep = done["reach"][0]
+    ranges = common.dataset_ranges(data)
+    err = float(common.reach_errors(reach_ep.final_position[None], [gx])[0])
+    nr_reach = err / common.GOAL_RANGE
+    nr_cw = common.cycle_nrmsd(done["cw"][0].positions, data[A_CW_ROW], ranges)
+    nr_ccw = common.cycle_nrmsd(done["ccw"][0].positions, data[A_CCW_ROW], ranges)
+    inf = done["infer"][0]
+    res.summary = {
+        "goal_x": gx, "final_position": reach_ep.final_position, "reach_error": err, "reach_steps": len(reach_ep.results),
+        "reach_stopped": reach_ep.stopped, "nrmsd_reach": nr_reach, "nrmsd_cw": nr_cw, "nrmsd_ccw": nr_ccw,
+        "inferred_category": inf[-1].category, "inferred_goal_x": inf[-1].goal_x, "true_goal_x": float(watched[0, 2]),
+    }
+    for k, (r, dt) in done.items():
+        res.time(f"{k}_seconds", dt)
+
+    from tglean_rs.experiments import animate as anim
+    from tglean_rs.experiments import figures
+
+    t1 = time.perf_counter()
+    frames = []
+    for kind, goal in (("reach", (gx, 1.0)), ("cw", (0.0, CW)), ("ccw", (0.0, CCW))):
+        ep = done[kind][0]
+        figures.episode_frame(ep.positions, ep.results, len(ep.results) - 1, goal, title=f"demo {kind}",
+                              path=str(res.file(out / f"demo_{kind}.png")))
+        frames += anim.fast_frames(ep.positions, ep.results, goal, title=f"demo {kind}", every=animate_every)
+    wpos = mobile2d.from_polar(watched[:, :2])
+    figures.episode_frame(wpos, inf, len(inf) - 1, None, title="demo goal inference", observed_only=True,
+                          path=str(res.file(out / "demo_inference.png")))
+    figures.inference_timeline(inf, str(res.file(out / "demo_inference_timeline.png")),
+                               truth_cat=["reach"] * len(inf), truth_x=watched[:, 2], title="demo goal inference")
+    frames += anim.fast_frames(wpos, inf, None, title="demo goal inference", every=animate_every, observed_only=True)
+    gifs = anim.write_gif(frames, out / "demo.gif")
+    for f in gifs:
+        res.file(f)
+    res.time("figures_seconds", time.perf_counter() - t1)
+    res.write()
+    total = time.perf_counter() - t_start
+    log(f"reach  to ({gx:.4f}, 0.9): final ({reach_ep.final_position[0]:.4f}, {reach_ep.final_position[1]:.4f}), "
+        f"error {err:.4f}, NRMSD {nr_reach:.5f} ({len(reach_ep.results)} steps, stopped={reach_ep.stopped})")
+    log(f"cycle  cw : NRMSD {nr_cw:.5f}   ccw: NRMSD {nr_ccw:.5f}   (paper, averaged: reach 0.033241, cycle 0.028158)")
+    log(f"infer  watched a reach to x={watched[0, 2]:.4f}: inferred {inf[-1].category} "
+        f"(confidence {inf[-1].category_confidence:.2f}), goal x {inf[-1].goal_x:.4f}")
+    log(f"wrote {out}/demo_*.png, {', '.join(str(g) for g in gifs)} and demo.json in {total:.1f} s")
+    res.summary["total_seconds"] = total
+    return res.summary

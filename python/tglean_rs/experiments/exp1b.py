@@ -1,0 +1,139 @@
+"""Experiment 1B (paper Sec. 4.1.2, Table 2, Fig. 10): plan generation and execution for
+reaching and cycling with one network trained on dataset ``a``.
+
+- Reaching: ``goals`` random untrained goal x in [0.2, 0.8] (seeded); NRMSD = RMS of the final
+  position's distance to (gx, 0.9) over the trials / 0.6.
+- Cycling: ``cycles`` cw and ``cycles`` ccw runs (planner seeds differ) of 69 moves; NRMSD = RMS
+  over the 70 steps and the two exteroception dims of the executed minus the teaching trajectory,
+  each dim divided by its range over dataset ``a``; averaged over the runs.
+- Goal vector (goal x, category): reach (gx, +1), cw (0, 0), ccw (0, -1).
+
+Writes exp1b.csv / exp1b.json, fig10_{reach,cw,ccw}.png and exp1b_episodes.gif.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any, Dict, Optional
+
+import numpy as np
+
+from tglean_rs import Network
+from tglean_rs.experiments import common
+from tglean_rs.experiments.common import A_CCW_ROW, A_CW_ROW, CCW, CW, Results
+from tglean_rs.worlds import mobile2d
+
+PAPER = {"reaching": 0.033241, "cycling": 0.028158}
+
+FULL = dict(epochs=10000, goals=10, cycles=5, iterations=500, animate_every=1)
+QUICK = dict(epochs=0, goals=2, cycles=1, iterations=60, animate_every=6)
+
+
+def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int = 0,
+        goal_seed: int = 1, cache: Optional[Path] = None, animate: bool = True, quiet: bool = False,
+        **overrides: Any) -> Dict[str, Any]:
+    """Runs Experiment 1B; returns the summary dict. ``network``: a checkpoint to use instead of
+    training (quick size uses the shipped 1B network when no network is given)."""
+    log = common.log_to_stdout(quiet)
+    p = dict(QUICK if quick else FULL)
+    p.update({k: v for k, v in overrides.items() if v is not None})
+    out = Path(out)
+    res = Results(out, "exp1b", dict(p, seed=seed, goal_seed=goal_seed, network=network, quick=quick,
+                                     dataset="a", planner="Planner(window=70, lr=0.04, kappa=1/W)"))
+    data = mobile2d.dataset("a")
+    t0 = time.perf_counter()
+    if network:
+        net = Network.load(Path(network)) if not Path(network).is_dir() else Network.from_libpvrnn(Path(network))
+        src = str(network)
+    elif p["epochs"] <= 0:
+        net = common.load_shipped("exp1b")
+        src = "shipped exp1b_a.tgl"
+    else:
+        log(f"1B: training on a for {p['epochs']} epochs (seed {seed})")
+        net = common.get_network("a", seed, p["epochs"], cache or out / "networks", log)
+        src = f"trained a seed {seed} {p['epochs']} epochs"
+    res.time("network_seconds", time.perf_counter() - t0)
+    res.config["network_source"] = src
+
+    goals = common.untrained_goals(p["goals"], goal_seed, common.trained_goal_xs(data))
+    ranges = common.dataset_ranges(data)
+    it = p["iterations"]
+    jobs = [("reach", float(g), i) for i, g in enumerate(goals)]
+    jobs += [("cw", CW, 100 + k) for k in range(p["cycles"])]
+    jobs += [("ccw", CCW, 200 + k) for k in range(p["cycles"])]
+
+    def one(kind: str, g: float, pseed: int):
+        ts = time.perf_counter()
+        if kind == "reach":
+            ep = common.reach(net, g, iterations=it, seed=pseed)
+        else:
+            ep = common.cycle(net, g, iterations=it, seed=pseed)
+        return kind, g, pseed, ep, time.perf_counter() - ts
+
+    t1 = time.perf_counter()
+    done = common.parallel(one, jobs)
+    res.time("episodes_seconds", time.perf_counter() - t1)
+
+    finals, gxs, cyc = [], [], {"cw": [], "ccw": []}
+    first: Dict[str, Any] = {}
+    for kind, g, pseed, ep, dt in done:
+        first.setdefault(kind, (g, ep))
+        if kind == "reach":
+            err = float(common.reach_errors(ep.final_position[None], [g])[0])
+            finals.append(ep.final_position)
+            gxs.append(g)
+            res.add(kind=kind, goal_x=g, planner_seed=pseed, steps=len(ep.results), stopped=ep.stopped,
+                    final_x=ep.final_position[0], final_y=ep.final_position[1], error=err,
+                    nrmsd=err / common.GOAL_RANGE, residual_fe=ep.results[-1].free_energy,
+                    distal_step=ep.results[-1].distal_step, seconds=dt)
+            log(f"  reach gx={g:.4f}: final ({ep.final_position[0]:.4f}, {ep.final_position[1]:.4f}) "
+                f"err {err:.4f} in {len(ep.results)} steps ({dt:.1f} s)")
+        else:
+            row = A_CW_ROW if kind == "cw" else A_CCW_ROW
+            nr = common.cycle_nrmsd(ep.positions, data[row], ranges)
+            cyc[kind].append(nr)
+            res.add(kind=kind, goal_x=0.0, planner_seed=pseed, steps=len(ep.results), stopped=ep.stopped,
+                    final_x=ep.final_position[0], final_y=ep.final_position[1], nrmsd=nr,
+                    residual_fe=ep.results[-1].free_energy, stop_rule_fired=len(ep.stop_fired), seconds=dt)
+            log(f"  {kind} seed {pseed}: NRMSD {nr:.5f} ({dt:.1f} s)")
+
+    reach_n = common.reach_nrmsd(np.array(finals), gxs)
+    cyc_all = cyc["cw"] + cyc["ccw"]
+    res.summary = {
+        "nrmsd_reaching": reach_n,
+        "nrmsd_cycling": float(np.mean(cyc_all)),
+        "nrmsd_cycling_cw": float(np.mean(cyc["cw"])),
+        "nrmsd_cycling_ccw": float(np.mean(cyc["ccw"])),
+        "nrmsd_cycling_max_run": float(np.max(cyc_all)),
+        "reach_max_error": float(np.max(common.reach_errors(np.array(finals), gxs))),
+        "reach_all_stopped": bool(all(r["stopped"] for r in res.rows if r["kind"] == "reach")),
+        "goals": goals,
+        "paper": PAPER,
+        "beats_paper": bool(reach_n <= PAPER["reaching"] and np.mean(cyc_all) <= PAPER["cycling"]),
+    }
+    log(f"1B NRMSD reaching {reach_n:.6f} (paper {PAPER['reaching']}), cycling {np.mean(cyc_all):.6f} "
+        f"(paper {PAPER['cycling']})")
+
+    t2 = time.perf_counter()
+    from tglean_rs.experiments import figures
+
+    for kind in ("reach", "cw", "ccw"):
+        g, ep = first[kind]
+        goal = (g, 1.0) if kind == "reach" else (0.0, g)
+        f = res.file(out / f"fig10_{kind}.png")
+        figures.episode_frame(ep.positions, ep.results, len(ep.results) - 1, goal, title=f"1B {kind}", path=str(f))
+    if animate:
+        from tglean_rs.experiments import animate as anim
+
+        frames = []
+        for kind in ("reach", "cw", "ccw"):
+            g, ep = first[kind]
+            goal = (g, 1.0) if kind == "reach" else (0.0, g)
+            frames += anim.fast_frames(ep.positions, ep.results, goal, title=f"1B {kind}",
+                                          every=p["animate_every"])
+        for f in anim.write_gif(frames, out / "exp1b_episodes.gif"):
+            res.file(f)
+    res.time("figures_seconds", time.perf_counter() - t2)
+    res.write()
+    return res.summary

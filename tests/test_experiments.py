@@ -1,0 +1,185 @@
+"""Every Experiment 1 script in its quick size, the CLI and the demo: outputs exist and are sane
+(finite, in range, right shapes). The whole file runs in about two minutes on 2 cores."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tglean_rs import Network, __version__
+from tglean_rs.experiments import common, exp1a, exp1b, exp1c, exp1d
+
+
+def _json(path: Path) -> dict:
+    doc = json.loads(path.read_text())
+    assert doc["package_version"] == __version__
+    assert doc["timing"]["total_seconds"] > 0
+    assert "config" in doc
+    for f in doc["files"]:
+        assert (path.parent / f).exists(), f
+    return doc
+
+
+def _csv(path: Path) -> list:
+    with open(path) as fh:
+        return list(csv.DictReader(fh))
+
+
+def _png(path: Path) -> None:
+    from PIL import Image
+
+    assert path.exists() and path.stat().st_size > 5000, path
+    with Image.open(path) as im:
+        assert im.width > 200 and im.height > 200
+
+
+def _gif(path: Path, min_frames: int = 2) -> None:
+    from PIL import Image
+
+    assert path.exists()
+    with Image.open(path) as im:
+        assert im.n_frames >= min_frames
+
+
+def test_shipped_checkpoints_load_and_are_small():
+    for which, path in common.SHIPPED.items():
+        assert path.exists(), path
+        assert path.stat().st_size < 600_000, (path, path.stat().st_size)
+        net = Network.load(path)
+        assert net.epoch >= 1000, (which, net.epoch)
+
+
+def test_metrics():
+    assert common.reach_nrmsd(np.array([[0.3, 0.9]]), [0.3]) == 0.0
+    assert math.isclose(common.reach_nrmsd(np.array([[0.3, 0.96], [0.5, 0.9]]), [0.3, 0.5]),
+                        math.sqrt(0.06 ** 2 / 2) / 0.6)
+    data = common.mobile2d.dataset("a")
+    r = common.dataset_ranges(data)
+    assert r.shape == (2,) and np.all(r > 0)
+    assert common.cycle_nrmsd(common.mobile2d.from_polar(data[26, :, :2]), data[26], r) < 1e-12
+    g = common.untrained_goals(50, 3)
+    assert np.all((g >= 0.2) & (g <= 0.8))
+    assert np.min(np.abs(g[:, None] - (0.2 + 0.025 * np.arange(25))[None]), axis=1).min() >= 0.002
+    assert exp1c.stable_from([False, True, False, True, True]) == 4
+    assert exp1c.stable_from([True, False]) is None
+    assert exp1c.segments(["cw", "cw", "ccw", "reach"]) == [(0, 2, "cw"), (2, 3, "ccw"), (3, 4, "reach")]
+
+
+def test_exp1b_quick(tmp_path):
+    s = exp1b.run(tmp_path, quick=True, quiet=True)
+    doc = _json(tmp_path / "exp1b.json")
+    rows = _csv(tmp_path / "exp1b.csv")
+    assert len(rows) == 2 + 1 + 1
+    for k in ("nrmsd_reaching", "nrmsd_cycling"):
+        assert np.isfinite(s[k]) and 0 <= s[k] < 1.0, (k, s[k])
+    # the shipped network reaches even in the quick size (60 iterations per step)
+    assert s["nrmsd_reaching"] < 0.2, s
+    for r in rows:
+        assert 0 <= float(r["final_x"]) <= 1 and 0 <= float(r["final_y"]) <= 1
+    for k in ("reach", "cw", "ccw"):
+        _png(tmp_path / f"fig10_{k}.png")
+    _gif(tmp_path / "exp1b_episodes.gif", 3)
+    assert doc["summary"]["paper"]["reaching"] == 0.033241
+
+
+def test_exp1a_quick(tmp_path):
+    s = exp1a.run(tmp_path, quick=True, quiet=True)
+    _json(tmp_path / "exp1a.json")
+    table = _csv(tmp_path / "exp1a_table.csv")
+    assert [r["dataset"] for r in table] == list(exp1a.DATASETS)
+    assert [int(r["training_goals"]) for r in table] == [25, 13, 7, 4]
+    for r in table:
+        assert np.isfinite(float(r["nrmsd"])) and 0 <= float(r["nrmsd"]) < 2
+        assert np.isfinite(float(r["residual_fe"])) and float(r["residual_fe"]) >= 0
+    assert len(_csv(tmp_path / "exp1a.csv")) == 4
+    assert (tmp_path / "networks").is_dir() and len(list((tmp_path / "networks").glob("*.tgl"))) == 4
+    _png(tmp_path / "fig8_generalisation.png")
+    assert len(s["table"]) == 4
+
+
+def test_exp1c_quick(tmp_path):
+    s = exp1c.run(tmp_path, quick=True, quiet=True)
+    _json(tmp_path / "exp1c.json")
+    rows = _csv(tmp_path / "exp1c.csv")
+    assert len(rows) == 12 + 12 + 40
+    for r in rows:
+        assert r["category"] in ("reach", "cw", "ccw")
+        assert 0 <= float(r["confidence"]) <= 1
+        assert np.isfinite(float(r["goal_x"])) and np.isfinite(float(r["free_energy"]))
+    assert set(s) == {"reach_left", "cw", "composite"}
+    # after 12 observed steps of a reach the shipped network's guess is a reach
+    assert s["reach_left"]["final_category"] == "reach"
+    assert "segments" in s["composite"]
+    _png(tmp_path / "fig14_composite.png")
+    _png(tmp_path / "exp1c_timeline_cw.png")
+    _gif(tmp_path / "exp1c_inference.gif", 3)
+
+
+def test_exp1d_quick(tmp_path):
+    s = exp1d.run(tmp_path, quick=True, quiet=True)
+    _json(tmp_path / "exp1d.json")
+    rows = _csv(tmp_path / "exp1d.csv")
+    assert len(rows) == 4 * 2
+    for r in rows:
+        ps, pl, pn = float(r["p_short"]), float(r["p_long"]), float(r["p_none"])
+        assert 0 <= ps <= 1 and math.isclose(ps + pl + pn, 1.0)
+        assert int(r["samples"]) == 16
+    assert np.asarray(s["p_short_with_ttm"]).shape == (4,)
+    _png(tmp_path / "fig17_short_path.png")
+
+
+def test_route_classification():
+    from tglean_rs.worlds import mobile2d
+
+    data = mobile2d.dataset("ar")
+    cls = exp1d.classify(data, 0.3)  # every teaching row against a left goal
+    sides = [exp1d.route_side(p) for p in data]
+    assert set(sides) == {"left", "right"}
+    # even rows go left, odd rows right (the dataset's alternation)
+    assert all(s == ("left" if i % 2 == 0 else "right") for i, s in enumerate(sides))
+    assert list(cls[:2]) == ["short", "long"]
+
+
+def test_demo_runs(tmp_path):
+    from tglean_rs.experiments import demo
+
+    s = demo.run(tmp_path, seed=3, iterations=60, quiet=True, animate_every=8, cycle_steps=30)
+    doc = _json(tmp_path / "demo.json")
+    assert 0.2 <= s["goal_x"] <= 0.8
+    for k in ("nrmsd_reach", "nrmsd_cw", "nrmsd_ccw"):
+        assert np.isfinite(s[k]) and s[k] >= 0
+    assert s["nrmsd_reach"] < 0.2
+    assert s["inferred_category"] == "reach"
+    for k in ("reach", "cw", "ccw", "inference"):
+        _png(tmp_path / f"demo_{k}.png")
+    _gif(tmp_path / "demo.gif", 4)
+    assert doc["summary"]["reach_steps"] >= 5
+
+
+def test_cli_parses_every_command():
+    from tglean_rs.cli import build_parser
+
+    p = build_parser()
+    for argv in (["demo", "--seed", "1"], ["exp1a", "--quick"], ["exp1b", "--quick"], ["exp1c", "--quick"],
+                 ["exp1d", "--quick"], ["exp1", "--quick"], ["plan", "--goal-x", "0.4"], ["infer"],
+                 ["train", "--data", "a", "--out", "x.tgl"], ["bench", "--builtin"], ["generate", "a"]):
+        assert callable(p.parse_args(argv).func)
+
+
+def test_cli_plan_and_train(tmp_path):
+    from tglean_rs.cli import main
+
+    assert main(["plan", "--goal-x", "0.42", "--iterations", "40", "--steps", "8", "--out", str(tmp_path)]) == 0
+    _png(tmp_path / "plan_reach.png")
+    cfg = tmp_path / "net.toml"
+    from tglean_rs import NetworkConfig
+
+    cfg.write_text(NetworkConfig.experiment1().to_toml())
+    assert main(["train", "--data", "lr8", "--config", str(cfg), "--epochs", "20", "--quiet",
+                 "--out", str(tmp_path / "n.tgl")]) == 0
+    assert Network.load(tmp_path / "n.tgl").epoch == 20
