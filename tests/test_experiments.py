@@ -148,7 +148,7 @@ def test_route_classification():
 def test_demo_runs(tmp_path):
     from tglean_rs.experiments import demo
 
-    s = demo.run(tmp_path, seed=3, iterations=60, quiet=True, animate_every=8, cycle_steps=30)
+    s = demo.run(tmp_path, seed=3, iterations=100, quiet=True, animate_every=4, cycle_steps=30)
     doc = _json(tmp_path / "demo.json")
     assert 0.2 <= s["goal_x"] <= 0.8
     for k in ("nrmsd_reach", "nrmsd_cw", "nrmsd_ccw"):

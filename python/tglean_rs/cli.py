@@ -229,7 +229,7 @@ def _experiment(name: str):
         for n in names:
             mod = importlib.import_module(f"tglean_rs.experiments.{n}")
             kw = {}
-            for k in ("epochs", "iterations", "seeds", "goals", "samples", "networks", "cycles"):
+            for k in ("epochs", "iterations", "seeds", "goals", "samples", "networks", "cycles", "smooth"):
                 v = getattr(args, k, None)
                 if v is not None and k in (mod.FULL if hasattr(mod, "FULL") else {}):
                     kw[k] = v
@@ -263,6 +263,9 @@ def _add_experiment(subparsers: argparse._SubParsersAction, name: str, help_: st
     if name in ("exp1d", "exp1"):
         p.add_argument("--samples", type=int, default=None, help="plan samples per goal (1D)")
         p.add_argument("--networks", type=int, default=None, help="networks (1D)")
+    if name == "exp1b":
+        p.add_argument("--smooth", action="store_true", default=None,
+                       help="execute the mean of the last 3 plans' next positions (reference scripts' smoothing)")
     if name in ("exp1b", "exp1c"):
         p.add_argument("--network", default=None, help="use this checkpoint instead of training (1C default: shipped 1B)")
     if name in ("exp1a", "exp1b", "exp1d", "exp1"):

@@ -26,8 +26,8 @@ from tglean_rs.worlds import mobile2d
 
 PAPER = {"reaching": 0.033241, "cycling": 0.028158}
 
-FULL = dict(epochs=10000, goals=10, cycles=5, iterations=500, animate_every=1)
-QUICK = dict(epochs=0, goals=2, cycles=1, iterations=60, animate_every=6)
+FULL = dict(epochs=10000, goals=10, cycles=5, iterations=500, animate_every=1, smooth=False)
+QUICK = dict(epochs=0, goals=2, cycles=1, iterations=60, animate_every=6, smooth=False)
 
 
 def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int = 0,
@@ -66,9 +66,9 @@ def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int
     def one(kind: str, g: float, pseed: int):
         ts = time.perf_counter()
         if kind == "reach":
-            ep = common.reach(net, g, iterations=it, seed=pseed)
+            ep = common.reach(net, g, iterations=it, seed=pseed, smooth=p["smooth"])
         else:
-            ep = common.cycle(net, g, iterations=it, seed=pseed)
+            ep = common.cycle(net, g, iterations=it, seed=pseed, smooth=p["smooth"])
         return kind, g, pseed, ep, time.perf_counter() - ts
 
     t1 = time.perf_counter()
