@@ -77,7 +77,10 @@ def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int
     p.update({k: v for k, v in overrides.items() if v is not None})
     out = Path(out)
     res = Results(out, "exp1c", dict(p, seed=seed, network=network or "shipped exp1b_a.tgl", quick=quick))
-    net = Network.load(Path(network)) if network else common.load_shipped("exp1b")
+    if network:
+        net = Network.from_libpvrnn(Path(network)) if Path(network).is_dir() else Network.load(Path(network))
+    else:
+        net = common.load_shipped("exp1b")
     sets = trajectories(seed, quick)
 
     def one(k: int, s: Dict[str, Any]):
