@@ -205,6 +205,7 @@ def generalisation(table: List[Dict], path: str) -> None:
     ax.errorbar(n[order], nr, yerr=nrs, marker="o", color="tab:blue", capsize=3, label="goal NRMSD")
     ax2.errorbar(n[order], fe, yerr=fes, marker="s", color="tab:red", capsize=3, label="residual plan FE")
     ax.set_xscale("log")
+    ax.minorticks_off()
     ax.set_xticks(n[order])
     ax.set_xticklabels([f"{int(k)}" for k in n[order]])
     ax.set_xlabel("training goals")
