@@ -10,7 +10,7 @@ import tglean_rs
 from tglean_rs import GoalInferencer, Network, NetworkConfig, Planner, run_episode
 from tglean_rs.worlds import Mobile2D, mobile2d
 
-SHIPPED = Path(tglean_rs.__file__).parent / "data" / "exp1b.tgl"
+SHIPPED = Path(tglean_rs.__file__).parent / "data" / "exp1b_a.tgl"
 
 
 @pytest.fixture(scope="module")
