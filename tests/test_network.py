@@ -159,8 +159,12 @@ def test_killed_save_leaves_previous_checkpoint(tmp_path):
 
 def test_ctrl_c_stops_cleanly_and_keeps_state(tmp_path):
     path = tmp_path / "ck.tgl"
+    # A background job (nohup, `&`) inherits SIGINT ignored and Python then installs no
+    # KeyboardInterrupt handler; a terminal user has it, so the child installs it explicitly.
     script = textwrap.dedent(
         f"""
+        import signal
+        signal.signal(signal.SIGINT, signal.default_int_handler)
         import numpy as np, tglean_rs
         cfg = tglean_rs.NetworkConfig.experiment1()
         net = tglean_rs.Network(cfg, seed=2)
