@@ -177,10 +177,13 @@ def test_ctrl_c_stops_cleanly_and_keeps_state(tmp_path):
         """
     )
     proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    assert proc.stdout.readline().strip() == b"ready"
-    time.sleep(1.5)
-    proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=30)
+    try:
+        assert proc.stdout.readline().strip() == b"ready"
+        time.sleep(1.5)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()  # never leave a 1e9-epoch run behind
     words = out.decode().split()
     assert words[0] == "stopped", (out, err)
     epoch = int(words[1])
