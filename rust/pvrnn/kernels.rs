@@ -4,53 +4,36 @@
 use super::gemm::Strided;
 use super::real::Real;
 
+/// Which kernel: measured shape by shape (`cargo run --release --example gemm_shapes`, idle
+/// machine): the register-tiled kernel wins every product with row-major X (up to 2.4x at n = 6),
+/// the packing GEMM (matrixmultiply) the long weight-gradient reductions with a large output.
+///
 /// Y (m x n) = X (m x k) W + beta Y with W (k x n) row-major. A layer applied to m row vectors
 /// takes its transposed weights here (see [`Arch::transpose_weights`](super::params::Arch)).
 #[inline]
 pub fn xw<F: Real>(m: usize, k: usize, n: usize, x: &[F], w: &[F], beta: F, y: &mut [F]) {
     assert!(x.len() >= m * k);
-    route(
-        m,
-        k,
-        n,
-        Strided {
-            data: x,
-            rs: k,
-            cs: 1,
-        },
-        w,
-        beta,
-        y,
-    )
+    let x = Strided {
+        data: x,
+        rs: k,
+        cs: 1,
+    };
+    F::gemm(m, k, n, x, w, beta, y)
 }
 
 /// C (m x n) += A^T B with A (k x m) and B (k x n) row-major: a weight gradient summed over k rows.
 #[inline]
 pub fn atb_acc<F: Real>(k: usize, m: usize, n: usize, a: &[F], b: &[F], c: &mut [F]) {
     assert!(a.len() >= k * m);
-    route(
-        m,
-        k,
-        n,
-        Strided {
-            data: a,
-            rs: 1,
-            cs: m,
-        },
-        b,
-        F::one(),
-        c,
-    )
-}
-
-/// The register-tiled kernel where it wins (few rows of Y), packing GEMM (matrixmultiply) otherwise
-/// (measured shape by shape with `cargo run --release --example gemm_shapes`).
-#[inline]
-fn route<F: Real>(m: usize, k: usize, n: usize, x: Strided<F>, w: &[F], beta: F, y: &mut [F]) {
-    if m <= 512 {
-        F::gemm(m, k, n, x, w, beta, y)
+    let x = Strided {
+        data: a,
+        rs: 1,
+        cs: m,
+    };
+    if m >= 32 && n >= 16 {
+        F::gemm_packed(m, k, n, x, b, F::one(), c)
     } else {
-        F::gemm_packed(m, k, n, x, w, beta, y)
+        F::gemm(m, k, n, x, b, F::one(), c)
     }
 }
 
