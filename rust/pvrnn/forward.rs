@@ -177,12 +177,12 @@ fn kl_rows<F: Real>(z: usize, a_sigma: &[F], lt: &mut LayerTape<F>) {
     let half = F::c(0.5);
     for (r, kl) in lt.kl.iter_mut().enumerate() {
         let mut acc = F::zero();
-        for j in r * z..(r + 1) * z {
+        for (j, &log_sq) in a_sigma.iter().enumerate().skip(r * z).take(z) {
             let sq = lt.sigma_q[j];
             let sp = lt.sigma_p[j];
             let diff = lt.mu_q[j] - lt.mu_p[j];
             // log(sigma_p / sigma_q) = s_p - A_sigma
-            acc += lt.s_p[j] - a_sigma[j] + (diff * diff + sq * sq) / (F::c(2.0) * sp * sp) - half;
+            acc += lt.s_p[j] - log_sq + (diff * diff + sq * sq) / (F::c(2.0) * sp * sp) - half;
         }
         *kl = acc;
     }

@@ -110,6 +110,12 @@ impl PyNetworkConfig {
     }
 }
 
+/// (A_mu, A_sigma) of one layer.
+type LatentPair<'py> = (
+    Bound<'py, numpy::PyArrayDyn<f32>>,
+    Bound<'py, numpy::PyArrayDyn<f32>>,
+);
+
 /// A PV-RNN: train it, generate from it, save and load it.
 #[pyclass(name = "Network", module = "tglean_rs._core")]
 pub struct PyNetwork {
