@@ -378,15 +378,7 @@ impl PyNetwork {
     }
 
     /// The trained posterior A per layer: [(A_mu, A_sigma)] each (sequences, steps, z).
-    fn latent<'py>(
-        &self,
-        py: Python<'py>,
-    ) -> PyResult<
-        Vec<(
-            Bound<'py, numpy::PyArrayDyn<f32>>,
-            Bound<'py, numpy::PyArrayDyn<f32>>,
-        )>,
-    > {
+    fn latent<'py>(&self, py: Python<'py>) -> PyResult<Vec<LatentPair<'py>>> {
         let p = self.inner.trained_posterior().py_err()?;
         (0..self.inner.arch.n_layers())
             .map(|l| {
