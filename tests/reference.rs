@@ -52,44 +52,28 @@ fn posterior_and_prior_generation_reproduce_the_reference() {
     let Some(dir) = reference_dir() else { return };
     let net = libpvrnn::load(&dir.join("parameters"), NetworkConfig::experiment1()).unwrap();
     let out = dir.join("outputs_eps0");
-    let mut worst = 0.0f64;
-    let post = generate::posterior(&net, 0.0, 0).unwrap();
     let (n, t) = (27, 70);
-    worst = worst.max(compare(&out, "post_x", &post.x, &[n, t, 5]));
-    worst = worst.max(compare(&out, "post_sm", &post.sm, &[n, t, 50]));
-    for (l, lay) in post.layers.iter().enumerate() {
-        let (d, z) = (net.arch.layers[l].d, net.arch.layers[l].z);
-        let p = format!("post_layer{}", l + 1);
-        worst = worst.max(compare(&out, &format!("{p}_d"), &lay.d, &[n, t, d]));
-        worst = worst.max(compare(&out, &format!("{p}_mup"), &lay.mu_p, &[n, t, z]));
-        worst = worst.max(compare(
-            &out,
-            &format!("{p}_sigmap"),
-            &lay.sigma_p,
-            &[n, t, z],
-        ));
-        worst = worst.max(compare(&out, &format!("{p}_muq"), &lay.mu_q, &[n, t, z]));
-        worst = worst.max(compare(
-            &out,
-            &format!("{p}_sigmaq"),
-            &lay.sigma_q,
-            &[n, t, z],
-        ));
-    }
+    let post = generate::posterior(&net, 0.0, 0).unwrap();
     let prior = generate::prior(&net, t, n, 0.0, 0).unwrap();
-    worst = worst.max(compare(&out, "prior_x", &prior.x, &[n, t, 5]));
-    worst = worst.max(compare(&out, "prior_sm", &prior.sm, &[n, t, 50]));
-    for (l, lay) in prior.layers.iter().enumerate() {
-        let (d, z) = (net.arch.layers[l].d, net.arch.layers[l].z);
-        let p = format!("prior_layer{}", l + 1);
-        worst = worst.max(compare(&out, &format!("{p}_d"), &lay.d, &[n, t, d]));
-        worst = worst.max(compare(&out, &format!("{p}_mup"), &lay.mu_p, &[n, t, z]));
-        worst = worst.max(compare(
-            &out,
-            &format!("{p}_sigmap"),
-            &lay.sigma_p,
-            &[n, t, z],
-        ));
+    let mut worst = 0.0f64;
+    for (mode, g, with_q) in [("post", &post, true), ("prior", &prior, false)] {
+        worst = worst.max(compare(&out, &format!("{mode}_x"), &g.x, &[n, t, 5]));
+        worst = worst.max(compare(&out, &format!("{mode}_sm"), &g.sm, &[n, t, 50]));
+        for (l, lay) in g.layers.iter().enumerate() {
+            let (d, z) = (net.arch.layers[l].d, net.arch.layers[l].z);
+            let mut arrays = vec![
+                ("d", &lay.d, d),
+                ("mup", &lay.mu_p, z),
+                ("sigmap", &lay.sigma_p, z),
+            ];
+            if with_q {
+                arrays.extend([("muq", &lay.mu_q, z), ("sigmaq", &lay.sigma_q, z)]);
+            }
+            for (name, ours, width) in arrays {
+                let file = format!("{mode}_layer{}_{name}", l + 1);
+                worst = worst.max(compare(&out, &file, ours, &[n, t, width]));
+            }
+        }
     }
     assert!(worst <= 1e-5, "max abs error {worst:.3e} > 1e-5");
 }

@@ -46,6 +46,43 @@ pub trait Real:
     );
 }
 
+/// `Real::gemm_packed` through matrixmultiply's `sgemm` or `dgemm`.
+macro_rules! packed_gemm {
+    ($f:ident) => {
+        fn gemm_packed(
+            m: usize,
+            k: usize,
+            n: usize,
+            x: Strided<Self>,
+            w: &[Self],
+            beta: Self,
+            y: &mut [Self],
+        ) {
+            super::gemm::check(m, k, n, &x, w, y);
+            let (rs, cs, ns) = (x.rs as isize, x.cs as isize, n as isize);
+            // SAFETY: shapes and lengths checked above; y is a distinct borrow.
+            unsafe {
+                matrixmultiply::$f(
+                    m,
+                    k,
+                    n,
+                    1.0,
+                    x.data.as_ptr(),
+                    rs,
+                    cs,
+                    w.as_ptr(),
+                    ns,
+                    1,
+                    beta,
+                    y.as_mut_ptr(),
+                    ns,
+                    1,
+                )
+            }
+        }
+    };
+}
+
 impl Real for f32 {
     #[inline]
     fn c(v: f64) -> Self {
@@ -76,36 +113,7 @@ impl Real for f32 {
     ) {
         super::gemm::gemm_f32(m, k, n, x, w, beta, y)
     }
-    fn gemm_packed(
-        m: usize,
-        k: usize,
-        n: usize,
-        x: Strided<Self>,
-        w: &[Self],
-        beta: Self,
-        y: &mut [Self],
-    ) {
-        super::gemm::check(m, k, n, &x, w, y);
-        // SAFETY: shapes and lengths checked above; y is a distinct borrow.
-        unsafe {
-            matrixmultiply::sgemm(
-                m,
-                k,
-                n,
-                1.0,
-                x.data.as_ptr(),
-                x.rs as isize,
-                x.cs as isize,
-                w.as_ptr(),
-                n as isize,
-                1,
-                beta,
-                y.as_mut_ptr(),
-                n as isize,
-                1,
-            )
-        }
-    }
+    packed_gemm!(sgemm);
 }
 
 impl Real for f64 {
@@ -127,34 +135,5 @@ impl Real for f64 {
     fn exp_slice(x: &mut [Self]) {
         x.iter_mut().for_each(|v| *v = v.exp());
     }
-    fn gemm_packed(
-        m: usize,
-        k: usize,
-        n: usize,
-        x: Strided<Self>,
-        w: &[Self],
-        beta: Self,
-        y: &mut [Self],
-    ) {
-        super::gemm::check(m, k, n, &x, w, y);
-        // SAFETY: shapes and lengths checked above; y is a distinct borrow.
-        unsafe {
-            matrixmultiply::dgemm(
-                m,
-                k,
-                n,
-                1.0,
-                x.data.as_ptr(),
-                x.rs as isize,
-                x.cs as isize,
-                w.as_ptr(),
-                n as isize,
-                1,
-                beta,
-                y.as_mut_ptr(),
-                n as isize,
-                1,
-            )
-        }
-    }
+    packed_gemm!(dgemm);
 }
