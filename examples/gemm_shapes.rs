@@ -13,6 +13,14 @@ fn main() {
         ("bwd gd0", 1890, 50, 60, false),
         ("bwd dz", 1890, 60, 6, false),
         ("bwd gd_above", 1890, 60, 40, false),
+        ("plan rec l1", 1, 60, 60, false),
+        ("plan rec l2", 1, 40, 40, false),
+        ("plan rec l3", 1, 20, 20, false),
+        ("plan32 rec", 32, 60, 60, false),
+        ("plan32 zd", 2240, 6, 60, false),
+        ("plan32 prior", 2240, 60, 6, false),
+        ("plan32 out", 2240, 60, 50, false),
+        ("plan32 gprev", 2240, 6, 60, false),
         ("atb Wout", 50, 1890, 60, true),
         ("atb Wdd", 60, 1890, 60, true),
         ("atb Wzd", 60, 1890, 6, true),
@@ -36,7 +44,7 @@ fn main() {
                 cs: 1,
             }
         };
-        let reps = 2000;
+        let reps = (2_000_000_000 / (m * k * n).max(1)).clamp(20, 200_000);
         let t0 = Instant::now();
         for _ in 0..reps {
             gemm_f32(m, k, n, xs, &w, 1.0, &mut y);

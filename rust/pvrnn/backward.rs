@@ -212,10 +212,16 @@ fn recursion_back<F: Real>(
         let d = &lt.d[(t + 1) * n..(t + 2) * n];
         let gd = &lt.gd[t * n..(t + 1) * n];
         let du = &mut lt.du[t * n..(t + 1) * n];
-        for i in 0..n {
-            let dh = (gd[i] + lt.tmp[i]) * (F::one() - d[i] * d[i]) + keep * lt.dh_next[i];
-            lt.dh_next[i] = dh;
-            du[i] = inv * dh;
+        for ((((dhn, dui), &g), &u), &dv) in lt.dh_next[..n]
+            .iter_mut()
+            .zip(du.iter_mut())
+            .zip(gd)
+            .zip(&lt.tmp[..n])
+            .zip(d)
+        {
+            let dh = (g + u) * (F::one() - dv * dv) + keep * *dhn;
+            *dhn = dh;
+            *dui = inv * dh;
         }
     }
 }

@@ -31,8 +31,25 @@ fn exp64(v: f64) -> f64 {
     p * scale
 }
 
+/// Applies `f8` to every chunk of 8 values; the tail goes through a padded copy, so every value
+/// takes the vectorised path (the slices here are often 20-60 long).
 #[inline(always)]
-fn tanh_body(x: &mut [f32]) {
+fn by_eights(x: &mut [f32], f8: impl Fn(&mut [f32; 8])) {
+    let mut chunks = x.chunks_exact_mut(8);
+    for c in &mut chunks {
+        f8(c.try_into().expect("chunk of 8"));
+    }
+    let tail = chunks.into_remainder();
+    if !tail.is_empty() {
+        let mut buf = [0.0f32; 8];
+        buf[..tail.len()].copy_from_slice(tail);
+        f8(&mut buf);
+        tail.copy_from_slice(&buf[..tail.len()]);
+    }
+}
+
+#[inline(always)]
+fn tanh8(x: &mut [f32; 8]) {
     for v in x.iter_mut() {
         let a = (*v as f64).clamp(-20.0, 20.0);
         let e = exp64(2.0 * a);
@@ -45,10 +62,20 @@ fn tanh_body(x: &mut [f32]) {
 }
 
 #[inline(always)]
-fn exp_body(x: &mut [f32]) {
+fn exp8(x: &mut [f32; 8]) {
     for v in x.iter_mut() {
         *v = exp64((*v as f64).clamp(-104.0, 89.0)) as f32;
     }
+}
+
+#[inline(always)]
+fn tanh_body(x: &mut [f32]) {
+    by_eights(x, tanh8)
+}
+
+#[inline(always)]
+fn exp_body(x: &mut [f32]) {
+    by_eights(x, exp8)
 }
 
 #[cfg(target_arch = "x86_64")]

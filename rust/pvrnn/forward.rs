@@ -124,12 +124,19 @@ fn recursion<F: Real>(
         );
         let (h_done, h_next) = lt.h.split_at_mut((t + 1) * n);
         let pre = &lt.pre[t * n..(t + 1) * n];
-        for i in 0..n {
-            let h = keep * h_done[t * n + i] + inv * (lt.tmp[i] + pre[i]);
-            h_next[i] = h;
-            next[i] = h;
+        let (h_prev, h_new, d_new) = (&h_done[t * n..], &mut h_next[..n], &mut next[..n]);
+        for ((((hn, dn), &hp), &u), &p) in h_new
+            .iter_mut()
+            .zip(d_new.iter_mut())
+            .zip(h_prev)
+            .zip(&lt.tmp[..n])
+            .zip(pre)
+        {
+            let h = keep * hp + inv * (u + p);
+            *hn = h;
+            *dn = h;
         }
-        tanh_inplace(&mut next[..n]);
+        tanh_inplace(d_new);
     }
 }
 

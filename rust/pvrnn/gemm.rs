@@ -153,22 +153,25 @@ mod avx2 {
             let wp = w.as_ptr().add(k0 * n);
             let mut r0 = 0;
             while r0 < m {
-                let rb = if m - r0 >= 4 { 4 } else { 1 };
+                if m - r0 < 4 {
+                    // Single rows (a batch-1 recursion step, or a tail of rows): the whole row
+                    // of Y in registers.
+                    row_wide(r0, kc, n, xp, x.rs, x.cs, wp, beta, y);
+                    r0 += 1;
+                    continue;
+                }
                 let mut c0 = 0;
                 while c0 < n {
                     let left = n - c0;
                     let cb = if left >= 16 { 16 } else { left.min(8) };
-                    match (rb, cb) {
-                        (4, 16) => tile4x16(r0, c0, kc, n, xp, x.rs, x.cs, wp, beta, y),
-                        (4, 8) => tile::<4, 1>(r0, c0, kc, n, xp, x.rs, x.cs, wp, beta, y),
-                        (1, 16) => tile::<1, 2>(r0, c0, kc, n, xp, x.rs, x.cs, wp, beta, y),
-                        (1, 8) => tile::<1, 1>(r0, c0, kc, n, xp, x.rs, x.cs, wp, beta, y),
-                        (4, c) => masked::<4>(r0, c0, c, kc, n, xp, x.rs, x.cs, wp, beta, y),
-                        (_, c) => masked::<1>(r0, c0, c, kc, n, xp, x.rs, x.cs, wp, beta, y),
+                    match cb {
+                        16 => tile4x16(r0, c0, kc, n, xp, x.rs, x.cs, wp, beta, y),
+                        8 => tile::<4, 1>(r0, c0, kc, n, xp, x.rs, x.cs, wp, beta, y),
+                        c => masked::<4>(r0, c0, c, kc, n, xp, x.rs, x.cs, wp, beta, y),
                     }
                     c0 += cb;
                 }
-                r0 += rb;
+                r0 += 4;
             }
             k0 += kc;
             beta = 1.0;
@@ -239,6 +242,112 @@ mod avx2 {
                 );
             }
         }
+    }
+
+    /// One row of Y, in chunks of up to 64 columns held in up to 8 ymm accumulators (the last
+    /// one masked). A batch-1 matrix-vector product is latency-bound on the FMA chains, so the
+    /// narrow chunks (<= 32 columns) also split k over two accumulator sets.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn row_wide(
+        r0: usize,
+        k: usize,
+        n: usize,
+        xp: *const f32,
+        rs: usize,
+        cs: usize,
+        wp: *const f32,
+        beta: f32,
+        y: &mut [f32],
+    ) {
+        let mut c0 = 0;
+        while c0 < n {
+            let cols = (n - c0).min(64);
+            let a = (r0, c0, cols, k, n, xp, rs, cs, wp, beta);
+            match cols.div_ceil(8) {
+                1 => wide::<1, 2>(a, y),
+                2 => wide::<2, 2>(a, y),
+                3 => wide::<3, 2>(a, y),
+                4 => wide::<4, 2>(a, y),
+                5 => wide::<5, 1>(a, y),
+                6 => wide::<6, 1>(a, y),
+                7 => wide::<7, 1>(a, y),
+                _ => wide::<8, 1>(a, y),
+            }
+            c0 += cols;
+        }
+    }
+
+    type WideArgs = (
+        usize,
+        usize,
+        usize,
+        usize,
+        usize,
+        *const f32,
+        usize,
+        usize,
+        *const f32,
+        f32,
+    );
+
+    /// Columns c0 .. c0 + cols (8 (NV - 1) < cols <= 8 NV) of row r0, with k split KS ways.
+    #[inline(always)]
+    unsafe fn wide<const NV: usize, const KS: usize>(a: WideArgs, y: &mut [f32]) {
+        let (r0, c0, cols, k, n, xp, rs, cs, wp, beta) = a;
+        let lanes = (cols - 8 * (NV - 1)) as i32;
+        let mask = _mm256_cmpgt_epi32(
+            _mm256_set1_epi32(lanes),
+            _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+        );
+        let mut acc = [[_mm256_setzero_ps(); NV]; KS];
+        let xr = xp.add(r0 * rs);
+        let mut j = 0;
+        while j + KS <= k {
+            for (s, accs) in acc.iter_mut().enumerate() {
+                let xv = _mm256_set1_ps(*xr.add((j + s) * cs));
+                let wrow = wp.add((j + s) * n + c0);
+                for (v, av) in accs.iter_mut().enumerate().take(NV - 1) {
+                    *av = _mm256_fmadd_ps(xv, _mm256_loadu_ps(wrow.add(8 * v)), *av);
+                }
+                let wl = _mm256_maskload_ps(wrow.add(8 * (NV - 1)), mask);
+                accs[NV - 1] = _mm256_fmadd_ps(xv, wl, accs[NV - 1]);
+            }
+            j += KS;
+        }
+        while j < k {
+            let xv = _mm256_set1_ps(*xr.add(j * cs));
+            let wrow = wp.add(j * n + c0);
+            for (v, av) in acc[0].iter_mut().enumerate().take(NV - 1) {
+                *av = _mm256_fmadd_ps(xv, _mm256_loadu_ps(wrow.add(8 * v)), *av);
+            }
+            let wl = _mm256_maskload_ps(wrow.add(8 * (NV - 1)), mask);
+            acc[0][NV - 1] = _mm256_fmadd_ps(xv, wl, acc[0][NV - 1]);
+            j += 1;
+        }
+        let mut sum = acc[0];
+        for accs in &acc[1..] {
+            for (s, &av) in sum.iter_mut().zip(accs) {
+                *s = _mm256_add_ps(*s, av);
+            }
+        }
+        let bv = _mm256_set1_ps(beta);
+        let yp = y.as_mut_ptr().add(r0 * n + c0);
+        for (v, &sv) in sum.iter().enumerate().take(NV - 1) {
+            let out = if beta == 0.0 {
+                sv
+            } else {
+                _mm256_fmadd_ps(bv, _mm256_loadu_ps(yp.add(8 * v)), sv)
+            };
+            _mm256_storeu_ps(yp.add(8 * v), out);
+        }
+        let yl = yp.add(8 * (NV - 1));
+        let out = if beta == 0.0 {
+            sum[NV - 1]
+        } else {
+            _mm256_fmadd_ps(bv, _mm256_maskload_ps(yl, mask), sum[NV - 1])
+        };
+        _mm256_maskstore_ps(yl, mask, out);
     }
 
     /// RB rows x (8 * NV) columns of Y in registers across the k loop.
@@ -351,6 +460,10 @@ mod tests {
     fn f32_kernel_matches_the_generic_one() {
         for (m, k, n) in [
             (1, 60, 60),
+            (1, 40, 40),
+            (1, 20, 20),
+            (3, 7, 130),
+            (2, 5, 9),
             (27, 60, 60),
             (70, 6, 60),
             (5, 300, 21),
