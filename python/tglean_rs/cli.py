@@ -252,7 +252,7 @@ def _add_experiment(subparsers: argparse._SubParsersAction, name: str, help_: st
     p = subparsers.add_parser(name, help=help_)
     p.add_argument("--quick", action="store_true", help="reduced size (seconds; for tests)")
     p.add_argument("--out", default=f"results/{name}", help="output directory")
-    p.add_argument("--epochs", type=int, default=None, help="training epochs per network (full default 10000)")
+    p.add_argument("--epochs", type=int, default=None, help="training epochs per network (full default 100000, the paper's)")
     p.add_argument("--iterations", type=int, default=None, help="planning iterations per step (full default 500)")
     if name in ("exp1a", "exp1"):
         p.add_argument("--seeds", type=int, default=None, help="networks per dataset (1A)")
@@ -263,6 +263,9 @@ def _add_experiment(subparsers: argparse._SubParsersAction, name: str, help_: st
     if name in ("exp1d", "exp1"):
         p.add_argument("--samples", type=int, default=None, help="plan samples per goal (1D)")
         p.add_argument("--networks", type=int, default=None, help="networks (1D)")
+    if name == "exp1c":
+        p.add_argument("--samples", type=int, default=None,
+                       help="posterior samples per step, the best by free energy reported (1C, full default 8)")
     if name == "exp1b":
         p.add_argument("--smooth", action="store_true", default=None,
                        help="execute the mean of the last 3 plans' next positions (reference scripts' smoothing)")

@@ -24,7 +24,7 @@ from tglean_rs.experiments.common import Results
 from tglean_rs.worlds import mobile2d
 
 DATASETS = ("lr", "lr2", "lr4", "lr8")
-FULL = dict(epochs=10000, seeds=5, goals=10, iterations=500, max_steps=70)
+FULL = dict(epochs=100000, seeds=5, goals=10, iterations=500, max_steps=70)
 QUICK = dict(epochs=300, seeds=1, goals=1, iterations=40, max_steps=45)
 
 

@@ -26,7 +26,7 @@ from tglean_rs.worlds import mobile2d
 
 PAPER = {"reaching": 0.033241, "cycling": 0.028158}
 
-FULL = dict(epochs=10000, goals=10, cycles=5, iterations=500, animate_every=1, smooth=False)
+FULL = dict(epochs=100000, goals=10, cycles=5, iterations=500, animate_every=1, smooth=False)
 QUICK = dict(epochs=0, goals=2, cycles=1, iterations=60, animate_every=6, smooth=False)
 
 

@@ -28,7 +28,7 @@ from tglean_rs.worlds import Mobile2D, mobile2d
 
 GOALS = (0.3125, 0.4125, 0.5875, 0.6875)
 TTM_K = 0.1
-FULL = dict(epochs=10000, networks=3, samples=1000, chunks=4, iterations=500)
+FULL = dict(epochs=100000, networks=3, samples=1000, chunks=4, iterations=500)
 QUICK = dict(epochs=300, networks=1, samples=16, chunks=2, iterations=40)
 
 
