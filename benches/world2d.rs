@@ -11,7 +11,7 @@ fn world_step(c: &mut Criterion) {
     c.bench_function("mobile2d world step (free, 0.025)", |b| {
         b.iter(|| {
             k += 1;
-            if k % 20 == 0 {
+            if k.is_multiple_of(20) {
                 w.reset([0.5, 0.1], 0.0).unwrap();
             }
             w.step_heading(black_box(0.3), black_box(0.025)).unwrap();

@@ -22,7 +22,7 @@ fn main() {
     let data = Dataset::new(raw, [shape[0], shape[1], shape[2]], &net.coding).unwrap();
     let t0 = Instant::now();
     let mut obs = |l: &tglean_rs::pvrnn::train::EpochLog| {
-        if l.epoch % every == 0 || l.epoch == 1 {
+        if l.epoch.is_multiple_of(every) || l.epoch == 1 {
             println!(
                 "{},{:.6e},{:.3e},{:.3e},{:.3e}",
                 l.epoch, l.rec_err, l.kld[0], l.kld[1], l.kld[2]

@@ -134,3 +134,57 @@ def test_bad_planner_inputs():
         run_episode(object(), Mobile2D(), goal=(0.4, 1.0))
     with pytest.raises(ValueError, match="goal"):
         run_episode(p, Mobile2D())
+
+
+def test_per_call_iterations_and_time_budget():
+    net = small_net()
+    p = Planner(net, iterations=4)
+    assert p.step([-0.6747, 0.6403], [0.4, 1.0]).iterations == 4
+    assert p.step([-0.6747, 0.6403], [0.4, 1.0], iterations=2).iterations == 2
+    # A budget far below the work asked for ends the call early (after at least one iteration).
+    slow = Planner(net, iterations=10_000_000, time_budget=0.02)
+    r = slow.step([-0.6747, 0.6403], [0.4, 1.0])
+    assert 1 <= r.iterations < 10_000_000 and np.isfinite(r.free_energy)
+    r = slow.step([-0.6747, 0.6403], [0.4, 1.0], time_budget=1e-9)
+    assert r.iterations == 1
+    gi = GoalInferencer(net, iterations=3)
+    assert gi.step([-0.6747, 0.6403], iterations=1).iterations == 1
+    with pytest.raises(ValueError, match="iterations"):
+        p.step([-0.6747, 0.6403], [0.4, 1.0], iterations=0)
+    with pytest.raises(ValueError, match="time_budget"):
+        p.step([-0.6747, 0.6403], [0.4, 1.0], time_budget=-1.0)
+    with pytest.raises(ValueError, match="time_budget"):
+        Planner(net, time_budget=float("nan"))
+
+
+def test_plan_smoothing_blends_the_last_three_plans():
+    net = small_net()
+    plain = Planner(net, iterations=2, seed=3)
+    smooth = Planner(net, iterations=2, seed=3, smooth=True)
+    assert smooth.smooth and not plain.smooth
+    obs, goal = [-0.6747, 0.6403], [0.4, 1.0]
+    windows = []
+    for _ in range(4):
+        a, b = plain.step(obs, goal), smooth.step(obs, goal)
+        assert a.smoothed is None
+        # Smoothing changes what is executed, not the optimisation.
+        assert np.array_equal(a.plan, b.plan)
+        windows.append((b.window_start, b.plan))
+    assert b.smoothed.shape == (5, 5)
+    nxt = b.window_start + b.past  # global row of the next step
+    u = np.array([0.0, 0.2, 0.4, 0.6, 0.8])
+    for h in range(5):
+        g = nxt + h
+        rows = [plan[g - s] for s, plan in windows[-3:]]
+        want = (1 - u[h]) * np.mean(rows, axis=0) + u[h] * windows[-1][1][g - windows[-1][0]]
+        assert np.allclose(b.smoothed[h], want), h
+    assert np.allclose(b.next_sensory, b.smoothed[0, :2])
+
+
+def test_run_episode_can_ignore_the_stop_rule(our_net):
+    ep = run_episode(Planner(our_net, iterations=60, seed=0), Mobile2D(), goal=(0.35, 1.0),
+                     max_steps=60)
+    assert ep.stopped and len(ep.results) < 60
+    ep2 = run_episode(Planner(our_net, iterations=60, seed=0), Mobile2D(), goal=(0.35, 1.0),
+                      max_steps=len(ep.results) + 3, stop=False)
+    assert len(ep2.results) == len(ep.results) + 3 and ep2.stopped

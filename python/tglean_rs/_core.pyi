@@ -109,6 +109,8 @@ class StepResult:
     category_confidence: float
     category_probs: Optional[_F64]
     next_sensory: Optional[_F64]
+    smoothed: Optional[_F64]
+    iterations: int
     window_start: int
     past: int
     current: int
@@ -128,8 +130,16 @@ class Planner:
         sensory_dims: Optional[Sequence[int]] = None,
         goal_dims: Optional[Sequence[int]] = None,
         marker_dim: Optional[int] = None,
+        smooth: bool = False,
+        time_budget: Optional[float] = None,
     ) -> None: ...
-    def step(self, observation: _npt.ArrayLike, goal: _npt.ArrayLike) -> StepResult: ...
+    def step(
+        self,
+        observation: _npt.ArrayLike,
+        goal: _npt.ArrayLike,
+        iterations: Optional[int] = None,
+        time_budget: Optional[float] = None,
+    ) -> StepResult: ...
     def reset(self) -> None: ...
     @property
     def sensory_dims(self) -> List[int]: ...
@@ -137,6 +147,8 @@ class Planner:
     def goal_dims(self) -> List[int]: ...
     @property
     def window(self) -> int: ...
+    @property
+    def smooth(self) -> bool: ...
     @property
     def observed(self) -> int: ...
 
@@ -154,8 +166,14 @@ class GoalInferencer:
         observed_dims: Optional[Sequence[int]] = None,
         goal_dims: Optional[Sequence[int]] = None,
         marker_dim: Optional[int] = None,
+        time_budget: Optional[float] = None,
     ) -> None: ...
-    def step(self, observation: _npt.ArrayLike) -> StepResult: ...
+    def step(
+        self,
+        observation: _npt.ArrayLike,
+        iterations: Optional[int] = None,
+        time_budget: Optional[float] = None,
+    ) -> StepResult: ...
     def run(self, observations: _npt.ArrayLike) -> List[StepResult]: ...
     def reset(self) -> None: ...
     @property

@@ -61,6 +61,7 @@ def run_episode(
     step_size: float = 0.025,
     trajectory: Optional[np.ndarray] = None,
     callback=None,
+    stop: bool = True,
 ) -> Episode:
     """Runs ``agent`` against ``world`` (a :class:`tglean_rs.worlds.Mobile2D`) from its start.
 
@@ -71,6 +72,9 @@ def run_episode(
       2) gives the positions it moves through (the world resolves contact); one call per step.
 
     ``callback(step, result)`` runs after every call; it may return False to stop.
+    ``stop=False`` ignores the stop rule (cycling goals have no distal step, but a spurious
+    marker peak can fire it): the episode then runs ``max_steps`` calls; ``Episode.stopped``
+    still tells whether the rule fired.
     """
     from tglean_rs.worlds.mobile2d import from_polar
 
@@ -108,7 +112,8 @@ def run_episode(
         if isinstance(agent, Planner):
             if r.stop:
                 stopped = True
-                break
+                if stop:
+                    break
             if r.next_sensory is None:
                 break
             target = from_polar(r.next_sensory)

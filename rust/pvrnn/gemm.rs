@@ -434,7 +434,140 @@ mod avx2 {
     }
 }
 
-/// Y = X W + beta Y for f32 with the AVX2+FMA build of the kernel when the CPU has it.
+/// The f32 kernel in AVX-512F intrinsics: a chunk of up to 64 columns of Y (NV zmm, the last
+/// one masked, so no scalar or narrow tails) times RB rows stays in registers across the k loop;
+/// RB grows as the chunk narrows so that at least 8 accumulators hide the FMA latency. The
+/// x values enter as broadcasts folded into the FMAs.
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use super::Strided;
+    use std::arch::x86_64::*;
+
+    #[target_feature(enable = "avx512f")]
+    pub unsafe fn gemm(
+        m: usize,
+        k: usize,
+        n: usize,
+        x: Strided<f32>,
+        w: &[f32],
+        beta: f32,
+        y: &mut [f32],
+    ) {
+        super::check(m, k, n, &x, w, y);
+        const KC: usize = 256;
+        let mut k0 = 0;
+        let mut beta = beta;
+        loop {
+            let kc = KC.min(k - k0);
+            let a = Args {
+                m,
+                k: kc,
+                n,
+                xp: x.data.as_ptr().add((k0 * x.cs).min(x.data.len())),
+                rs: x.rs,
+                cs: x.cs,
+                wp: w.as_ptr().add(k0 * n),
+                beta,
+            };
+            let mut c0 = 0;
+            while c0 < n {
+                let cols = (n - c0).min(64);
+                match cols.div_ceil(16) {
+                    1 => rows::<1, 8>(&a, c0, cols, y),
+                    2 => rows::<2, 8>(&a, c0, cols, y),
+                    3 => rows::<3, 6>(&a, c0, cols, y),
+                    _ => rows::<4, 4>(&a, c0, cols, y),
+                }
+                c0 += cols;
+            }
+            k0 += kc;
+            beta = 1.0;
+            if k0 >= k {
+                break;
+            }
+        }
+    }
+
+    /// One k chunk of the product (pointers already offset to the chunk).
+    struct Args {
+        m: usize,
+        k: usize,
+        n: usize,
+        xp: *const f32,
+        rs: usize,
+        cs: usize,
+        wp: *const f32,
+        beta: f32,
+    }
+
+    #[inline(always)]
+    unsafe fn rows<const NV: usize, const RB: usize>(
+        a: &Args,
+        c0: usize,
+        cols: usize,
+        y: &mut [f32],
+    ) {
+        let mut r0 = 0;
+        while r0 + RB <= a.m {
+            tile::<NV, RB>(a, r0, c0, cols, y);
+            r0 += RB;
+        }
+        while r0 < a.m {
+            tile::<NV, 1>(a, r0, c0, cols, y);
+            r0 += 1;
+        }
+    }
+
+    /// Rows r0 .. r0 + RB, columns c0 .. c0 + cols (16 (NV - 1) < cols <= 16 NV).
+    #[inline(always)]
+    unsafe fn tile<const NV: usize, const RB: usize>(
+        a: &Args,
+        r0: usize,
+        c0: usize,
+        cols: usize,
+        y: &mut [f32],
+    ) {
+        let last = cols - 16 * (NV - 1);
+        let mask: __mmask16 = if last >= 16 {
+            0xffff
+        } else {
+            (1u16 << last) - 1
+        };
+        let mut acc = [[_mm512_setzero_ps(); NV]; RB];
+        let mut wrow = a.wp.add(c0);
+        let mut xo = a.xp.add(r0 * a.rs);
+        for _ in 0..a.k {
+            let mut wv = [_mm512_setzero_ps(); NV];
+            for (v, wvv) in wv.iter_mut().enumerate().take(NV - 1) {
+                *wvv = _mm512_loadu_ps(wrow.add(16 * v));
+            }
+            wv[NV - 1] = _mm512_maskz_loadu_ps(mask, wrow.add(16 * (NV - 1)));
+            for (r, accr) in acc.iter_mut().enumerate() {
+                let xv = _mm512_set1_ps(*xo.add(r * a.rs));
+                for (av, &wvv) in accr.iter_mut().zip(&wv) {
+                    *av = _mm512_fmadd_ps(xv, wvv, *av);
+                }
+            }
+            wrow = wrow.add(a.n);
+            xo = xo.add(a.cs);
+        }
+        let bv = _mm512_set1_ps(a.beta);
+        for (r, accr) in acc.iter().enumerate() {
+            let yp = y.as_mut_ptr().add((r0 + r) * a.n + c0);
+            for (v, &av) in accr.iter().enumerate() {
+                let mv = if v + 1 == NV { mask } else { 0xffff };
+                let out = if a.beta == 0.0 {
+                    av
+                } else {
+                    _mm512_fmadd_ps(bv, _mm512_maskz_loadu_ps(mv, yp.add(16 * v)), av)
+                };
+                _mm512_mask_storeu_ps(yp.add(16 * v), mv, out);
+            }
+        }
+    }
+}
+
+/// Y = X W + beta Y for f32 with the AVX-512 or AVX2+FMA build of the kernel when the CPU has it.
 pub fn gemm_f32(
     m: usize,
     k: usize,
@@ -445,11 +578,28 @@ pub fn gemm_f32(
     y: &mut [f32],
 ) {
     #[cfg(target_arch = "x86_64")]
-    if super::fastmath::has_avx2_fma() {
-        // SAFETY: the CPU supports AVX2 and FMA (checked above).
-        return unsafe { avx2::gemm(m, k, n, x, w, beta, y) };
+    {
+        if has_avx512() {
+            // SAFETY: the CPU supports AVX-512F (checked above).
+            return unsafe { avx512::gemm(m, k, n, x, w, beta, y) };
+        }
+        if super::fastmath::has_avx2_fma() {
+            // SAFETY: the CPU supports AVX2 and FMA (checked above).
+            return unsafe { avx2::gemm(m, k, n, x, w, beta, y) };
+        }
     }
     gemm_body(m, k, n, x, w, beta, y)
+}
+
+/// Whether the AVX-512 kernel runs here (`TGLEAN_NO_AVX512=1` turns it off, for comparisons).
+#[cfg(target_arch = "x86_64")]
+#[inline]
+pub fn has_avx512() -> bool {
+    use std::sync::OnceLock;
+    static ON: OnceLock<bool> = OnceLock::new();
+    *ON.get_or_init(|| {
+        std::is_x86_feature_detected!("avx512f") && std::env::var_os("TGLEAN_NO_AVX512").is_none()
+    })
 }
 
 #[cfg(test)]
@@ -463,6 +613,9 @@ mod tests {
             (1, 40, 40),
             (1, 20, 20),
             (3, 7, 130),
+            (13, 300, 70),
+            (17, 9, 33),
+            (8, 5, 16),
             (2, 5, 9),
             (27, 60, 60),
             (70, 6, 60),
@@ -482,13 +635,31 @@ mod tests {
                     let y0: Vec<f32> = (0..m * n).map(|i| (i % 3) as f32).collect();
                     let (mut a, mut b) = (y0.clone(), y0.clone());
                     let xs = Strided { data: &x, rs, cs };
-                    gemm_f32(m, k, n, xs, &w, beta, &mut a);
                     gemm_body(m, k, n, xs, &w, beta, &mut b);
-                    for (p, q) in a.iter().zip(&b) {
-                        assert!(
-                            (p - q).abs() <= 1e-4 * (1.0 + q.abs()),
-                            "{m}x{k}x{n}: {p} vs {q}"
-                        );
+                    gemm_f32(m, k, n, xs, &w, beta, &mut a);
+                    let mut outs = vec![("dispatched", a)];
+                    #[cfg(target_arch = "x86_64")]
+                    {
+                        if crate::pvrnn::fastmath::has_avx2_fma() {
+                            let mut c = y0.clone();
+                            // SAFETY: AVX2 and FMA are present (checked).
+                            unsafe { avx2::gemm(m, k, n, xs, &w, beta, &mut c) };
+                            outs.push(("avx2", c));
+                        }
+                        if std::is_x86_feature_detected!("avx512f") {
+                            let mut c = y0.clone();
+                            // SAFETY: AVX-512F is present (checked).
+                            unsafe { avx512::gemm(m, k, n, xs, &w, beta, &mut c) };
+                            outs.push(("avx512", c));
+                        }
+                    }
+                    for (name, a) in &outs {
+                        for (p, q) in a.iter().zip(&b) {
+                            assert!(
+                                (p - q).abs() <= 1e-4 * (1.0 + q.abs()),
+                                "{name} {m}x{k}x{n}: {p} vs {q}"
+                            );
+                        }
                     }
                 }
             }

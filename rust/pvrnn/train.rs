@@ -195,7 +195,7 @@ pub fn train(
     for _ in 0..epochs {
         let log = trainer.epoch(net);
         if let Some(c) = checkpointing {
-            if c.every > 0 && net.epoch % c.every == 0 {
+            if c.every > 0 && net.epoch.is_multiple_of(c.every) {
                 crate::checkpoint::save(net, c.path)?;
             }
         }

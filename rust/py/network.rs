@@ -135,7 +135,7 @@ struct TrainObserver {
 impl TrainObserver {
     fn observe(&mut self, log: &EpochLog) -> Control {
         self.pending += 1;
-        let due_callback = self.callback.is_some() && log.epoch % self.callback_every == 0;
+        let due_callback = self.callback.is_some() && log.epoch.is_multiple_of(self.callback_every);
         let due_poll = self.last_poll.elapsed() >= Duration::from_millis(100);
         if !due_callback && !due_poll {
             return Control::Continue;

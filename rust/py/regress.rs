@@ -10,7 +10,7 @@ use super::network::PyNetwork;
 use crate::error::Error;
 use crate::pvrnn::adam::AdamConfig;
 use crate::regress::modes::{classify, GoalInferencer, ModeStep, Planner, Roles};
-use crate::regress::RegressConfig;
+use crate::regress::{Budget, RegressConfig};
 
 /// One planning or inference call's outcome (arrays are numpy; the best sample's unless
 /// plural: `plans`, `free_energies`).
@@ -50,8 +50,13 @@ pub struct PyStepResult {
     category: Option<String>,
     category_confidence: f64,
     category_probs: Option<Py<PyArrayDyn<f64>>>,
-    /// The sensory prediction of the next step (the motor target), or None at the window's end.
+    /// The sensory prediction of the next step (the motor target; from the smoothed rows when
+    /// plan smoothing is on), or None at the window's end.
     next_sensory: Option<Py<PyArrayDyn<f64>>>,
+    /// With plan smoothing on: the blended next rows (up to 5, dims), else None.
+    smoothed: Option<Py<PyArrayDyn<f64>>>,
+    /// Optimisation iterations this call ran (fewer than asked when the time budget ran out).
+    iterations: usize,
     /// Window bookkeeping: first row's global index, observed rows, current 1-based step.
     window_start: usize,
     past: usize,
@@ -95,17 +100,25 @@ fn result_to_py(py: Python<'_>, s: ModeStep, roles: &Roles) -> PyResult<PyStepRe
         [gx, ..] => (row(cur, *gx), None, f64::NAN, None),
         [] => (f64::NAN, None, f64::NAN, None),
     };
-    let next_sensory = if r.past < w {
-        Some(
+    let next_row: Option<Vec<f64>> = match &s.smoothed {
+        Some(sm) if sm.len() >= dims => Some(sm[..dims].to_vec()),
+        Some(_) => None,
+        None => (r.past < w).then(|| (0..dims).map(|d| row(r.past, d)).collect()),
+    };
+    let next_sensory = match next_row {
+        Some(nr) => Some(
             array_f64(
                 py,
-                roles.sensory.iter().map(|&d| row(r.past, d)).collect(),
+                roles.sensory.iter().map(|&d| nr[d]).collect(),
                 &[roles.sensory.len()],
             )?
             .unbind(),
-        )
-    } else {
-        None
+        ),
+        None => None,
+    };
+    let smoothed = match &s.smoothed {
+        Some(sm) => Some(array_f64(py, sm.clone(), &[sm.len() / dims, dims])?.unbind()),
+        None => None,
     };
     let ekl = r.evidence_kl[b * nl..(b + 1) * nl].to_vec();
     let xkl = r.expected_kl[b * nl..(b + 1) * nl].to_vec();
@@ -141,6 +154,8 @@ fn result_to_py(py: Python<'_>, s: ModeStep, roles: &Roles) -> PyResult<PyStepRe
         category_confidence: conf,
         category_probs: probs,
         next_sensory,
+        smoothed,
+        iterations: r.iterations,
         window_start: r.window_start,
         past: r.past,
         current: s.current,
@@ -157,6 +172,7 @@ fn make_config(
     seed: u64,
     kappa: Option<f64>,
     distal_threshold: f64,
+    time_budget: Option<f64>,
 ) -> RegressConfig {
     RegressConfig {
         window,
@@ -171,6 +187,7 @@ fn make_config(
         marker_dim: None,
         distal_threshold,
         seed,
+        time_budget,
     }
 }
 
@@ -210,7 +227,7 @@ pub struct PyPlanner {
 #[pymethods]
 impl PyPlanner {
     #[new]
-    #[pyo3(signature = (network, window = 70, iterations = 500, lr = 0.04, samples = 1, ttm = 0.0, seed = 0, kappa = None, distal_threshold = 0.5, sensory_dims = None, goal_dims = None, marker_dim = None))]
+    #[pyo3(signature = (network, window = 70, iterations = 500, lr = 0.04, samples = 1, ttm = 0.0, seed = 0, kappa = None, distal_threshold = 0.5, sensory_dims = None, goal_dims = None, marker_dim = None, smooth = false, time_budget = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         network: &PyNetwork,
@@ -225,6 +242,8 @@ impl PyPlanner {
         sensory_dims: Option<Vec<usize>>,
         goal_dims: Option<Vec<usize>>,
         marker_dim: Option<usize>,
+        smooth: bool,
+        time_budget: Option<f64>,
     ) -> PyResult<Self> {
         let roles = roles_for(network, sensory_dims, goal_dims, marker_dim, None)?;
         let cfg = make_config(
@@ -236,24 +255,35 @@ impl PyPlanner {
             seed,
             kappa,
             distal_threshold,
+            time_budget,
         );
         Ok(Self {
-            inner: Planner::new(&network.inner, cfg, roles).py_err()?,
+            inner: Planner::new(&network.inner, cfg, roles)
+                .py_err()?
+                .with_smoothing(smooth),
         })
     }
 
     /// Appends `observation` (the sensory dims) and plans toward `goal` (the goal dims, e.g.
-    /// (goal x, category) in Experiment 1). Releases the GIL while it optimises.
+    /// (goal x, category) in Experiment 1). `iterations` / `time_budget` (seconds) override the
+    /// planner's for this call. Releases the GIL while it optimises.
+    #[pyo3(signature = (observation, goal, iterations = None, time_budget = None))]
     fn step(
         &mut self,
         py: Python<'_>,
         observation: &Bound<'_, PyAny>,
         goal: &Bound<'_, PyAny>,
+        iterations: Option<usize>,
+        time_budget: Option<f64>,
     ) -> PyResult<PyStepResult> {
         let (obs, _) = f64_array(observation, "observation", Some(1))?;
         let (g, _) = f64_array(goal, "goal", Some(1))?;
+        let budget = Budget {
+            iterations,
+            time: time_budget,
+        };
         let inner = &mut self.inner;
-        let s = py.detach(|| inner.step(&obs, &g)).py_err()?;
+        let s = py.detach(|| inner.step_with(&obs, &g, budget)).py_err()?;
         result_to_py(py, s, &self.inner.roles)
     }
 
@@ -275,6 +305,10 @@ impl PyPlanner {
         self.inner.engine.cfg.window
     }
     #[getter]
+    fn smooth(&self) -> bool {
+        self.inner.smoother.is_some()
+    }
+    #[getter]
     fn observed(&self) -> usize {
         self.inner.engine.observed()
     }
@@ -289,7 +323,7 @@ pub struct PyGoalInferencer {
 #[pymethods]
 impl PyGoalInferencer {
     #[new]
-    #[pyo3(signature = (network, window = 70, iterations = 500, lr = 0.04, samples = 1, seed = 0, kappa = None, distal_threshold = 0.5, observed_dims = None, goal_dims = None, marker_dim = None))]
+    #[pyo3(signature = (network, window = 70, iterations = 500, lr = 0.04, samples = 1, seed = 0, kappa = None, distal_threshold = 0.5, observed_dims = None, goal_dims = None, marker_dim = None, time_budget = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         network: &PyNetwork,
@@ -303,6 +337,7 @@ impl PyGoalInferencer {
         observed_dims: Option<Vec<usize>>,
         goal_dims: Option<Vec<usize>>,
         marker_dim: Option<usize>,
+        time_budget: Option<f64>,
     ) -> PyResult<Self> {
         let roles = roles_for(
             network,
@@ -320,17 +355,30 @@ impl PyGoalInferencer {
             seed,
             kappa,
             distal_threshold,
+            time_budget,
         );
         Ok(Self {
             inner: GoalInferencer::new(&network.inner, cfg, roles).py_err()?,
         })
     }
 
-    /// Appends `observation` (the observed dims) and infers the goal.
-    fn step(&mut self, py: Python<'_>, observation: &Bound<'_, PyAny>) -> PyResult<PyStepResult> {
+    /// Appends `observation` (the observed dims) and infers the goal; `iterations` /
+    /// `time_budget` (seconds) override the inferencer's for this call.
+    #[pyo3(signature = (observation, iterations = None, time_budget = None))]
+    fn step(
+        &mut self,
+        py: Python<'_>,
+        observation: &Bound<'_, PyAny>,
+        iterations: Option<usize>,
+        time_budget: Option<f64>,
+    ) -> PyResult<PyStepResult> {
         let (obs, _) = f64_array(observation, "observation", Some(1))?;
+        let budget = Budget {
+            iterations,
+            time: time_budget,
+        };
         let inner = &mut self.inner;
-        let s = py.detach(|| inner.step(&obs)).py_err()?;
+        let s = py.detach(|| inner.step_with(&obs, budget)).py_err()?;
         result_to_py(py, s, &self.inner.roles)
     }
 

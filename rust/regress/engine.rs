@@ -4,6 +4,8 @@
 //! only -> Adam, with fresh noise each iteration and the weights frozen. B independent samples
 //! (own noise, same targets) run together as the batch of one forward pass.
 
+use std::time::{Duration, Instant};
+
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -35,6 +37,34 @@ pub struct RegressConfig {
     /// Minimum peak distal probability for a distal-step estimate to be accepted.
     pub distal_threshold: f64,
     pub seed: u64,
+    /// Wall-clock budget of one call, seconds (None: no limit): the iterations stop once it is
+    /// spent (after at least one), so a real-time loop keeps its control period.
+    pub time_budget: Option<f64>,
+}
+
+/// Per-call overrides of the iteration count and time budget.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Budget {
+    pub iterations: Option<usize>,
+    pub time: Option<f64>,
+}
+
+impl Budget {
+    fn validate(&self) -> Result<()> {
+        if self.iterations == Some(0) {
+            return Err(Error::InvalidArgument("iterations must be >= 1".into()));
+        }
+        check_time_budget(self.time)
+    }
+}
+
+fn check_time_budget(t: Option<f64>) -> Result<()> {
+    match t {
+        Some(t) if !(t > 0.0 && t.is_finite()) => Err(Error::InvalidArgument(format!(
+            "time_budget = {t} must be a positive number of seconds"
+        ))),
+        _ => Ok(()),
+    }
 }
 
 impl RegressConfig {
@@ -53,6 +83,7 @@ impl RegressConfig {
             marker_dim: Some(4),
             distal_threshold: 0.5,
             seed: 0,
+            time_budget: None,
         }
     }
 
@@ -86,7 +117,7 @@ impl RegressConfig {
                 return bad(format!("marker_dim = {m} but the network has {dims} dims"));
             }
         }
-        Ok(())
+        check_time_budget(self.time_budget)
     }
 }
 
@@ -102,6 +133,8 @@ pub struct StepResult {
     pub window: usize,
     pub dims: usize,
     pub layers: usize,
+    /// Optimisation iterations this call ran (fewer than configured when the time budget ran out).
+    pub iterations: usize,
     /// Decoded output of every window row (samples, W, dims): future rows are the plan.
     pub plan: Vec<f64>,
     /// F_plan per sample, and its parts: evidence (past rows) and expected (future rows)
@@ -205,6 +238,17 @@ impl Regressor {
     /// One sensorimotor step: append `observed` (per raw dim, None = not observed) and optimise
     /// the window against it, with `goal` (per raw dim, None = free) as the target of every row.
     pub fn step(&mut self, observed: &[Option<f64>], goal: &[Option<f64>]) -> Result<StepResult> {
+        self.step_with(observed, goal, Budget::default())
+    }
+
+    /// [`Regressor::step`] with this call's iteration count and time budget overridden.
+    pub fn step_with(
+        &mut self,
+        observed: &[Option<f64>],
+        goal: &[Option<f64>],
+        budget: Budget,
+    ) -> Result<StepResult> {
+        budget.validate()?;
         self.check_row("observation", observed)?;
         self.check_row("goal", goal)?;
         self.history.push(observed.to_vec());
@@ -221,8 +265,13 @@ impl Regressor {
             k: self.cfg.ttm,
             marker_dim: self.cfg.marker_dim.unwrap_or(0),
         });
+        let n_iter = budget.iterations.unwrap_or(self.cfg.iterations);
+        let deadline = budget
+            .time
+            .or(self.cfg.time_budget)
+            .map(|t| Instant::now() + Duration::from_secs_f64(t));
         let mut result = None;
-        for it in 0..self.cfg.iterations {
+        for it in 0..n_iter {
             self.tape.fill_noise(&mut self.rng, 1.0);
             forward_posterior(&self.arch, &self.wt, &self.latent, &mut self.tape);
             let po = PlanObjective {
@@ -235,8 +284,9 @@ impl Regressor {
                 },
                 ttm,
             };
-            if it + 1 == self.cfg.iterations {
-                result = Some(self.collect(&po));
+            let last = it + 1 == n_iter || deadline.is_some_and(|d| Instant::now() >= d);
+            if last {
+                result = Some(self.collect(&po, it + 1));
             }
             plan_grad(
                 &self.arch,
@@ -250,6 +300,9 @@ impl Regressor {
                 &mut self.scratch_m,
             );
             self.adam.step(&self.cfg.adam, &mut self.latent, &self.grad);
+            if last {
+                break;
+            }
         }
         Ok(result.expect("iterations >= 1"))
     }
@@ -281,7 +334,7 @@ impl Regressor {
     }
 
     /// Scores the last forward pass and decodes it.
-    fn collect(&self, po: &PlanObjective<f32>) -> StepResult {
+    fn collect(&self, po: &PlanObjective<f32>, iterations: usize) -> StepResult {
         let (w, batch, dims, nl) = (
             self.cfg.window,
             self.cfg.samples,
@@ -301,6 +354,7 @@ impl Regressor {
             window: w,
             dims,
             layers: nl,
+            iterations,
             plan: vec![0.0; batch * w * dims],
             free_energy: vec![0.0; batch],
             evidence_rec: vec![0.0; batch],
@@ -456,5 +510,45 @@ mod tests {
             Err(Error::OutOfRange { .. })
         ));
         assert_eq!(e.observed(), 0, "a rejected row is not appended");
+    }
+
+    #[test]
+    fn budgets_bound_the_iterations() {
+        let mut e = engine(6, 2);
+        let obs = [Some(-0.6), Some(0.6), None, None, None];
+        let goal = [None, None, Some(0.5), Some(1.0), None];
+        e.cfg.iterations = 7;
+        assert_eq!(e.step(&obs, &goal).unwrap().iterations, 7);
+        let three = Budget {
+            iterations: Some(3),
+            time: None,
+        };
+        assert_eq!(e.step_with(&obs, &goal, three).unwrap().iterations, 3);
+        // A spent time budget still runs (and returns) one iteration.
+        e.cfg.iterations = 1_000_000;
+        let tiny = Budget {
+            iterations: None,
+            time: Some(1e-9),
+        };
+        assert_eq!(e.step_with(&obs, &goal, tiny).unwrap().iterations, 1);
+        for bad in [
+            Budget {
+                iterations: Some(0),
+                time: None,
+            },
+            Budget {
+                iterations: None,
+                time: Some(-1.0),
+            },
+            Budget {
+                iterations: None,
+                time: Some(f64::NAN),
+            },
+        ] {
+            assert!(matches!(
+                e.step_with(&obs, &goal, bad),
+                Err(Error::InvalidArgument(_))
+            ));
+        }
     }
 }

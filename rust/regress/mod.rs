@@ -6,6 +6,7 @@ pub mod distal;
 pub mod engine;
 pub mod modes;
 pub mod objective;
+pub mod smoothing;
 pub mod window;
 
-pub use engine::{RegressConfig, Regressor, StepResult};
+pub use engine::{Budget, RegressConfig, Regressor, StepResult};

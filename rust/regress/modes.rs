@@ -3,7 +3,8 @@
 //! paper eq. 12) and goal inference (only the observed exteroception; eq. 13). Both track the
 //! distal step with the spec's acceptance and stop rules.
 
-use super::engine::{RegressConfig, Regressor, StepResult};
+use super::engine::{Budget, RegressConfig, Regressor, StepResult};
+use super::smoothing::PlanSmoother;
 use crate::error::{Error, Result};
 use crate::pvrnn::Network;
 
@@ -102,6 +103,8 @@ pub struct ModeStep {
     pub distal_step: Option<f64>,
     /// Whether the stop rule fires: the current step has reached the distal step.
     pub stop: bool,
+    /// With plan smoothing on: the blended next rows (up to 5 x dims) of the best sample.
+    pub smoothed: Option<Vec<f64>>,
 }
 
 fn finish(
@@ -117,6 +120,7 @@ fn finish(
         result,
         current,
         distal_step,
+        smoothed: None,
     }
 }
 
@@ -125,6 +129,8 @@ pub struct Planner {
     pub engine: Regressor,
     pub roles: Roles,
     pub tracker: DistalTracker,
+    /// Plan smoothing (None: off, the default).
+    pub smoother: Option<PlanSmoother>,
 }
 
 impl Planner {
@@ -135,11 +141,28 @@ impl Planner {
             engine: Regressor::new(net, cfg)?,
             roles,
             tracker: DistalTracker::default(),
+            smoother: None,
         })
+    }
+
+    /// Turns plan smoothing ([`super::smoothing`]) on or off.
+    pub fn with_smoothing(mut self, on: bool) -> Self {
+        self.smoother = on.then(PlanSmoother::default);
+        self
     }
 
     /// Appends `observation` (the sensory dims) and plans toward `goal` (the goal dims).
     pub fn step(&mut self, observation: &[f64], goal: &[f64]) -> Result<ModeStep> {
+        self.step_with(observation, goal, Budget::default())
+    }
+
+    /// [`Planner::step`] with this call's iteration count and time budget overridden.
+    pub fn step_with(
+        &mut self,
+        observation: &[f64],
+        goal: &[f64],
+        budget: Budget,
+    ) -> Result<ModeStep> {
         let dims = self.engine.dims();
         check_len("observation", observation, self.roles.sensory.len())?;
         check_len("goal", goal, self.roles.goal.len())?;
@@ -151,14 +174,24 @@ impl Planner {
         for (&d, &v) in self.roles.goal.iter().zip(goal) {
             g[d] = Some(v);
         }
-        let result = self.engine.step(&obs, &g)?;
+        let result = self.engine.step_with(&obs, &g, budget)?;
         let threshold = self.engine.cfg.distal_threshold;
-        Ok(finish(&self.engine, &mut self.tracker, threshold, result))
+        let mut s = finish(&self.engine, &mut self.tracker, threshold, result);
+        if let Some(sm) = self.smoother.as_mut() {
+            let r = &s.result;
+            let (w, d, b) = (r.window, r.dims, r.best);
+            let best = r.plan[b * w * d..(b + 1) * w * d].to_vec();
+            s.smoothed = Some(sm.push(r.window_start, w, d, best, r.window_start + r.past));
+        }
+        Ok(s)
     }
 
     pub fn reset(&mut self) {
         self.engine.reset();
         self.tracker = DistalTracker::default();
+        if let Some(sm) = self.smoother.as_mut() {
+            sm.reset();
+        }
     }
 }
 
@@ -187,13 +220,18 @@ impl GoalInferencer {
 
     /// Appends `observation` (the `inferred_from` dims) and infers the goal.
     pub fn step(&mut self, observation: &[f64]) -> Result<ModeStep> {
+        self.step_with(observation, Budget::default())
+    }
+
+    /// [`GoalInferencer::step`] with this call's iteration count and time budget overridden.
+    pub fn step_with(&mut self, observation: &[f64], budget: Budget) -> Result<ModeStep> {
         check_len("observation", observation, self.roles.inferred_from.len())?;
         let dims = self.engine.dims();
         let mut obs = vec![None; dims];
         for (&d, &v) in self.roles.inferred_from.iter().zip(observation) {
             obs[d] = Some(v);
         }
-        let result = self.engine.step(&obs, &vec![None; dims])?;
+        let result = self.engine.step_with(&obs, &vec![None; dims], budget)?;
         let threshold = self.engine.cfg.distal_threshold;
         Ok(finish(&self.engine, &mut self.tracker, threshold, result))
     }

@@ -22,7 +22,10 @@
 /// Minimum normal force per hand for a firm grasp, newtons.
 pub const GRASP_MIN_FORCE: f64 = 2.0;
 /// Commanded palm gap beyond the object's diameter that releases the grasp in the air, metres.
-pub const RELEASE_MARGIN: f64 = 0.02;
+/// Wide enough that the few-cm posture errors of a planned (not scripted) lift and carry do not
+/// drop the object (2 cm did: held objects fell 5-7 steps into the lift in 2A runs); opening the
+/// hands that far is unambiguous.
+pub const RELEASE_MARGIN: f64 = 0.05;
 /// The same margin when the object is supported, metres.
 pub const RELEASE_MARGIN_SUPPORTED: f64 = 0.004;
 /// Object bottom height above the surface below it that counts as supported, metres.

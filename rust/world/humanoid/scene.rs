@@ -14,6 +14,9 @@ pub const TABLE_X: [f64; 2] = [0.0, 0.85];
 pub const TABLE_HALF_Y: f64 = 0.60;
 /// Table slab thickness.
 pub const TABLE_THICK: f64 = 0.04;
+/// The floor, 75 cm below the table top: an object pushed off the table comes to rest there
+/// (its error stays finite) instead of falling for ever.
+pub const FLOOR_Z: f64 = TABLE_TOP - 0.75;
 
 /// Workspace (object centre) x range: 31 cm deep.
 pub const WORKSPACE_X: [f64; 2] = [0.14, 0.45];

@@ -198,6 +198,14 @@ impl HumanoidWorld {
             .collision_groups(scene_groups),
             Some(table),
         );
+        // floor
+        pw.insert_collider(
+            ColliderBuilder::cuboid(5.0, 5.0, 0.05)
+                .translation(v3([0.0, 0.0, FLOOR_Z - 0.05]))
+                .friction(SURFACE_FRICTION as f32)
+                .collision_groups(scene_groups),
+            Some(table),
+        );
         // platform
         let platform_collider = pw.insert_collider(
             ColliderBuilder::cuboid(
