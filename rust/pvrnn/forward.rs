@@ -289,30 +289,92 @@ fn output<F: Real>(arch: &Arch, w: &[F], tape: &mut Tape<F>) {
         F::one(),
         &mut tape.logits,
     );
-    softmax_blocks(arch.bins, &tape.logits, &mut tape.x, &mut tape.lse);
+    softmax_blocks(arch.bins, units, &tape.logits, &mut tape.x, &mut tape.lse);
 }
 
-/// Softmax over each block of `bins` logits; writes probabilities and each block's log-sum-exp.
-/// The exponentials run as one vectorised pass over all blocks.
-pub fn softmax_blocks<F: Real>(bins: usize, logits: &[F], x: &mut [F], lse: &mut [F]) {
+/// Softmax over each block of `bins` logits of every row of `units`; writes probabilities and
+/// each block's log-sum-exp (eq. 7). The shift before exp is the row's maximum (one vectorised
+/// pass per row instead of a scalar pass per block); a block whose exponentials all underflow
+/// under that shift (its logits some 87 below the row's largest) is redone with its own maximum.
+pub fn softmax_blocks<F: Real>(
+    bins: usize,
+    units: usize,
+    logits: &[F],
+    x: &mut [F],
+    lse: &mut [F],
+) {
+    let blocks = units / bins;
     for ((o, p), l) in logits
-        .chunks_exact(bins)
-        .zip(x.chunks_exact_mut(bins))
-        .zip(lse.iter_mut())
+        .chunks_exact(units)
+        .zip(x.chunks_exact_mut(units))
+        .zip(lse.chunks_exact_mut(blocks))
     {
         let m = o.iter().fold(F::neg_infinity(), |a, &b| a.max(b));
         for (pi, &oi) in p.iter_mut().zip(o) {
             *pi = oi - m;
         }
-        *l = m;
+        l.fill(m);
     }
     F::exp_slice(x);
-    for (p, l) in x.chunks_exact_mut(bins).zip(lse.iter_mut()) {
-        let sum: F = p.iter().copied().sum();
+    for ((p, l), o) in x
+        .chunks_exact_mut(bins)
+        .zip(lse.iter_mut())
+        .zip(logits.chunks_exact(bins))
+    {
+        let mut sum: F = p.iter().copied().sum();
+        if !(sum > F::c(1e-30)) {
+            let mb = o.iter().fold(F::neg_infinity(), |a, &b| a.max(b));
+            for (pi, &oi) in p.iter_mut().zip(o) {
+                *pi = (oi - mb).exp();
+            }
+            sum = p.iter().copied().sum();
+            *l = mb;
+        }
         let inv = F::one() / sum;
         for pi in p.iter_mut() {
             *pi *= inv;
         }
         *l += sum.ln();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::softmax_blocks;
+
+    /// Per-block softmax and log-sum-exp in f64, the direct way.
+    fn reference(bins: usize, logits: &[f64]) -> (Vec<f64>, Vec<f64>) {
+        let (mut x, mut lse) = (Vec::new(), Vec::new());
+        for b in logits.chunks_exact(bins) {
+            let m = b.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+            let s: f64 = b.iter().map(|v| (v - m).exp()).sum();
+            x.extend(b.iter().map(|v| (v - m).exp() / s));
+            lse.push(m + s.ln());
+        }
+        (x, lse)
+    }
+
+    #[test]
+    fn blocks_match_the_direct_softmax_even_far_below_the_row_maximum() {
+        let (bins, units) = (4, 12);
+        // Row 0: ordinary logits; row 1: its last block 200 below the first (underflows under
+        // the row's shift and takes the fallback).
+        let mut logits: Vec<f64> = (0..units).map(|i| (i as f64 * 0.7).sin() * 3.0).collect();
+        logits.extend((0..units).map(|i| if i < 8 { i as f64 } else { -200.0 + i as f64 }));
+        let (mut x, mut lse) = (vec![0.0; 2 * units], vec![0.0; 6]);
+        softmax_blocks(bins, units, &logits, &mut x, &mut lse);
+        let (rx, rl) = reference(bins, &logits);
+        for (a, b) in x.iter().zip(&rx).chain(lse.iter().zip(&rl)) {
+            assert!((a - b).abs() < 1e-12, "{a} vs {b}");
+        }
+        let (mut xf, mut lf) = (vec![0.0f32; 2 * units], vec![0.0f32; 6]);
+        let l32: Vec<f32> = logits.iter().map(|&v| v as f32).collect();
+        softmax_blocks(bins, units, &l32, &mut xf, &mut lf);
+        for (a, b) in xf.iter().zip(&rx) {
+            assert!((*a as f64 - b).abs() < 1e-6, "{a} vs {b}");
+        }
+        for (a, b) in lf.iter().zip(&rl) {
+            assert!((*a as f64 - b).abs() < 1e-4 * (1.0 + b.abs()), "{a} vs {b}");
+        }
     }
 }

@@ -4,7 +4,10 @@ the number of training goals.
 Datasets lr (25 goals), lr2 (13), lr4 (7), lr8 (4); ``seeds`` networks per dataset; each network
 reaches the same ``goals`` untrained goal x drawn uniformly from [0.2, 0.8] (seeded). Per dataset:
 the goal NRMSD (RMS final-position error over all trials of its networks / 0.6), its spread over
-seeds, and the mean residual plan free energy (F_plan of the last planning call of each reach).
+seeds, and the mean residual plan free energy: F_plan of the call at arrival, the first call made
+within one step (0.025) of the reach's final position (the last call when the stop rule fired on
+arrival; a reach that runs on to the step limit after arriving is scored where it arrived, not
+after its window has slid further).
 
 Writes exp1a.csv (one row per trial), exp1a_table.csv (one row per dataset), exp1a.json and
 fig8_generalisation.png.
@@ -26,6 +29,13 @@ from tglean_rs.worlds import mobile2d
 DATASETS = ("lr", "lr2", "lr4", "lr8")
 FULL = dict(epochs=100000, seeds=5, goals=10, iterations=500, max_steps=70)
 QUICK = dict(epochs=300, seeds=1, goals=1, iterations=40, max_steps=45)
+
+
+def arrival_call(ep, tol: float = 0.025) -> int:
+    """0-based index of the first call made within ``tol`` of the episode's final position."""
+    pos = np.asarray(ep.positions)[: len(ep.results)]
+    near = np.nonzero(np.hypot(*(pos - ep.final_position).T) <= tol)[0]
+    return int(near[0]) if len(near) else len(ep.results) - 1
 
 
 def run(out: Path, quick: bool = False, cache: Optional[Path] = None, goal_seed: int = 7,
@@ -59,9 +69,11 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, goal_seed:
     res.time("planning_seconds", time.perf_counter() - t1)
     for ds, s, g, ep, dt in trials:
         err = float(common.reach_errors(ep.final_position[None], [g])[0])
+        arrival = arrival_call(ep)
         res.add(dataset=ds, training_goals=len(mobile2d.dataset(ds)), seed=s, goal_x=g, steps=len(ep.results),
                 stopped=ep.stopped, final_x=ep.final_position[0], final_y=ep.final_position[1], error=err,
-                nrmsd=err / common.GOAL_RANGE, residual_fe=ep.results[-1].free_energy, seconds=dt)
+                nrmsd=err / common.GOAL_RANGE, arrival_call=arrival + 1,
+                residual_fe=ep.results[arrival].free_energy, last_call_fe=ep.results[-1].free_energy, seconds=dt)
 
     table = []
     for ds in datasets:
