@@ -114,3 +114,13 @@ def test_exp2b_quick_writes_results(net, small_data, tmp_path):
         assert 0 <= s["place_correct"] <= 2 and 0 <= s["swing_correct"] <= 2
         doc = json.loads((tmp_path / f"exp2b_{source}.json").read_text())
         assert len(doc["trials"]) == 4
+
+
+def test_cli_has_exp2_subcommands(capsys):
+    from tglean_rs import cli
+
+    for name in ("exp2a", "exp2b"):
+        with pytest.raises(SystemExit) as e:
+            cli.main([name, "--help"])
+        assert e.value.code == 0
+        assert f"tglean {name}" in capsys.readouterr().out

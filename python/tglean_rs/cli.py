@@ -283,6 +283,8 @@ def add_experiments(subparsers: argparse._SubParsersAction) -> None:
     _add_experiment(subparsers, "exp1c", "Experiment 1C: goal inference (Figs. 12-14)")
     _add_experiment(subparsers, "exp1d", "Experiment 1D: travel-time minimisation (Fig. 17)")
     _add_experiment(subparsers, "exp1", "all of Experiment 1 (1A-1D), timed")
+    for name, help_ in EXP2.items():  # listed for --help; main() hands their arguments on
+        subparsers.add_parser(name, help=help_ + " [--quick] (see tglean %s --help)" % name)
 
 
 # ------------------------------------------------------------------------------ bench / demo
@@ -362,7 +364,22 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Experiment 2 subcommands: their options are the scripts' own (``tglean exp2a --help``).
+EXP2 = {"exp2a": "Experiment 2A: humanoid grasp-place and grasp-swing planning (simulated robot)",
+        "exp2b": "Experiment 2B: humanoid goal inference from head angles"}
+
+
 def main(argv: Optional[List[str]] = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in EXP2:
+        import importlib
+
+        mod = importlib.import_module(f"tglean_rs.experiments.{argv[0]}")
+        try:
+            return int(mod.main(argv[1:]) or 0)
+        except ValueError as err:
+            print(f"tglean: error: {err}", file=sys.stderr)
+            return 2
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)

@@ -255,7 +255,7 @@ def realtime_run(network=None, out_dir: str = "results/exp2a", goal=0.3, object_
 def main(argv=None):
     import argparse
 
-    ap = argparse.ArgumentParser(description="Experiment 2A on the simulated humanoid")
+    ap = argparse.ArgumentParser(prog="tglean exp2a", description="Experiment 2A on the simulated humanoid")
     ap.add_argument("--network", default=None, help="checkpoint (default: the shipped network)")
     ap.add_argument("--out", default="results/exp2a")
     ap.add_argument("--n-place", type=int, default=10)

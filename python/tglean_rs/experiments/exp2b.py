@@ -170,7 +170,7 @@ def run(network=None, out_dir: str = "results/exp2b", n_each: int = 5, data_seed
 def main(argv=None):
     import argparse
 
-    ap = argparse.ArgumentParser(description="Experiment 2B on the simulated humanoid")
+    ap = argparse.ArgumentParser(prog="tglean exp2b", description="Experiment 2B on the simulated humanoid")
     ap.add_argument("--network", default=None)
     ap.add_argument("--out", default="results/exp2b")
     ap.add_argument("--n-each", type=int, default=5)
