@@ -63,6 +63,15 @@ def test_closed_loop_runs_and_reports_timing(net, small_data):
           f"physics step {1e3 * t['physics_mean_s']:.1f} ms; period {1e3 * t['period_s']:.0f} ms")
 
 
+def test_closed_loop_time_budget_bounds_each_planning_call(net, small_data):
+    # 100,000 iterations asked, 20 ms allowed: each call stops on the budget, not the count.
+    p = tglean_rs.Planner(net, window=100, iterations=100_000, lr=0.1, sensory_dims=list(range(16)),
+                          goal_dims=hl.GOAL_DIMS, marker_dim=hl.MARKER_DIM)
+    r = hl.run_closed_loop(p, hw.Humanoid((0.3, 0.0), 0.4), 0.4, small_data["lo"], small_data["hi"],
+                           steps=2, settle_steps=0, time_budget=0.02)
+    assert r.timing()["plan_max_s"] < 5.0
+
+
 def test_calibrate_iterations_bounds_by_period(net, small_data):
     c = hl.calibrate_iterations(net, lambda: hw.Humanoid((0.3, 0.0), 0.0), small_data["lo"],
                                 small_data["hi"], max_iterations=10, probe_steps=2)

@@ -234,8 +234,11 @@ def realtime_run(network=None, out_dir: str = "results/exp2a", goal=0.3, object_
                                   max_iterations=max_iterations, margin=margin, goal=goal)
     w = hw.Humanoid(object_xy, goal)
     t0 = time.time()
+    # The calibrated count, with the period (less a physics allowance) as a per-call guard.
+    budget = margin * hw.CONTROL_PERIOD - 0.01
     res = hl.run_closed_loop(_planner(net, cal["iterations"], seed), w, goal, lo, hi, steps=99,
-                             target_offset=hl.squeeze_offset_from_data(data), realtime=True)
+                             target_offset=hl.squeeze_offset_from_data(data), realtime=True,
+                             time_budget=budget)
     c = hw.constants()
     p = res.object_position[-1]
     out = {"calibration": cal, "timing": res.timing(), "wall_s": time.time() - t0, "goal": goal,

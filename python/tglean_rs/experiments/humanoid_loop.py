@@ -6,10 +6,11 @@ regression iterations), unscale the next row's predicted joints -> 14 motor targ
 physics world once. Per step the wall-clock time of the planning call and of the physics step are
 measured; the loop reports them against the control period.
 
-Bounding the planning iterations by the control period: ``Planner`` takes a fixed iteration count
-at construction (no per-call budget in the API), so :func:`calibrate_iterations` measures the cost
-of one iteration on this machine and picks the largest count (at most the paper's 100) whose
-planning step plus physics step fits into the period with a safety margin. With
+Bounding the planning iterations by the control period: ``time_budget`` (seconds) is handed to
+every ``Planner.step``, which stops iterating once it is spent (the engine's per-call budget);
+:func:`calibrate_iterations` also measures the cost of one iteration on this machine and picks
+the largest count (at most the paper's 100) whose planning step plus physics step fits into the
+period with a safety margin, so that the budget is a guard, not the rule. With
 ``realtime=True`` the loop also paces itself to the wall clock (sleeps the rest of each period)
 and counts overruns.
 
@@ -126,6 +127,7 @@ def run_closed_loop(
     keep_plans: bool = False,
     callback: Optional[Callable] = None,
     frames: Optional[list] = None,
+    time_budget: Optional[float] = None,
 ) -> LoopResult:
     """Runs ``planner`` (a :class:`tglean_rs.Planner` for the Experiment 2 network) against
     ``world`` (already reset to its object position and goal) for ``steps`` control steps.
@@ -154,7 +156,7 @@ def run_closed_loop(
         row = sensory_row(obs, lo, hi)
         clipped += int(np.any(np.abs(sensory_row(obs, lo, hi, clip=False)) > SOFTMAX_LIMIT))
         t0 = time.perf_counter()
-        r = planner.step(row, g)
+        r = planner.step(row, g) if time_budget is None else planner.step(row, g, time_budget=time_budget)
         t1 = time.perf_counter()
         ds.append(r.distal_step)
         egw = np.asarray(r.expected_goal)
