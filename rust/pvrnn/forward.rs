@@ -322,7 +322,7 @@ pub fn softmax_blocks<F: Real>(
         .zip(logits.chunks_exact(bins))
     {
         let mut sum: F = p.iter().copied().sum();
-        if !(sum > F::c(1e-30)) {
+        if sum.is_nan() || sum <= F::c(1e-30) {
             let mb = o.iter().fold(F::neg_infinity(), |a, &b| a.max(b));
             for (pi, &oi) in p.iter_mut().zip(o) {
                 *pi = (oi - mb).exp();

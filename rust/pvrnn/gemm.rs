@@ -24,6 +24,19 @@ pub fn check<F>(m: usize, k: usize, n: usize, x: &Strided<F>, w: &[F], y: &[F]) 
     assert!(w.len() >= k * n && y.len() >= m * n, "W or Y too short");
 }
 
+/// Rows of W per chunk of a long reduction (weight gradients sum over all rows): the chunk stays
+/// in L1/L2 while every tile of Y passes over it.
+const KC: usize = 256;
+
+/// The (k0, kc) chunks of a k-long reduction, in order; one empty chunk when k = 0 (so that
+/// beta still scales Y). Each kernel applies beta in the first chunk and accumulates after it.
+#[inline(always)]
+fn k_chunks(k: usize) -> impl Iterator<Item = (usize, usize)> {
+    (0..k.max(1))
+        .step_by(KC)
+        .map(move |k0| (k0, KC.min(k - k0)))
+}
+
 /// Y = X W + beta Y (generic body; see [`gemm_f32`] for the dispatching entry point).
 #[inline(always)]
 pub fn gemm_body<F: Real>(
@@ -36,13 +49,8 @@ pub fn gemm_body<F: Real>(
     y: &mut [F],
 ) {
     check(m, k, n, &x, w, y);
-    // Long reductions (weight gradients sum over all rows) go in chunks of KC rows of W, so
-    // that the chunk stays in L1/L2 while every tile of Y passes over it.
-    const KC: usize = 256;
-    let mut k0 = 0;
-    let mut beta = beta;
-    loop {
-        let kc = KC.min(k - k0);
+    for (k0, kc) in k_chunks(k) {
+        let beta = if k0 == 0 { beta } else { F::one() };
         let xk = Strided {
             data: &x.data[(k0 * x.cs).min(x.data.len())..],
             ..x
@@ -56,11 +64,6 @@ pub fn gemm_body<F: Real>(
         while r0 < m {
             row_block::<F, 1>(r0, kc, n, xk, wk, beta, y);
             r0 += 1;
-        }
-        k0 += kc;
-        beta = F::one();
-        if k0 >= k {
-            break;
         }
     }
 }
@@ -144,11 +147,8 @@ mod avx2 {
         y: &mut [f32],
     ) {
         super::check(m, k, n, &x, w, y);
-        const KC: usize = 256;
-        let mut k0 = 0;
-        let mut beta = beta;
-        while k0 < k || (k == 0 && k0 == 0) {
-            let kc = KC.min(k - k0);
+        for (k0, kc) in super::k_chunks(k) {
+            let beta = if k0 == 0 { beta } else { 1.0 };
             let xp = x.data.as_ptr().add(k0 * x.cs);
             let wp = w.as_ptr().add(k0 * n);
             let mut r0 = 0;
@@ -172,11 +172,6 @@ mod avx2 {
                     c0 += cb;
                 }
                 r0 += 4;
-            }
-            k0 += kc;
-            beta = 1.0;
-            if k == 0 {
-                break;
             }
         }
     }
@@ -454,11 +449,8 @@ mod avx512 {
         y: &mut [f32],
     ) {
         super::check(m, k, n, &x, w, y);
-        const KC: usize = 256;
-        let mut k0 = 0;
-        let mut beta = beta;
-        loop {
-            let kc = KC.min(k - k0);
+        for (k0, kc) in super::k_chunks(k) {
+            let beta = if k0 == 0 { beta } else { 1.0 };
             let a = Args {
                 m,
                 k: kc,
@@ -479,11 +471,6 @@ mod avx512 {
                     _ => rows::<4, 4>(&a, c0, cols, y),
                 }
                 c0 += cols;
-            }
-            k0 += kc;
-            beta = 1.0;
-            if k0 >= k {
-                break;
             }
         }
     }

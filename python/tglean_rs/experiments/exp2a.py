@@ -99,14 +99,8 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
         hold_gain: float = 0.0,
         gif: bool = True, data: Optional[dict] = None, scaling: Optional[dict] = None,
         verbose: bool = True) -> dict:
-    import tglean_rs
-
     t_start = time.time()
-    if network is None or isinstance(network, str):
-        net_path = network or hl.SHIPPED_NET
-        net = tglean_rs.Network.load(net_path)
-    else:
-        net, net_path = network, None
+    net, net_path = hl.load_network(network)
     data = data if data is not None else hl.teaching_data()
     raw = np.asarray(data["raw"])
     lo, hi = (np.asarray(scaling["lo"]), np.asarray(scaling["hi"])) if scaling else (np.asarray(data["lo"]), np.asarray(data["hi"]))
@@ -225,9 +219,8 @@ def realtime_run(network=None, out_dir: str = "results/exp2a", goal=0.3, object_
     that planning + physics fit into ``margin`` x the control period (at most ``max_iterations``),
     then the loop sleeps the rest of each period. Returns the calibration, the timing and the
     placement error."""
-    import tglean_rs
 
-    net = tglean_rs.Network.load(network or hl.SHIPPED_NET) if (network is None or isinstance(network, str)) else network
+    net, _ = hl.load_network(network)
     data = data if data is not None else hl.teaching_data()
     lo, hi = np.asarray(data["lo"]), np.asarray(data["hi"])
     cal = hl.calibrate_iterations(net, lambda: hw.Humanoid(object_xy, goal), lo, hi,

@@ -93,11 +93,7 @@ def run(network=None, out_dir: str = "results/exp2b", n_each: int = 5, data_seed
     import tglean_rs
 
     t_start = time.time()
-    if network is None or isinstance(network, str):
-        net_path = network or hl.SHIPPED_NET
-        net = tglean_rs.Network.load(net_path)
-    else:
-        net, net_path = network, None
+    net, net_path = hl.load_network(network)
     sc = scaling or hl.load_scaling()
     lo, hi = np.asarray(sc["lo"]), np.asarray(sc["hi"])
     d = demos or hw.dataset(seed=data_seed, n_place=n_each, n_swing=n_each)

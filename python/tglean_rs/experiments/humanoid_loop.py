@@ -243,6 +243,17 @@ SHIPPED_NET = __import__("os").path.join(DATA_DIR, "exp2_net.tgl")
 SHIPPED_SCALING = __import__("os").path.join(DATA_DIR, "exp2_scaling.json")
 
 
+def load_network(network=None):
+    """(network, path): ``network`` itself when it is a Network (path None), else the checkpoint
+    at that path, or the shipped Experiment 2 network when None."""
+    import tglean_rs
+
+    if network is None or isinstance(network, str):
+        path = network or SHIPPED_NET
+        return tglean_rs.Network.load(path), path
+    return network, None
+
+
 def load_scaling(path: Optional[str] = None) -> dict:
     """``lo``/``hi`` (20) of the teaching data's scaling and the per-dim data range (``min``,
     ``max`` of the raw teaching data), as written by ``scripts/train_exp2.py`` next to the
