@@ -1,34 +1,65 @@
-//! Vectorisable tanh and exp for f32 slices, accurate to f32 rounding (tested against libm).
+//! Vectorisable tanh and exp for f32 slices, in f32 arithmetic, within 2 ulp of the correctly
+//! rounded values (tested against f64).
 //!
-//! Both evaluate in f64 (exp by range reduction x = n ln 2 + r and a degree-9 Taylor polynomial
-//! on |r| <= ln(2)/2, relative error < 1e-12; tanh = 1 - 2 / (exp(2x) + 1), whose cancellation
-//! near 0 is avoided by the odd series below |x| = 0.03), then round once to f32. The
-//! loops are branch-free so the compiler vectorises them; on x86-64 an AVX2+FMA build of each is
-//! chosen at run time.
+//! Both reduce the argument as x = n ln 2 + r with |r| <= ln(2)/2 (Cody-Waite: n ln2_hi is exact)
+//! and evaluate e^r - 1 by its Taylor polynomial to degree 7 (truncation below 2e-8 relative).
+//! exp = (1 + q) 2^n, the power applied in two halves so subnormal results round once; tanh |x| =
+//! E / (E + 2) with E = e^{2|x|} - 1 = 2^n q + (2^n - 1), which has no cancellation anywhere
+//! (so no separate small-|x| branch). The loops are branch-free so the compiler vectorises
+//! them 8 lanes wide; on x86-64 an AVX2+FMA build of each is chosen at run time.
 
-const MAGIC: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52: adding it rounds to an integer
+const LOG2E: f32 = std::f32::consts::LOG2_E;
+/// ln 2 split: the high part has 9 significant bits, so n * LN2_HI is exact for |n| < 2^15.
+const LN2_HI: f32 = 355.0 / 512.0;
+const LN2_LO: f32 = -2.121_944_4e-4;
+/// 1.5 * 2^23: adding it rounds an f32 of magnitude < 2^22 to an integer.
+const ROUND: f32 = 12_582_912.0;
 
-/// exp(v) for v in about [-700, 700], branch-free.
+/// x = n ln 2 + r: returns (r, n).
 #[inline(always)]
-fn exp64(v: f64) -> f64 {
-    let y = v * std::f64::consts::LOG2_E;
-    let m = y + MAGIC;
-    let n = m - MAGIC;
-    let r = (y - n) * std::f64::consts::LN_2;
-    // Horner on the Taylor series of e^r to degree 9.
-    let mut p = 1.0 / 362_880.0;
-    p = p * r + 1.0 / 40_320.0;
-    p = p * r + 1.0 / 5_040.0;
+fn reduce(x: f32) -> (f32, i32) {
+    let m = x * LOG2E + ROUND;
+    let n = m - ROUND;
+    let r = (x - n * LN2_HI) - n * LN2_LO;
+    let k = (m.to_bits() as i32).wrapping_sub(ROUND.to_bits() as i32);
+    (r, k)
+}
+
+/// e^r - 1 for |r| <= 0.35 (Horner on the Taylor series to degree 7).
+#[inline(always)]
+fn expm1_small(r: f32) -> f32 {
+    let mut p = 1.0 / 5_040.0;
     p = p * r + 1.0 / 720.0;
     p = p * r + 1.0 / 120.0;
     p = p * r + 1.0 / 24.0;
     p = p * r + 1.0 / 6.0;
     p = p * r + 0.5;
-    p = p * r + 1.0;
-    p = p * r + 1.0;
-    let k = m.to_bits().wrapping_sub(MAGIC.to_bits()) as i64;
-    let scale = f64::from_bits(((k + 1023) as u64) << 52);
-    p * scale
+    r + (r * r) * p
+}
+
+/// 2^k for k in [-126, 127].
+#[inline(always)]
+fn pow2(k: i32) -> f32 {
+    f32::from_bits(((k + 127) as u32) << 23)
+}
+
+/// e^x for x in [-104, 89] (clamped there: beyond, f32 exp is 0 or inf).
+#[inline(always)]
+fn exp32(x: f32) -> f32 {
+    let (r, k) = reduce(x.clamp(-104.0, 89.0));
+    let h = k >> 1;
+    (1.0 + expm1_small(r)) * pow2(h) * pow2(k - h)
+}
+
+/// tanh x = sign(x) E / (E + 2), E = e^{2|x|} - 1; |x| >= 9 gives +-1 (f32's tanh(9) rounds to 1).
+#[inline(always)]
+fn tanh32(x: f32) -> f32 {
+    let a = x.abs();
+    // Not `min`: a NaN must stay NaN.
+    let (r, k) = reduce(2.0 * if a > 9.0 { 9.0 } else { a });
+    let s = pow2(k);
+    let e = s * expm1_small(r) + (s - 1.0);
+    (e / (e + 2.0)).copysign(x)
 }
 
 /// Applies `f8` to every chunk of 8 values; the tail goes through a padded copy, so every value
@@ -50,22 +81,12 @@ fn by_eights(x: &mut [f32], f8: impl Fn(&mut [f32; 8])) {
 
 #[inline(always)]
 fn tanh8(x: &mut [f32; 8]) {
-    for v in x.iter_mut() {
-        let a = (*v as f64).clamp(-20.0, 20.0);
-        let e = exp64(2.0 * a);
-        let wide = 1.0 - 2.0 / (e + 1.0);
-        // Near 0 the odd series keeps full relative precision (and the sign of -0).
-        let a2 = a * a;
-        let series = a * (1.0 + a2 * (-1.0 / 3.0 + a2 * (2.0 / 15.0 - a2 * (17.0 / 315.0))));
-        *v = (if a2 < 1e-3 { series } else { wide }) as f32;
-    }
+    x.iter_mut().for_each(|v| *v = tanh32(*v));
 }
 
 #[inline(always)]
 fn exp8(x: &mut [f32; 8]) {
-    for v in x.iter_mut() {
-        *v = exp64((*v as f64).clamp(-104.0, 89.0)) as f32;
-    }
+    x.iter_mut().for_each(|v| *v = exp32(*v));
 }
 
 #[inline(always)]
@@ -132,36 +153,59 @@ mod tests {
     }
 
     #[test]
-    fn tanh_matches_libm_to_an_ulp() {
+    fn tanh_within_two_ulp_of_correctly_rounded() {
         let xs: Vec<f32> = (-200_000..=200_000)
             .map(|i| i as f32 * 1e-4)
             .chain((1..2000).map(|i| 1e-7 * i as f32))
-            .chain([0.0, -0.0, 1e-30, -1e-30, 30.0, -30.0, 1e4])
+            .chain((0..4000).map(|i| f32::from_bits(0x3000_0000 + i * 0x3f80)))
+            .chain([0.0, -0.0, 1e-30, -1e-30, 8.9, 9.0, 9.1, 30.0, -30.0, 1e4])
             .collect();
-        let mut ys = xs.clone();
+        // The dispatched build and the portable one (no FMA) both.
+        let (mut ys, mut portable) = (xs.clone(), xs.clone());
         tanh_f32(&mut ys);
+        tanh_body(&mut portable);
         let mut worst = 0;
-        for (&x, &y) in xs.iter().zip(&ys) {
-            let e = x.tanh();
-            // Compare against the correctly rounded value from f64 as well as libm's f32.
+        for (&x, &y) in xs.iter().zip(&ys).chain(xs.iter().zip(&portable)) {
             let exact = (x as f64).tanh() as f32;
             worst = worst.max(ulps(y, exact));
-            assert!(ulps(y, e) <= 2, "tanh({x}) = {y}, libm {e}");
+            assert!(
+                ulps(y, exact) <= 2,
+                "tanh({x}) = {y}, correctly rounded {exact}"
+            );
+            assert_eq!(
+                y.is_sign_negative(),
+                x.is_sign_negative(),
+                "sign of tanh({x})"
+            );
         }
-        assert!(
-            worst <= 1,
-            "worst {worst} ulp from the correctly rounded tanh"
-        );
+        eprintln!("tanh: worst {worst} ulp");
+        let mut nan = [f32::NAN, 1.0];
+        tanh_f32(&mut nan);
+        assert!(nan[0].is_nan(), "tanh(NaN) must be NaN");
+        let mut nan = [f32::NAN];
+        exp_f32(&mut nan);
+        assert!(nan[0].is_nan(), "exp(NaN) must be NaN");
     }
 
     #[test]
     fn exp_matches_libm_to_an_ulp() {
         let xs: Vec<f32> = (-87_000..=88_000).map(|i| i as f32 * 1e-3).collect();
-        let mut ys = xs.clone();
+        let (mut ys, mut portable) = (xs.clone(), xs.clone());
         exp_f32(&mut ys);
-        for (&x, &y) in xs.iter().zip(&ys) {
+        exp_body(&mut portable);
+        let mut worst = 0;
+        for (&x, &y) in xs.iter().zip(&ys).chain(xs.iter().zip(&portable)) {
             let exact = (x as f64).exp() as f32;
+            worst = worst.max(ulps(y, exact));
             assert!(ulps(y, exact) <= 1, "exp({x}) = {y}, exact {exact}");
+        }
+        eprintln!("exp: worst {worst} ulp");
+        // Subnormal results round once (the power of two is applied in two halves).
+        let mut tiny: Vec<f32> = (0..1000).map(|i| -87.5 - i as f32 * 0.015).collect();
+        let want: Vec<f32> = tiny.iter().map(|&x| (x as f64).exp() as f32).collect();
+        exp_f32(&mut tiny);
+        for (y, e) in tiny.iter().zip(&want) {
+            assert!(ulps(*y, *e) <= 1, "subnormal exp: {y} vs {e}");
         }
         let mut big = [200.0f32, -200.0];
         exp_f32(&mut big);
