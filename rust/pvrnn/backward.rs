@@ -6,6 +6,7 @@
 //! Layers are processed bottom first: the output's error gives layer 1's dF/dd, each layer's
 //! recursion runs backwards in time, and its dF/du through W_top is the error of the layer above.
 
+use super::elementwise::{kl_grads as kl_unit_grads, latent_grads, leaky_step_back};
 use super::kernels::{atb_acc, col_sum_acc, xw};
 use super::objective::{kl_coeff, Objective};
 use super::params::Arch;
@@ -66,7 +67,16 @@ pub fn backward<F: Real>(
         layer_input_back(arch, l, w, rows, batch, lt, above, g_w.as_deref_mut());
         let (rmu, rsig) = arch.latent_slots(rows, l);
         let (g_mu, g_sigma) = g_latent[rmu.start..rsig.end].split_at_mut(rmu.len());
-        latent_grads(lt, g_mu, g_sigma);
+        latent_grads(
+            &lt.dz,
+            &lt.dmu_q,
+            &lt.ds_q,
+            &lt.mu_q,
+            &lt.sigma_q,
+            &lt.eps,
+            g_mu,
+            g_sigma,
+        );
     }
 }
 
@@ -110,25 +120,28 @@ fn kl_grads<F: Real>(
     kl_scale: F,
     lt: &mut LayerTape<F>,
 ) {
+    // The coefficient differs only on an initial window's first rows (w1, prior N(0, 1)).
     let z = arch.layers[l].z;
-    for r in 0..rows {
-        let c = kl_scale * F::c(kl_coeff(arch, l, r, batch, initial));
-        let fixed_prior = initial && r < batch;
-        for j in r * z..(r + 1) * z {
-            let inv_vp = F::one() / (lt.sigma_p[j] * lt.sigma_p[j]);
-            let diff = lt.mu_q[j] - lt.mu_p[j];
-            let vq = lt.sigma_q[j] * lt.sigma_q[j];
-            lt.dmu_q[j] = c * diff * inv_vp;
-            lt.ds_q[j] = c * (vq * inv_vp - F::one());
-            if fixed_prior {
-                lt.dpre_mu[j] = F::zero();
-                lt.dpre_s[j] = F::zero();
-            } else {
-                let mp = lt.mu_p[j];
-                lt.dpre_mu[j] = -c * diff * inv_vp * (F::one() - mp * mp);
-                lt.dpre_s[j] = c * (F::one() - (diff * diff + vq) * inv_vp);
-            }
+    let first = if initial { batch.min(rows) } else { 0 };
+    for (span, fixed) in [(0..first * z, true), (first * z..rows * z, false)] {
+        if span.is_empty() {
+            continue;
         }
+        let r = span.start / z;
+        let c = kl_scale * F::c(kl_coeff(arch, l, r, batch, initial));
+        let j = span;
+        kl_unit_grads(
+            c,
+            fixed,
+            &lt.mu_q[j.clone()],
+            &lt.sigma_q[j.clone()],
+            &lt.mu_p[j.clone()],
+            &lt.sigma_p[j.clone()],
+            &mut lt.dmu_q[j.clone()],
+            &mut lt.ds_q[j.clone()],
+            &mut lt.dpre_mu[j.clone()],
+            &mut lt.dpre_s[j],
+        );
     }
 }
 
@@ -212,17 +225,7 @@ fn recursion_back<F: Real>(
         let d = &lt.d[(t + 1) * n..(t + 2) * n];
         let gd = &lt.gd[t * n..(t + 1) * n];
         let du = &mut lt.du[t * n..(t + 1) * n];
-        for ((((dhn, dui), &g), &u), &dv) in lt.dh_next[..n]
-            .iter_mut()
-            .zip(du.iter_mut())
-            .zip(gd)
-            .zip(&lt.tmp[..n])
-            .zip(d)
-        {
-            let dh = (g + u) * (F::one() - dv * dv) + keep * *dhn;
-            *dhn = dh;
-            *dui = inv * dh;
-        }
+        leaky_step_back(keep, inv, gd, &lt.tmp[..n], d, &mut lt.dh_next[..n], du);
     }
 }
 
@@ -268,14 +271,5 @@ fn layer_input_back<F: Real>(
             F::zero(),
             &mut up.gd,
         );
-    }
-}
-
-/// dF/dA_mu = (dz + dKL/dmu_q)(1 - mu_q^2); dF/dA_sigma = dz sigma_q eps + dKL/dlog sigma_q (eq. 5).
-fn latent_grads<F: Real>(lt: &LayerTape<F>, g_mu: &mut [F], g_sigma: &mut [F]) {
-    for i in 0..g_mu.len() {
-        let m = lt.mu_q[i];
-        g_mu[i] = (lt.dz[i] + lt.dmu_q[i]) * (F::one() - m * m);
-        g_sigma[i] = lt.dz[i] * lt.sigma_q[i] * lt.eps[i] + lt.ds_q[i];
     }
 }

@@ -5,6 +5,7 @@
 //! rows as one GEMM, runs the recursion step by step, then the prior of every row as one GEMM.
 //! Prior mode (generation from the prior) is sequential in every term.
 
+use super::elementwise::{kl_terms, leaky_step, reparameterise};
 use super::kernels::{exp_into, set_bias, tanh_inplace, xw};
 use super::params::Arch;
 use super::real::Real;
@@ -59,9 +60,7 @@ fn posterior_z<F: Real>(a_mu: &[F], a_sigma: &[F], lt: &mut LayerTape<F>) {
     lt.mu_q.copy_from_slice(a_mu);
     tanh_inplace(&mut lt.mu_q);
     exp_into(a_sigma, &mut lt.sigma_q);
-    for (((z, &m), &s), &e) in lt.zs.iter_mut().zip(&lt.mu_q).zip(&lt.sigma_q).zip(&lt.eps) {
-        *z = m + s * e;
-    }
+    reparameterise(&lt.mu_q, &lt.sigma_q, &lt.eps, &mut lt.zs);
 }
 
 /// pre = W_zd z + W_top d^{l+1} + b_h for all rows (the same-step top-down input of eq. 3).
@@ -125,17 +124,7 @@ fn recursion<F: Real>(
         let (h_done, h_next) = lt.h.split_at_mut((t + 1) * n);
         let pre = &lt.pre[t * n..(t + 1) * n];
         let (h_prev, h_new, d_new) = (&h_done[t * n..], &mut h_next[..n], &mut next[..n]);
-        for ((((hn, dn), &hp), &u), &p) in h_new
-            .iter_mut()
-            .zip(d_new.iter_mut())
-            .zip(h_prev)
-            .zip(&lt.tmp[..n])
-            .zip(pre)
-        {
-            let h = keep * hp + inv * (u + p);
-            *hn = h;
-            *dn = h;
-        }
+        leaky_step(keep, inv, h_prev, &lt.tmp[..n], pre, h_new, d_new);
         tanh_inplace(d_new);
     }
 }
@@ -181,17 +170,18 @@ fn prior_rows<F: Real>(
 
 /// KL[q || p] per row, summed over units (eq. 11); `a_sigma` = log sigma_q.
 fn kl_rows<F: Real>(z: usize, a_sigma: &[F], lt: &mut LayerTape<F>) {
-    let half = F::c(0.5);
-    for (r, kl) in lt.kl.iter_mut().enumerate() {
-        let mut acc = F::zero();
-        for (j, &log_sq) in a_sigma.iter().enumerate().skip(r * z).take(z) {
-            let sq = lt.sigma_q[j];
-            let sp = lt.sigma_p[j];
-            let diff = lt.mu_q[j] - lt.mu_p[j];
-            // log(sigma_p / sigma_q) = s_p - A_sigma
-            acc += lt.s_p[j] - log_sq + (diff * diff + sq * sq) / (F::c(2.0) * sp * sp) - half;
-        }
-        *kl = acc;
+    let t = &mut lt.kl_terms[..a_sigma.len()];
+    kl_terms(
+        &lt.s_p,
+        a_sigma,
+        &lt.mu_q,
+        &lt.mu_p,
+        &lt.sigma_q,
+        &lt.sigma_p,
+        t,
+    );
+    for (kl, row) in lt.kl.iter_mut().zip(t.chunks_exact(z)) {
+        *kl = row.iter().copied().sum();
     }
 }
 

@@ -2,6 +2,7 @@
 
 pub mod adam;
 pub mod backward;
+pub mod elementwise;
 pub mod forward;
 pub mod gemm;
 pub mod kernels;

@@ -31,6 +31,8 @@ pub struct LayerTape<F> {
     pub sigma_p: Vec<F>,
     /// KL[q || p] summed over this layer's z units, per row (eq. 11), unweighted.
     pub kl: Vec<F>,
+    /// The KL's terms per unit before the row sums (steps x batch x z).
+    pub kl_terms: Vec<F>,
     /// Backward: dF/dd of the state after each step (steps x batch x d).
     pub gd: Vec<F>,
     /// Backward: dF/du_t, u = W_dd d_{t-1} + pre (steps x batch x d).
@@ -85,6 +87,7 @@ impl<F: Real> Tape<F> {
                 s_p: z(rows * la.z),
                 sigma_p: z(rows * la.z),
                 kl: z(rows),
+                kl_terms: z(rows * la.z),
                 gd: z(rows * la.d),
                 du: z(rows * la.d),
                 gprev: z(rows * la.d),

@@ -1,0 +1,221 @@
+//! The element-wise loops of the forward and backward passes, each over whole slices.
+//!
+//! Written as functions of separate slices so the compiler knows they do not overlap and
+//! vectorises them (inlined into their callers, the several-way zips stayed scalar: too many
+//! pointers for the run-time overlap checks). On x86-64 each has an AVX2 build chosen at run
+//! time (8 lanes); none contracts a * b + c into an FMA, so both builds give the same bits.
+
+use super::real::Real;
+
+/// Defines `pub fn $name<F: Real>(args)` whose body is compiled twice, portable and AVX2+FMA,
+/// and picks the second when the CPU has those features.
+macro_rules! elementwise {
+    ($(#[$doc:meta])* pub fn $name:ident<F: Real>($($a:ident: $t:ty),* $(,)?) $body:block) => {
+        $(#[$doc])*
+        #[allow(clippy::too_many_arguments)]
+        pub fn $name<F: Real>($($a: $t),*) {
+            #[inline(always)]
+            #[allow(clippy::too_many_arguments)]
+            fn body<F: Real>($($a: $t),*) $body
+            #[cfg(target_arch = "x86_64")]
+            #[target_feature(enable = "avx2,fma")]
+            #[allow(clippy::too_many_arguments)]
+            unsafe fn wide<F: Real>($($a: $t),*) {
+                body($($a),*)
+            }
+            #[cfg(target_arch = "x86_64")]
+            if super::fastmath::has_avx2_fma() {
+                // SAFETY: the CPU has AVX2 and FMA (checked above).
+                return unsafe { wide($($a),*) };
+            }
+            body($($a),*)
+        }
+    };
+}
+
+elementwise! {
+    /// One step of the leaky integrator of eq. 3 before the tanh:
+    /// h = keep h_prev + inv (u + pre), written to `h` and to `d` (tanh'ed by the caller).
+    pub fn leaky_step<F: Real>(keep: F, inv: F, h_prev: &[F], u: &[F], pre: &[F], h: &mut [F], d: &mut [F]) {
+        let n = h.len();
+        let (h_prev, u, pre, d) = (&h_prev[..n], &u[..n], &pre[..n], &mut d[..n]);
+        for i in 0..n {
+            let v = keep * h_prev[i] + inv * (u[i] + pre[i]);
+            h[i] = v;
+            d[i] = v;
+        }
+    }
+}
+
+elementwise! {
+    /// One step backwards through eq. 3: with g = dF/dd_t from outside the recursion and
+    /// u = W_dd^T du_{t+1}, dh = (g + u)(1 - d_t^2) + keep dh_{t+1}; writes dh (into `dh_next`,
+    /// for the step before) and du_t = inv dh.
+    pub fn leaky_step_back<F: Real>(keep: F, inv: F, g: &[F], u: &[F], d: &[F], dh_next: &mut [F], du: &mut [F]) {
+        let n = du.len();
+        let (g, u, d, dh_next) = (&g[..n], &u[..n], &d[..n], &mut dh_next[..n]);
+        for i in 0..n {
+            let dh = (g[i] + u[i]) * (F::one() - d[i] * d[i]) + keep * dh_next[i];
+            dh_next[i] = dh;
+            du[i] = inv * dh;
+        }
+    }
+}
+
+elementwise! {
+    /// The reparameterisation of eq. 5: z = mu + sigma eps.
+    pub fn reparameterise<F: Real>(mu: &[F], sigma: &[F], eps: &[F], z: &mut [F]) {
+        let n = z.len();
+        let (mu, sigma, eps) = (&mu[..n], &sigma[..n], &eps[..n]);
+        for i in 0..n {
+            z[i] = mu[i] + sigma[i] * eps[i];
+        }
+    }
+}
+
+elementwise! {
+    /// dF/dA through mu_q = tanh(A_mu), sigma_q = exp(A_sigma), z = mu_q + sigma_q eps (eq. 5):
+    /// g_mu = (dz + dKL/dmu_q)(1 - mu_q^2), g_sigma = dz sigma_q eps + dKL/dlog sigma_q.
+    pub fn latent_grads<F: Real>(
+        dz: &[F], dmu_q: &[F], ds_q: &[F], mu_q: &[F], sigma_q: &[F], eps: &[F],
+        g_mu: &mut [F], g_sigma: &mut [F],
+    ) {
+        let n = g_mu.len();
+        let (dz, dmu_q, ds_q) = (&dz[..n], &dmu_q[..n], &ds_q[..n]);
+        let (mu_q, sigma_q, eps, g_sigma) = (&mu_q[..n], &sigma_q[..n], &eps[..n], &mut g_sigma[..n]);
+        for i in 0..n {
+            let m = mu_q[i];
+            g_mu[i] = (dz[i] + dmu_q[i]) * (F::one() - m * m);
+            g_sigma[i] = dz[i] * sigma_q[i] * eps[i] + ds_q[i];
+        }
+    }
+}
+
+elementwise! {
+    /// Derivatives of c KL[q || p] (eq. 11, per unit) with respect to mu_q, log sigma_q and the
+    /// prior's pre-activations (mu_p = tanh(pre_mu), sigma_p = exp(pre_s)); with `fixed_prior`
+    /// (N(0, 1) on an initial window's first row) the prior's are zero.
+    pub fn kl_grads<F: Real>(
+        c: F, fixed_prior: bool,
+        mu_q: &[F], sigma_q: &[F], mu_p: &[F], sigma_p: &[F],
+        dmu_q: &mut [F], ds_q: &mut [F], dpre_mu: &mut [F], dpre_s: &mut [F],
+    ) {
+        let n = dmu_q.len();
+        let (mu_q, sigma_q, mu_p, sigma_p) = (&mu_q[..n], &sigma_q[..n], &mu_p[..n], &sigma_p[..n]);
+        let (ds_q, dpre_mu, dpre_s) = (&mut ds_q[..n], &mut dpre_mu[..n], &mut dpre_s[..n]);
+        for i in 0..n {
+            let inv_vp = F::one() / (sigma_p[i] * sigma_p[i]);
+            let diff = mu_q[i] - mu_p[i];
+            let vq = sigma_q[i] * sigma_q[i];
+            dmu_q[i] = c * diff * inv_vp;
+            ds_q[i] = c * (vq * inv_vp - F::one());
+        }
+        if fixed_prior {
+            dpre_mu.fill(F::zero());
+            dpre_s.fill(F::zero());
+            return;
+        }
+        for i in 0..n {
+            let inv_vp = F::one() / (sigma_p[i] * sigma_p[i]);
+            let diff = mu_q[i] - mu_p[i];
+            let vq = sigma_q[i] * sigma_q[i];
+            let mp = mu_p[i];
+            dpre_mu[i] = -c * diff * inv_vp * (F::one() - mp * mp);
+            dpre_s[i] = c * (F::one() - (diff * diff + vq) * inv_vp);
+        }
+    }
+}
+
+elementwise! {
+    /// The KL[q || p] terms of eq. 11 per unit (summed per row by the caller):
+    /// log(sigma_p / sigma_q) + (diff^2 + sigma_q^2) / (2 sigma_p^2) - 1/2, with
+    /// log sigma_p = s_p and log sigma_q = A_sigma.
+    pub fn kl_terms<F: Real>(
+        s_p: &[F], a_sigma: &[F], mu_q: &[F], mu_p: &[F], sigma_q: &[F], sigma_p: &[F],
+        out: &mut [F],
+    ) {
+        let n = out.len();
+        let (s_p, a_sigma, mu_q, mu_p) = (&s_p[..n], &a_sigma[..n], &mu_q[..n], &mu_p[..n]);
+        let (sigma_q, sigma_p) = (&sigma_q[..n], &sigma_p[..n]);
+        let half = F::c(0.5);
+        for i in 0..n {
+            let diff = mu_q[i] - mu_p[i];
+            let (sq, sp) = (sigma_q[i], sigma_p[i]);
+            out[i] = s_p[i] - a_sigma[i] + (diff * diff + sq * sq) / (F::c(2.0) * sp * sp) - half;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn leaky_steps_match_the_formulas() {
+        let n = 37;
+        let v = |s: f32| (0..n).map(|i| (i as f32 * s).sin()).collect::<Vec<f32>>();
+        let (hp, u, p, g, d) = (v(0.3), v(0.7), v(1.1), v(0.5), v(0.9));
+        let (mut h, mut dd) = (vec![0.0; n], vec![0.0; n]);
+        leaky_step(0.75, 0.25, &hp, &u, &p, &mut h, &mut dd);
+        let (mut dhn, mut du) = (v(0.2), vec![0.0; n]);
+        let dhn0 = dhn.clone();
+        leaky_step_back(0.75, 0.25, &g, &u, &d, &mut dhn, &mut du);
+        for i in 0..n {
+            let want = 0.75 * hp[i] + 0.25 * (u[i] + p[i]);
+            assert_eq!(h[i], want);
+            assert_eq!(dd[i], want);
+            let dh = (g[i] + u[i]) * (1.0 - d[i] * d[i]) + 0.75 * dhn0[i];
+            assert_eq!(dhn[i], dh);
+            assert_eq!(du[i], 0.25 * dh);
+        }
+    }
+
+    #[test]
+    fn kl_terms_and_grads_agree_with_a_difference_quotient() {
+        // c KL of one unit against its derivative in mu_q, log sigma_q, pre_mu, pre_s (f64).
+        let kl = |aq: f64, lq: f64, pm: f64, ps: f64| {
+            let mut o = [0.0];
+            kl_terms(
+                &[ps],
+                &[lq],
+                &[aq],
+                &[pm.tanh()],
+                &[lq.exp()],
+                &[ps.exp()],
+                &mut o,
+            );
+            o[0]
+        };
+        let (mq, lq, pm, ps, c): (f64, f64, f64, f64, f64) = (0.3, -0.4, 0.2, 0.1, 1.7);
+        let grads = |fixed: bool| {
+            let (mut a, mut b, mut cc, mut dd) = ([0.0], [0.0], [0.0], [0.0]);
+            let (q, p) = ([lq.exp()], [ps.exp()]);
+            kl_grads(
+                c,
+                fixed,
+                &[mq],
+                &q,
+                &[pm.tanh()],
+                &p,
+                &mut a,
+                &mut b,
+                &mut cc,
+                &mut dd,
+            );
+            [a[0], b[0], cc[0], dd[0]]
+        };
+        let g = grads(false);
+        let h = 1e-6;
+        let fd = [
+            (kl(mq + h, lq, pm, ps) - kl(mq - h, lq, pm, ps)) / (2.0 * h),
+            (kl(mq, lq + h, pm, ps) - kl(mq, lq - h, pm, ps)) / (2.0 * h),
+            (kl(mq, lq, pm + h, ps) - kl(mq, lq, pm - h, ps)) / (2.0 * h),
+            (kl(mq, lq, pm, ps + h) - kl(mq, lq, pm, ps - h)) / (2.0 * h),
+        ];
+        for (got, want) in g.iter().zip(fd) {
+            assert!((got - c * want).abs() < 1e-8, "{got} vs {}", c * want);
+        }
+        let fixed = grads(true);
+        assert_eq!(fixed, [g[0], g[1], 0.0, 0.0]);
+    }
+}
