@@ -56,6 +56,6 @@ fn main() {
         }
         let b = t0.elapsed().as_secs_f64() / reps as f64;
         let gf = 2.0 * (m * k * n) as f64 / 1e9;
-        println!("{name:14} {m:5}x{k:5}x{n:3}  tiled {:7.1} us ({:5.1} GF/s)  packed {:7.1} us ({:5.1} GF/s)", a * 1e6, gf / a, b * 1e6, gf / b);
+        println!("{name:14} {m:5}x{k:5}x{n:3}  tiled {:8.3} us ({:5.1} GF/s)  packed {:8.3} us ({:5.1} GF/s)", a * 1e6, gf / a, b * 1e6, gf / b);
     }
 }

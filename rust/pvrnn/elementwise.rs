@@ -34,15 +34,14 @@ macro_rules! elementwise {
 }
 
 elementwise! {
-    /// One step of the leaky integrator of eq. 3 before the tanh:
-    /// h = keep h_prev + inv (u + pre), written to `h` and to `d` (tanh'ed by the caller).
+    /// One step of the leaky integrator of eq. 3: h = keep h_prev + inv (u + pre), d = tanh h.
     pub fn leaky_step<F: Real>(keep: F, inv: F, h_prev: &[F], u: &[F], pre: &[F], h: &mut [F], d: &mut [F]) {
         let n = h.len();
         let (h_prev, u, pre, d) = (&h_prev[..n], &u[..n], &pre[..n], &mut d[..n]);
         for i in 0..n {
             let v = keep * h_prev[i] + inv * (u[i] + pre[i]);
             h[i] = v;
-            d[i] = v;
+            d[i] = F::tanh1(v);
         }
     }
 }
@@ -63,11 +62,16 @@ elementwise! {
 }
 
 elementwise! {
-    /// The reparameterisation of eq. 5: z = mu + sigma eps.
-    pub fn reparameterise<F: Real>(mu: &[F], sigma: &[F], eps: &[F], z: &mut [F]) {
+    /// The posterior of eq. 5 from A: mu = tanh(A_mu), sigma = exp(A_sigma), z = mu + sigma eps.
+    pub fn posterior_z<F: Real>(
+        a_mu: &[F], a_sigma: &[F], eps: &[F], mu: &mut [F], sigma: &mut [F], z: &mut [F],
+    ) {
         let n = z.len();
-        let (mu, sigma, eps) = (&mu[..n], &sigma[..n], &eps[..n]);
+        let (a_mu, a_sigma, eps) = (&a_mu[..n], &a_sigma[..n], &eps[..n]);
+        let (mu, sigma) = (&mut mu[..n], &mut sigma[..n]);
         for i in 0..n {
+            mu[i] = F::tanh1(a_mu[i]);
+            sigma[i] = F::exp1(a_sigma[i]);
             z[i] = mu[i] + sigma[i] * eps[i];
         }
     }
@@ -163,7 +167,12 @@ mod tests {
         for i in 0..n {
             let want = 0.75 * hp[i] + 0.25 * (u[i] + p[i]);
             assert_eq!(h[i], want);
-            assert_eq!(dd[i], want);
+            assert!(
+                (dd[i] - want.tanh()).abs() <= 2.0 * f32::EPSILON,
+                "{} vs {}",
+                dd[i],
+                want.tanh()
+            );
             let dh = (g[i] + u[i]) * (1.0 - d[i] * d[i]) + 0.75 * dhn0[i];
             assert_eq!(dhn[i], dh);
             assert_eq!(du[i], 0.25 * dh);

@@ -45,7 +45,7 @@ fn pow2(k: i32) -> f32 {
 
 /// e^x for x in [-104, 89] (clamped there: beyond, f32 exp is 0 or inf).
 #[inline(always)]
-fn exp32(x: f32) -> f32 {
+pub(crate) fn exp32(x: f32) -> f32 {
     let (r, k) = reduce(x.clamp(-104.0, 89.0));
     let h = k >> 1;
     (1.0 + expm1_small(r)) * pow2(h) * pow2(k - h)
@@ -53,7 +53,7 @@ fn exp32(x: f32) -> f32 {
 
 /// tanh x = sign(x) E / (E + 2), E = e^{2|x|} - 1; |x| >= 9 gives +-1 (f32's tanh(9) rounds to 1).
 #[inline(always)]
-fn tanh32(x: f32) -> f32 {
+pub(crate) fn tanh32(x: f32) -> f32 {
     let a = x.abs();
     // Not `min`: a NaN must stay NaN.
     let (r, k) = reduce(2.0 * if a > 9.0 { 9.0 } else { a });

@@ -5,7 +5,7 @@
 //! rows as one GEMM, runs the recursion step by step, then the prior of every row as one GEMM.
 //! Prior mode (generation from the prior) is sequential in every term.
 
-use super::elementwise::{kl_terms, leaky_step, reparameterise};
+use super::elementwise::{kl_terms, leaky_step, posterior_z as posterior_units};
 use super::kernels::{exp_into, set_bias, tanh_inplace, xw};
 use super::params::Arch;
 use super::real::Real;
@@ -57,10 +57,14 @@ pub fn forward_prior<F: Real>(arch: &Arch, wt: &[F], tape: &mut Tape<F>) {
 
 /// mu_q = tanh(A_mu), sigma_q = exp(A_sigma), z = mu_q + sigma_q * eps (eq. 5).
 fn posterior_z<F: Real>(a_mu: &[F], a_sigma: &[F], lt: &mut LayerTape<F>) {
-    lt.mu_q.copy_from_slice(a_mu);
-    tanh_inplace(&mut lt.mu_q);
-    exp_into(a_sigma, &mut lt.sigma_q);
-    reparameterise(&lt.mu_q, &lt.sigma_q, &lt.eps, &mut lt.zs);
+    posterior_units(
+        a_mu,
+        a_sigma,
+        &lt.eps,
+        &mut lt.mu_q,
+        &mut lt.sigma_q,
+        &mut lt.zs,
+    );
 }
 
 /// pre = W_zd z + W_top d^{l+1} + b_h for all rows (the same-step top-down input of eq. 3).
@@ -125,7 +129,6 @@ fn recursion<F: Real>(
         let pre = &lt.pre[t * n..(t + 1) * n];
         let (h_prev, h_new, d_new) = (&h_done[t * n..], &mut h_next[..n], &mut next[..n]);
         leaky_step(keep, inv, h_prev, &lt.tmp[..n], pre, h_new, d_new);
-        tanh_inplace(d_new);
     }
 }
 

@@ -18,6 +18,11 @@ pub trait Real:
     /// a * b + c: fused for f32 (the kernels' AVX2+FMA builds turn it into one instruction),
     /// plain for f64 (whose libm fma would be slow; f64 serves the gradient checks).
     fn madd(a: Self, b: Self, c: Self) -> Self;
+    /// tanh of one value, inlined into the element-wise loops (which then vectorise for f32:
+    /// [`super::fastmath`]'s branch-free version; libm's for f64).
+    fn tanh1(x: Self) -> Self;
+    /// exp of one value, as [`Real::tanh1`].
+    fn exp1(x: Self) -> Self;
     /// In-place tanh of a slice (vectorised for f32, libm for f64).
     fn tanh_slice(x: &mut [Self]);
     /// In-place exp of a slice (vectorised for f32, libm for f64).
@@ -96,6 +101,14 @@ impl Real for f32 {
     fn madd(a: Self, b: Self, c: Self) -> Self {
         a.mul_add(b, c)
     }
+    #[inline(always)]
+    fn tanh1(x: Self) -> Self {
+        super::fastmath::tanh32(x)
+    }
+    #[inline(always)]
+    fn exp1(x: Self) -> Self {
+        super::fastmath::exp32(x)
+    }
     fn tanh_slice(x: &mut [Self]) {
         super::fastmath::tanh_f32(x)
     }
@@ -128,6 +141,14 @@ impl Real for f64 {
     #[inline(always)]
     fn madd(a: Self, b: Self, c: Self) -> Self {
         a * b + c
+    }
+    #[inline(always)]
+    fn tanh1(x: Self) -> Self {
+        x.tanh()
+    }
+    #[inline(always)]
+    fn exp1(x: Self) -> Self {
+        x.exp()
     }
     fn tanh_slice(x: &mut [Self]) {
         x.iter_mut().for_each(|v| *v = v.tanh());
