@@ -56,18 +56,17 @@ impl<F: Real> Adam<F> {
         let c1 = F::c(1.0 / (1.0 - cfg.beta1.powi(t)));
         let c2 = F::c(1.0 / (1.0 - cfg.beta2.powi(t)));
         let (lr, eps) = (F::c(cfg.lr), F::c(cfg.eps));
-        let (one_b1, one_b2) = (F::one() - b1, F::one() - b2);
-        let lr1 = lr * c1;
-        for (((p, &g), m), v) in params
-            .iter_mut()
-            .zip(grads)
-            .zip(&mut self.m)
-            .zip(&mut self.v)
-        {
-            *m = b1 * *m + one_b1 * g;
-            *v = b2 * *v + one_b2 * g * g;
-            *p -= lr1 * *m / ((*v * c2).sqrt() + eps);
-        }
+        super::elementwise::adam_update(
+            b1,
+            b2,
+            c2,
+            lr * c1,
+            eps,
+            grads,
+            &mut self.m,
+            &mut self.v,
+            params,
+        );
     }
 }
 

@@ -35,14 +35,39 @@ macro_rules! elementwise {
 
 elementwise! {
     /// One step of the leaky integrator of eq. 3: h = keep h_prev + inv (u + pre), d = tanh h.
+    /// In blocks of 8 (the last one overlapping the one before when n is not a multiple of 8:
+    /// the same values are written twice), so the tanh never runs one lane at a time.
     pub fn leaky_step<F: Real>(keep: F, inv: F, h_prev: &[F], u: &[F], pre: &[F], h: &mut [F], d: &mut [F]) {
         let n = h.len();
-        let (h_prev, u, pre, d) = (&h_prev[..n], &u[..n], &pre[..n], &mut d[..n]);
-        for i in 0..n {
-            let v = keep * h_prev[i] + inv * (u[i] + pre[i]);
-            h[i] = v;
-            d[i] = F::tanh1(v);
+        if n < 8 {
+            for i in 0..n {
+                let v = keep * h_prev[i] + inv * (u[i] + pre[i]);
+                h[i] = v;
+                d[i] = F::tanh1(v);
+            }
+            return;
         }
+        let starts = (0..n - 7).step_by(8).chain((!n.is_multiple_of(8)).then_some(n - 8));
+        for i in starts {
+            let r = i..i + 8;
+            leaky8(keep, inv, &h_prev[r.clone()], &u[r.clone()], &pre[r.clone()], &mut h[r.clone()], &mut d[r]);
+        }
+    }
+}
+
+/// [`leaky_step`] on 8 units.
+#[inline(always)]
+fn leaky8<F: Real>(keep: F, inv: F, hp: &[F], u: &[F], p: &[F], h: &mut [F], d: &mut [F]) {
+    let (hp, u, p): (&[F; 8], &[F; 8], &[F; 8]) = (
+        hp.try_into().expect("8"),
+        u.try_into().expect("8"),
+        p.try_into().expect("8"),
+    );
+    let (h, d): (&mut [F; 8], &mut [F; 8]) = (h.try_into().expect("8"), d.try_into().expect("8"));
+    for j in 0..8 {
+        let v = keep * hp[j] + inv * (u[j] + p[j]);
+        h[j] = v;
+        d[j] = F::tanh1(v);
     }
 }
 
@@ -150,13 +175,35 @@ elementwise! {
     }
 }
 
+elementwise! {
+    /// The Adam update (bias-corrected: `lr1` = lr / (1 - beta1^t), `c2` = 1 / (1 - beta2^t)):
+    /// m = b1 m + (1 - b1) g, v = b2 v + (1 - b2) g^2, p -= lr1 m / (sqrt(c2 v) + eps).
+    pub fn adam_update<F: Real>(
+        b1: F, b2: F, c2: F, lr1: F, eps: F, g: &[F], m: &mut [F], v: &mut [F], p: &mut [F],
+    ) {
+        let n = p.len();
+        let (g, m, v) = (&g[..n], &mut m[..n], &mut v[..n]);
+        let (one_b1, one_b2) = (F::one() - b1, F::one() - b2);
+        for i in 0..n {
+            m[i] = b1 * m[i] + one_b1 * g[i];
+            v[i] = b2 * v[i] + one_b2 * g[i] * g[i];
+            p[i] -= lr1 * m[i] / ((v[i] * c2).sqrt() + eps);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
     fn leaky_steps_match_the_formulas() {
-        let n = 37;
+        for n in [1, 5, 8, 20, 37, 60] {
+            leaky_steps_of(n);
+        }
+    }
+
+    fn leaky_steps_of(n: usize) {
         let v = |s: f32| (0..n).map(|i| (i as f32 * s).sin()).collect::<Vec<f32>>();
         let (hp, u, p, g, d) = (v(0.3), v(0.7), v(1.1), v(0.5), v(0.9));
         let (mut h, mut dd) = (vec![0.0; n], vec![0.0; n]);
