@@ -500,8 +500,59 @@ mod avx512 {
             r0 += RB;
         }
         while r0 < a.m {
-            tile::<NV, 1>(a, r0, c0, cols, y);
+            row::<NV>(a, r0, c0, cols, y);
             r0 += 1;
+        }
+    }
+
+    /// One row of Y (a batch-1 step, or a tile's remainder row): two sets of accumulators over
+    /// the even and odd k, so the FMA chains are half as long (a single row is latency-bound).
+    #[inline(always)]
+    unsafe fn row<const NV: usize>(a: &Args, r0: usize, c0: usize, cols: usize, y: &mut [f32]) {
+        let last = cols - 16 * (NV - 1);
+        let mask: __mmask16 = if last >= 16 {
+            0xffff
+        } else {
+            (1u16 << last) - 1
+        };
+        let load = |wrow: *const f32, v: usize| {
+            if v + 1 == NV {
+                _mm512_maskz_loadu_ps(mask, wrow.add(16 * v))
+            } else {
+                _mm512_loadu_ps(wrow.add(16 * v))
+            }
+        };
+        let mut acc = [[_mm512_setzero_ps(); NV]; 2];
+        let xo = a.xp.add(r0 * a.rs);
+        let mut kk = 0;
+        while kk + 2 <= a.k {
+            for (s, accs) in acc.iter_mut().enumerate() {
+                let wrow = a.wp.add((kk + s) * a.n + c0);
+                let xv = _mm512_set1_ps(*xo.add((kk + s) * a.cs));
+                for (v, av) in accs.iter_mut().enumerate() {
+                    *av = _mm512_fmadd_ps(xv, load(wrow, v), *av);
+                }
+            }
+            kk += 2;
+        }
+        if kk < a.k {
+            let wrow = a.wp.add(kk * a.n + c0);
+            let xv = _mm512_set1_ps(*xo.add(kk * a.cs));
+            for (v, av) in acc[0].iter_mut().enumerate() {
+                *av = _mm512_fmadd_ps(xv, load(wrow, v), *av);
+            }
+        }
+        let bv = _mm512_set1_ps(a.beta);
+        let yp = y.as_mut_ptr().add(r0 * a.n + c0);
+        for (v, (&a0, &a1)) in acc[0].iter().zip(&acc[1]).enumerate() {
+            let mv = if v + 1 == NV { mask } else { 0xffff };
+            let sum = _mm512_add_ps(a0, a1);
+            let out = if a.beta == 0.0 {
+                sum
+            } else {
+                _mm512_fmadd_ps(bv, _mm512_maskz_loadu_ps(mv, yp.add(16 * v)), sum)
+            };
+            _mm512_mask_storeu_ps(yp.add(16 * v), mv, out);
         }
     }
 
