@@ -267,8 +267,9 @@ def _add_experiment(subparsers: argparse._SubParsersAction, name: str, help_: st
         p.add_argument("--samples", type=int, default=None,
                        help="posterior samples per step, the best by free energy reported (1C, full default 8)")
     if name == "exp1b":
-        p.add_argument("--smooth", action="store_true", default=None,
-                       help="execute the mean of the last 3 plans' next positions (reference scripts' smoothing)")
+        p.add_argument("--smooth", action=argparse.BooleanOptionalAction, default=None,
+                       help="execute the smoothed plan (the reference scripts' blend of the last 3 plans; "
+                            "the default; --no-smooth for the raw plan)")
     if name in ("exp1b", "exp1c"):
         p.add_argument("--network", default=None, help="use this checkpoint instead of training (1C default: shipped 1B)")
     if name in ("exp1a", "exp1b", "exp1d", "exp1"):

@@ -1,6 +1,7 @@
 """The demo: what the package does, in under a minute, with the shipped 1B network.
 
-1. plans and executes a reach to a random untrained goal, a clockwise and a counter-clockwise
+1. plans and executes (with the reference scripts' plan smoothing, as `tglean exp1b`) a reach to a
+   random untrained goal, a clockwise and a counter-clockwise
    cycle (closed loop in the 2D world);
 2. infers the goal online while observing one generated reach trajectory;
 3. writes the Fig. 10-style figures, an inference figure and one GIF of all four, and prints the
@@ -42,9 +43,10 @@ def run(out: Path = Path("tglean_demo"), seed: Optional[int] = None, iterations:
     def job(kind: str):
         ts = time.perf_counter()
         if kind == "reach":
-            r = common.reach(net, gx, iterations=iterations, seed=seed)
+            r = common.reach(net, gx, iterations=iterations, seed=seed, smooth=True)
         elif kind in ("cw", "ccw"):
-            r = common.cycle(net, CW if kind == "cw" else CCW, iterations=iterations, seed=seed, steps=cycle_steps)
+            r = common.cycle(net, CW if kind == "cw" else CCW, iterations=iterations, seed=seed, steps=cycle_steps,
+                             smooth=True)
         else:
             r = GoalInferencer(net, iterations=iterations, seed=seed).run(np.ascontiguousarray(watched[:, :2]))
         return kind, r, time.perf_counter() - ts

@@ -7,6 +7,10 @@ reaching and cycling with one network trained on dataset ``a``.
   over the 70 steps and the two exteroception dims of the executed minus the teaching trajectory,
   each dim divided by its range over dataset ``a``; averaged over the runs.
 - Goal vector (goal x, category): reach (gx, +1), cw (0, 0), ccw (0, -1).
+- Execution: the reference scripts' plan smoothing (spec/planning.md) by default. Without it the
+  result hangs on rounding: with the shipped network the reach to gx 0.770 passes the obstacle in
+  one build and stops at its corner in the next (NRMSD 0.028 vs 0.238, docs/results-exp1.md);
+  with it both kernel paths give 0.032-0.033. ``smooth=False`` (``--no-smooth``) for the raw plan.
 
 Writes exp1b.csv / exp1b.json, fig10_{reach,cw,ccw}.png and exp1b_episodes.gif.
 """
@@ -26,8 +30,8 @@ from tglean_rs.worlds import mobile2d
 
 PAPER = {"reaching": 0.033241, "cycling": 0.028158}
 
-FULL = dict(epochs=100000, goals=10, cycles=5, iterations=500, animate_every=1, smooth=False)
-QUICK = dict(epochs=0, goals=2, cycles=1, iterations=60, animate_every=6, smooth=False)
+FULL = dict(epochs=100000, goals=10, cycles=5, iterations=500, animate_every=1, smooth=True)
+QUICK = dict(epochs=0, goals=2, cycles=1, iterations=60, animate_every=6, smooth=True)
 
 
 def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int = 0,
