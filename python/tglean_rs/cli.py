@@ -266,7 +266,7 @@ def _add_experiment(subparsers: argparse._SubParsersAction, name: str, help_: st
     if name == "exp1c":
         p.add_argument("--samples", type=int, default=None,
                        help="posterior samples per step, the best by free energy reported (1C, full default 8)")
-    if name == "exp1b":
+    if name in ("exp1a", "exp1b", "exp1"):
         p.add_argument("--smooth", action=argparse.BooleanOptionalAction, default=None,
                        help="execute the smoothed plan (the reference scripts' blend of the last 3 plans; "
                             "the default; --no-smooth for the raw plan)")

@@ -7,7 +7,8 @@ the goal NRMSD (RMS final-position error over all trials of its networks / 0.6),
 seeds, and the mean residual plan free energy: F_plan of the call at arrival, the first call made
 within one step (0.025) of the reach's final position (the last call when the stop rule fired on
 arrival; a reach that runs on to the step limit after arriving is scored where it arrived, not
-after its window has slid further).
+after its window has slid further). Reaches execute the smoothed plan (as 1B; ``smooth=False``
+/ ``--no-smooth`` for the raw plan).
 
 Writes exp1a.csv (one row per trial), exp1a_table.csv (one row per dataset), exp1a.json and
 fig8_generalisation.png.
@@ -27,8 +28,8 @@ from tglean_rs.experiments.common import Results
 from tglean_rs.worlds import mobile2d
 
 DATASETS = ("lr", "lr2", "lr4", "lr8")
-FULL = dict(epochs=100000, seeds=5, goals=10, iterations=500, max_steps=70)
-QUICK = dict(epochs=300, seeds=1, goals=1, iterations=40, max_steps=45)
+FULL = dict(epochs=100000, seeds=5, goals=10, iterations=500, max_steps=70, smooth=True)
+QUICK = dict(epochs=300, seeds=1, goals=1, iterations=40, max_steps=45, smooth=True)
 
 
 def arrival_call(ep, tol: float = 0.025) -> int:
@@ -60,7 +61,8 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, goal_seed:
 
     def one(ds: str, s: int, gi: int, g: float):
         ts = time.perf_counter()
-        ep = common.reach(nets[(ds, s)], g, iterations=p["iterations"], seed=gi, max_steps=p["max_steps"])
+        ep = common.reach(nets[(ds, s)], g, iterations=p["iterations"], seed=gi, max_steps=p["max_steps"],
+                          smooth=p["smooth"])
         return ds, s, g, ep, time.perf_counter() - ts
 
     t1 = time.perf_counter()
