@@ -188,6 +188,20 @@ mod tests {
     }
 
     #[test]
+    fn dispatched_and_portable_builds_agree_bit_for_bit() {
+        let xs: Vec<f32> = (-300_000..=300_000).map(|i| i as f32 * 3.3e-4).collect();
+        for f in [
+            (tanh_f32 as fn(&mut [f32]), tanh_body as fn(&mut [f32])),
+            (exp_f32, exp_body),
+        ] {
+            let (mut a, mut b) = (xs.clone(), xs.clone());
+            f.0(&mut a);
+            f.1(&mut b);
+            assert!(a.iter().zip(&b).all(|(p, q)| p.to_bits() == q.to_bits()));
+        }
+    }
+
+    #[test]
     fn exp_matches_libm_to_an_ulp() {
         let xs: Vec<f32> = (-87_000..=88_000).map(|i| i as f32 * 1e-3).collect();
         let (mut ys, mut portable) = (xs.clone(), xs.clone());
