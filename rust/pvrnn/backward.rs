@@ -123,13 +123,11 @@ fn kl_grads<F: Real>(
     // The coefficient differs only on an initial window's first rows (w1, prior N(0, 1)).
     let z = arch.layers[l].z;
     let first = if initial { batch.min(rows) } else { 0 };
-    for (span, fixed) in [(0..first * z, true), (first * z..rows * z, false)] {
-        if span.is_empty() {
+    for (j, fixed) in [(0..first * z, true), (first * z..rows * z, false)] {
+        if j.is_empty() {
             continue;
         }
-        let r = span.start / z;
-        let c = kl_scale * F::c(kl_coeff(arch, l, r, batch, initial));
-        let j = span;
+        let c = kl_scale * F::c(kl_coeff(arch, l, j.start / z, batch, initial));
         kl_unit_grads(
             c,
             fixed,

@@ -132,25 +132,22 @@ elementwise! {
         let n = dmu_q.len();
         let (mu_q, sigma_q, mu_p, sigma_p) = (&mu_q[..n], &sigma_q[..n], &mu_p[..n], &sigma_p[..n]);
         let (ds_q, dpre_mu, dpre_s) = (&mut ds_q[..n], &mut dpre_mu[..n], &mut dpre_s[..n]);
+        // One pass; the loop-invariant branch is hoisted by the compiler.
         for i in 0..n {
             let inv_vp = F::one() / (sigma_p[i] * sigma_p[i]);
             let diff = mu_q[i] - mu_p[i];
             let vq = sigma_q[i] * sigma_q[i];
             dmu_q[i] = c * diff * inv_vp;
             ds_q[i] = c * (vq * inv_vp - F::one());
+            if !fixed_prior {
+                let mp = mu_p[i];
+                dpre_mu[i] = -c * diff * inv_vp * (F::one() - mp * mp);
+                dpre_s[i] = c * (F::one() - (diff * diff + vq) * inv_vp);
+            }
         }
         if fixed_prior {
             dpre_mu.fill(F::zero());
             dpre_s.fill(F::zero());
-            return;
-        }
-        for i in 0..n {
-            let inv_vp = F::one() / (sigma_p[i] * sigma_p[i]);
-            let diff = mu_q[i] - mu_p[i];
-            let vq = sigma_q[i] * sigma_q[i];
-            let mp = mu_p[i];
-            dpre_mu[i] = -c * diff * inv_vp * (F::one() - mp * mp);
-            dpre_s[i] = c * (F::one() - (diff * diff + vq) * inv_vp);
         }
     }
 }
