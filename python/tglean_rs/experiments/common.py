@@ -228,56 +228,27 @@ def get_network(dataset: str, seed: int, epochs: int, cache: Optional[Path],
 
 # -------------------------------------------------------------------------------- episodes
 
-def drive(planner: Planner, goal: Sequence[float], steps: int, stop: bool = True, smooth: bool = False):
-    """The closed loop: observe, plan, move 0.025 straight toward the plan's next position (the
-    reference's plan-following mode) for at most ``steps`` calls.
+def drive(planner: Planner, goal: Sequence[float], steps: int, stop: bool = True):
+    """The closed loop of :func:`tglean_rs.run_episode` (move 0.025 toward the plan's next
+    position, the smoothed one when the planner smooths), recording the calls at which the stop
+    rule fired in ``episode.stop_fired``; with ``stop`` the episode ends at the first."""
+    fired = []
 
-    - ``stop``: end when the stop rule fires (reaching); otherwise record the calls at which it
-      fired in ``episode.stop_fired`` and go on (cycling has no distal step).
-    - ``smooth``: the reference scripts' plan smoothing (spec planning.md): the motor target is
-      the mean of the next position predicted by the last 3 plans (u = 0 for the next row)."""
-    from tglean_rs.episode import Episode
-
-    world = Mobile2D()
-    goal = np.asarray(goal, dtype=np.float64)
-    planner.reset()
-    positions = [np.asarray(world.position, dtype=np.float64)]
-    observations, results, fired, recent = [], [], [], []
-    stopped = False
-    for step in range(steps):
-        obs = np.asarray(world.observe(), dtype=np.float64)
-        observations.append(obs)
-        r = planner.step(obs, goal)
-        results.append(r)
+    def note(step, r):
         if r.stop:
             fired.append(step + 1)
-            if stop:
-                stopped = True
-                break
-        if r.next_sensory is None:
-            break
-        if smooth:
-            recent = (recent + [(int(r.window_start), mobile2d.from_polar(np.asarray(r.plan)[:, :2]))])[-3:]
-            nxt = int(r.current) + 1  # 1-based global step of the next row
-            preds = [wp[nxt - 1 - ws] for ws, wp in recent if 0 <= nxt - 1 - ws < len(wp)]
-            target = np.mean(preds, axis=0)
-        else:
-            target = mobile2d.from_polar(np.asarray(r.next_sensory))
-        world.step_toward(float(target[0]), float(target[1]), 0.025)
-        positions.append(np.asarray(world.position, dtype=np.float64))
-    ep = Episode(positions=np.array(positions), observations=np.array(observations), results=results,
-                 stopped=stopped)
+
+    ep = run_episode(planner, Mobile2D(), goal=goal, max_steps=steps, callback=note, stop=stop)
     ep.stop_fired = fired
     return ep
 
 
 def reach(net: Network, gx: float, iterations: int = 500, seed: int = 0, max_steps: int = 70,
           smooth: bool = False, **planner_kw: Any):
-    """One closed-loop reach to (gx, 0.9); returns the :class:`Episode`."""
-    planner = Planner(net, iterations=iterations, seed=seed, **planner_kw)
-    if not smooth:
-        return run_episode(planner, Mobile2D(), goal=(gx, REACH), max_steps=max_steps)
-    return drive(planner, (gx, REACH), max_steps, stop=True, smooth=True)
+    """One closed-loop reach to (gx, 0.9); returns the :class:`Episode`. ``smooth``: the
+    engine's plan smoothing (``Planner(smooth=True)``, the reference scripts' blend)."""
+    planner = Planner(net, iterations=iterations, seed=seed, smooth=smooth, **planner_kw)
+    return run_episode(planner, Mobile2D(), goal=(gx, REACH), max_steps=max_steps)
 
 
 def cycle(net: Network, category: float, iterations: int = 500, seed: int = 0,
@@ -287,8 +258,8 @@ def cycle(net: Network, category: float, iterations: int = 500, seed: int = 0,
     The cycling protocol executes all ``steps`` moves: a cycling goal has no distal step, so a
     stop-rule firing (a spurious marker peak in an unconverged plan) does not end the run; the
     calls at which it fired are in ``episode.stop_fired``."""
-    planner = Planner(net, iterations=iterations, seed=seed, **planner_kw)
-    return drive(planner, (0.0, category), steps, stop=False, smooth=smooth)
+    planner = Planner(net, iterations=iterations, seed=seed, smooth=smooth, **planner_kw)
+    return drive(planner, (0.0, category), steps, stop=False)
 
 
 def log_to_stdout(quiet: bool = False) -> Callable[[str], None]:
