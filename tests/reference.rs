@@ -1,8 +1,12 @@
 //! The forward pass against the authors' checkpoint and its exact outputs (eps = 0): every array
-//! of ../shared/reference/libpvrnn-2dagent_1bc/outputs_eps0 to max abs error 1e-5, except that a
-//! sigma above 1 is compared relative to its size (1e-5 * |sigma|): the layer-1 prior sigma
-//! reaches 36, where one f32 ulp is 3.8e-6 and the reference's own f32 result differs from exact
-//! arithmetic by 3.2e-5 (measured: sequence 19, step 2, unit 0).
+//! of ../shared/reference/libpvrnn-2dagent_1bc/outputs_eps0 to max abs error 1e-5 (measured:
+//! 3.0e-6 at worst, the prior-mode layer-2 d), and the posterior recursion bit for bit: d and
+//! mu_q of every layer at every step equal the reference's exactly. That holds because this
+//! crate computes tanh as the authors' library does (Eigen's rational approximation with FMA,
+//! `pvrnn/fastmath.rs`), each matrix product as one FMA chain over k in order, and eq. 3's input
+//! in their order of summation (`elementwise::leaky_step`). What still differs by an ulp or two:
+//! the prior's outputs (their product rounds the rows beyond a multiple of 4 without FMA), exp
+//! (theirs is libm's), and so the prior-mode trajectories.
 
 use std::path::{Path, PathBuf};
 
@@ -29,22 +33,22 @@ fn npy(path: &Path) -> (Vec<usize>, Vec<f32>) {
     (shape, n.into_vec::<f32>().unwrap())
 }
 
-fn compare(dir: &Path, name: &str, ours: &[f32], shape: &[usize]) -> f64 {
+/// Max abs error of `ours` against the reference array `name`, and how many values differ.
+fn compare(dir: &Path, name: &str, ours: &[f32], shape: &[usize]) -> (f64, usize) {
     let (s, theirs) = npy(&dir.join(format!("{name}.npy")));
     assert_eq!(s, shape, "{name}: shape");
-    let scaled = name.contains("sigma");
-    let (mut abs, mut err) = (0.0f64, 0.0f64);
+    assert_eq!(ours.len(), theirs.len(), "{name}: length");
+    let mut abs = 0.0f64;
+    let mut differ = 0;
     for (a, b) in ours.iter().zip(&theirs) {
-        let e = (a - b).abs() as f64;
-        abs = abs.max(e);
-        err = err.max(if scaled {
-            e / (b.abs() as f64).max(1.0)
-        } else {
-            e
-        });
+        abs = abs.max((a - b).abs() as f64);
+        differ += usize::from(a.to_bits() != b.to_bits());
     }
-    eprintln!("{name:24} max abs err {abs:.2e}  (judged {err:.2e})");
-    err
+    eprintln!(
+        "{name:24} max abs err {abs:.2e}  values differing {differ} of {}",
+        theirs.len()
+    );
+    (abs, differ)
 }
 
 #[test]
@@ -56,9 +60,10 @@ fn posterior_and_prior_generation_reproduce_the_reference() {
     let post = generate::posterior(&net, 0.0, 0).unwrap();
     let prior = generate::prior(&net, t, n, 0.0, 0).unwrap();
     let mut worst = 0.0f64;
+    let mut inexact = Vec::new();
     for (mode, g, with_q) in [("post", &post, true), ("prior", &prior, false)] {
-        worst = worst.max(compare(&out, &format!("{mode}_x"), &g.x, &[n, t, 5]));
-        worst = worst.max(compare(&out, &format!("{mode}_sm"), &g.sm, &[n, t, 50]));
+        worst = worst.max(compare(&out, &format!("{mode}_x"), &g.x, &[n, t, 5]).0);
+        worst = worst.max(compare(&out, &format!("{mode}_sm"), &g.sm, &[n, t, 50]).0);
         for (l, lay) in g.layers.iter().enumerate() {
             let (d, z) = (net.arch.layers[l].d, net.arch.layers[l].z);
             let mut arrays = vec![
@@ -71,9 +76,17 @@ fn posterior_and_prior_generation_reproduce_the_reference() {
             }
             for (name, ours, width) in arrays {
                 let file = format!("{mode}_layer{}_{name}", l + 1);
-                worst = worst.max(compare(&out, &file, ours, &[n, t, width]));
+                let (abs, differ) = compare(&out, &file, ours, &[n, t, width]);
+                worst = worst.max(abs);
+                if with_q && (name == "d" || name == "muq") && differ > 0 {
+                    inexact.push(format!("{file} ({differ} values)"));
+                }
             }
         }
     }
     assert!(worst <= 1e-5, "max abs error {worst:.3e} > 1e-5");
+    assert!(
+        inexact.is_empty(),
+        "the posterior recursion is no longer bit-identical to the reference: {inexact:?}"
+    );
 }

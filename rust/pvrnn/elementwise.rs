@@ -3,7 +3,9 @@
 //! Written as functions of separate slices so the compiler knows they do not overlap and
 //! vectorises them (inlined into their callers, the several-way zips stayed scalar: too many
 //! pointers for the run-time overlap checks). On x86-64 each has an AVX2 build chosen at run
-//! time (8 lanes); none contracts a * b + c into an FMA, so both builds give the same bits.
+//! time (8 lanes). Neither build contracts a * b + c into an FMA on its own; where a loop wants
+//! one it says so (`Real::madd`, an exact fused multiply-add in both), so both builds give the
+//! same bits.
 
 use super::real::Real;
 
@@ -34,14 +36,16 @@ macro_rules! elementwise {
 }
 
 elementwise! {
-    /// One step of the leaky integrator of eq. 3: h = keep h_prev + inv (u + pre), d = tanh h.
-    /// In blocks of 8 (the last one overlapping the one before when n is not a multiple of 8:
-    /// the same values are written twice), so the tanh never runs one lane at a time.
-    pub fn leaky_step<F: Real>(keep: F, inv: F, h_prev: &[F], u: &[F], pre: &[F], h: &mut [F], d: &mut [F]) {
+    /// One step of the leaky integrator of eq. 3: with v = ((u + zd) + top) + b (u = W_dd d_{t-1},
+    /// zd = W_zd z_t, top = W_top d^{l+1}_t; summed in the authors' order), h = keep h_prev + inv v
+    /// with one rounding (a fused multiply-add), d = tanh h. In blocks of 8 (the last one
+    /// overlapping the one before when n is not a multiple of 8: the same values are written
+    /// twice), so the tanh never runs one lane at a time.
+    pub fn leaky_step<F: Real>(keep: F, inv: F, h_prev: &[F], inp: Inputs<'_, F>, h: &mut [F], d: &mut [F]) {
         let n = h.len();
         if n < 8 {
             for i in 0..n {
-                let v = keep * h_prev[i] + inv * (u[i] + pre[i]);
+                let v = F::madd(keep, h_prev[i], inv * (((inp.u[i] + inp.zd[i]) + inp.top[i]) + inp.b[i]));
                 h[i] = v;
                 d[i] = F::tanh1(v);
             }
@@ -50,22 +54,46 @@ elementwise! {
         let starts = (0..n - 7).step_by(8).chain((!n.is_multiple_of(8)).then_some(n - 8));
         for i in starts {
             let r = i..i + 8;
-            leaky8(keep, inv, &h_prev[r.clone()], &u[r.clone()], &pre[r.clone()], &mut h[r.clone()], &mut d[r]);
+            leaky8(keep, inv, &h_prev[r.clone()], inp.at(r.clone()), &mut h[r.clone()], &mut d[r]);
+        }
+    }
+}
+
+/// The four inputs of a [`leaky_step`], each one step's (batch x d) slice.
+#[derive(Clone, Copy)]
+pub struct Inputs<'a, F> {
+    pub u: &'a [F],
+    pub zd: &'a [F],
+    pub top: &'a [F],
+    pub b: &'a [F],
+}
+
+impl<'a, F> Inputs<'a, F> {
+    #[inline(always)]
+    fn at(self, r: std::ops::Range<usize>) -> Self {
+        Inputs {
+            u: &self.u[r.clone()],
+            zd: &self.zd[r.clone()],
+            top: &self.top[r.clone()],
+            b: &self.b[r],
         }
     }
 }
 
 /// [`leaky_step`] on 8 units.
 #[inline(always)]
-fn leaky8<F: Real>(keep: F, inv: F, hp: &[F], u: &[F], p: &[F], h: &mut [F], d: &mut [F]) {
-    let (hp, u, p): (&[F; 8], &[F; 8], &[F; 8]) = (
-        hp.try_into().expect("8"),
-        u.try_into().expect("8"),
-        p.try_into().expect("8"),
+fn leaky8<F: Real>(keep: F, inv: F, hp: &[F], inp: Inputs<'_, F>, h: &mut [F], d: &mut [F]) {
+    let eight = |x: &'_ [F]| -> [F; 8] { x.try_into().expect("8") };
+    let (hp, u, zd, top, b) = (
+        eight(hp),
+        eight(inp.u),
+        eight(inp.zd),
+        eight(inp.top),
+        eight(inp.b),
     );
     let (h, d): (&mut [F; 8], &mut [F; 8]) = (h.try_into().expect("8"), d.try_into().expect("8"));
     for j in 0..8 {
-        let v = keep * hp[j] + inv * (u[j] + p[j]);
+        let v = F::madd(keep, hp[j], inv * (((u[j] + zd[j]) + top[j]) + b[j]));
         h[j] = v;
         d[j] = F::tanh1(v);
     }
@@ -203,16 +231,23 @@ mod tests {
     fn leaky_steps_of(n: usize) {
         let v = |s: f32| (0..n).map(|i| (i as f32 * s).sin()).collect::<Vec<f32>>();
         let (hp, u, p, g, d) = (v(0.3), v(0.7), v(1.1), v(0.5), v(0.9));
+        let (top, b) = (v(1.3), v(0.1));
         let (mut h, mut dd) = (vec![0.0; n], vec![0.0; n]);
-        leaky_step(0.75, 0.25, &hp, &u, &p, &mut h, &mut dd);
+        let inp = Inputs {
+            u: &u,
+            zd: &p,
+            top: &top,
+            b: &b,
+        };
+        leaky_step(0.75, 0.25, &hp, inp, &mut h, &mut dd);
         let (mut dhn, mut du) = (v(0.2), vec![0.0; n]);
         let dhn0 = dhn.clone();
         leaky_step_back(0.75, 0.25, &g, &u, &d, &mut dhn, &mut du);
         for i in 0..n {
-            let want = 0.75 * hp[i] + 0.25 * (u[i] + p[i]);
+            let want = 0.75f32.mul_add(hp[i], 0.25 * (((u[i] + p[i]) + top[i]) + b[i]));
             assert_eq!(h[i], want);
             assert!(
-                (dd[i] - want.tanh()).abs() <= 2.0 * f32::EPSILON,
+                (dd[i] - want.tanh()).abs() <= 2.6e-7,
                 "{} vs {}",
                 dd[i],
                 want.tanh()

@@ -1,12 +1,17 @@
-//! Vectorisable tanh and exp for f32 slices, in f32 arithmetic, within 2 ulp of the correctly
-//! rounded values (tested against f64).
+//! Vectorisable tanh and exp for f32 slices, in f32 arithmetic.
 //!
-//! Both reduce the argument as x = n ln 2 + r with |r| <= ln(2)/2 (Cody-Waite: n ln2_hi is exact)
-//! and evaluate e^r - 1 by its Taylor polynomial to degree 7 (truncation below 2e-8 relative).
-//! exp = (1 + q) 2^n, the power applied in two halves so subnormal results round once; tanh |x| =
-//! E / (E + 2) with E = e^{2|x|} - 1 = 2^n q + (2^n - 1), which has no cancellation anywhere
-//! (so no separate small-|x| branch). The loops are branch-free so the compiler vectorises
-//! them 8 lanes wide; on x86-64 an AVX2+FMA build of each is chosen at run time.
+//! tanh is the 13/6-degree rational minimax approximation of Gonnet (2014) that Eigen uses for
+//! float arrays, evaluated with fused multiply-adds, clamped at +-7.99881172 (where it reaches 1)
+//! and the identity below |x| = 4e-4. The authors' library computes its tanh this way, so with it
+//! this crate's forward pass reproduces their outputs bit for bit wherever the sums agree
+//! (`tests/reference.rs`). It is within 4 ulp (2.6e-7 absolute) of the correctly rounded tanh
+//! (tested against f64); the exp-based tanh it replaced was within 2.
+//!
+//! exp reduces the argument as x = n ln 2 + r with |r| <= ln(2)/2 (Cody-Waite: n ln2_hi is exact)
+//! and evaluates e^r - 1 by its Taylor polynomial to degree 7 (truncation below 2e-8 relative);
+//! exp = (1 + q) 2^n, the power applied in two halves so subnormal results round once. It is
+//! within 1 ulp of the correctly rounded value. The loops are branch-free so the compiler
+//! vectorises them 8 lanes wide; on x86-64 an AVX2+FMA build of each is chosen at run time.
 
 const LOG2E: f32 = std::f32::consts::LOG2_E;
 /// ln 2 split: the high part has 9 significant bits, so n * LN2_HI is exact for |n| < 2^15.
@@ -51,52 +56,73 @@ pub(crate) fn exp32(x: f32) -> f32 {
     (1.0 + expm1_small(r)) * pow2(h) * pow2(k - h)
 }
 
-/// tanh x = sign(x) E / (E + 2), E = e^{2|x|} - 1; |x| >= 9 gives +-1 (f32's tanh(9) rounds to 1).
+/// Numerator coefficients (odd powers x^1 .. x^13) of the rational tanh.
+const TANH_P: [f32; 7] = [
+    4.893_524_6e-3,
+    6.372_619_5e-4,
+    1.485_722_35e-5,
+    5.122_297_3e-8,
+    -8.604_672e-11,
+    2.000_188e-13,
+    -2.760_768_4e-16,
+];
+/// Denominator coefficients (even powers x^0 .. x^6) of the rational tanh.
+const TANH_Q: [f32; 4] = [4.893_525e-3, 2.268_434_7e-3, 1.185_347_1e-4, 1.198_258_4e-6];
+/// The smallest input at which the rational tanh evaluates to 1 (with FMA).
+const TANH_CLAMP: f32 = 7.998_811_7;
+/// Below this |x|, tanh x = x to within half an ulp.
+const TANH_TINY: f32 = 4e-4;
+
+/// tanh x = x p(x^2) / q(x^2) on the clamped input, x itself for |x| < 4e-4 (Horner with FMA).
 #[inline(always)]
 pub(crate) fn tanh32(x: f32) -> f32 {
-    let a = x.abs();
-    // Not `min`: a NaN must stay NaN.
-    let (r, k) = reduce(2.0 * if a > 9.0 { 9.0 } else { a });
-    let s = pow2(k);
-    let e = s * expm1_small(r) + (s - 1.0);
-    (e / (e + 2.0)).copysign(x)
-}
-
-/// Applies `f8` to every chunk of 8 values; the tail goes through a padded copy, so every value
-/// takes the vectorised path (the slices here are often 20-60 long).
-#[inline(always)]
-fn by_eights(x: &mut [f32], f8: impl Fn(&mut [f32; 8])) {
-    let mut chunks = x.chunks_exact_mut(8);
-    for c in &mut chunks {
-        f8(c.try_into().expect("chunk of 8"));
+    // f32::clamp keeps a NaN a NaN.
+    let c = x.clamp(-TANH_CLAMP, TANH_CLAMP);
+    let x2 = c * c;
+    let mut p = x2.mul_add(TANH_P[6], TANH_P[5]);
+    for &a in TANH_P[..5].iter().rev() {
+        p = x2.mul_add(p, a);
     }
-    let tail = chunks.into_remainder();
-    if !tail.is_empty() {
-        let mut buf = [0.0f32; 8];
-        buf[..tail.len()].copy_from_slice(tail);
-        f8(&mut buf);
-        tail.copy_from_slice(&buf[..tail.len()]);
+    let mut q = x2.mul_add(TANH_Q[3], TANH_Q[2]);
+    q = x2.mul_add(q, TANH_Q[1]);
+    q = x2.mul_add(q, TANH_Q[0]);
+    let r = (c * p) / q;
+    if x.abs() < TANH_TINY {
+        x
+    } else {
+        r
     }
 }
 
-#[inline(always)]
-fn tanh8(x: &mut [f32; 8]) {
-    x.iter_mut().for_each(|v| *v = tanh32(*v));
-}
-
-#[inline(always)]
-fn exp8(x: &mut [f32; 8]) {
-    x.iter_mut().for_each(|v| *v = exp32(*v));
+/// Applies `$f` to every value, in chunks of 8; the tail goes through a padded copy, so every
+/// value takes the vectorised path (the slices here are often 20-60 long). A macro rather than
+/// a function taking a closure: the closure's call was not inlined into the AVX2+FMA build, so
+/// its `mul_add`s became calls to libm's fmaf.
+macro_rules! by_eights {
+    ($x:expr, $f:path) => {{
+        let x: &mut [f32] = $x;
+        let mut chunks = x.chunks_exact_mut(8);
+        for c in &mut chunks {
+            c.iter_mut().for_each(|v| *v = $f(*v));
+        }
+        let tail = chunks.into_remainder();
+        if !tail.is_empty() {
+            let mut buf = [0.0f32; 8];
+            buf[..tail.len()].copy_from_slice(tail);
+            buf.iter_mut().for_each(|v| *v = $f(*v));
+            tail.copy_from_slice(&buf[..tail.len()]);
+        }
+    }};
 }
 
 #[inline(always)]
 fn tanh_body(x: &mut [f32]) {
-    by_eights(x, tanh8)
+    by_eights!(x, tanh32)
 }
 
 #[inline(always)]
 fn exp_body(x: &mut [f32]) {
-    by_eights(x, exp8)
+    by_eights!(x, exp32)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -153,7 +179,7 @@ mod tests {
     }
 
     #[test]
-    fn tanh_within_two_ulp_of_correctly_rounded() {
+    fn tanh_within_four_ulp_of_correctly_rounded() {
         let xs: Vec<f32> = (-200_000..=200_000)
             .map(|i| i as f32 * 1e-4)
             .chain((1..2000).map(|i| 1e-7 * i as f32))
@@ -167,9 +193,11 @@ mod tests {
         let mut worst = 0;
         for (&x, &y) in xs.iter().zip(&ys).chain(xs.iter().zip(&portable)) {
             let exact = (x as f64).tanh() as f32;
+            // A minimax fit, not correctly rounded: up to 4 ulp (2.6e-7 absolute) on every range,
+            // and past the clamp (|x| > 7.9988) it is 1 while tanh is at most 4 ulp below.
             worst = worst.max(ulps(y, exact));
             assert!(
-                ulps(y, exact) <= 2,
+                ulps(y, exact) <= 4 && (y as f64 - (x as f64).tanh()).abs() <= 2.6e-7,
                 "tanh({x}) = {y}, correctly rounded {exact}"
             );
             assert_eq!(

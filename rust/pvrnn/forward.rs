@@ -5,7 +5,7 @@
 //! rows as one GEMM, runs the recursion step by step, then the prior of every row as one GEMM.
 //! Prior mode (generation from the prior) is sequential in every term.
 
-use super::elementwise::{kl_terms, leaky_step, posterior_z as posterior_units};
+use super::elementwise::{kl_terms, leaky_step, posterior_z as posterior_units, Inputs};
 use super::kernels::{exp_into, set_bias, tanh_inplace, xw};
 use super::params::Arch;
 use super::real::Real;
@@ -67,7 +67,8 @@ fn posterior_z<F: Real>(a_mu: &[F], a_sigma: &[F], lt: &mut LayerTape<F>) {
     );
 }
 
-/// pre = W_zd z + W_top d^{l+1} + b_h for all rows (the same-step top-down input of eq. 3).
+/// W_zd z and W_top d^{l+1} for all rows (the same-step top-down input of eq. 3), each from
+/// zero, and b_h per batch row.
 fn layer_inputs<F: Real>(
     arch: &Arch,
     l: usize,
@@ -77,14 +78,14 @@ fn layer_inputs<F: Real>(
     lt: &mut LayerTape<F>,
 ) {
     let (la, s) = (&arch.layers[l], &arch.slots[l]);
-    set_bias(la.d, &w[s.b_h.clone()], &mut lt.pre);
+    set_bias(la.d, &w[s.b_h.clone()], &mut lt.bias_rows);
     xw(
         rows,
         la.z,
         la.d,
         &lt.zs,
         &w[s.w_zd.clone()],
-        F::one(),
+        F::zero(),
         &mut lt.pre,
     );
     if let Some(da) = above {
@@ -94,13 +95,14 @@ fn layer_inputs<F: Real>(
             la.d,
             da,
             &w[s.w_top.clone()],
-            F::one(),
-            &mut lt.pre,
+            F::zero(),
+            &mut lt.pre_top,
         );
     }
 }
 
-/// h_t = (1 - 1/tau) h_{t-1} + (1/tau)(W_dd d_{t-1} + pre_t), d_t = tanh(h_t) (eq. 3).
+/// h_t = (1 - 1/tau) h_{t-1} + (1/tau)(W_dd d_{t-1} + W_zd z_t + W_top d^{l+1}_t + b_h),
+/// d_t = tanh(h_t) (eq. 3).
 fn recursion<F: Real>(
     arch: &Arch,
     l: usize,
@@ -111,25 +113,42 @@ fn recursion<F: Real>(
 ) {
     let (la, s) = (&arch.layers[l], &arch.slots[l]);
     let n = batch * la.d;
-    let inv = F::c(1.0 / la.tau);
-    let keep = F::one() - inv;
     let w_dd_t = &w[s.w_dd.clone()];
     for t in 0..steps {
-        let (done, next) = lt.d.split_at_mut((t + 1) * n);
         xw(
             batch,
             la.d,
             la.d,
-            &done[t * n..],
+            &lt.d[t * n..(t + 1) * n],
             w_dd_t,
             F::zero(),
             &mut lt.tmp,
         );
-        let (h_done, h_next) = lt.h.split_at_mut((t + 1) * n);
-        let pre = &lt.pre[t * n..(t + 1) * n];
-        let (h_prev, h_new, d_new) = (&h_done[t * n..], &mut h_next[..n], &mut next[..n]);
-        leaky_step(keep, inv, h_prev, &lt.tmp[..n], pre, h_new, d_new);
+        step_state(la.tau, t, n, lt);
     }
+}
+
+/// Step t of eq. 3 from the W_dd product in `lt.tmp` and the inputs of row t.
+fn step_state<F: Real>(tau: f64, t: usize, n: usize, lt: &mut LayerTape<F>) {
+    let inv = F::c(1.0 / tau);
+    let keep = F::one() - inv;
+    let r = t * n..(t + 1) * n;
+    let inp = Inputs {
+        u: &lt.tmp[..n],
+        zd: &lt.pre[r.clone()],
+        top: &lt.pre_top[r],
+        b: &lt.bias_rows,
+    };
+    let d_next = &mut lt.d[(t + 1) * n..];
+    let (h_done, h_next) = lt.h.split_at_mut((t + 1) * n);
+    leaky_step(
+        keep,
+        inv,
+        &h_done[t * n..],
+        inp,
+        &mut h_next[..n],
+        &mut d_next[..n],
+    );
 }
 
 /// The prior of every row from d_{t-1} (eq. 4); row 0 of an initial window is N(0, 1).
@@ -234,16 +253,16 @@ fn prior_step<F: Real>(
         lt.sigma_p[j] = lt.s_p[j].exp();
         lt.zs[j] = lt.mu_p[j] + lt.sigma_p[j] * lt.eps[j];
     }
-    let pre = &mut lt.pre[t * nd..(t + 1) * nd];
-    set_bias(la.d, &w[s.b_h.clone()], pre);
+    let r = t * nd..(t + 1) * nd;
+    set_bias(la.d, &w[s.b_h.clone()], &mut lt.bias_rows);
     xw(
         batch,
         la.z,
         la.d,
         &lt.zs[zr],
         &w[s.w_zd.clone()],
-        F::one(),
-        pre,
+        F::zero(),
+        &mut lt.pre[r.clone()],
     );
     if let Some(da) = above {
         xw(
@@ -252,18 +271,21 @@ fn prior_step<F: Real>(
             la.d,
             da,
             &w[s.w_top.clone()],
-            F::one(),
-            pre,
+            F::zero(),
+            &mut lt.pre_top[r],
         );
     }
-    xw(batch, la.d, la.d, d_prev, &w[s.w_dd.clone()], F::one(), pre);
-    let inv = F::c(1.0 / la.tau);
-    let keep = F::one() - inv;
-    for (i, &p) in pre.iter().enumerate() {
-        let h = keep * lt.h[t * nd + i] + inv * p;
-        lt.h[(t + 1) * nd + i] = h;
-        lt.d[(t + 1) * nd + i] = h.tanh();
-    }
+    let d_prev = &lt.d[t * nd..(t + 1) * nd];
+    xw(
+        batch,
+        la.d,
+        la.d,
+        d_prev,
+        &w[s.w_dd.clone()],
+        F::zero(),
+        &mut lt.tmp,
+    );
+    step_state(la.tau, t, nd, lt);
 }
 
 /// Output logits o = W_out d^1 + b_out for all rows and the softmax per block (eqs. 6-7).

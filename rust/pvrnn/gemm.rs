@@ -155,8 +155,8 @@ mod avx2 {
             while r0 < m {
                 if m - r0 < 4 {
                     // Single rows (a batch-1 recursion step, or a tail of rows): the whole row
-                    // of Y in registers.
-                    row_wide(r0, kc, n, xp, x.rs, x.cs, wp, beta, y);
+                    // of Y in registers; k split over two FMA chains only for a lone row.
+                    row_wide(r0, kc, n, xp, x.rs, x.cs, wp, beta, m == 1, y);
                     r0 += 1;
                     continue;
                 }
@@ -253,20 +253,25 @@ mod avx2 {
         cs: usize,
         wp: *const f32,
         beta: f32,
+        split: bool,
         y: &mut [f32],
     ) {
         let mut c0 = 0;
         while c0 < n {
             let cols = (n - c0).min(64);
             let a = (r0, c0, cols, k, n, xp, rs, cs, wp, beta);
-            match cols.div_ceil(8) {
-                1 => wide::<1, 2>(a, y),
-                2 => wide::<2, 2>(a, y),
-                3 => wide::<3, 2>(a, y),
-                4 => wide::<4, 2>(a, y),
-                5 => wide::<5, 1>(a, y),
-                6 => wide::<6, 1>(a, y),
-                7 => wide::<7, 1>(a, y),
+            match (cols.div_ceil(8), split) {
+                (1, true) => wide::<1, 2>(a, y),
+                (2, true) => wide::<2, 2>(a, y),
+                (3, true) => wide::<3, 2>(a, y),
+                (4, true) => wide::<4, 2>(a, y),
+                (1, false) => wide::<1, 1>(a, y),
+                (2, false) => wide::<2, 1>(a, y),
+                (3, false) => wide::<3, 1>(a, y),
+                (4, false) => wide::<4, 1>(a, y),
+                (5, _) => wide::<5, 1>(a, y),
+                (6, _) => wide::<6, 1>(a, y),
+                (7, _) => wide::<7, 1>(a, y),
                 _ => wide::<8, 1>(a, y),
             }
             c0 += cols;
@@ -499,16 +504,27 @@ mod avx512 {
             tile::<NV, RB>(a, r0, c0, cols, y);
             r0 += RB;
         }
+        if a.m == 1 {
+            row::<NV, 2>(a, 0, c0, cols, y);
+            return;
+        }
         while r0 < a.m {
-            row::<NV>(a, r0, c0, cols, y);
+            row::<NV, 1>(a, r0, c0, cols, y);
             r0 += 1;
         }
     }
 
-    /// One row of Y (a batch-1 step, or a tile's remainder row): two sets of accumulators over
-    /// the even and odd k, so the FMA chains are half as long (a single row is latency-bound).
+    /// One row of Y (a batch-1 step, or a tile's remainder row). With KS = 2 (a lone row: it is
+    /// latency-bound) the even and odd k go to two sets of accumulators, so the FMA chains are
+    /// half as long; with KS = 1 every output is one FMA chain over k in order, as in the tiles.
     #[inline(always)]
-    unsafe fn row<const NV: usize>(a: &Args, r0: usize, c0: usize, cols: usize, y: &mut [f32]) {
+    unsafe fn row<const NV: usize, const KS: usize>(
+        a: &Args,
+        r0: usize,
+        c0: usize,
+        cols: usize,
+        y: &mut [f32],
+    ) {
         let last = cols - 16 * (NV - 1);
         let mask: __mmask16 = if last >= 16 {
             0xffff
@@ -522,10 +538,10 @@ mod avx512 {
                 _mm512_loadu_ps(wrow.add(16 * v))
             }
         };
-        let mut acc = [[_mm512_setzero_ps(); NV]; 2];
+        let mut acc = [[_mm512_setzero_ps(); NV]; KS];
         let xo = a.xp.add(r0 * a.rs);
         let mut kk = 0;
-        while kk + 2 <= a.k {
+        while kk + KS <= a.k {
             for (s, accs) in acc.iter_mut().enumerate() {
                 let wrow = a.wp.add((kk + s) * a.n + c0);
                 let xv = _mm512_set1_ps(*xo.add((kk + s) * a.cs));
@@ -533,20 +549,24 @@ mod avx512 {
                     *av = _mm512_fmadd_ps(xv, load(wrow, v), *av);
                 }
             }
-            kk += 2;
+            kk += KS;
         }
-        if kk < a.k {
+        while kk < a.k {
             let wrow = a.wp.add(kk * a.n + c0);
             let xv = _mm512_set1_ps(*xo.add(kk * a.cs));
             for (v, av) in acc[0].iter_mut().enumerate() {
                 *av = _mm512_fmadd_ps(xv, load(wrow, v), *av);
             }
+            kk += 1;
         }
         let bv = _mm512_set1_ps(a.beta);
         let yp = y.as_mut_ptr().add(r0 * a.n + c0);
-        for (v, (&a0, &a1)) in acc[0].iter().zip(&acc[1]).enumerate() {
+        for v in 0..NV {
             let mv = if v + 1 == NV { mask } else { 0xffff };
-            let sum = _mm512_add_ps(a0, a1);
+            let mut sum = acc[0][v];
+            for accs in &acc[1..] {
+                sum = _mm512_add_ps(sum, accs[v]);
+            }
             let out = if a.beta == 0.0 {
                 sum
             } else {

@@ -18,8 +18,12 @@ pub struct LayerTape<F> {
     /// d and h, (steps + 1) x batch x d.
     pub d: Vec<F>,
     pub h: Vec<F>,
-    /// W_zd z_t + W_top d^{l+1}_t + b_h, steps x batch x d.
+    /// W_zd z_t and W_top d^{l+1}_t (zero in the top layer), steps x batch x d each: kept apart
+    /// so that eq. 3's input sums as ((W_dd d + W_zd z) + W_top d^{l+1}) + b_h, the authors' order.
     pub pre: Vec<F>,
+    pub pre_top: Vec<F>,
+    /// b_h repeated for each batch row (batch x d).
+    pub bias_rows: Vec<F>,
     /// Posterior mean tanh(A_mu), sigma exp(A_sigma), the noise and z (steps x batch x z).
     pub mu_q: Vec<F>,
     pub sigma_q: Vec<F>,
@@ -79,6 +83,8 @@ impl<F: Real> Tape<F> {
                 d: z((steps + 1) * batch * la.d),
                 h: z((steps + 1) * batch * la.d),
                 pre: z(rows * la.d),
+                pre_top: z(rows * la.d),
+                bias_rows: z(batch * la.d),
                 mu_q: z(rows * la.z),
                 sigma_q: z(rows * la.z),
                 eps: z(rows * la.z),
