@@ -1,9 +1,13 @@
 //! The forward pass (paper eqs. 3-7; spec/model.md "Forward step").
 //!
 //! In posterior mode z comes from A and the noise, so everything but the W_dd recursion is
-//! independent of the recursion: each layer (top first) computes W_zd z + W_top d^{l+1} for all
-//! rows as one GEMM, runs the recursion step by step, then the prior of every row as one GEMM.
+//! independent of the recursion: each layer (top first) computes W_zd z and W_top d^{l+1} for all
+//! rows (one GEMM each), runs the recursion step by step, then the prior of every row as one GEMM.
 //! Prior mode (generation from the prior) is sequential in every term.
+//!
+//! Arithmetic order (so that outputs match the authors' library bit for bit, tests/reference.rs):
+//! each product is one FMA chain over k in order starting from zero, the step's input sums as
+//! ((W_dd d + W_zd z) + W_top d^{l+1}) + b_h, and h_t = fma(1 - 1/tau, h_{t-1}, input / tau).
 
 use super::elementwise::{kl_terms, leaky_step, posterior_z as posterior_units, Inputs};
 use super::kernels::{exp_into, set_bias, tanh_inplace, xw};
