@@ -3,6 +3,12 @@
 //! skinny (k or n as small as 2) or short (m = 1 for a single planning sample), where general
 //! GEMM packing costs more than the arithmetic; instead a tile of 4 x 16 of Y stays in registers
 //! across the whole k loop, streaming W's rows from L1/L2 (spec/performance.md "How").
+//!
+//! Rounding: every element of Y is one FMA chain over k in order, from zero, then added to
+//! beta Y (the order of the authors' library, which tests/reference.rs checks bit for bit), in
+//! every build and tile shape; the one exception is a product with a single row (a batch-1
+//! planning step), whose k is split over two chains (it is latency-bound). k beyond 256 goes in
+//! chunks, each added to Y.
 
 use super::real::Real;
 
