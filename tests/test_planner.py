@@ -188,3 +188,31 @@ def test_run_episode_can_ignore_the_stop_rule(our_net):
     ep2 = run_episode(Planner(our_net, iterations=60, seed=0), Mobile2D(), goal=(0.35, 1.0),
                       max_steps=len(ep.results) + 3, stop=False)
     assert len(ep2.results) == len(ep.results) + 3 and ep2.stopped
+
+
+def _expectation_bias_inverse(v):
+    """numpy copy of the spec's coding (10 bins on [-1.25, 1.25], sigma 0.05) and the inverse of
+    v -> decode(encode(v)), to check the engine's calibrated decoding independently."""
+    r = np.linspace(-0.1, 1.1, 10)
+    grid = np.linspace(-1.25, 1.25, 20001)
+    y = np.exp(-(r[None, :] - ((grid + 1.25) / 2.5)[:, None]) ** 2 / 0.05)
+    g = (y / y.sum(1, keepdims=True) * r).sum(1) * 2.5 - 1.25
+    return np.interp(v, g, grid)
+
+
+def test_calibrated_decode_inverts_the_expectation_bias(our_net):
+    plain = Planner(our_net, iterations=30, seed=4)
+    cal = Planner(our_net, iterations=30, seed=4, calibrated_decode=True)
+    assert cal.calibrated_decode and not plain.calibrated_decode
+    obs = mobile2d.to_polar(np.array([[0.5, 0.1]]))[0]
+    a, b = plain.step(obs, (0.3, 1.0)), cal.step(obs, (0.3, 1.0))
+    # Same optimisation (the objective does not change), only the returned decoding differs.
+    assert a.free_energy == pytest.approx(b.free_energy, rel=1e-12)
+    np.testing.assert_allclose(b.plan, _expectation_bias_inverse(a.plan), atol=2e-5)
+    # The bias is towards the centre, so the calibrated plan is farther out wherever |v| is large.
+    far = np.abs(a.plan) > 0.5
+    assert np.all(np.abs(b.plan[far]) > np.abs(a.plan[far]))
+    # The reach category decodes to ~0.963 plainly and to ~1 calibrated.
+    assert a.category == b.category == "reach"
+    inf = GoalInferencer(our_net, iterations=5, calibrated_decode=True)
+    assert inf.calibrated_decode

@@ -132,6 +132,7 @@ class Planner:
         marker_dim: Optional[int] = None,
         smooth: bool = False,
         time_budget: Optional[float] = None,
+        calibrated_decode: bool = False,
     ) -> None: ...
     def step(
         self,
@@ -150,6 +151,8 @@ class Planner:
     @property
     def smooth(self) -> bool: ...
     @property
+    def calibrated_decode(self) -> bool: ...
+    @property
     def observed(self) -> int: ...
 
 class GoalInferencer:
@@ -167,6 +170,7 @@ class GoalInferencer:
         goal_dims: Optional[Sequence[int]] = None,
         marker_dim: Optional[int] = None,
         time_budget: Optional[float] = None,
+        calibrated_decode: bool = False,
     ) -> None: ...
     def step(
         self,
@@ -178,6 +182,8 @@ class GoalInferencer:
     def reset(self) -> None: ...
     @property
     def observed_dims(self) -> List[int]: ...
+    @property
+    def calibrated_decode(self) -> bool: ...
 
 # --- 2D mobile agent world (rust/py/world2d.rs) ---
 import numpy as np

@@ -229,7 +229,7 @@ def _experiment(name: str):
         for n in names:
             mod = importlib.import_module(f"tglean_rs.experiments.{n}")
             kw = {}
-            for k in ("epochs", "iterations", "seeds", "goals", "samples", "networks", "cycles", "smooth"):
+            for k in ("epochs", "iterations", "seeds", "goals", "samples", "networks", "cycles", "smooth", "calibrated"):
                 v = getattr(args, k, None)
                 if v is not None and k in (mod.FULL if hasattr(mod, "FULL") else {}):
                     kw[k] = v
@@ -270,6 +270,9 @@ def _add_experiment(subparsers: argparse._SubParsersAction, name: str, help_: st
         p.add_argument("--smooth", action=argparse.BooleanOptionalAction, default=None,
                        help="execute the smoothed plan (the reference scripts' blend of the last 3 plans; "
                             "the default; --no-smooth for the raw plan)")
+        p.add_argument("--calibrated-decode", dest="calibrated", action="store_true", default=None,
+                       help="follow the plan decoded through the inverse of the softmax expectation's bias "
+                            "towards the centre (Planner(calibrated_decode=True)); default: the spec's expectation")
     if name in ("exp1b", "exp1c"):
         p.add_argument("--network", default=None, help="use this checkpoint instead of training (1C default: shipped 1B)")
     if name in ("exp1a", "exp1b", "exp1d", "exp1"):

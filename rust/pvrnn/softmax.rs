@@ -3,6 +3,10 @@
 //! A raw value is normalised to n in [0, 1] over [raw_min, raw_max]; its target over `bins`
 //! reference points r_i = linspace(-0.1, 1.1, bins) is y_i ∝ exp(-(r_i - n)^2 / sigma) (divided by
 //! sigma itself, not 2 sigma^2), normalised to sum 1. Decoding takes the expectation sum_i x_i r_i.
+//!
+//! That expectation is biased towards the centre (1.0 decodes to 0.963): the spec keeps it, so
+//! it is the default everywhere. [`Calibration`] is its inverse, for world-facing outputs (motor
+//! targets, inferred goals) that should mean what the targets meant.
 
 use crate::config::OutputConfig;
 use crate::error::{Error, Result};
@@ -90,11 +94,64 @@ impl Coding {
         out
     }
 
+    /// The inverse of this coding's decoding bias (see [`Calibration`]).
+    pub fn calibration(&self) -> Calibration {
+        Calibration::new(self)
+    }
+
     /// Decodes rows of `dims * bins` probabilities into rows of `dims` raw values.
     pub fn decode_rows(&self, x: &[f64]) -> Vec<f64> {
         x.chunks_exact(self.bins)
             .map(|b| self.decode_block(b))
             .collect()
+    }
+}
+
+/// The inverse of g(v) = decode(encode(v)) over [raw_min, raw_max]: `apply(decode(encode(v)))
+/// = v`, so an output block equal to a value's target distribution means that value. g is
+/// increasing (checked at construction), tabulated at 4,097 points and inverted by linear
+/// interpolation; values beyond g's range (|g| <= 0.963 raw for the default coding) clamp to the
+/// range ends. Near the centre it is the identity to 1e-12.
+#[derive(Debug, Clone)]
+pub struct Calibration {
+    raw: Vec<f64>,
+    decoded: Vec<f64>,
+}
+
+impl Calibration {
+    const POINTS: usize = 4097;
+
+    fn new(c: &Coding) -> Self {
+        let mut block = vec![0.0; c.bins];
+        let (raw, decoded): (Vec<f64>, Vec<f64>) = (0..Self::POINTS)
+            .map(|i| {
+                let v = c.raw_min + (c.raw_max - c.raw_min) * i as f64 / (Self::POINTS - 1) as f64;
+                c.encode_value(v, &mut block);
+                (v, c.decode_block(&block))
+            })
+            .unzip();
+        assert!(
+            decoded.windows(2).all(|w| w[1] > w[0]),
+            "decode(encode(v)) must increase with v"
+        );
+        Calibration { raw, decoded }
+    }
+
+    /// The raw value whose target distribution decodes to `v`.
+    pub fn apply(&self, v: f64) -> f64 {
+        let (d, r) = (&self.decoded, &self.raw);
+        if v.is_nan() {
+            return v;
+        }
+        if v <= d[0] {
+            return r[0];
+        }
+        if v >= d[d.len() - 1] {
+            return r[r.len() - 1];
+        }
+        let i = d.partition_point(|&x| x <= v).clamp(1, d.len() - 1);
+        let f = (v - d[i - 1]) / (d[i] - d[i - 1]);
+        r[i - 1] + f * (r[i] - r[i - 1])
     }
 }
 
@@ -126,5 +183,26 @@ mod tests {
         let e = c.check_raw("data", &[0.0, 1.3]).unwrap_err().to_string();
         assert!(e.contains("data") && e.contains("1.3"), "{e}");
         assert!(c.check_raw("data", &[0.0, f64::NAN]).is_err());
+    }
+
+    #[test]
+    fn calibration_inverts_the_decoding_bias() {
+        let c = Coding::new(&crate::config::NetworkConfig::experiment1().output);
+        let cal = c.calibration();
+        let mut y = vec![0.0; c.bins];
+        let mut worst = 0.0f64;
+        for i in 0..=1000 {
+            let v = -1.25 + 2.5 * i as f64 / 1000.0;
+            c.encode_value(v, &mut y);
+            worst = worst.max((cal.apply(c.decode_block(&y)) - v).abs());
+        }
+        assert!(worst < 1e-5, "round trip error {worst}");
+        c.encode_value(1.0, &mut y);
+        assert!((c.decode_block(&y) - 0.963).abs() < 1e-3);
+        assert!((cal.apply(c.decode_block(&y)) - 1.0).abs() < 1e-5);
+        assert!(cal.apply(0.0).abs() < 1e-12);
+        assert_eq!(cal.apply(5.0), 1.25);
+        assert_eq!(cal.apply(-5.0), -1.25);
+        assert!(cal.apply(f64::NAN).is_nan());
     }
 }

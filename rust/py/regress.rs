@@ -173,6 +173,7 @@ fn make_config(
     kappa: Option<f64>,
     distal_threshold: f64,
     time_budget: Option<f64>,
+    calibrated_decode: bool,
 ) -> RegressConfig {
     RegressConfig {
         window,
@@ -188,6 +189,7 @@ fn make_config(
         distal_threshold,
         seed,
         time_budget,
+        calibrated_decode,
     }
 }
 
@@ -227,7 +229,7 @@ pub struct PyPlanner {
 #[pymethods]
 impl PyPlanner {
     #[new]
-    #[pyo3(signature = (network, window = 70, iterations = 500, lr = 0.04, samples = 1, ttm = 0.0, seed = 0, kappa = None, distal_threshold = 0.5, sensory_dims = None, goal_dims = None, marker_dim = None, smooth = false, time_budget = None))]
+    #[pyo3(signature = (network, window = 70, iterations = 500, lr = 0.04, samples = 1, ttm = 0.0, seed = 0, kappa = None, distal_threshold = 0.5, sensory_dims = None, goal_dims = None, marker_dim = None, smooth = false, time_budget = None, calibrated_decode = false))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         network: &PyNetwork,
@@ -244,6 +246,7 @@ impl PyPlanner {
         marker_dim: Option<usize>,
         smooth: bool,
         time_budget: Option<f64>,
+        calibrated_decode: bool,
     ) -> PyResult<Self> {
         let roles = roles_for(network, sensory_dims, goal_dims, marker_dim, None)?;
         let cfg = make_config(
@@ -256,6 +259,7 @@ impl PyPlanner {
             kappa,
             distal_threshold,
             time_budget,
+            calibrated_decode,
         );
         Ok(Self {
             inner: Planner::new(&network.inner, cfg, roles)
@@ -309,6 +313,10 @@ impl PyPlanner {
         self.inner.smoother.is_some()
     }
     #[getter]
+    fn calibrated_decode(&self) -> bool {
+        self.inner.engine.cfg.calibrated_decode
+    }
+    #[getter]
     fn observed(&self) -> usize {
         self.inner.engine.observed()
     }
@@ -323,7 +331,7 @@ pub struct PyGoalInferencer {
 #[pymethods]
 impl PyGoalInferencer {
     #[new]
-    #[pyo3(signature = (network, window = 70, iterations = 500, lr = 0.04, samples = 1, seed = 0, kappa = None, distal_threshold = 0.5, observed_dims = None, goal_dims = None, marker_dim = None, time_budget = None))]
+    #[pyo3(signature = (network, window = 70, iterations = 500, lr = 0.04, samples = 1, seed = 0, kappa = None, distal_threshold = 0.5, observed_dims = None, goal_dims = None, marker_dim = None, time_budget = None, calibrated_decode = false))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         network: &PyNetwork,
@@ -338,6 +346,7 @@ impl PyGoalInferencer {
         goal_dims: Option<Vec<usize>>,
         marker_dim: Option<usize>,
         time_budget: Option<f64>,
+        calibrated_decode: bool,
     ) -> PyResult<Self> {
         let roles = roles_for(
             network,
@@ -356,6 +365,7 @@ impl PyGoalInferencer {
             kappa,
             distal_threshold,
             time_budget,
+            calibrated_decode,
         );
         Ok(Self {
             inner: GoalInferencer::new(&network.inner, cfg, roles).py_err()?,
@@ -416,6 +426,10 @@ impl PyGoalInferencer {
     #[getter]
     fn observed_dims(&self) -> Vec<usize> {
         self.inner.roles.inferred_from.clone()
+    }
+    #[getter]
+    fn calibrated_decode(&self) -> bool {
+        self.inner.engine.cfg.calibrated_decode
     }
 }
 

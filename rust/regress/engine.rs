@@ -15,7 +15,7 @@ use super::window::{slide, WindowPos};
 use crate::error::{check_finite, Error, Result};
 use crate::pvrnn::adam::{Adam, AdamConfig};
 use crate::pvrnn::objective::{kl_coeff, neg_entropy, rec_rows};
-use crate::pvrnn::softmax::Coding;
+use crate::pvrnn::softmax::{Calibration, Coding};
 use crate::pvrnn::{forward_posterior, Arch, Network, Objective, Tape};
 
 /// Settings of a regression engine.
@@ -40,6 +40,11 @@ pub struct RegressConfig {
     /// Wall-clock budget of one call, seconds (None: no limit): the iterations stop once it is
     /// spent (after at least one), so a real-time loop keeps its control period.
     pub time_budget: Option<f64>,
+    /// Return the decoded window through [`Calibration`] (the inverse of the expectation
+    /// decoding's bias towards the centre) instead of the plain expectation (the spec's, the
+    /// default). Only the returned plan changes (and what is read off it: motor targets, goals,
+    /// categories); the objective, the distal marker and TTM keep the expectation.
+    pub calibrated_decode: bool,
 }
 
 /// Per-call overrides of the iteration count and time budget.
@@ -84,6 +89,7 @@ impl RegressConfig {
             distal_threshold: 0.5,
             seed: 0,
             time_budget: None,
+            calibrated_decode: false,
         }
     }
 
@@ -157,6 +163,8 @@ pub struct StepResult {
 pub struct Regressor {
     arch: Arch,
     coding: Coding,
+    /// Set when `cfg.calibrated_decode`.
+    calibration: Option<Calibration>,
     w: Vec<f32>,
     wt: Vec<f32>,
     pub cfg: RegressConfig,
@@ -197,6 +205,7 @@ impl Regressor {
             scratch_p: vec![0.0; steps],
             scratch_m: vec![0.0; steps],
             coding: net.coding.clone(),
+            calibration: cfg.calibrated_decode.then(|| net.coding.calibration()),
             pos: WindowPos::new(steps),
             history: Vec::new(),
             rng: ChaCha8Rng::seed_from_u64(cfg.seed),
@@ -366,7 +375,10 @@ impl Regressor {
             gamma: vec![0.0; batch],
             best: 0,
         };
-        let decoded = crate::pvrnn::generate::decode_rows_with(&self.coding, &tape.x);
+        let mut decoded = crate::pvrnn::generate::decode_rows_with(&self.coding, &tape.x);
+        if let Some(cal) = &self.calibration {
+            decoded.iter_mut().for_each(|v| *v = cal.apply(*v));
+        }
         for t in 0..w {
             for b in 0..batch {
                 let r = t * batch + b;

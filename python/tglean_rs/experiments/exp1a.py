@@ -28,8 +28,8 @@ from tglean_rs.experiments.common import Results
 from tglean_rs.worlds import mobile2d
 
 DATASETS = ("lr", "lr2", "lr4", "lr8")
-FULL = dict(epochs=100000, seeds=5, goals=10, iterations=500, max_steps=70, smooth=True)
-QUICK = dict(epochs=300, seeds=1, goals=1, iterations=40, max_steps=45, smooth=True)
+FULL = dict(epochs=100000, seeds=5, goals=10, iterations=500, max_steps=70, smooth=True, calibrated=False)
+QUICK = dict(epochs=300, seeds=1, goals=1, iterations=40, max_steps=45, smooth=True, calibrated=False)
 
 
 def arrival_call(ep, tol: float = 0.025) -> int:
@@ -62,7 +62,7 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, goal_seed:
     def one(ds: str, s: int, gi: int, g: float):
         ts = time.perf_counter()
         ep = common.reach(nets[(ds, s)], g, iterations=p["iterations"], seed=gi, max_steps=p["max_steps"],
-                          smooth=p["smooth"])
+                          smooth=p["smooth"], calibrated_decode=p["calibrated"])
         return ds, s, g, ep, time.perf_counter() - ts
 
     t1 = time.perf_counter()

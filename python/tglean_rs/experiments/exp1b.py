@@ -11,6 +11,9 @@ reaching and cycling with one network trained on dataset ``a``.
   result hangs on rounding: with the shipped network the reach to gx 0.770 passes the obstacle in
   one build and stops at its corner in the next (NRMSD 0.028 vs 0.238, docs/results-exp1.md);
   with it both kernel paths give 0.032-0.033. ``smooth=False`` (``--no-smooth``) for the raw plan.
+- ``calibrated=True`` (``--calibrated-decode``): the agent follows the plan decoded through the
+  inverse of the expectation decoding's bias (``Planner(calibrated_decode=True)``); the spec's
+  plain expectation is the default.
 
 Writes exp1b.csv / exp1b.json, fig10_{reach,cw,ccw}.png and exp1b_episodes.gif.
 """
@@ -30,8 +33,8 @@ from tglean_rs.worlds import mobile2d
 
 PAPER = {"reaching": 0.033241, "cycling": 0.028158}
 
-FULL = dict(epochs=100000, goals=10, cycles=5, iterations=500, animate_every=1, smooth=True)
-QUICK = dict(epochs=0, goals=2, cycles=1, iterations=60, animate_every=6, smooth=True)
+FULL = dict(epochs=100000, goals=10, cycles=5, iterations=500, animate_every=1, smooth=True, calibrated=False)
+QUICK = dict(epochs=0, goals=2, cycles=1, iterations=60, animate_every=6, smooth=True, calibrated=False)
 
 
 def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int = 0,
@@ -70,9 +73,11 @@ def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int
     def one(kind: str, g: float, pseed: int):
         ts = time.perf_counter()
         if kind == "reach":
-            ep = common.reach(net, g, iterations=it, seed=pseed, smooth=p["smooth"])
+            ep = common.reach(net, g, iterations=it, seed=pseed, smooth=p["smooth"],
+                              calibrated_decode=p["calibrated"])
         else:
-            ep = common.cycle(net, g, iterations=it, seed=pseed, smooth=p["smooth"])
+            ep = common.cycle(net, g, iterations=it, seed=pseed, smooth=p["smooth"],
+                              calibrated_decode=p["calibrated"])
         return kind, g, pseed, ep, time.perf_counter() - ts
 
     t1 = time.perf_counter()
