@@ -643,11 +643,14 @@ pub fn gemm_f32(
 ) {
     #[cfg(target_arch = "x86_64")]
     {
-        if has_avx512() {
+        let avx2 = super::fastmath::has_avx2_fma();
+        // n <= 8 fits one 8-lane register: the AVX2 kernel does it with half-width FMAs, where
+        // the AVX-512 one would mask off half of every 16-lane one (measured ~20% slower).
+        if has_avx512() && (n > 8 || !avx2) {
             // SAFETY: the CPU supports AVX-512F (checked above).
             return unsafe { avx512::gemm(m, k, n, x, w, beta, y) };
         }
-        if super::fastmath::has_avx2_fma() {
+        if avx2 {
             // SAFETY: the CPU supports AVX2 and FMA (checked above).
             return unsafe { avx2::gemm(m, k, n, x, w, beta, y) };
         }
