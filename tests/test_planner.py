@@ -209,8 +209,10 @@ def test_calibrated_decode_inverts_the_expectation_bias(our_net):
     # Same optimisation (the objective does not change), only the returned decoding differs.
     assert a.free_energy == pytest.approx(b.free_energy, rel=1e-12)
     np.testing.assert_allclose(b.plan, _expectation_bias_inverse(a.plan), atol=2e-5)
-    # The bias is towards the centre, so the calibrated plan is farther out wherever |v| is large.
-    far = np.abs(a.plan) > 0.5
+    # The bias is towards the centre, so the calibrated plan is farther out where |v| is large
+    # (below 1.1: beyond g(1.25) = 1.146 the calibration clamps to the range end).
+    far = (np.abs(a.plan) > 0.5) & (np.abs(a.plan) < 1.1)
+    assert far.any()
     assert np.all(np.abs(b.plan[far]) > np.abs(a.plan[far]))
     # The reach category decodes to ~0.963 plainly and to ~1 calibrated.
     assert a.category == b.category == "reach"

@@ -270,9 +270,11 @@ def _add_experiment(subparsers: argparse._SubParsersAction, name: str, help_: st
         p.add_argument("--smooth", action=argparse.BooleanOptionalAction, default=None,
                        help="execute the smoothed plan (the reference scripts' blend of the last 3 plans; "
                             "the default; --no-smooth for the raw plan)")
+    if name in ("exp1a", "exp1b", "exp1c", "exp1"):
         p.add_argument("--calibrated-decode", dest="calibrated", action="store_true", default=None,
-                       help="follow the plan decoded through the inverse of the softmax expectation's bias "
-                            "towards the centre (Planner(calibrated_decode=True)); default: the spec's expectation")
+                       help="decode plans and inferred goals through the inverse of the softmax expectation's "
+                            "bias towards the centre (Planner/GoalInferencer(calibrated_decode=True); 1A-1C; "
+                            "1D classifies routes and is unaffected); default: the spec's expectation")
     if name in ("exp1b", "exp1c"):
         p.add_argument("--network", default=None, help="use this checkpoint instead of training (1C default: shipped 1B)")
     if name in ("exp1a", "exp1b", "exp1d", "exp1"):

@@ -4,8 +4,8 @@
 //! vectorises them (inlined into their callers, the several-way zips stayed scalar: too many
 //! pointers for the run-time overlap checks). On x86-64 each has an AVX2 build chosen at run
 //! time (8 lanes). Neither build contracts a * b + c into an FMA on its own; where a loop wants
-//! one it says so (`Real::madd`, an exact fused multiply-add in both), so both builds give the
-//! same bits.
+//! one it says so (`Real::madd`: for f32 an exact fused multiply-add in both builds, so both
+//! give the same bits; for f64, used by the gradient checks, a plain a * b + c).
 
 use super::real::Real;
 

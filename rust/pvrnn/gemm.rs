@@ -7,8 +7,9 @@
 //! Rounding: every element of Y is one FMA chain over k in order, from zero, then added to
 //! beta Y (the order of the authors' library, which tests/reference.rs checks bit for bit), in
 //! every build and tile shape; the one exception is a product with a single row (a batch-1
-//! planning step), whose k is split over two chains (it is latency-bound). k beyond 256 goes in
-//! chunks, each added to Y.
+//! planning step), whose k the AVX2 and AVX-512 kernels split over two chains (it is
+//! latency-bound; the portable build does not, so batch-1 planning rounds differently there).
+//! k beyond 256 goes in chunks, each added to Y.
 
 use super::real::Real;
 
@@ -246,8 +247,8 @@ mod avx2 {
     }
 
     /// One row of Y, in chunks of up to 64 columns held in up to 8 ymm accumulators (the last
-    /// one masked). A batch-1 matrix-vector product is latency-bound on the FMA chains, so the
-    /// narrow chunks (<= 32 columns) also split k over two accumulator sets.
+    /// one masked). A batch-1 matrix-vector product (`split`: m == 1) is latency-bound on the FMA
+    /// chains, so its narrow chunks (<= 32 columns) also split k over two accumulator sets.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     unsafe fn row_wide(

@@ -94,8 +94,9 @@ impl Coding {
         out
     }
 
-    /// The inverse of this coding's decoding bias (see [`Calibration`]).
-    pub fn calibration(&self) -> Calibration {
+    /// The inverse of this coding's decoding bias (see [`Calibration`]); an error when the
+    /// coding's decoding is not strictly increasing (a tiny sigma).
+    pub fn calibration(&self) -> Result<Calibration> {
         Calibration::new(self)
     }
 
@@ -109,9 +110,10 @@ impl Coding {
 
 /// The inverse of g(v) = decode(encode(v)) over [raw_min, raw_max]: `apply(decode(encode(v)))
 /// = v`, so an output block equal to a value's target distribution means that value. g is
-/// increasing (checked at construction), tabulated at 4,097 points and inverted by linear
-/// interpolation; values beyond g's range (|g| <= 0.963 raw for the default coding) clamp to the
-/// range ends. Near the centre it is the identity to 1e-12.
+/// tabulated at 4,097 points (it must increase strictly: a coding with so small a sigma that it
+/// is flat somewhere has no calibration) and inverted by linear interpolation; decoded values
+/// beyond g's range (g(+-1.25) = +-1.146 for the default coding) clamp to the range ends. It
+/// maps 0 to 0; elsewhere it moves values outwards (0.963 -> 1.0).
 #[derive(Debug, Clone)]
 pub struct Calibration {
     raw: Vec<f64>,
@@ -121,7 +123,7 @@ pub struct Calibration {
 impl Calibration {
     const POINTS: usize = 4097;
 
-    fn new(c: &Coding) -> Self {
+    fn new(c: &Coding) -> Result<Self> {
         let mut block = vec![0.0; c.bins];
         let (raw, decoded): (Vec<f64>, Vec<f64>) = (0..Self::POINTS)
             .map(|i| {
@@ -130,11 +132,14 @@ impl Calibration {
                 (v, c.decode_block(&block))
             })
             .unzip();
-        assert!(
-            decoded.windows(2).all(|w| w[1] > w[0]),
-            "decode(encode(v)) must increase with v"
-        );
-        Calibration { raw, decoded }
+        if let Some(i) = decoded.windows(2).position(|w| w[1] <= w[0]) {
+            return Err(Error::InvalidArgument(format!(
+                "calibrated decoding needs decode(encode(v)) to increase with v; with softmax \
+                 sigma = {} it is flat near v = {:.4} (use a larger sigma or the plain decoding)",
+                c.sigma, raw[i]
+            )));
+        }
+        Ok(Calibration { raw, decoded })
     }
 
     /// The raw value whose target distribution decodes to `v`.
@@ -188,7 +193,7 @@ mod tests {
     #[test]
     fn calibration_inverts_the_decoding_bias() {
         let c = Coding::new(&crate::config::NetworkConfig::experiment1().output);
-        let cal = c.calibration();
+        let cal = c.calibration().unwrap();
         let mut y = vec![0.0; c.bins];
         let mut worst = 0.0f64;
         for i in 0..=1000 {
@@ -204,5 +209,10 @@ mod tests {
         assert_eq!(cal.apply(5.0), 1.25);
         assert_eq!(cal.apply(-5.0), -1.25);
         assert!(cal.apply(f64::NAN).is_nan());
+        // A sigma so small that the decoding is flat between bins: an error, not a panic.
+        let mut cfg = crate::config::NetworkConfig::experiment1().output;
+        cfg.sigma = 1e-4;
+        let err = Coding::new(&cfg).calibration().unwrap_err().to_string();
+        assert!(err.contains("sigma"), "{err}");
     }
 }

@@ -39,7 +39,7 @@ pub struct LayerTape<F> {
     pub kl_terms: Vec<F>,
     /// Backward: dF/dd of the state after each step (steps x batch x d).
     pub gd: Vec<F>,
-    /// Backward: dF/du_t, u = W_dd d_{t-1} + pre (steps x batch x d).
+    /// Backward: dF/du_t, u = W_dd d_{t-1} + W_zd z_t + W_top d^{l+1}_t + b_h (steps x batch x d).
     pub du: Vec<F>,
     /// Backward: dF/dd_{t-1} through the prior (steps x batch x d).
     pub gprev: Vec<F>,

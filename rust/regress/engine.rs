@@ -205,7 +205,10 @@ impl Regressor {
             scratch_p: vec![0.0; steps],
             scratch_m: vec![0.0; steps],
             coding: net.coding.clone(),
-            calibration: cfg.calibrated_decode.then(|| net.coding.calibration()),
+            calibration: match cfg.calibrated_decode {
+                true => Some(net.coding.calibration()?),
+                false => None,
+            },
             pos: WindowPos::new(steps),
             history: Vec::new(),
             rng: ChaCha8Rng::seed_from_u64(cfg.seed),

@@ -31,8 +31,8 @@ CAT_OF = {1.0: "reach", 0.0: "cw", -1.0: "ccw"}
 #: the lowest-free-energy sample's. One sample can stay in the basin of the default (reaching)
 #: explanation while the observation departs from it (the cw loop with the 1B network: never
 #: recognised with 1 sample, stable from step 38 with 8).
-FULL = dict(iterations=500, samples=8, animate_every=2, max_steps=None)
-QUICK = dict(iterations=40, samples=1, animate_every=10, max_steps=None)
+FULL = dict(iterations=500, samples=8, animate_every=2, max_steps=None, calibrated=False)
+QUICK = dict(iterations=40, samples=1, animate_every=10, max_steps=None, calibrated=False)
 GX_TOL = 0.03
 
 
@@ -89,7 +89,8 @@ def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int
 
     def one(k: int, s: Dict[str, Any]):
         ts = time.perf_counter()
-        inf = GoalInferencer(net, iterations=p["iterations"], samples=p["samples"], seed=k)
+        inf = GoalInferencer(net, iterations=p["iterations"], samples=p["samples"], seed=k,
+                             calibrated_decode=p["calibrated"])
         results = inf.run(np.ascontiguousarray(s["seq"][:, :2]))
         return s, results, time.perf_counter() - ts
 
