@@ -23,6 +23,7 @@ use super::tape::{LayerTape, Tape};
 pub fn forward_posterior<F: Real>(arch: &Arch, wt: &[F], latent: &[F], tape: &mut Tape<F>) {
     let w = wt;
     let (steps, batch, rows) = (tape.steps, tape.batch, tape.rows());
+    fill_bias_rows(arch, w, tape);
     for l in (0..arch.n_layers()).rev() {
         let (lower, upper) = tape.layers.split_at_mut(l + 1);
         let lt = &mut lower[l];
@@ -42,6 +43,7 @@ pub fn forward_posterior<F: Real>(arch: &Arch, wt: &[F], latent: &[F], tape: &mu
 pub fn forward_prior<F: Real>(arch: &Arch, wt: &[F], tape: &mut Tape<F>) {
     let w = wt;
     let (steps, batch) = (tape.steps, tape.batch);
+    fill_bias_rows(arch, w, tape);
     for t in 0..steps {
         for l in (0..arch.n_layers()).rev() {
             let (lower, upper) = tape.layers.split_at_mut(l + 1);
@@ -59,6 +61,14 @@ pub fn forward_prior<F: Real>(arch: &Arch, wt: &[F], tape: &mut Tape<F>) {
     output(arch, w, tape);
 }
 
+/// b_h of every layer repeated for each batch row (`LayerTape::bias_rows`), once per pass.
+fn fill_bias_rows<F: Real>(arch: &Arch, w: &[F], tape: &mut Tape<F>) {
+    for (l, lt) in tape.layers.iter_mut().enumerate() {
+        let (la, s) = (&arch.layers[l], &arch.slots[l]);
+        set_bias(la.d, &w[s.b_h.clone()], &mut lt.bias_rows);
+    }
+}
+
 /// mu_q = tanh(A_mu), sigma_q = exp(A_sigma), z = mu_q + sigma_q * eps (eq. 5).
 fn posterior_z<F: Real>(a_mu: &[F], a_sigma: &[F], lt: &mut LayerTape<F>) {
     posterior_units(
@@ -72,7 +82,7 @@ fn posterior_z<F: Real>(a_mu: &[F], a_sigma: &[F], lt: &mut LayerTape<F>) {
 }
 
 /// W_zd z and W_top d^{l+1} for all rows (the same-step top-down input of eq. 3), each from
-/// zero, and b_h per batch row.
+/// zero.
 fn layer_inputs<F: Real>(
     arch: &Arch,
     l: usize,
@@ -82,7 +92,6 @@ fn layer_inputs<F: Real>(
     lt: &mut LayerTape<F>,
 ) {
     let (la, s) = (&arch.layers[l], &arch.slots[l]);
-    set_bias(la.d, &w[s.b_h.clone()], &mut lt.bias_rows);
     xw(
         rows,
         la.z,
@@ -258,7 +267,6 @@ fn prior_step<F: Real>(
         lt.zs[j] = lt.mu_p[j] + lt.sigma_p[j] * lt.eps[j];
     }
     let r = t * nd..(t + 1) * nd;
-    set_bias(la.d, &w[s.b_h.clone()], &mut lt.bias_rows);
     xw(
         batch,
         la.z,

@@ -521,6 +521,17 @@ mod avx512 {
         }
     }
 
+    /// The lanes of the last of NV 16-lane registers that hold columns (16 (NV - 1) < cols <= 16 NV).
+    #[inline(always)]
+    fn tail_mask<const NV: usize>(cols: usize) -> __mmask16 {
+        let last = cols - 16 * (NV - 1);
+        if last >= 16 {
+            0xffff
+        } else {
+            (1u16 << last) - 1
+        }
+    }
+
     /// One row of Y (a batch-1 step, or a tile's remainder row). With KS = 2 (a lone row: it is
     /// latency-bound) the even and odd k go to two sets of accumulators, so the FMA chains are
     /// half as long; with KS = 1 every output is one FMA chain over k in order, as in the tiles.
@@ -532,12 +543,7 @@ mod avx512 {
         cols: usize,
         y: &mut [f32],
     ) {
-        let last = cols - 16 * (NV - 1);
-        let mask: __mmask16 = if last >= 16 {
-            0xffff
-        } else {
-            (1u16 << last) - 1
-        };
+        let mask = tail_mask::<NV>(cols);
         let load = |wrow: *const f32, v: usize| {
             if v + 1 == NV {
                 _mm512_maskz_loadu_ps(mask, wrow.add(16 * v))
@@ -592,12 +598,7 @@ mod avx512 {
         cols: usize,
         y: &mut [f32],
     ) {
-        let last = cols - 16 * (NV - 1);
-        let mask: __mmask16 = if last >= 16 {
-            0xffff
-        } else {
-            (1u16 << last) - 1
-        };
+        let mask = tail_mask::<NV>(cols);
         let mut acc = [[_mm512_setzero_ps(); NV]; RB];
         let mut wrow = a.wp.add(c0);
         let mut xo = a.xp.add(r0 * a.rs);
