@@ -50,6 +50,34 @@ fn teacher_places_within_2cm_and_swings_keep_the_grasp() {
     );
 }
 
+/// Rows 0-2 hold home (the teacher's timing) and no joint turns by more than 0.5 rad in one
+/// 0.1 s step anywhere. The session 1-5 teacher sent the full approach posture at t = 1 (a
+/// wrapped `t - 2`), a 0.4 rad mean jerk of every trajectory that the trained networks learned
+/// and that knocked the object over in closed-loop runs; and it switched the put-down wrist
+/// constraint on in one step (0.70 rad).
+#[test]
+fn teacher_starts_at_home_and_moves_smoothly() {
+    let ds = dataset();
+    let mut worst: f64 = 0.0;
+    for t in &ds.trajectories {
+        for k in 0..2 {
+            assert_eq!(&t.episode.targets[k][..], &HOME[..N_CMD], "target {k}");
+        }
+        for row in &t.raw[..3] {
+            for j in 0..N_CMD {
+                assert!((row[j] - HOME[j]).abs() < 0.01, "row {row:?}");
+            }
+        }
+        for w in t.raw.windows(2) {
+            for (a, b) in w[0][..N_CMD].iter().zip(&w[1][..N_CMD]) {
+                worst = worst.max((b - a).abs());
+            }
+        }
+    }
+    eprintln!("largest joint change in one step: {worst:.3} rad");
+    assert!(worst < 0.5, "a joint turned {worst:.3} rad in one step");
+}
+
 #[test]
 fn dataset_rows_have_the_documented_layout_and_scale_into_range() {
     let ds = dataset();

@@ -51,6 +51,11 @@ pub const LIFT: f64 = 0.12;
 pub const SWING_PP: f64 = 0.10;
 pub const SWING_PERIOD: usize = 12;
 
+/// Weight of the finger-direction pull while putting the object down.
+pub const PLACE_FINGER_WEIGHT: f64 = 0.5;
+/// Control steps over which that pull ramps in.
+pub const FINGER_RAMP: usize = 5;
+
 /// Minimum-jerk interpolation factor for s in [0, 1].
 pub fn min_jerk(s: f64) -> f64 {
     let s = s.clamp(0.0, 1.0);
@@ -110,7 +115,7 @@ pub fn solve_pair(
             (f[0], f[1])
         }
         None => {
-            let f = Vector3::new(1.0, 0.0, -0.15).normalize();
+            let f = default_fingers();
             (f, f)
         }
     };
@@ -270,7 +275,7 @@ pub fn run_episode(world: &mut HumanoidWorld) -> Result<Episode> {
                     grasp_fingers = Some(finger_dirs(&q));
                 }
                 let fingers = match (goal, grasp_fingers) {
-                    (Goal::Place(_), Some(f)) if t > 59 => Some((f, 0.5)),
+                    (Goal::Place(_), Some(f)) if t > 59 => Some(place_fingers(f, t)),
                     _ => None,
                 };
                 let e = solve_pair(&mut q, &c, w, fingers);
@@ -278,7 +283,10 @@ pub fn run_episode(world: &mut HumanoidWorld) -> Result<Episode> {
                 ik_errors.push(e);
                 last_ik = q;
                 if t <= 17 {
-                    let s = min_jerk((t - 2) as f64 / 15.0);
+                    // rows 0-2 hold home: s = 0 up to t = 2 (`t - 2` in usize wrapped at t = 1
+                    // and sent the full approach posture for one step: a jerk in every
+                    // trajectory of the session 1-5 datasets)
+                    let s = min_jerk(t.saturating_sub(2) as f64 / 15.0);
                     std::array::from_fn(|i| HOME[i] + (q[i] - HOME[i]) * s)
                 } else {
                     q
@@ -316,6 +324,23 @@ fn swing_point(lifted: Vector3<f64>, t: usize) -> Vector3<f64> {
     let ph = 2.0 * std::f64::consts::PI * s / SWING_PERIOD as f64;
     let ramp = (s / (SWING_PERIOD as f64 / 2.0)).min(1.0);
     lifted + Vector3::new(0.0, 0.0, 0.5 * SWING_PP * ramp * ph.sin())
+}
+
+/// The finger direction the IK asks for when nothing else is set: forward and slightly down.
+fn default_fingers() -> Vector3<f64> {
+    Vector3::new(1.0, 0.0, -0.15).normalize()
+}
+
+/// Putting down (t > 59): the finger directions pulled back to the grasp's, `weight`
+/// [`PLACE_FINGER_WEIGHT`], ramped in from the default direction and weight over
+/// [`FINGER_RAMP`] steps (min-jerk), so the wrists turn over several steps instead of jumping
+/// (a switch in one step turned a wrist by up to 0.7 rad in 0.1 s).
+fn place_fingers(grasp: [Vector3<f64>; 2], t: usize) -> ([Vector3<f64>; 2], f64) {
+    let s = min_jerk(t.saturating_sub(59) as f64 / FINGER_RAMP as f64);
+    let d = default_fingers();
+    let w0 = IkParams::default().w_finger;
+    let f = grasp.map(|g| (d * (1.0 - s) + g * s).normalize());
+    (f, w0 + (PLACE_FINGER_WEIGHT - w0) * s)
 }
 
 /// The two hands' finger directions of a posture (FK).
