@@ -40,7 +40,8 @@ fn run(cfg: &NetworkConfig, steps: usize, batch: usize, initial: bool, k: f64, s
         coding.encode_value(2.0 * rng.random::<f64>() - 1.0, &mut block);
         blk.copy_from_slice(&block);
     }
-    // Past rows observe every dim but the marker; future rows only the goal dims.
+    // Past rows observe every dim but the marker; future rows only the goal dims. Observed
+    // dims carry unequal weights (RegressConfig::dim_weights, a per-dim precision).
     let past = steps / 2;
     let marker = arch.dims - 1;
     let mask: Vec<f64> = (0..rows * arch.dims)
@@ -50,7 +51,7 @@ fn run(cfg: &NetworkConfig, steps: usize, batch: usize, initial: bool, k: f64, s
             if d == marker || (t >= past && d < 2) {
                 0.0
             } else {
-                1.0
+                1.0 + 0.75 * d as f64
             }
         })
         .collect();

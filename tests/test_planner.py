@@ -218,3 +218,27 @@ def test_calibrated_decode_inverts_the_expectation_bias(our_net):
     assert a.category == b.category == "reach"
     inf = GoalInferencer(our_net, iterations=5, calibrated_decode=True)
     assert inf.calibrated_decode
+
+
+def test_dim_weights_scale_each_dims_reconstruction_error(our_net):
+    obs = mobile2d.to_polar(np.array([[0.5, 0.1]]))[0]
+
+    def first_iteration(weights):
+        p = Planner(our_net, iterations=1, seed=3, dim_weights=weights)
+        return p.step(obs, (0.4, 1.0))
+
+    one, two, no_sensory = first_iteration(None), first_iteration([2.0] * 5), first_iteration([0, 0, 1, 1, 1])
+    # Same noise, same first forward pass: the reconstruction terms scale with the weights.
+    assert two.evidence_rec == pytest.approx(2 * one.evidence_rec, rel=1e-6)
+    assert two.expected_rec == pytest.approx(2 * one.expected_rec, rel=1e-6)
+    # Zero weight on the sensory dims leaves the goal dims' error: smaller evidence, and the
+    # future rows (goal dims only) unchanged.
+    assert 0 < no_sensory.evidence_rec < one.evidence_rec
+    assert no_sensory.expected_rec == pytest.approx(one.expected_rec, rel=1e-9)
+    assert Planner(our_net, dim_weights=[3, 1, 1, 1, 1]).dim_weights == [3, 1, 1, 1, 1]
+    assert Planner(our_net).dim_weights is None
+    for bad in ([1.0, 1.0], [1, -1, 1, 1, 1], [float("nan")] * 5):
+        with pytest.raises(ValueError, match="dim_weights"):
+            Planner(our_net, dim_weights=bad)
+    with pytest.raises(ValueError, match="dim_weights"):
+        GoalInferencer(our_net, dim_weights=[1.0])

@@ -133,6 +133,7 @@ class Planner:
         smooth: bool = False,
         time_budget: Optional[float] = None,
         calibrated_decode: bool = False,
+        dim_weights: Optional[Sequence[float]] = None,
     ) -> None: ...
     def step(
         self,
@@ -153,6 +154,8 @@ class Planner:
     @property
     def calibrated_decode(self) -> bool: ...
     @property
+    def dim_weights(self) -> Optional[List[float]]: ...
+    @property
     def observed(self) -> int: ...
 
 class GoalInferencer:
@@ -171,6 +174,7 @@ class GoalInferencer:
         marker_dim: Optional[int] = None,
         time_budget: Optional[float] = None,
         calibrated_decode: bool = False,
+        dim_weights: Optional[Sequence[float]] = None,
     ) -> None: ...
     def step(
         self,
@@ -184,6 +188,8 @@ class GoalInferencer:
     def observed_dims(self) -> List[int]: ...
     @property
     def calibrated_decode(self) -> bool: ...
+    @property
+    def dim_weights(self) -> Optional[List[float]]: ...
 
 # --- 2D mobile agent world (rust/py/world2d.rs) ---
 import numpy as np

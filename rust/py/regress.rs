@@ -174,6 +174,7 @@ fn make_config(
     distal_threshold: f64,
     time_budget: Option<f64>,
     calibrated_decode: bool,
+    dim_weights: Option<Vec<f64>>,
 ) -> RegressConfig {
     RegressConfig {
         window,
@@ -190,6 +191,7 @@ fn make_config(
         seed,
         time_budget,
         calibrated_decode,
+        dim_weights,
     }
 }
 
@@ -229,7 +231,7 @@ pub struct PyPlanner {
 #[pymethods]
 impl PyPlanner {
     #[new]
-    #[pyo3(signature = (network, window = 70, iterations = 500, lr = 0.04, samples = 1, ttm = 0.0, seed = 0, kappa = None, distal_threshold = 0.5, sensory_dims = None, goal_dims = None, marker_dim = None, smooth = false, time_budget = None, calibrated_decode = false))]
+    #[pyo3(signature = (network, window = 70, iterations = 500, lr = 0.04, samples = 1, ttm = 0.0, seed = 0, kappa = None, distal_threshold = 0.5, sensory_dims = None, goal_dims = None, marker_dim = None, smooth = false, time_budget = None, calibrated_decode = false, dim_weights = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         network: &PyNetwork,
@@ -247,6 +249,7 @@ impl PyPlanner {
         smooth: bool,
         time_budget: Option<f64>,
         calibrated_decode: bool,
+        dim_weights: Option<Vec<f64>>,
     ) -> PyResult<Self> {
         let roles = roles_for(network, sensory_dims, goal_dims, marker_dim, None)?;
         let cfg = make_config(
@@ -260,6 +263,7 @@ impl PyPlanner {
             distal_threshold,
             time_budget,
             calibrated_decode,
+            dim_weights,
         );
         Ok(Self {
             inner: Planner::new(&network.inner, cfg, roles)
@@ -316,6 +320,12 @@ impl PyPlanner {
     fn calibrated_decode(&self) -> bool {
         self.inner.engine.cfg.calibrated_decode
     }
+
+    /// The per-dim reconstruction weights (None: all 1).
+    #[getter]
+    fn dim_weights(&self) -> Option<Vec<f64>> {
+        self.inner.engine.cfg.dim_weights.clone()
+    }
     #[getter]
     fn observed(&self) -> usize {
         self.inner.engine.observed()
@@ -331,7 +341,7 @@ pub struct PyGoalInferencer {
 #[pymethods]
 impl PyGoalInferencer {
     #[new]
-    #[pyo3(signature = (network, window = 70, iterations = 500, lr = 0.04, samples = 1, seed = 0, kappa = None, distal_threshold = 0.5, observed_dims = None, goal_dims = None, marker_dim = None, time_budget = None, calibrated_decode = false))]
+    #[pyo3(signature = (network, window = 70, iterations = 500, lr = 0.04, samples = 1, seed = 0, kappa = None, distal_threshold = 0.5, observed_dims = None, goal_dims = None, marker_dim = None, time_budget = None, calibrated_decode = false, dim_weights = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         network: &PyNetwork,
@@ -347,6 +357,7 @@ impl PyGoalInferencer {
         marker_dim: Option<usize>,
         time_budget: Option<f64>,
         calibrated_decode: bool,
+        dim_weights: Option<Vec<f64>>,
     ) -> PyResult<Self> {
         let roles = roles_for(
             network,
@@ -366,6 +377,7 @@ impl PyGoalInferencer {
             distal_threshold,
             time_budget,
             calibrated_decode,
+            dim_weights,
         );
         Ok(Self {
             inner: GoalInferencer::new(&network.inner, cfg, roles).py_err()?,
@@ -430,6 +442,12 @@ impl PyGoalInferencer {
     #[getter]
     fn calibrated_decode(&self) -> bool {
         self.inner.engine.cfg.calibrated_decode
+    }
+
+    /// The per-dim reconstruction weights (None: all 1).
+    #[getter]
+    fn dim_weights(&self) -> Option<Vec<f64>> {
+        self.inner.engine.cfg.dim_weights.clone()
     }
 }
 

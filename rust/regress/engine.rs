@@ -45,6 +45,11 @@ pub struct RegressConfig {
     /// default). Only the returned plan changes (and what is read off it: motor targets, goals,
     /// categories); the objective, the distal marker and TTM keep the expectation.
     pub calibrated_decode: bool,
+    /// Weight of each raw dim's reconstruction error wherever that dim is a target (None: 1 for
+    /// every dim, the spec's objective): a per-dim sensory precision, e.g. to make a few
+    /// exteroceptive dims count as much as many proprioceptive ones. Length = the network's
+    /// dims; each finite and >= 0.
+    pub dim_weights: Option<Vec<f64>>,
 }
 
 /// Per-call overrides of the iteration count and time budget.
@@ -90,6 +95,7 @@ impl RegressConfig {
             seed: 0,
             time_budget: None,
             calibrated_decode: false,
+            dim_weights: None,
         }
     }
 
@@ -121,6 +127,21 @@ impl RegressConfig {
         if let Some(m) = self.marker_dim {
             if m >= dims {
                 return bad(format!("marker_dim = {m} but the network has {dims} dims"));
+            }
+        }
+        if let Some(w) = &self.dim_weights {
+            if w.len() != dims {
+                return bad(format!(
+                    "dim_weights has {} values but the network has {dims} dims",
+                    w.len()
+                ));
+            }
+            if let Some((k, v)) = w
+                .iter()
+                .enumerate()
+                .find(|(_, v)| !(**v >= 0.0 && v.is_finite()))
+            {
+                return bad(format!("dim_weights[{k}] = {v} must be finite and >= 0"));
             }
         }
         check_time_budget(self.time_budget)
@@ -333,7 +354,10 @@ impl Regressor {
                 }
                 for b in 0..batch {
                     let r = t * batch + b;
-                    self.mask[r * dims + k] = if v.is_some() { 1.0 } else { 0.0 };
+                    self.mask[r * dims + k] = match v {
+                        Some(_) => self.cfg.dim_weights.as_ref().map_or(1.0, |w| w[k] as f32),
+                        None => 0.0,
+                    };
                     let tb = &mut self.targets[r * units + k * bins..r * units + (k + 1) * bins];
                     match v {
                         Some(_) => tb.iter_mut().zip(&block).for_each(|(o, &y)| *o = y as f32),
@@ -490,6 +514,37 @@ mod tests {
         let future = &e.targets[(7 * 2) * units..(7 * 2 + 1) * units];
         assert!((future[2 * bins..3 * bins].iter().sum::<f32>() - 1.0).abs() < 1e-5);
         assert!(future[..2 * bins].iter().all(|&v| v == 0.0));
+    }
+
+    #[test]
+    fn dim_weights_scale_the_masks_and_bad_ones_are_rejected() {
+        let mut e = engine(8, 1);
+        e.cfg.dim_weights = Some(vec![3.0, 0.5, 1.0, 2.0, 7.0]);
+        let obs = [Some(-0.6), Some(0.6), None, None, None];
+        let goal = [None, None, Some(0.4), Some(1.0), None];
+        for _ in 0..2 {
+            e.step(&obs, &goal).unwrap();
+        }
+        for (t, row) in masks(&e, 0).iter().enumerate() {
+            let want: [f32; 5] = if t < 2 {
+                [3., 0.5, 1., 2., 0.]
+            } else {
+                [0., 0., 1., 2., 0.]
+            };
+            assert_eq!(row.as_slice(), want, "row {t}");
+        }
+        for bad in [
+            vec![1.0; 4],
+            vec![1.0, -1.0, 1.0, 1.0, 1.0],
+            vec![f64::NAN; 5],
+        ] {
+            let cfg = RegressConfig {
+                dim_weights: Some(bad.clone()),
+                ..RegressConfig::experiment1()
+            };
+            let err = cfg.validate(5).unwrap_err().to_string();
+            assert!(err.contains("dim_weights"), "{bad:?}: {err}");
+        }
     }
 
     #[test]

@@ -32,12 +32,12 @@ from tglean_rs.worlds import humanoid as hw
 SWING_ROWS = (40, 100)
 
 
-def _planner(net, iterations, seed):
+def _planner(net, iterations, seed, head_weight: float = 1.0):
     import tglean_rs
 
     return tglean_rs.Planner(net, window=100, iterations=iterations, lr=0.1, samples=1, seed=seed,
                              sensory_dims=list(range(16)), goal_dims=hl.GOAL_DIMS,
-                             marker_dim=hl.MARKER_DIM)
+                             marker_dim=hl.MARKER_DIM, dim_weights=hl.dim_weights(head_weight))
 
 
 def swing_nrmsd(joints: np.ndarray, teach_raw: np.ndarray, rng_lo: np.ndarray, rng_hi: np.ndarray,
@@ -96,7 +96,7 @@ def _plot(rows, traces, path, c):
 
 def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing: int = 3,
         seed: int = 0, iterations: int = 100, steps: int = 99, offset: bool = True,
-        hold_gain: float = 0.0,
+        hold_gain: float = 0.0, head_weight: float = 1.0,
         gif: bool = True, data: Optional[dict] = None, scaling: Optional[dict] = None,
         verbose: bool = True) -> dict:
     t_start = time.time()
@@ -124,7 +124,7 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
         w = hw.Humanoid(xy, g)
         frames = [] if (gif and k == 0) else None
         t0 = time.time()
-        res = hl.run_closed_loop(_planner(net, iterations, seed + k), w, g, lo, hi, steps=steps,
+        res = hl.run_closed_loop(_planner(net, iterations, seed + k, head_weight), w, g, lo, hi, steps=steps,
                                  target_offset=off, hold_offset=hold, frames=frames)
         p = res.object_position[-1]
         gx, gy = c["goal_x"], g * c["goal_y_max"]
@@ -157,7 +157,7 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
         xy = rng.uniform(s_lo, s_hi)
         w = hw.Humanoid(xy, "swing")
         t0 = time.time()
-        res = hl.run_closed_loop(_planner(net, iterations, seed + 100 + k), w, "swing", lo, hi,
+        res = hl.run_closed_loop(_planner(net, iterations, seed + 100 + k, head_weight), w, "swing", lo, hi,
                                  steps=steps, target_offset=off, hold_offset=hold, settle_steps=0)
         timings.append(res.timing())
         if len(res.joints) >= SWING_ROWS[1]:
@@ -187,7 +187,7 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
     phys = np.array([t["physics_mean_s"] for t in timings]) if timings else np.array([np.nan])
     summary = {
         "network": net_path, "network_epoch": None, "seed": seed, "iterations": iterations,
-        "window": 100, "lr": 0.1, "steps": steps, "hold_gain": hold_gain, "squeeze_offset": off.tolist() if off is not None else None,
+        "window": 100, "lr": 0.1, "steps": steps, "hold_gain": hold_gain, "head_weight": head_weight, "squeeze_offset": off.tolist() if off is not None else None,
         "place_nrmsd": float(np.sqrt(np.mean(np.square(place_err))) / goal_range_m) if place_err else None,
         "place_rms_error_m": float(np.sqrt(np.mean(np.square(place_err)))) if place_err else None,
         "goal_range_m": float(goal_range_m),
@@ -262,6 +262,9 @@ def main(argv=None):
     ap.add_argument("--no-offset", action="store_true")
     ap.add_argument("--hold-gain", type=float, default=0.0,
                     help="extra squeeze while grasped: this many times the squeeze offset")
+    ap.add_argument("--head-weight", type=float, default=1.0,
+                    help="weight of the two head angles' reconstruction error against 1 for each "
+                         "joint (Planner dim_weights; 1 = the spec's objective)")
     ap.add_argument("--no-gif", action="store_true")
     ap.add_argument("--quick", action="store_true", help="1 place + 1 swing, 20 iterations")
     ap.add_argument("--realtime", action="store_true", help="also one wall-clock-paced episode")
@@ -270,8 +273,9 @@ def main(argv=None):
         a.n_place, a.n_swing, a.iterations = 1, 1, 20
     if a.realtime:
         realtime_run(a.network, a.out, seed=a.seed)
-    run(a.network, a.out, a.n_place, a.n_swing, a.seed, a.iterations, a.steps, not a.no_offset,
-        a.hold_gain, not a.no_gif)
+    run(a.network, a.out, n_place=a.n_place, n_swing=a.n_swing, seed=a.seed, iterations=a.iterations,
+        steps=a.steps, offset=not a.no_offset, hold_gain=a.hold_gain, head_weight=a.head_weight,
+        gif=not a.no_gif)
 
 
 if __name__ == "__main__":

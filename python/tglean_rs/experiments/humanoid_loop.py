@@ -44,6 +44,20 @@ def goal_vector(goal) -> np.ndarray:
 
 
 SOFTMAX_LIMIT = 1.25
+HEAD_DIMS = [14, 15]
+
+
+def dim_weights(head_weight: float = 1.0, dims: int = 20):
+    """Per-dim reconstruction weights (``Planner(dim_weights=...)``) with the two head angles
+    (the only exteroception: where the object is) weighted ``head_weight`` against 1 for the
+    14 joints and the goal; None for 1 (the spec's objective)."""
+    if head_weight == 1.0:
+        return None
+    w = [1.0] * dims
+    for k in HEAD_DIMS:
+        w[k] = float(head_weight)
+    return w
+
 
 
 def sensory_row(obs: dict, lo: np.ndarray, hi: np.ndarray, clip: bool = True) -> np.ndarray:
