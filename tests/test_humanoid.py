@@ -54,6 +54,14 @@ def test_dataset_layout_determinism_and_replay():
     # replaying the recorded targets reproduces the recorded joint angles exactly
     frames = list(humanoid.replay(d, 0))
     assert np.array_equal(frames[-1].observe()["joints"], d["raw"][0, -1, :14])
+    # the teacher for one task gives that task's dataset row, for a place and a swing
+    for i in (1, 2):
+        t = humanoid.teach(d["object_start"][i], "swing" if d["goal"][i] is None else d["goal"][i])
+        assert t["raw"].tobytes() == d["raw"][i].tobytes()
+        assert t["targets"].shape == (99, 14) and t["object_path"].shape == (100, 3)
+        assert t["success"] and (np.isnan(t["place_error"]) == (d["goal"][i] is None))
+    with pytest.raises(RangeError):
+        humanoid.teach((1.0, 0.0), 0.0)
 
 
 def test_render_png_and_gif(tmp_path):

@@ -7,7 +7,7 @@ use pyo3::types::PyDict;
 
 use super::errors::IntoPy;
 use crate::error::Error;
-use crate::world::humanoid::dataset::{generate, GenConfig, N_DIMS};
+use crate::world::humanoid::dataset::{generate, teach, GenConfig, N_DIMS};
 use crate::world::humanoid::robot::{JOINTS, N_JOINTS};
 use crate::world::humanoid::scene;
 use crate::world::humanoid::teacher::SEQ_LEN;
@@ -116,6 +116,48 @@ impl PyHumanoidWorld {
     fn grasp_events(&self) -> Vec<(usize, bool)> {
         self.inner.grasp_events().to_vec()
     }
+}
+
+/// The scripted teacher's trajectory for one object position and goal (a fresh world, no
+/// tracking noise): a dict of `raw` (100, 20), `targets` (99, 14), `object_path` (100, 3),
+/// `success`, `reason`, `place_error` (m, NaN for a swing) and `distal_step` (or None).
+#[pyfunction]
+#[pyo3(signature = (object_xy, goal=None))]
+fn humanoid_teach<'py>(
+    py: Python<'py>,
+    object_xy: Vec<f64>,
+    goal: Option<f64>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let (at, goal) = (xy(&object_xy)?, goal_of(goal));
+    let t = py
+        .detach(|| teach(&WorldConfig::default(), at, goal, 0))
+        .py_err()?;
+    let d = PyDict::new(py);
+    let flat = |rows: &[[f64; N_DIMS]]| rows.iter().flatten().copied().collect::<Vec<_>>();
+    d.set_item(
+        "raw",
+        PyArray1::from_vec(py, flat(&t.raw)).reshape([t.raw.len(), N_DIMS])?,
+    )?;
+    let tg: Vec<f64> = t.episode.targets.iter().flatten().copied().collect();
+    d.set_item(
+        "targets",
+        PyArray1::from_vec(py, tg).reshape([t.episode.targets.len(), 14])?,
+    )?;
+    let path: Vec<f64> = t
+        .episode
+        .observations
+        .iter()
+        .flat_map(|o| o.object_position)
+        .collect();
+    d.set_item(
+        "object_path",
+        PyArray1::from_vec(py, path).reshape([t.episode.observations.len(), 3])?,
+    )?;
+    d.set_item("success", t.outcome.success)?;
+    d.set_item("reason", t.outcome.reason)?;
+    d.set_item("place_error", t.outcome.place_error)?;
+    d.set_item("distal_step", t.distal_step)?;
+    Ok(d)
 }
 
 /// Generates the Experiment 2 dataset; returns a dict (see `_core.pyi`).
@@ -274,6 +316,7 @@ fn humanoid_constants(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyHumanoidWorld>()?;
     m.add_function(wrap_pyfunction!(humanoid_dataset, m)?)?;
+    m.add_function(wrap_pyfunction!(humanoid_teach, m)?)?;
     m.add_function(wrap_pyfunction!(humanoid_constants, m)?)?;
     Ok(())
 }

@@ -52,6 +52,15 @@ def swing_nrmsd(joints: np.ndarray, teach_raw: np.ndarray, rng_lo: np.ndarray, r
     return float(e[j]), j
 
 
+def swing_floor(teach_raw: np.ndarray, rng_lo: np.ndarray, rng_hi: np.ndarray) -> Optional[float]:
+    """Mean over the teaching swings of :func:`swing_nrmsd` against the closest *other* one."""
+    n = len(teach_raw)
+    if n < 2:
+        return None
+    return float(np.mean([swing_nrmsd(teach_raw[i], np.delete(teach_raw, i, axis=0), rng_lo, rng_hi)[0]
+                          for i in range(n)]))
+
+
 def _plot(rows, traces, path, c):
     import matplotlib
 
@@ -139,6 +148,7 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
                "nearest_teach_start_m": float(np.min(np.linalg.norm(starts - xy, axis=1))),
                "final_x": p[0], "final_y": p[1], "final_z": p[2], "goal_px": gx, "goal_py": gy,
                "error_m": err, "error_y_m": float(abs(p[1] - gy)), "on_platform": on_platform,
+               "teacher_error_m": float(hw.teach(xy, g)["place_error"]),
                "grasp_events": str(res.grasp_events), "stopped_at": res.stopped_at,
                "distal_step": res.distal_step[-1] if res.distal_step else None,
                "plan_mean_s": timings[-1]["plan_mean_s"], "physics_mean_s": timings[-1]["physics_mean_s"],
@@ -152,7 +162,7 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
             snaps = [hl.Snapshot(P, o, g) for P, o in frames]
             gif_path = os.path.join(out_dir, "place_episode.gif")
             hw.render_frames(snaps, os.path.join(out_dir, "frames"), every=5, gif=gif_path, prefix="place")
-    swing_err = []
+    swing_err, swing_same = [], []
     for k in range(n_swing):
         xy = rng.uniform(s_lo, s_hi)
         w = hw.Humanoid(xy, "swing")
@@ -160,11 +170,14 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
         res = hl.run_closed_loop(_planner(net, iterations, seed + 100 + k, head_weight), w, "swing", lo, hi,
                                  steps=steps, target_offset=off, hold_offset=hold, settle_steps=0)
         timings.append(res.timing())
+        teacher = hw.teach(xy, "swing")["raw"]
         if len(res.joints) >= SWING_ROWS[1]:
             e, j = swing_nrmsd(res.joints, raw[swing_idx], dmin, dmax)
             j = int(swing_idx[j])
+            e_same, _ = swing_nrmsd(res.joints, teacher[None], dmin, dmax)
         else:
-            e, j = float("nan"), -1
+            e, j, e_same = float("nan"), -1, float("nan")
+        swing_same.append(e_same)
         swing_err.append(e)
         traces[f"swing{k}_object"], traces[f"swing{k}_joints"] = res.object_position, res.joints
         traces[f"swing{k}_closest_teach"] = raw[j] if j >= 0 else np.zeros((0,))
@@ -175,13 +188,15 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
                      "nearest_teach_start_m": float(np.min(np.linalg.norm(starts - xy, axis=1))),
                      "final_x": res.object_position[-1, 0], "final_y": res.object_position[-1, 1],
                      "final_z": res.object_position[-1, 2], "swing_nrmsd": e, "closest_teach": j,
+                     "swing_nrmsd_same_position": e_same,
                      "held_through_swing": held,
                      "object_z_pp_swing": float(z[SWING_ROWS[0]:].max() - z[SWING_ROWS[0]:].min()) if len(z) > SWING_ROWS[0] else None,
                      "grasp_events": str(res.grasp_events), "stopped_at": res.stopped_at,
                      "plan_mean_s": timings[-1]["plan_mean_s"], "physics_mean_s": timings[-1]["physics_mean_s"],
                      "wall_s": time.time() - t0})
         if verbose:
-            print(f"swing {k}: obj ({xy[0]:.3f},{xy[1]:+.3f}) NRMSD {e:.5f} (closest teach {j}) held {held} "
+            print(f"swing {k}: obj ({xy[0]:.3f},{xy[1]:+.3f}) NRMSD {e:.5f} (closest teach {j}; "
+                  f"vs the teacher at this position {e_same:.5f}) held {held} "
                   f"events {res.grasp_events}", flush=True)
     plan = np.array([t["plan_mean_s"] for t in timings]) if timings else np.array([np.nan])
     phys = np.array([t["physics_mean_s"] for t in timings]) if timings else np.array([np.nan])
@@ -194,6 +209,12 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
         "place_on_platform": int(sum(r["on_platform"] for r in rows if r["kind"] == "place")),
         "swing_nrmsd": float(np.mean(swing_err)) if swing_err else None,
         "swing_nrmsd_each": swing_err,
+        # Context for the metric: the same NRMSD against the teacher's own trajectory for the
+        # trial's object position, and the teacher's floor under the closest-teaching-trajectory
+        # metric (each teaching swing against the closest *other* one: what a perfect copy of
+        # the teacher scores at an untrained position).
+        "swing_nrmsd_same_position": float(np.mean(swing_same)) if swing_same else None,
+        "swing_nrmsd_teacher_floor": swing_floor(raw[swing_idx], dmin, dmax),
         "timing": {"plan_mean_s": float(plan.mean()), "physics_mean_s": float(phys.mean()),
                    "plan_max_s": float(max(t["plan_max_s"] for t in timings)) if timings else None,
                    "physics_max_s": float(max(t["physics_max_s"] for t in timings)) if timings else None,
@@ -208,7 +229,9 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
     except Exception as e:  # a figure is a convenience; the numbers are in the JSON
         print(f"(no figure: {e})")
     if verbose:
-        print(f"2A: place NRMSD {summary['place_nrmsd']} (paper 0.10053), swing NRMSD {summary['swing_nrmsd']} (paper 0.01514)")
+        print(f"2A: place NRMSD {summary['place_nrmsd']} (paper 0.10053), swing NRMSD {summary['swing_nrmsd']} "
+              f"(paper 0.01514; teacher's floor {summary['swing_nrmsd_teacher_floor']}, vs the teacher at the same "
+              f"positions {summary['swing_nrmsd_same_position']})")
     return summary
 
 

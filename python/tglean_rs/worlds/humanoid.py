@@ -106,6 +106,14 @@ def dataset(seed: int = 0, n_place: int = 120, n_swing: int = 80, threads: int =
     return _core.humanoid_dataset(seed, n_place, n_swing, threads, tracking_noise)
 
 
+def teach(object_xy: Sequence[float], goal: Goal) -> dict:
+    """The scripted teacher's trajectory for this object position and goal (g_alpha in [-1, 1]
+    or ``"swing"``), as one row of :func:`dataset` would hold it: ``raw`` (100, 20),
+    ``targets`` (99, 14), ``object_path`` (100, 3), ``success``, ``reason``, ``place_error``
+    (metres; NaN for a swing), ``distal_step``. Deterministic."""
+    return _core.humanoid_teach([float(v) for v in object_xy], _goal_arg(goal))
+
+
 def scale(raw: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Raw rows -> scaled rows (dims 0-15 affine per dim, 16-19 unchanged)."""
     return -1.0 + 2.0 * (np.asarray(raw) - lo) / (hi - lo)

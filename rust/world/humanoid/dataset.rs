@@ -267,6 +267,13 @@ pub fn evaluate(index: usize, ep: Episode) -> Trajectory {
 }
 
 /// Generates the dataset (deterministic from `cfg.seed`; independent of `cfg.threads`).
+/// One teaching trajectory: the teacher's episode for the object at `xy` and `goal` in a fresh
+/// world, evaluated (`index` is its index in a dataset).
+pub fn teach(world: &WorldConfig, xy: [f64; 2], goal: Goal, index: usize) -> Result<Trajectory> {
+    let mut w = HumanoidWorld::new(world.clone(), xy, goal)?;
+    Ok(evaluate(index, run_episode(&mut w)?))
+}
+
 pub fn generate(cfg: &GenConfig) -> Result<Dataset> {
     if cfg.threads == 0 {
         return Err(Error::Config("threads must be >= 1".into()));
@@ -284,9 +291,7 @@ pub fn generate(cfg: &GenConfig) -> Result<Dataset> {
                     break;
                 }
                 let (xy, goal) = tasks[i];
-                let r = HumanoidWorld::new(cfg.world.clone(), xy, goal)
-                    .and_then(|mut w| run_episode(&mut w))
-                    .map(|ep| evaluate(i, ep));
+                let r = teach(&cfg.world, xy, goal, i);
                 if let Ok(mut g) = results.lock() {
                     g[i] = Some(r);
                 }
