@@ -112,6 +112,7 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
     net, net_path = hl.load_network(network)
     data = data if data is not None else hl.teaching_data()
     raw = np.asarray(data["raw"])
+    scaling = scaling or hl.scaling_for(network)
     lo, hi = (np.asarray(scaling["lo"]), np.asarray(scaling["hi"])) if scaling else (np.asarray(data["lo"]), np.asarray(data["hi"]))
     goals_t = np.array([np.nan if g is None else g for g in data["goal"]], float)
     place_idx, swing_idx = np.where(~np.isnan(goals_t))[0], np.where(np.isnan(goals_t))[0]
@@ -202,6 +203,7 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
     phys = np.array([t["physics_mean_s"] for t in timings]) if timings else np.array([np.nan])
     summary = {
         "network": net_path, "network_epoch": None, "seed": seed, "iterations": iterations,
+        "scaling": {"lo": lo.tolist(), "hi": hi.tolist()},
         "window": 100, "lr": 0.1, "steps": steps, "hold_gain": hold_gain, "head_weight": head_weight, "squeeze_offset": off.tolist() if off is not None else None,
         "place_nrmsd": float(np.sqrt(np.mean(np.square(place_err))) / goal_range_m) if place_err else None,
         "place_rms_error_m": float(np.sqrt(np.mean(np.square(place_err)))) if place_err else None,
@@ -245,7 +247,8 @@ def realtime_run(network=None, out_dir: str = "results/exp2a", goal=0.3, object_
 
     net, _ = hl.load_network(network)
     data = data if data is not None else hl.teaching_data()
-    lo, hi = np.asarray(data["lo"]), np.asarray(data["hi"])
+    sc = hl.scaling_for(network)
+    lo, hi = (np.asarray(sc["lo"]), np.asarray(sc["hi"])) if sc else (np.asarray(data["lo"]), np.asarray(data["hi"]))
     cal = hl.calibrate_iterations(net, lambda: hw.Humanoid(object_xy, goal), lo, hi,
                                   max_iterations=max_iterations, margin=margin, goal=goal)
     w = hw.Humanoid(object_xy, goal)
@@ -276,6 +279,9 @@ def main(argv=None):
 
     ap = argparse.ArgumentParser(prog="tglean exp2a", description="Experiment 2A on the simulated humanoid")
     ap.add_argument("--network", default=None, help="checkpoint (default: the shipped network)")
+    ap.add_argument("--scaling", default=None,
+                    help="the network's scaling.json (default: the one beside the checkpoint, the "
+                         "shipped one for the shipped network, else the teaching data's)")
     ap.add_argument("--out", default="results/exp2a")
     ap.add_argument("--n-place", type=int, default=10)
     ap.add_argument("--n-swing", type=int, default=3)
@@ -297,7 +303,7 @@ def main(argv=None):
     if a.realtime:
         realtime_run(a.network, a.out, seed=a.seed)
     run(a.network, a.out, n_place=a.n_place, n_swing=a.n_swing, seed=a.seed, iterations=a.iterations,
-        steps=a.steps, offset=not a.no_offset, hold_gain=a.hold_gain, head_weight=a.head_weight,
+        steps=a.steps, offset=not a.no_offset, scaling=hl.scaling_for(a.network, a.scaling), hold_gain=a.hold_gain, head_weight=a.head_weight,
         gif=not a.no_gif)
 
 

@@ -94,7 +94,7 @@ def run(network=None, out_dir: str = "results/exp2b", n_each: int = 5, data_seed
 
     t_start = time.time()
     net, net_path = hl.load_network(network)
-    sc = scaling or hl.load_scaling()
+    sc = scaling or hl.scaling_for(network) or hl.load_scaling()
     lo, hi = np.asarray(sc["lo"]), np.asarray(sc["hi"])
     d = demos or hw.dataset(seed=data_seed, n_place=n_each, n_swing=n_each)
     rows, plan_t, traces = [], [], {}
@@ -146,7 +146,8 @@ def run(network=None, out_dir: str = "results/exp2b", n_each: int = 5, data_seed
         traces[f"observed_{i}"] = obs
     np_ = sum(r["correct"] for r in rows if r["kind"] == "place")
     ns = sum(r["correct"] for r in rows if r["kind"] == "swing")
-    summary = {"network": net_path, "source": source, "data_seed": data_seed, "seed": seed,
+    summary = {"network": net_path, "scaling": {"lo": lo.tolist(), "hi": hi.tolist()},
+               "source": source, "data_seed": data_seed, "seed": seed,
                "iterations": iterations, "window": 100, "lr": 0.1, "alpha_tol": alpha_tol,
                "min_stable": min_stable, "place_correct": int(np_), "swing_correct": int(ns),
                "place_category_correct": int(sum(r["category_correct"] for r in rows if r["kind"] == "place")),
@@ -169,6 +170,9 @@ def main(argv=None):
     ap = argparse.ArgumentParser(prog="tglean exp2b", description="Experiment 2B on the simulated humanoid")
     ap.add_argument("--network", default=None)
     ap.add_argument("--out", default="results/exp2b")
+    ap.add_argument("--scaling", default=None,
+                    help="the network's scaling.json (default: the one beside the checkpoint, else "
+                         "the shipped one)")
     ap.add_argument("--n-each", type=int, default=5)
     ap.add_argument("--data-seed", type=int, default=1)
     ap.add_argument("--source", default="both", choices=["teacher", "still", "both"])
@@ -179,7 +183,8 @@ def main(argv=None):
         a.n_each, a.iterations = 1, 20
     demos = hw.dataset(seed=a.data_seed, n_place=a.n_each, n_swing=a.n_each)
     for s in (["teacher", "still"] if a.source == "both" else [a.source]):
-        run(a.network, a.out, a.n_each, a.data_seed, s, a.iterations, demos=demos)
+        run(a.network, a.out, a.n_each, a.data_seed, s, a.iterations, demos=demos,
+            scaling=hl.scaling_for(a.network, a.scaling))
 
 
 if __name__ == "__main__":

@@ -279,6 +279,26 @@ def load_scaling(path: Optional[str] = None) -> dict:
     return {k: np.asarray(v, float) if isinstance(v, list) else v for k, v in s.items()}
 
 
+def scaling_for(network=None, path: Optional[str] = None) -> Optional[dict]:
+    """The scaling that belongs with ``network``: the file at ``path`` if given; the shipped
+    scaling for the shipped network (``network`` None); else ``scaling.json`` next to the
+    checkpoint (``scripts/train_exp2.py`` writes it beside ``net.tgl``) if it exists; else None
+    (the caller falls back to its teaching data's ``lo``/``hi``). A network sees its inputs
+    through the scaling it was trained with, so evaluating it with another one shifts every
+    observation."""
+    import os
+
+    if path:
+        return load_scaling(path)
+    if network is None:
+        return load_scaling(SHIPPED_SCALING)
+    if isinstance(network, str):
+        p = os.path.join(os.path.dirname(os.path.abspath(network)), "scaling.json")
+        if os.path.exists(p):
+            return load_scaling(p)
+    return None
+
+
 def teaching_data(path: Optional[str] = None, seed: int = 0) -> dict:
     """The teaching data: ``results/exp2/dataset.npz`` written by the training script if it
     exists (or ``path``), else regenerated (deterministic from ``seed``; about 1-2 minutes)."""
