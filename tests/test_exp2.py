@@ -133,3 +133,20 @@ def test_cli_has_exp2_subcommands(capsys):
             cli.main([name, "--help"])
         assert e.value.code == 0
         assert f"tglean {name}" in capsys.readouterr().out
+
+
+def test_a_network_is_evaluated_with_its_own_scaling(tmp_path):
+    shipped = hl.scaling_for(None)
+    assert np.array_equal(shipped["lo"], hl.load_scaling(hl.SHIPPED_SCALING)["lo"])
+    ck = tmp_path / "net.tgl"
+    ck.write_bytes(b"")  # only the directory matters here
+    assert hl.scaling_for(str(ck)) is None  # nothing beside it: the caller's fallback
+    mine = {"lo": list(np.arange(20.0) - 30), "hi": list(np.arange(20.0) + 30)}
+    (tmp_path / "scaling.json").write_text(json.dumps(mine))
+    assert np.array_equal(hl.scaling_for(str(ck))["lo"], mine["lo"])
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps({"lo": [0.0] * 20, "hi": [1.0] * 20}))
+    assert np.array_equal(hl.scaling_for(str(ck), str(other))["hi"], [1.0] * 20)
+    assert hl.dim_weights() is None
+    w = hl.dim_weights(4.0)
+    assert len(w) == 20 and w[14] == w[15] == 4.0 and sum(w) == 18 + 8
