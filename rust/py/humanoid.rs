@@ -7,8 +7,8 @@ use pyo3::types::PyDict;
 
 use super::errors::IntoPy;
 use crate::error::Error;
-use crate::world::humanoid::dataset::{generate, teach, GenConfig, N_DIMS};
-use crate::world::humanoid::robot::{JOINTS, N_JOINTS};
+use crate::world::humanoid::dataset::{generate, teach, GenConfig, Trajectory, N_DIMS};
+use crate::world::humanoid::robot::{JOINTS, N_CMD, N_JOINTS};
 use crate::world::humanoid::scene;
 use crate::world::humanoid::teacher::SEQ_LEN;
 use crate::world::humanoid::{Goal, HumanoidWorld, WorldConfig, CONTROL_HZ, SUBSTEPS};
@@ -118,6 +118,22 @@ impl PyHumanoidWorld {
     }
 }
 
+/// The recorded arrays of `trajs`, each flattened in order: motor targets ((rows - 1) x
+/// N_CMD per trajectory) and the object's path (rows x 3).
+fn targets_and_paths<'a>(trajs: impl IntoIterator<Item = &'a Trajectory>) -> (Vec<f64>, Vec<f64>) {
+    let (mut targets, mut path) = (Vec::new(), Vec::new());
+    for t in trajs {
+        targets.extend(t.episode.targets.iter().flatten());
+        path.extend(
+            t.episode
+                .observations
+                .iter()
+                .flat_map(|o| o.object_position),
+        );
+    }
+    (targets, path)
+}
+
 /// The scripted teacher's trajectory for one object position and goal (a fresh world, no
 /// tracking noise): a dict of `raw` (100, 20), `targets` (99, 14), `object_path` (100, 3),
 /// `success`, `reason`, `place_error` (m, NaN for a swing) and `distal_step` (or None).
@@ -133,25 +149,19 @@ fn humanoid_teach<'py>(
         .detach(|| teach(&WorldConfig::default(), at, goal, 0))
         .py_err()?;
     let d = PyDict::new(py);
-    let flat = |rows: &[[f64; N_DIMS]]| rows.iter().flatten().copied().collect::<Vec<_>>();
+    let raw: Vec<f64> = t.raw.iter().flatten().copied().collect();
     d.set_item(
         "raw",
-        PyArray1::from_vec(py, flat(&t.raw)).reshape([t.raw.len(), N_DIMS])?,
+        PyArray1::from_vec(py, raw).reshape([SEQ_LEN, N_DIMS])?,
     )?;
-    let tg: Vec<f64> = t.episode.targets.iter().flatten().copied().collect();
+    let (targets, path) = targets_and_paths([&t]);
     d.set_item(
         "targets",
-        PyArray1::from_vec(py, tg).reshape([t.episode.targets.len(), 14])?,
+        PyArray1::from_vec(py, targets).reshape([SEQ_LEN - 1, N_CMD])?,
     )?;
-    let path: Vec<f64> = t
-        .episode
-        .observations
-        .iter()
-        .flat_map(|o| o.object_position)
-        .collect();
     d.set_item(
         "object_path",
-        PyArray1::from_vec(py, path).reshape([t.episode.observations.len(), 3])?,
+        PyArray1::from_vec(py, path).reshape([SEQ_LEN, 3])?,
     )?;
     d.set_item("success", t.outcome.success)?;
     d.set_item("reason", t.outcome.reason)?;
@@ -204,29 +214,23 @@ fn humanoid_dataset<'py>(
     )?;
     d.set_item("lo", PyArray1::from_vec(py, ds.scaling.lo.to_vec()))?;
     d.set_item("hi", PyArray1::from_vec(py, ds.scaling.hi.to_vec()))?;
-    let mut starts = Vec::new();
-    let mut targets = Vec::new();
-    let mut obj = Vec::new();
-    for t in &ds.trajectories {
-        starts.extend_from_slice(&t.outcome.object_start);
-        for row in &t.episode.targets {
-            targets.extend_from_slice(row);
-        }
-        for o in &t.episode.observations {
-            obj.extend_from_slice(&o.object_position);
-        }
-    }
+    let starts: Vec<f64> = ds
+        .trajectories
+        .iter()
+        .flat_map(|t| t.outcome.object_start)
+        .collect();
     d.set_item(
         "object_start",
         PyArray1::from_vec(py, starts).reshape([n, 2])?,
     )?;
+    let (targets, path) = targets_and_paths(&ds.trajectories);
     d.set_item(
         "targets",
-        PyArray1::from_vec(py, targets).reshape([n, SEQ_LEN - 1, 14])?,
+        PyArray1::from_vec(py, targets).reshape([n, SEQ_LEN - 1, N_CMD])?,
     )?;
     d.set_item(
         "object_path",
-        PyArray1::from_vec(py, obj).reshape([n, SEQ_LEN, 3])?,
+        PyArray1::from_vec(py, path).reshape([n, SEQ_LEN, 3])?,
     )?;
     let goals: Vec<Option<f64>> = ds
         .trajectories
