@@ -14,7 +14,9 @@ Run it in the background, e.g.::
 
     nohup python scripts/train_exp2.py --epochs 20000 > results/exp2/train.log 2>&1 &
 
-A later run with ``--resume`` continues from ``net.tgl``.
+A later run with ``--resume`` continues from ``net.tgl``. ``--init CHECKPOINT`` starts from another
+network's weights (e.g. the shipped one, a stripped checkpoint: fresh posterior A and Adam state);
+``--snapshot-every N`` also keeps a copy ``net_<epoch>.tgl`` every N epochs.
 """
 
 from __future__ import annotations
@@ -68,6 +70,10 @@ def main(argv=None) -> int:
     ap.add_argument("--save-every", type=int, default=500)
     ap.add_argument("--log-every", type=int, default=100)
     ap.add_argument("--resume", action="store_true")
+    ap.add_argument("--init", metavar="CHECKPOINT",
+                    help="start from this checkpoint's weights (fresh A and Adam state unless it has them)")
+    ap.add_argument("--snapshot-every", type=int, default=0,
+                    help="also save net_<epoch>.tgl every N epochs (0: no snapshots)")
     ap.add_argument("--ship", nargs=2, metavar=("SRC", "DST"),
                     help="only strip checkpoint SRC to the weights (no A, no Adam state) into DST")
     args = ap.parse_args(argv)
@@ -104,6 +110,9 @@ def main(argv=None) -> int:
     if args.resume and os.path.exists(ck):
         net = tglean_rs.Network.load(ck)
         print(f"resumed from {ck}", flush=True)
+    elif args.init:
+        net = tglean_rs.Network.load(args.init)
+        print(f"initialised from {args.init} (epoch {net.epoch})", flush=True)
     else:
         net = tglean_rs.Network(cfg, args.seed)
     curve_path = os.path.join(args.out, "curve.csv")
@@ -124,19 +133,25 @@ def main(argv=None) -> int:
         return True
 
     data_arr = np.ascontiguousarray(data["scaled"], dtype=np.float64)
+    chunk = args.snapshot_every if args.snapshot_every > 0 else args.epochs
+    done, curve, interrupted = 0, None, False
     try:
-        curve = net.train(data_arr, epochs=args.epochs, callback=cb, callback_every=args.log_every,
-                          checkpoint=ck, save_every=args.save_every)
-        interrupted = False
+        while done < args.epochs:
+            n = min(chunk, args.epochs - done)
+            curve = net.train(data_arr, epochs=n, callback=cb, callback_every=args.log_every,
+                              checkpoint=ck, save_every=args.save_every)
+            done += n
+            if args.snapshot_every > 0:
+                net.save(os.path.join(args.out, f"net_{net.epoch}.tgl"))
     except KeyboardInterrupt:
-        curve, interrupted = None, True
+        interrupted = True
     elapsed = time.time() - start
     fh.close()
     net.save(ck)
     info = {
         "version": tglean_rs.__version__,
         "config_toml": cfg.to_toml(),
-        "seed": args.seed, "data_seed": args.data_seed,
+        "seed": args.seed, "data_seed": args.data_seed, "init": args.init,
         "n_place": args.n_place, "n_swing": args.n_swing,
         "epochs_requested": args.epochs, "interrupted": interrupted,
         "train_seconds": elapsed, "epochs_this_run": last["n"],

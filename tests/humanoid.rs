@@ -7,7 +7,9 @@ use tglean_rs::world::humanoid::dataset::{generate, Dataset, GenConfig, N_DIMS, 
 use tglean_rs::world::humanoid::robot::{forward_kinematics, JOINTS, N_CMD, N_JOINTS};
 use tglean_rs::world::humanoid::scene::{rest_z_table, GOAL_X};
 use tglean_rs::world::humanoid::sim::HOME;
-use tglean_rs::world::humanoid::teacher::{run_episode, SEQ_LEN};
+use tglean_rs::world::humanoid::teacher::{
+    run_episode, SEQ_LEN, SWING_CARRY_END, SWING_PP, SWING_XY,
+};
 use tglean_rs::world::humanoid::{Goal, HumanoidWorld, WorldConfig};
 use tglean_rs::Error;
 
@@ -76,6 +78,73 @@ fn teacher_starts_at_home_and_moves_smoothly() {
     }
     eprintln!("largest joint change in one step: {worst:.3} rad");
     assert!(worst < 0.5, "a joint turned {worst:.3} rad in one step");
+}
+
+/// Every swing happens about the same point (rows after the carry): the object stays within
+/// 2 cm of [`SWING_XY`] in (x, y) and goes up and down by about [`SWING_PP`], wherever it
+/// started; and each swinging phase's joint angles agree with those of another swing from a
+/// different start (the spec's swing metric compares with the closest teaching swing).
+#[test]
+fn every_swing_is_about_the_same_point() {
+    let ds = dataset();
+    let swings: Vec<_> = ds
+        .trajectories
+        .iter()
+        .filter(|t| matches!(t.outcome.goal, Goal::Swing))
+        .collect();
+    assert_eq!(swings.len(), 12);
+    let rows = SWING_CARRY_END + 1..SEQ_LEN;
+    for t in &swings {
+        let obs = &t.episode.observations[rows.clone()];
+        let (mut zlo, mut zhi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for o in obs {
+            let p = o.object_position;
+            let d = (p[0] - SWING_XY[0]).hypot(p[1] - SWING_XY[1]);
+            assert!(
+                d < 0.02,
+                "start {:?}: object {p:?} is {d:.3} m from the swing point",
+                t.episode.object_start
+            );
+            zlo = zlo.min(p[2]);
+            zhi = zhi.max(p[2]);
+        }
+        let pp = zhi - zlo;
+        assert!(
+            (0.7 * SWING_PP..1.3 * SWING_PP).contains(&pp),
+            "start {:?}: swing {pp:.3} m peak to peak",
+            t.episode.object_start
+        );
+    }
+    // the joints of the swinging phase: each swing's RMS difference to the closest other one,
+    // in rad. (Not to every other one: the arm on the object's side keeps the IK branch it
+    // grasped with, so there are three swing postures, for objects on the left, in the middle
+    // and on the right; the metric compares with the closest teaching swing.)
+    let rms = |a: &[[f64; N_DIMS]], b: &[[f64; N_DIMS]]| {
+        let mut ss = 0.0;
+        for r in rows.clone() {
+            for j in 0..N_CMD {
+                ss += (a[r][j] - b[r][j]).powi(2);
+            }
+        }
+        (ss / (rows.len() * N_CMD) as f64).sqrt()
+    };
+    let mut worst: f64 = 0.0;
+    for (i, a) in swings.iter().enumerate() {
+        let closest = swings
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| *k != i)
+            .map(|(_, b)| rms(&a.raw, &b.raw))
+            .fold(f64::INFINITY, f64::min);
+        worst = worst.max(closest);
+    }
+    eprintln!(
+        "largest RMS joint difference of a swinging phase to the closest other: {worst:.4} rad"
+    );
+    assert!(
+        worst < 0.05,
+        "a swinging phase is {worst:.4} rad RMS from every other"
+    );
 }
 
 #[test]

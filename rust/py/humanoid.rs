@@ -284,6 +284,14 @@ fn humanoid_constants(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     d.set_item("control_hz", CONTROL_HZ)?;
     d.set_item("substeps", SUBSTEPS)?;
     d.set_item("seq_len", SEQ_LEN)?;
+    // the teacher's swinging phase, rows [start, end): the rows the swing metric compares
+    d.set_item(
+        "swing_rows",
+        (
+            crate::world::humanoid::teacher::SWING_CARRY_END + 1,
+            SEQ_LEN,
+        ),
+    )?;
     d.set_item("table_x", scene::TABLE_X.to_vec())?;
     d.set_item("table_half_y", scene::TABLE_HALF_Y)?;
     d.set_item("workspace_x", scene::WORKSPACE_X.to_vec())?;

@@ -7,8 +7,8 @@ simulated humanoid.
   steps (the teaching length), the world then settles 10 steps with the last targets held.
   NRMSD = RMS over trials of the distance (x, y) between the object's final centre and the goal
   point, divided by the teaching data's goal range along the platform (metres).
-- Grasp-swing: ``n_swing`` random object positions; NRMSD of the swinging phase (rows 40-99, the
-  teacher's swing phase) of the 14 measured joint angles against the closest teaching swing
+- Grasp-swing: ``n_swing`` random object positions; NRMSD of the swinging phase (rows 52-99, the
+  teacher's swing phase, ``SWING_ROWS``) of the 14 measured joint angles against the closest teaching swing
   trajectory (same rows), each joint normalised by its range over the teaching data.
 
 Motor target = unscale(next_sensory[:14]) + the squeeze offset estimated from the teaching data
@@ -29,7 +29,8 @@ import numpy as np
 from tglean_rs.experiments import humanoid_loop as hl
 from tglean_rs.worlds import humanoid as hw
 
-SWING_ROWS = (40, 100)
+# the teacher's swinging phase (rows 52-99: it carries the object to the swing point in 40-51)
+SWING_ROWS = tuple(hw.constants()["swing_rows"])
 
 
 def _planner(net, iterations, seed, head_weight: float = 1.0):

@@ -23,8 +23,15 @@
 //!   26-31 close (the grasp forms on firm contact); 32-39 lift by 12 cm;
 //! - place: 40-59 carry above the goal; 60-67 lower onto the platform; 68-72 open the hands
 //!   (this releases the object); 73-80 raise the hands; 81-92 back to home; hold;
-//! - swing: 40-99 swing up and down about the lift point, 10 cm peak to peak, period 12 steps
-//!   (5 cycles; the amplitude ramps in over the first half period).
+//! - swing: 40-51 carry to the swing point [`SWING_XY`] (the workspace's centre line, 9 cm
+//!   above the table rest height), 52-99 swing up and down about it, 10 cm peak to peak, period 12 steps
+//!   (4 cycles; the amplitude ramps in over the first half period). Every swing happens at the
+//!   same place, wherever the object started, so the swinging phases of the teaching
+//!   trajectories agree with each other (the spec's swing metric compares a run with the
+//!   closest teaching swing: swinging about the lift point left each teaching swing 0.021
+//!   NRMSD from its closest neighbour, above the paper's 0.015; now 0.0025). The arm on the
+//!   object's side keeps the IK branch it grasped with, so there are three swing postures (object
+//!   on the left, in the middle, on the right).
 
 use nalgebra::Vector3;
 
@@ -50,6 +57,15 @@ pub const LIFT: f64 = 0.12;
 /// Swing amplitude (peak to peak) and period in control steps.
 pub const SWING_PP: f64 = 0.10;
 pub const SWING_PERIOD: usize = 12;
+/// The object's centre (x, y) while swinging (at the lift height).
+pub const SWING_XY: [f64; 2] = [0.30, 0.0];
+/// The object's centre this far above its rest height in the middle of the swing: 3 cm below
+/// [`LIFT`] (swinging about the lift height ran the shoulders into their limits at the top of
+/// the swing and lost 3 of 480 grasps, all of objects that started at the workspace's far edge;
+/// none was lost 3 cm lower).
+pub const SWING_LIFT: f64 = 0.09;
+/// The last row of the carry to [`SWING_XY`]; the swing starts on the next.
+pub const SWING_CARRY_END: usize = 51;
 
 /// Weight of the finger-direction pull while putting the object down.
 pub const PLACE_FINGER_WEIGHT: f64 = 0.5;
@@ -231,7 +247,11 @@ pub fn run_episode(world: &mut HumanoidWorld) -> Result<Episode> {
             });
             back_home_from = Some(80);
         }
-        Goal::Swing => {}
+        Goal::Swing => keys.push(Key {
+            t: SWING_CARRY_END,
+            c: swing_centre(),
+            w: r - SQUEEZE,
+        }),
     }
 
     let mut q = HOME;
@@ -244,14 +264,14 @@ pub fn run_episode(world: &mut HumanoidWorld) -> Result<Episode> {
     let mut ik_errors = Vec::with_capacity(SEQ_LEN - 1);
     for t in 1..SEQ_LEN {
         let (mut c, w) = match goal {
-            Goal::Swing if t > 39 => (swing_point(lifted, t), r - SQUEEZE),
+            Goal::Swing if t > SWING_CARRY_END => (swing_point(t), r - SQUEEZE),
             _ => path(&keys, t),
         };
         let obs = world.observe();
-        let swinging = matches!(goal, Goal::Swing) && t > 39;
+        let swinging = matches!(goal, Goal::Swing) && t > SWING_CARRY_END;
         if obs.grasped && t > 31 && !swinging {
             let p = Vector3::from(obs.object_position) + Vector3::new(0.0, 0.0, GRASP_DZ);
-            let desired_prev = path_or_swing(&keys, goal, lifted, t - 1);
+            let desired_prev = path_or_swing(&keys, goal, t - 1);
             bias += (desired_prev - p) * 0.5;
             let n = bias.norm();
             if n > 0.05 {
@@ -310,20 +330,29 @@ pub fn run_episode(world: &mut HumanoidWorld) -> Result<Episode> {
     })
 }
 
-fn path_or_swing(keys: &[Key], goal: Goal, lifted: Vector3<f64>, t: usize) -> Vector3<f64> {
+fn path_or_swing(keys: &[Key], goal: Goal, t: usize) -> Vector3<f64> {
     match goal {
-        Goal::Swing if t > 39 => swing_point(lifted, t),
+        Goal::Swing if t > SWING_CARRY_END => swing_point(t),
         _ => path(keys, t).0,
     }
 }
 
-/// The swing path: up and down about the lift point, `SWING_PP` peak to peak, the amplitude
-/// ramping in over the first half period.
-fn swing_point(lifted: Vector3<f64>, t: usize) -> Vector3<f64> {
-    let s = (t - 39) as f64;
+/// The hand-pair centre the swing is about: [`SWING_XY`], [`SWING_LIFT`] above the rest height.
+fn swing_centre() -> Vector3<f64> {
+    Vector3::new(
+        SWING_XY[0],
+        SWING_XY[1],
+        TABLE_TOP + OBJ_HALF_HEIGHT + GRASP_DZ + SWING_LIFT,
+    )
+}
+
+/// The swing path (t > [`SWING_CARRY_END`]): up and down about [`swing_centre`], `SWING_PP`
+/// peak to peak, the amplitude ramping in over the first half period.
+fn swing_point(t: usize) -> Vector3<f64> {
+    let s = (t - SWING_CARRY_END) as f64;
     let ph = 2.0 * std::f64::consts::PI * s / SWING_PERIOD as f64;
     let ramp = (s / (SWING_PERIOD as f64 / 2.0)).min(1.0);
-    lifted + Vector3::new(0.0, 0.0, 0.5 * SWING_PP * ramp * ph.sin())
+    swing_centre() + Vector3::new(0.0, 0.0, 0.5 * SWING_PP * ramp * ph.sin())
 }
 
 /// The finger direction the IK asks for when nothing else is set: forward and slightly down.
