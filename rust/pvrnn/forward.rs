@@ -164,7 +164,8 @@ fn step_state<F: Real>(tau: f64, t: usize, n: usize, lt: &mut LayerTape<F>) {
     );
 }
 
-/// The prior of every row from d_{t-1} (eq. 4); row 0 of an initial window is N(0, 1).
+/// The prior of every row from d_{t-1} (eq. 4), both halves in one product; row 0 of an
+/// initial window is N(0, 1).
 fn prior_rows<F: Real>(
     arch: &Arch,
     l: usize,
@@ -174,33 +175,30 @@ fn prior_rows<F: Real>(
     initial: bool,
     lt: &mut LayerTape<F>,
 ) {
-    let (la, s) = (&arch.layers[l], &arch.slots[l]);
-    set_bias(la.z, &w[s.b_mu.clone()], &mut lt.mu_p);
-    xw(
-        rows,
-        la.d,
-        la.z,
-        &lt.d,
-        &w[s.w_mu.clone()],
-        F::one(),
-        &mut lt.mu_p,
-    );
+    let la = &arch.layers[l];
+    let (wp, bp) = arch.prior_slots_t(l);
+    let pre = &mut lt.prior_pre[..rows * 2 * la.z];
+    set_bias(2 * la.z, &w[bp], pre);
+    xw(rows, la.d, 2 * la.z, &lt.d, &w[wp], F::one(), pre);
+    split_prior(la.z, pre, &mut lt.mu_p, &mut lt.s_p);
     tanh_inplace(&mut lt.mu_p);
-    set_bias(la.z, &w[s.b_sigma.clone()], &mut lt.s_p);
-    xw(
-        rows,
-        la.d,
-        la.z,
-        &lt.d,
-        &w[s.w_sigma.clone()],
-        F::one(),
-        &mut lt.s_p,
-    );
     if initial {
         lt.mu_p[..batch * la.z].fill(F::zero());
         lt.s_p[..batch * la.z].fill(F::zero());
     }
     exp_into(&lt.s_p, &mut lt.sigma_p);
+}
+
+/// Splits rows of [mu | log sigma] pre-activations (2z each) into `mu` and `s` (z each).
+fn split_prior<F: Real>(z: usize, pre: &[F], mu: &mut [F], s: &mut [F]) {
+    for ((p, m), v) in pre
+        .chunks_exact(2 * z)
+        .zip(mu.chunks_exact_mut(z))
+        .zip(s.chunks_exact_mut(z))
+    {
+        m.copy_from_slice(&p[..z]);
+        v.copy_from_slice(&p[z..]);
+    }
 }
 
 /// KL[q || p] per row, summed over units (eq. 11); `a_sigma` = log sigma_q.
@@ -240,27 +238,12 @@ fn prior_step<F: Real>(
         lt.mu_p[zr.clone()].fill(F::zero());
         lt.s_p[zr.clone()].fill(F::zero());
     } else {
-        set_bias(la.z, &w[s.b_mu.clone()], &mut lt.mu_p[zr.clone()]);
-        xw(
-            batch,
-            la.d,
-            la.z,
-            d_prev,
-            &w[s.w_mu.clone()],
-            F::one(),
-            &mut lt.mu_p[zr.clone()],
-        );
+        let (wp, bp) = arch.prior_slots_t(l);
+        let pre = &mut lt.prior_pre[2 * t * nz..2 * (t + 1) * nz];
+        set_bias(2 * la.z, &w[bp], pre);
+        xw(batch, la.d, 2 * la.z, d_prev, &w[wp], F::one(), pre);
+        split_prior(la.z, pre, &mut lt.mu_p[zr.clone()], &mut lt.s_p[zr.clone()]);
         tanh_inplace(&mut lt.mu_p[zr.clone()]);
-        set_bias(la.z, &w[s.b_sigma.clone()], &mut lt.s_p[zr.clone()]);
-        xw(
-            batch,
-            la.d,
-            la.z,
-            d_prev,
-            &w[s.w_sigma.clone()],
-            F::one(),
-            &mut lt.s_p[zr.clone()],
-        );
     }
     for j in zr.clone() {
         lt.sigma_p[j] = lt.s_p[j].exp();
@@ -316,53 +299,81 @@ fn output<F: Real>(arch: &Arch, w: &[F], tape: &mut Tape<F>) {
         F::one(),
         &mut tape.logits,
     );
-    softmax_blocks(arch.bins, units, &tape.logits, &mut tape.x, &mut tape.lse);
+    let lse = tape.want_lse.then_some(&mut tape.lse[..]);
+    softmax_blocks(arch.bins, units, &tape.logits, &mut tape.x, lse);
 }
 
-/// Softmax over each block of `bins` logits of every row of `units`; writes probabilities and
-/// each block's log-sum-exp (eq. 7). The shift before exp is the row's maximum (one vectorised
-/// pass per row instead of a scalar pass per block); a block whose exponentials all underflow
-/// under that shift (its logits some 87 below the row's largest) is redone with its own maximum.
+/// Softmax over each block of `bins` logits of every row of `units`; writes probabilities and,
+/// when `lse` is given, each block's log-sum-exp (eq. 7). The shift before exp is the row's
+/// maximum (one vectorised pass per row instead of a scalar pass per block); a block whose
+/// exponentials all underflow under that shift (its logits some 87 below the row's largest) is
+/// redone with its own maximum.
 pub fn softmax_blocks<F: Real>(
     bins: usize,
     units: usize,
     logits: &[F],
     x: &mut [F],
-    lse: &mut [F],
+    mut lse: Option<&mut [F]>,
 ) {
     let blocks = units / bins;
-    for ((o, p), l) in logits
+    for (r, (o, p)) in logits
         .chunks_exact(units)
         .zip(x.chunks_exact_mut(units))
-        .zip(lse.chunks_exact_mut(blocks))
+        .enumerate()
     {
-        let m = o.iter().fold(F::neg_infinity(), |a, &b| a.max(b));
+        let m = row_max(o);
         for (pi, &oi) in p.iter_mut().zip(o) {
             *pi = oi - m;
         }
-        l.fill(m);
+        if let Some(l) = lse.as_deref_mut() {
+            l[r * blocks..(r + 1) * blocks].fill(m);
+        }
     }
     F::exp_slice(x);
-    for ((p, l), o) in x
+    for (b, (p, o)) in x
         .chunks_exact_mut(bins)
-        .zip(lse.iter_mut())
         .zip(logits.chunks_exact(bins))
+        .enumerate()
     {
         let mut sum: F = p.iter().copied().sum();
+        let mut shift = None;
         if sum.is_nan() || sum <= F::c(1e-30) {
             let mb = o.iter().fold(F::neg_infinity(), |a, &b| a.max(b));
             for (pi, &oi) in p.iter_mut().zip(o) {
                 *pi = (oi - mb).exp();
             }
             sum = p.iter().copied().sum();
-            *l = mb;
+            shift = Some(mb);
         }
         let inv = F::one() / sum;
         for pi in p.iter_mut() {
             *pi *= inv;
         }
-        *l += sum.ln();
+        if let Some(l) = lse.as_deref_mut() {
+            if let Some(mb) = shift {
+                l[b] = mb;
+            }
+            l[b] += sum.ln();
+        }
     }
+}
+
+/// The largest of `o` (NaNs ignored, as `f32::max` does), in 8 independent lanes so the
+/// compiler vectorises it; the maximum is exact in any order.
+#[inline]
+fn row_max<F: Real>(o: &[F]) -> F {
+    let mut lanes = [F::neg_infinity(); 8];
+    let mut chunks = o.chunks_exact(8);
+    for c in &mut chunks {
+        for (a, &v) in lanes.iter_mut().zip(c) {
+            *a = if v > *a { v } else { *a };
+        }
+    }
+    let m = chunks
+        .remainder()
+        .iter()
+        .fold(F::neg_infinity(), |a, &b| a.max(b));
+    lanes.iter().fold(m, |a, &b| a.max(b))
 }
 
 #[cfg(test)]
@@ -389,14 +400,14 @@ mod tests {
         let mut logits: Vec<f64> = (0..units).map(|i| (i as f64 * 0.7).sin() * 3.0).collect();
         logits.extend((0..units).map(|i| if i < 8 { i as f64 } else { -200.0 + i as f64 }));
         let (mut x, mut lse) = (vec![0.0; 2 * units], vec![0.0; 6]);
-        softmax_blocks(bins, units, &logits, &mut x, &mut lse);
+        softmax_blocks(bins, units, &logits, &mut x, Some(&mut lse));
         let (rx, rl) = reference(bins, &logits);
         for (a, b) in x.iter().zip(&rx).chain(lse.iter().zip(&rl)) {
             assert!((a - b).abs() < 1e-12, "{a} vs {b}");
         }
         let (mut xf, mut lf) = (vec![0.0f32; 2 * units], vec![0.0f32; 6]);
         let l32: Vec<f32> = logits.iter().map(|&v| v as f32).collect();
-        softmax_blocks(bins, units, &l32, &mut xf, &mut lf);
+        softmax_blocks(bins, units, &l32, &mut xf, Some(&mut lf));
         for (a, b) in xf.iter().zip(&rx) {
             assert!((*a as f64 - b).abs() < 1e-6, "{a} vs {b}");
         }

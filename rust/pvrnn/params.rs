@@ -163,6 +163,11 @@ impl Arch {
 
     /// Writes every weight matrix transposed into `wt` (same layout, each (r x c) tensor stored
     /// as (c x r)); biases are copied. The forward pass applies layers through these.
+    ///
+    /// Except the prior of each layer: its region (W_mu, b_mu, W_sigma, b_sigma) holds instead
+    /// [W_mu^T | W_sigma^T] (d x 2z) and then [b_mu | b_sigma] (2z), see [`Arch::prior_slots_t`],
+    /// so the forward pass computes both halves of eq. 4 in one product (two narrow products of
+    /// n = z ran at a third of the kernel's rate). Each output is computed as before.
     pub fn transpose_weights<F: Real>(&self, w: &[F], wt: &mut [F]) {
         for (_, range, shape) in self.tensors() {
             if shape.len() == 2 {
@@ -171,6 +176,29 @@ impl Arch {
                 wt[range.clone()].copy_from_slice(&w[range]);
             }
         }
+        for l in 0..self.n_layers() {
+            let (la, s) = (&self.layers[l], &self.slots[l]);
+            let (z, d) = (la.z, la.d);
+            let (wp, bp) = self.prior_slots_t(l);
+            for i in 0..d {
+                for j in 0..z {
+                    wt[wp.start + i * 2 * z + j] = w[s.w_mu.start + j * d + i];
+                    wt[wp.start + i * 2 * z + z + j] = w[s.w_sigma.start + j * d + i];
+                }
+            }
+            wt[bp.start..bp.start + z].copy_from_slice(&w[s.b_mu.clone()]);
+            wt[bp.start + z..bp.end].copy_from_slice(&w[s.b_sigma.clone()]);
+        }
+    }
+
+    /// In the transposed weights of [`Arch::transpose_weights`]: the ranges of layer `l`'s
+    /// merged prior matrix [W_mu^T | W_sigma^T] (d x 2z, row-major) and bias [b_mu | b_sigma].
+    /// They fill the prior's region of the parameter layout (W_mu, b_mu, W_sigma, b_sigma).
+    pub fn prior_slots_t(&self, l: usize) -> (Range<usize>, Range<usize>) {
+        let (la, s) = (&self.layers[l], &self.slots[l]);
+        debug_assert_eq!(s.b_sigma.end - s.w_mu.start, 2 * la.z * (la.d + 1));
+        let w = s.w_mu.start..s.w_mu.start + 2 * la.z * la.d;
+        (w.clone(), w.end..w.end + 2 * la.z)
     }
 
     /// Length of the flat posterior vector (A_mu and A_sigma of every layer) for `rows` rows.

@@ -29,6 +29,8 @@ pub struct LayerTape<F> {
     pub sigma_q: Vec<F>,
     pub eps: Vec<F>,
     pub zs: Vec<F>,
+    /// The prior's pre-activations [mu | log sigma] of each row (rows x 2z, eq. 4).
+    pub prior_pre: Vec<F>,
     /// Prior mean, log-sigma and sigma at each step (eq. 4).
     pub mu_p: Vec<F>,
     pub s_p: Vec<F>,
@@ -61,6 +63,9 @@ pub struct Tape<F> {
     pub batch: usize,
     /// Whether row 0 is the sequence's first step (prior N(0, 1), KL weight w1).
     pub initial: bool,
+    /// Whether the forward pass writes `lse` (the reconstruction error's value needs it, its
+    /// gradient does not: the planning engine turns it off except on a call's last iteration).
+    pub want_lse: bool,
     pub layers: Vec<LayerTape<F>>,
     /// Output logits and softmax probabilities, steps x batch x units (eqs. 6-7).
     pub logits: Vec<F>,
@@ -89,6 +94,7 @@ impl<F: Real> Tape<F> {
                 sigma_q: z(rows * la.z),
                 eps: z(rows * la.z),
                 zs: z(rows * la.z),
+                prior_pre: z(rows * 2 * la.z),
                 mu_p: z(rows * la.z),
                 s_p: z(rows * la.z),
                 sigma_p: z(rows * la.z),
@@ -110,6 +116,7 @@ impl<F: Real> Tape<F> {
             steps,
             batch,
             initial: true,
+            want_lse: true,
             layers,
             logits: z(rows * arch.units()),
             x: z(rows * arch.units()),

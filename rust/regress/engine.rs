@@ -305,6 +305,9 @@ impl Regressor {
             .map(|t| Instant::now() + Duration::from_secs_f64(t));
         let mut result = None;
         for it in 0..n_iter {
+            let last = it + 1 == n_iter || deadline.is_some_and(|d| Instant::now() >= d);
+            // only the last iteration is scored (collect), so only it needs the log-sum-exps
+            self.tape.want_lse = last;
             self.tape.fill_noise(&mut self.rng, 1.0);
             forward_posterior(&self.arch, &self.wt, &self.latent, &mut self.tape);
             let po = PlanObjective {
@@ -317,7 +320,6 @@ impl Regressor {
                 },
                 ttm,
             };
-            let last = it + 1 == n_iter || deadline.is_some_and(|d| Instant::now() >= d);
             if last {
                 result = Some(self.collect(&po, it + 1));
             }
