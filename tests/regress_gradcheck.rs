@@ -85,6 +85,28 @@ fn run(cfg: &NetworkConfig, steps: usize, batch: usize, initial: bool, k: f64, s
     );
     let gmax = g.iter().fold(0.0f64, |a, b| a.max(b.abs()));
     assert!(gmax > 0.0);
+    // The planner's partial passes (each row's masked blocks, and the marker's under TTM) give
+    // the same gradient to the bit.
+    let mut part = tape.clone();
+    part.set_out_spans(&arch, &mask, (k > 0.0).then_some(marker));
+    assert!(part.out_span.iter().any(|s| s.len() < arch.units()));
+    part.partial = true;
+    forward_posterior(&arch, &wt, &latent, &mut part);
+    let mut g_part = vec![0.0; latent.len()];
+    plan_grad(
+        &arch,
+        &coding,
+        &w,
+        &mut part,
+        &po,
+        &mut g_part,
+        &mut gx,
+        &mut p,
+        &mut m,
+    );
+    for (a, b) in g.iter().zip(&g_part) {
+        assert_eq!(a.to_bits(), b.to_bits(), "partial pass gradient {b} != {a}");
+    }
     let h = 1e-3;
     let mut worst = 0.0f64;
     let mut probe = tape.clone();

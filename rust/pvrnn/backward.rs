@@ -7,6 +7,9 @@
 //! recursion runs backwards in time, and its dF/du through W_top is the error of the layer above.
 
 use super::elementwise::{kl_grads as kl_unit_grads, latent_grads, leaky_step_back};
+use std::ops::Range;
+
+use super::gemm::Strided;
 use super::kernels::{atb_acc, col_sum_acc, xw};
 use super::objective::{kl_coeff, Objective};
 use super::params::Arch;
@@ -35,16 +38,8 @@ pub fn backward<F: Real>(
     let (batch, initial) = (tape.batch, tape.initial);
     {
         let n0 = arch.layers[0].d;
+        output_to_d(arch, w, tape);
         let lt0 = &mut tape.layers[0];
-        xw(
-            rows,
-            arch.units(),
-            n0,
-            &tape.go,
-            &w[arch.w_out.clone()],
-            F::zero(),
-            &mut lt0.gd,
-        );
         if let Some(g) = g_w.as_deref_mut() {
             atb_acc(
                 rows,
@@ -80,7 +75,47 @@ pub fn backward<F: Real>(
     }
 }
 
-/// dF/dlogits: rec_scale * m / units * (x - y) per block, plus the softmax Jacobian of `extra_gx`.
+/// dF/dd of the bottom layer from the output error: go W_out (eq. 6), from zero. With
+/// [`Tape::partial`] over the union of the rows' spans only (the units outside it have zero
+/// error, and [`output_error`] zeroes the rest of the union outside each row's span: skipping
+/// multiply-adds of zero leaves every sum as it was, and the product keeps its shape).
+fn output_to_d<F: Real>(arch: &Arch, w: &[F], tape: &mut Tape<F>) {
+    let (rows, units, n0) = (tape.rows(), arch.units(), arch.layers[0].d);
+    let u = output_union(tape, units);
+    let go = Strided {
+        data: &tape.go[(u.start).min(tape.go.len())..],
+        rs: units,
+        cs: 1,
+    };
+    F::gemm(
+        rows,
+        u.len(),
+        n0,
+        go,
+        &w[arch.w_out.clone()][u.start * n0..u.end * n0],
+        F::zero(),
+        &mut tape.layers[0].gd,
+    );
+}
+
+/// The output units the backward pass multiplies: all, or with [`Tape::partial`] the smallest
+/// range holding every row's span.
+fn output_union<F>(tape: &Tape<F>, units: usize) -> Range<usize> {
+    if !tape.partial {
+        return 0..units;
+    }
+    let spans = tape.out_span.iter().filter(|s| !s.is_empty());
+    match (
+        spans.clone().map(|s| s.start).min(),
+        spans.map(|s| s.end).max(),
+    ) {
+        (Some(a), Some(b)) => a..b,
+        _ => 0..0,
+    }
+}
+
+/// dF/dlogits: rec_scale * m / units * (x - y) per block, plus the softmax Jacobian of `extra_gx`
+/// (with [`Tape::partial`], the blocks of each row's span only).
 fn output_error<F: Real>(
     arch: &Arch,
     tape: &mut Tape<F>,
@@ -89,10 +124,15 @@ fn output_error<F: Real>(
 ) {
     let (units, bins, dims) = (arch.units(), arch.bins, arch.dims);
     let scale = obj.rec_scale / F::c(units as f64);
+    let union = output_union(tape, units);
     for r in 0..tape.rows() {
-        for k in 0..dims {
-            let m = obj.mask[r * dims + k] * scale;
+        for k in union.start / bins..union.end / bins {
             let base = r * units + k * bins;
+            if tape.partial && !tape.out_span[r].contains(&(k * bins)) {
+                tape.go[base..base + bins].fill(F::zero());
+                continue;
+            }
+            let m = obj.mask[r * dims + k] * scale;
             let x = &tape.x[base..base + bins];
             let go = &mut tape.go[base..base + bins];
             for j in 0..bins {

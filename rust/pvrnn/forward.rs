@@ -9,6 +9,8 @@
 //! each product is one FMA chain over k in order starting from zero, the step's input sums as
 //! ((W_dd d + W_zd z) + W_top d^{l+1}) + b_h, and h_t = fma(1 - 1/tau, h_{t-1}, input / tau).
 
+use std::ops::Range;
+
 use super::elementwise::{kl_terms, leaky_step, posterior_z as posterior_units, Inputs};
 use super::kernels::{exp_into, set_bias, tanh_inplace, xw};
 use super::params::Arch;
@@ -300,20 +302,24 @@ fn output<F: Real>(arch: &Arch, w: &[F], tape: &mut Tape<F>) {
         &mut tape.logits,
     );
     let lse = tape.want_lse.then_some(&mut tape.lse[..]);
-    softmax_blocks(arch.bins, units, &tape.logits, &mut tape.x, lse);
+    let spans = tape.partial.then_some(&tape.out_span[..]);
+    softmax_blocks(arch.bins, units, &tape.logits, &mut tape.x, lse, spans);
 }
 
 /// Softmax over each block of `bins` logits of every row of `units`; writes probabilities and,
-/// when `lse` is given, each block's log-sum-exp (eq. 7). The shift before exp is the row's
-/// maximum (one vectorised pass per row instead of a scalar pass per block); a block whose
-/// exponentials all underflow under that shift (its logits some 87 below the row's largest) is
-/// redone with its own maximum.
+/// when `lse` is given, each block's log-sum-exp (eq. 7). With `spans`, only the blocks inside
+/// each row's span (the rest of `x` is left as it was). The shift before exp is the row's
+/// maximum over all its logits (one vectorised pass per row instead of a scalar pass per block;
+/// with spans too, so the values do not depend on them); a block whose exponentials all
+/// underflow under that shift (its logits some 87 below the row's largest) is redone with its
+/// own maximum.
 pub fn softmax_blocks<F: Real>(
     bins: usize,
     units: usize,
     logits: &[F],
     x: &mut [F],
     mut lse: Option<&mut [F]>,
+    spans: Option<&[Range<usize>]>,
 ) {
     let blocks = units / bins;
     for (r, (o, p)) in logits
@@ -322,19 +328,28 @@ pub fn softmax_blocks<F: Real>(
         .enumerate()
     {
         let m = row_max(o);
-        for (pi, &oi) in p.iter_mut().zip(o) {
+        let s = spans.map_or(0..units, |s| s[r].clone());
+        for (pi, &oi) in p[s.clone()].iter_mut().zip(&o[s.clone()]) {
             *pi = oi - m;
+        }
+        if spans.is_some() {
+            F::exp_slice(&mut p[s]);
         }
         if let Some(l) = lse.as_deref_mut() {
             l[r * blocks..(r + 1) * blocks].fill(m);
         }
     }
-    F::exp_slice(x);
+    if spans.is_none() {
+        F::exp_slice(x);
+    }
     for (b, (p, o)) in x
         .chunks_exact_mut(bins)
         .zip(logits.chunks_exact(bins))
         .enumerate()
     {
+        if spans.is_some_and(|s| !s[b / blocks].contains(&((b % blocks) * bins))) {
+            continue;
+        }
         let mut sum: F = p.iter().copied().sum();
         let mut shift = None;
         if sum.is_nan() || sum <= F::c(1e-30) {
@@ -400,14 +415,14 @@ mod tests {
         let mut logits: Vec<f64> = (0..units).map(|i| (i as f64 * 0.7).sin() * 3.0).collect();
         logits.extend((0..units).map(|i| if i < 8 { i as f64 } else { -200.0 + i as f64 }));
         let (mut x, mut lse) = (vec![0.0; 2 * units], vec![0.0; 6]);
-        softmax_blocks(bins, units, &logits, &mut x, Some(&mut lse));
+        softmax_blocks(bins, units, &logits, &mut x, Some(&mut lse), None);
         let (rx, rl) = reference(bins, &logits);
         for (a, b) in x.iter().zip(&rx).chain(lse.iter().zip(&rl)) {
             assert!((a - b).abs() < 1e-12, "{a} vs {b}");
         }
         let (mut xf, mut lf) = (vec![0.0f32; 2 * units], vec![0.0f32; 6]);
         let l32: Vec<f32> = logits.iter().map(|&v| v as f32).collect();
-        softmax_blocks(bins, units, &l32, &mut xf, Some(&mut lf));
+        softmax_blocks(bins, units, &l32, &mut xf, Some(&mut lf), None);
         for (a, b) in xf.iter().zip(&rx) {
             assert!((*a as f64 - b).abs() < 1e-6, "{a} vs {b}");
         }

@@ -6,6 +6,8 @@
 //! start state (zeros at t = 1, the saved state of a sliding window otherwise), slot t + 1 the
 //! state after step t.
 
+use std::ops::Range;
+
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 
@@ -66,6 +68,12 @@ pub struct Tape<F> {
     /// Whether the forward pass writes `lse` (the reconstruction error's value needs it, its
     /// gradient does not: the planning engine turns it off except on a call's last iteration).
     pub want_lse: bool,
+    /// Whether the passes compute only each row's [`Tape::out_span`] of the output: the
+    /// softmax forwards, the output error backwards. Outside the spans `x` and `go` are stale.
+    pub partial: bool,
+    /// Per row, the output units the objective reads (default all): the planner's rows need
+    /// only their masked blocks (and the TTM's marker block).
+    pub out_span: Vec<Range<usize>>,
     pub layers: Vec<LayerTape<F>>,
     /// Output logits and softmax probabilities, steps x batch x units (eqs. 6-7).
     pub logits: Vec<F>,
@@ -117,6 +125,8 @@ impl<F: Real> Tape<F> {
             batch,
             initial: true,
             want_lse: true,
+            partial: false,
+            out_span: vec![0..arch.units(); rows],
             layers,
             logits: z(rows * arch.units()),
             x: z(rows * arch.units()),
@@ -137,6 +147,22 @@ impl<F: Real> Tape<F> {
                 let v: f64 = StandardNormal.sample(rng);
                 *e = F::c(v * scale);
             }
+        }
+    }
+
+    /// Sets [`Tape::out_span`] of every row from a (rows x dims) mask: from the row's first to
+    /// its last block with a nonzero mask or index `also` (empty when there is none).
+    pub fn set_out_spans(&mut self, arch: &Arch, mask: &[F], also: Option<usize>) {
+        let (dims, bins) = (arch.dims, arch.bins);
+        for (r, span) in self.out_span.iter_mut().enumerate() {
+            let needed = |k: usize| mask[r * dims + k] != F::zero() || also == Some(k);
+            *span = match (
+                (0..dims).find(|&k| needed(k)),
+                (0..dims).rfind(|&k| needed(k)),
+            ) {
+                (Some(a), Some(b)) => a * bins..(b + 1) * bins,
+                _ => 0..0,
+            };
         }
     }
 

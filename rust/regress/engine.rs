@@ -308,6 +308,8 @@ impl Regressor {
             let last = it + 1 == n_iter || deadline.is_some_and(|d| Instant::now() >= d);
             // only the last iteration is scored (collect), so only it needs the log-sum-exps
             self.tape.want_lse = last;
+            // the scored iteration decodes every output; the others compute what F_plan reads
+            self.tape.partial = !last;
             self.tape.fill_noise(&mut self.rng, 1.0);
             forward_posterior(&self.arch, &self.wt, &self.latent, &mut self.tape);
             let po = PlanObjective {
@@ -369,6 +371,14 @@ impl Regressor {
             }
         }
         self.ylogy = neg_entropy(bins, &self.targets);
+        self.set_out_spans();
+    }
+
+    /// Each row's span of output units that the iterations need (Tape::out_span): its masked
+    /// blocks, and the marker's block under TTM (its gamma reads it).
+    fn set_out_spans(&mut self) {
+        let marker = (self.cfg.ttm > 0.0).then(|| self.cfg.marker_dim.unwrap_or(0));
+        self.tape.set_out_spans(&self.arch, &self.mask, marker);
     }
 
     /// Scores the last forward pass and decodes it.
