@@ -51,11 +51,66 @@ elementwise! {
             }
             return;
         }
+        #[cfg(target_arch = "x86_64")]
+        if n >= 16 && crate::pvrnn::gemm::has_avx512() {
+            // SAFETY: the CPU has AVX-512F (checked above) and AVX2+FMA (this build).
+            return unsafe { leaky_step16(keep, inv, h_prev, inp, h, d) };
+        }
         let starts = (0..n - 7).step_by(8).chain((!n.is_multiple_of(8)).then_some(n - 8));
         for i in starts {
             let r = i..i + 8;
             leaky8(keep, inv, &h_prev[r.clone()], inp.at(r.clone()), &mut h[r.clone()], &mut d[r]);
         }
+    }
+}
+
+/// [`leaky_step`] in blocks of 16 for AVX-512 (n >= 16; the same operations per value, so
+/// the same bits as the 8-lane blocks).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn leaky_step16<F: Real>(
+    keep: F,
+    inv: F,
+    h_prev: &[F],
+    inp: Inputs<'_, F>,
+    h: &mut [F],
+    d: &mut [F],
+) {
+    let n = h.len();
+    let starts = (0..n - 15)
+        .step_by(16)
+        .chain((!n.is_multiple_of(16)).then_some(n - 16));
+    for i in starts {
+        let r = i..i + 16;
+        leaky16(
+            keep,
+            inv,
+            &h_prev[r.clone()],
+            inp.at(r.clone()),
+            &mut h[r.clone()],
+            &mut d[r],
+        );
+    }
+}
+
+/// [`leaky_step`] on 16 units.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn leaky16<F: Real>(keep: F, inv: F, hp: &[F], inp: Inputs<'_, F>, h: &mut [F], d: &mut [F]) {
+    let sixteen = |x: &'_ [F]| -> [F; 16] { x.try_into().expect("16") };
+    let (hp, u, zd, top, b) = (
+        sixteen(hp),
+        sixteen(inp.u),
+        sixteen(inp.zd),
+        sixteen(inp.top),
+        sixteen(inp.b),
+    );
+    let (h, d): (&mut [F; 16], &mut [F; 16]) =
+        (h.try_into().expect("16"), d.try_into().expect("16"));
+    for j in 0..16 {
+        let v = F::madd(keep, hp[j], inv * (((u[j] + zd[j]) + top[j]) + b[j]));
+        h[j] = v;
+        d[j] = F::tanh1(v);
     }
 }
 
