@@ -56,11 +56,7 @@ elementwise! {
             // SAFETY: the CPU has AVX-512F (checked above) and AVX2+FMA (this build).
             return unsafe { leaky_step16(keep, inv, h_prev, inp, h, d) };
         }
-        let starts = (0..n - 7).step_by(8).chain((!n.is_multiple_of(8)).then_some(n - 8));
-        for i in starts {
-            let r = i..i + 8;
-            leaky8(keep, inv, &h_prev[r.clone()], inp.at(r.clone()), &mut h[r.clone()], &mut d[r]);
-        }
+        leaky_blocks::<F, 8>(keep, inv, h_prev, inp, h, d)
     }
 }
 
@@ -76,13 +72,27 @@ unsafe fn leaky_step16<F: Real>(
     h: &mut [F],
     d: &mut [F],
 ) {
+    leaky_blocks::<F, 16>(keep, inv, h_prev, inp, h, d)
+}
+
+/// [`leaky_step`] in blocks of N (n >= N; the last block overlaps the one before when n is not
+/// a multiple of N: the same values are written twice).
+#[inline(always)]
+fn leaky_blocks<F: Real, const N: usize>(
+    keep: F,
+    inv: F,
+    h_prev: &[F],
+    inp: Inputs<'_, F>,
+    h: &mut [F],
+    d: &mut [F],
+) {
     let n = h.len();
-    let starts = (0..n - 15)
-        .step_by(16)
-        .chain((!n.is_multiple_of(16)).then_some(n - 16));
+    let starts = (0..n + 1 - N)
+        .step_by(N)
+        .chain((!n.is_multiple_of(N)).then_some(n - N));
     for i in starts {
-        let r = i..i + 16;
-        leaky16(
+        let r = i..i + N;
+        leaky_block::<F, N>(
             keep,
             inv,
             &h_prev[r.clone()],
@@ -90,27 +100,6 @@ unsafe fn leaky_step16<F: Real>(
             &mut h[r.clone()],
             &mut d[r],
         );
-    }
-}
-
-/// [`leaky_step`] on 16 units.
-#[cfg(target_arch = "x86_64")]
-#[inline(always)]
-fn leaky16<F: Real>(keep: F, inv: F, hp: &[F], inp: Inputs<'_, F>, h: &mut [F], d: &mut [F]) {
-    let sixteen = |x: &'_ [F]| -> [F; 16] { x.try_into().expect("16") };
-    let (hp, u, zd, top, b) = (
-        sixteen(hp),
-        sixteen(inp.u),
-        sixteen(inp.zd),
-        sixteen(inp.top),
-        sixteen(inp.b),
-    );
-    let (h, d): (&mut [F; 16], &mut [F; 16]) =
-        (h.try_into().expect("16"), d.try_into().expect("16"));
-    for j in 0..16 {
-        let v = F::madd(keep, hp[j], inv * (((u[j] + zd[j]) + top[j]) + b[j]));
-        h[j] = v;
-        d[j] = F::tanh1(v);
     }
 }
 
@@ -135,19 +124,26 @@ impl<'a, F> Inputs<'a, F> {
     }
 }
 
-/// [`leaky_step`] on 8 units.
+/// [`leaky_step`] on N units (8 or 16: one or two vector registers' worth).
 #[inline(always)]
-fn leaky8<F: Real>(keep: F, inv: F, hp: &[F], inp: Inputs<'_, F>, h: &mut [F], d: &mut [F]) {
-    let eight = |x: &'_ [F]| -> [F; 8] { x.try_into().expect("8") };
+fn leaky_block<F: Real, const N: usize>(
+    keep: F,
+    inv: F,
+    hp: &[F],
+    inp: Inputs<'_, F>,
+    h: &mut [F],
+    d: &mut [F],
+) {
+    let block = |x: &'_ [F]| -> [F; N] { x.try_into().expect("N") };
     let (hp, u, zd, top, b) = (
-        eight(hp),
-        eight(inp.u),
-        eight(inp.zd),
-        eight(inp.top),
-        eight(inp.b),
+        block(hp),
+        block(inp.u),
+        block(inp.zd),
+        block(inp.top),
+        block(inp.b),
     );
-    let (h, d): (&mut [F; 8], &mut [F; 8]) = (h.try_into().expect("8"), d.try_into().expect("8"));
-    for j in 0..8 {
+    let (h, d): (&mut [F; N], &mut [F; N]) = (h.try_into().expect("N"), d.try_into().expect("N"));
+    for j in 0..N {
         let v = F::madd(keep, hp[j], inv * (((u[j] + zd[j]) + top[j]) + b[j]));
         h[j] = v;
         d[j] = F::tanh1(v);
