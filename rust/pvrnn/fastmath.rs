@@ -94,20 +94,20 @@ pub(crate) fn tanh32(x: f32) -> f32 {
     }
 }
 
-/// Applies `$f` to every value, in chunks of 8; the tail goes through a padded copy, so every
-/// value takes the vectorised path (the slices here are often 20-60 long). A macro rather than
-/// a function taking a closure: the closure's call was not inlined into the AVX2+FMA build, so
-/// its `mul_add`s became calls to libm's fmaf.
-macro_rules! by_eights {
-    ($x:expr, $f:path) => {{
+/// Applies `$f` to every value, in chunks of `$n` (8, or 16 in the AVX-512 builds); the tail
+/// goes through a padded copy, so every value takes the vectorised path (the slices here are
+/// often 20-60 long). A macro rather than a function taking a closure: the closure's call was
+/// not inlined into the AVX2+FMA build, so its `mul_add`s became calls to libm's fmaf.
+macro_rules! by_chunks {
+    ($x:expr, $f:path, $n:literal) => {{
         let x: &mut [f32] = $x;
-        let mut chunks = x.chunks_exact_mut(8);
+        let mut chunks = x.chunks_exact_mut($n);
         for c in &mut chunks {
             c.iter_mut().for_each(|v| *v = $f(*v));
         }
         let tail = chunks.into_remainder();
         if !tail.is_empty() {
-            let mut buf = [0.0f32; 8];
+            let mut buf = [0.0f32; $n];
             buf[..tail.len()].copy_from_slice(tail);
             buf.iter_mut().for_each(|v| *v = $f(*v));
             tail.copy_from_slice(&buf[..tail.len()]);
@@ -117,12 +117,25 @@ macro_rules! by_eights {
 
 #[inline(always)]
 fn tanh_body(x: &mut [f32]) {
-    by_eights!(x, tanh32)
+    by_chunks!(x, tanh32, 8)
 }
 
 #[inline(always)]
 fn exp_body(x: &mut [f32]) {
-    by_eights!(x, exp32)
+    by_chunks!(x, exp32, 8)
+}
+
+// The AVX-512 builds: 16 values a chunk, the same operations per value (the same bits).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn tanh_avx512(x: &mut [f32]) {
+    by_chunks!(x, tanh32, 16)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn exp_avx512(x: &mut [f32]) {
+    by_chunks!(x, exp32, 16)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -153,6 +166,11 @@ pub fn has_avx2_fma() -> bool {
 /// In-place tanh of an f32 slice.
 pub fn tanh_f32(x: &mut [f32]) {
     #[cfg(target_arch = "x86_64")]
+    if x.len() >= 16 && super::gemm::has_avx512() {
+        // SAFETY: the CPU supports AVX-512F (checked above), hence AVX2 and FMA.
+        return unsafe { tanh_avx512(x) };
+    }
+    #[cfg(target_arch = "x86_64")]
     if has_avx2_fma() {
         // SAFETY: the CPU supports AVX2 and FMA (checked above).
         return unsafe { tanh_avx2(x) };
@@ -162,6 +180,11 @@ pub fn tanh_f32(x: &mut [f32]) {
 
 /// In-place exp of an f32 slice (inputs clamped to [-104, 89], where f32 exp is 0 or inf).
 pub fn exp_f32(x: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if x.len() >= 16 && super::gemm::has_avx512() {
+        // SAFETY: the CPU supports AVX-512F (checked above), hence AVX2 and FMA.
+        return unsafe { exp_avx512(x) };
+    }
     #[cfg(target_arch = "x86_64")]
     if has_avx2_fma() {
         // SAFETY: the CPU supports AVX2 and FMA (checked above).
