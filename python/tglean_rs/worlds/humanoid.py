@@ -36,7 +36,8 @@ def _goal_arg(goal: Goal) -> Optional[float]:
 
 
 def constants() -> dict:
-    """Geometry and timing constants of the world."""
+    """Geometry and timing constants of the world (``seq_len``, ``swing_rows``: the teacher's
+    swinging rows [start, end), the workspace, platform, object, joints, home posture ...)."""
     return _core.humanoid_constants()
 
 
