@@ -86,26 +86,35 @@ fn run(cfg: &NetworkConfig, steps: usize, batch: usize, initial: bool, k: f64, s
     let gmax = g.iter().fold(0.0f64, |a, b| a.max(b.abs()));
     assert!(gmax > 0.0);
     // The planner's partial passes (each row's masked blocks, and the marker's under TTM) give
-    // the same gradient to the bit.
-    let mut part = tape.clone();
-    part.set_out_spans(&arch, &mask, (k > 0.0).then_some(marker));
-    assert!(part.out_span.iter().any(|s| s.len() < arch.units()));
-    part.partial = true;
-    forward_posterior(&arch, &wt, &latent, &mut part);
-    let mut g_part = vec![0.0; latent.len()];
-    plan_grad(
-        &arch,
-        &coding,
-        &w,
-        &mut part,
-        &po,
-        &mut g_part,
-        &mut gx,
-        &mut p,
-        &mut m,
-    );
-    for (a, b) in g.iter().zip(&g_part) {
-        assert_eq!(a.to_bits(), b.to_bits(), "partial pass gradient {b} != {a}");
+    // the same gradient to the bit; also with dim 0 unobserved everywhere (the union of the
+    // spans then starts past unit 0). The partial tape starts with NaN outputs and errors, so a
+    // read of a value it did not compute shows.
+    let mut mask0 = mask.clone();
+    mask0.iter_mut().step_by(arch.dims).for_each(|m| *m = 0.0);
+    for mk in [&mask, &mask0] {
+        let pm = PlanObjective {
+            obj: Objective { mask: mk, ..po.obj },
+            ..po
+        };
+        let grad = |partial: bool, gx: &mut Vec<f64>, p: &mut Vec<f64>, m: &mut Vec<f64>| {
+            let mut t = tape.clone();
+            t.set_out_spans(&arch, mk, (k > 0.0).then_some(marker));
+            t.partial = partial;
+            if partial {
+                assert!(t.out_span.iter().any(|s| s.len() < arch.units()));
+                t.x.fill(f64::NAN);
+                t.go.fill(f64::NAN);
+            }
+            forward_posterior(&arch, &wt, &latent, &mut t);
+            let mut g = vec![0.0; latent.len()];
+            plan_grad(&arch, &coding, &w, &mut t, &pm, &mut g, gx, p, m);
+            g
+        };
+        let full = grad(false, &mut gx, &mut p, &mut m);
+        let part = grad(true, &mut gx, &mut p, &mut m);
+        for (a, b) in full.iter().zip(&part) {
+            assert_eq!(a.to_bits(), b.to_bits(), "partial pass gradient {b} != {a}");
+        }
     }
     let h = 1e-3;
     let mut worst = 0.0f64;

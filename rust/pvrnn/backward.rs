@@ -9,7 +9,7 @@
 use super::elementwise::{kl_grads as kl_unit_grads, latent_grads, leaky_step_back};
 use std::ops::Range;
 
-use super::gemm::Strided;
+use super::gemm::{Strided, KC};
 use super::kernels::{atb_acc, col_sum_acc, xw};
 use super::objective::{kl_coeff, Objective};
 use super::params::Arch;
@@ -99,7 +99,9 @@ fn output_to_d<F: Real>(arch: &Arch, w: &[F], tape: &mut Tape<F>) {
 }
 
 /// The output units the backward pass multiplies: all, or with [`Tape::partial`] the smallest
-/// range holding every row's span.
+/// range holding every row's span, its start rounded down to a multiple of the GEMM's
+/// reduction chunk ([`KC`]: a long product is summed chunk by chunk, so the chunks must start
+/// where the full product's do for the same bits).
 fn output_union<F>(tape: &Tape<F>, units: usize) -> Range<usize> {
     if !tape.partial {
         return 0..units;
@@ -109,7 +111,7 @@ fn output_union<F>(tape: &Tape<F>, units: usize) -> Range<usize> {
         spans.clone().map(|s| s.start).min(),
         spans.map(|s| s.end).max(),
     ) {
-        (Some(a), Some(b)) => a..b,
+        (Some(a), Some(b)) => a - a % KC..b,
         _ => 0..0,
     }
 }

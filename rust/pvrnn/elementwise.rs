@@ -38,9 +38,9 @@ macro_rules! elementwise {
 elementwise! {
     /// One step of the leaky integrator of eq. 3: with v = ((u + zd) + top) + b (u = W_dd d_{t-1},
     /// zd = W_zd z_t, top = W_top d^{l+1}_t; summed in the authors' order), h = keep h_prev + inv v
-    /// with one rounding (a fused multiply-add), d = tanh h. In blocks of 8 (the last one
-    /// overlapping the one before when n is not a multiple of 8: the same values are written
-    /// twice), so the tanh never runs one lane at a time.
+    /// with one rounding (a fused multiply-add), d = tanh h. In blocks of 8, or of 16 where
+    /// AVX-512 runs (the last one overlapping the one before when n is not a multiple: the same
+    /// values are written twice), so the tanh never runs one lane at a time.
     pub fn leaky_step<F: Real>(keep: F, inv: F, h_prev: &[F], inp: Inputs<'_, F>, h: &mut [F], d: &mut [F]) {
         let n = h.len();
         if n < 8 {
@@ -52,8 +52,8 @@ elementwise! {
             return;
         }
         #[cfg(target_arch = "x86_64")]
-        if n >= 16 && crate::pvrnn::gemm::has_avx512() {
-            // SAFETY: the CPU has AVX-512F (checked above) and AVX2+FMA (this build).
+        if n >= 16 && crate::pvrnn::gemm::has_avx512() && super::fastmath::has_avx2_fma() {
+            // SAFETY: the CPU has AVX-512F, AVX2 and FMA (checked above).
             return unsafe { leaky_step16(keep, inv, h_prev, inp, h, d) };
         }
         leaky_blocks::<F, 8>(keep, inv, h_prev, inp, h, d)

@@ -166,8 +166,8 @@ pub fn has_avx2_fma() -> bool {
 /// In-place tanh of an f32 slice.
 pub fn tanh_f32(x: &mut [f32]) {
     #[cfg(target_arch = "x86_64")]
-    if x.len() >= 16 && super::gemm::has_avx512() {
-        // SAFETY: the CPU supports AVX-512F (checked above), hence AVX2 and FMA.
+    if x.len() >= 16 && super::gemm::has_avx512() && has_avx2_fma() {
+        // SAFETY: the CPU supports AVX-512F, AVX2 and FMA (checked above).
         return unsafe { tanh_avx512(x) };
     }
     #[cfg(target_arch = "x86_64")]
@@ -181,8 +181,8 @@ pub fn tanh_f32(x: &mut [f32]) {
 /// In-place exp of an f32 slice (inputs clamped to [-104, 89], where f32 exp is 0 or inf).
 pub fn exp_f32(x: &mut [f32]) {
     #[cfg(target_arch = "x86_64")]
-    if x.len() >= 16 && super::gemm::has_avx512() {
-        // SAFETY: the CPU supports AVX-512F (checked above), hence AVX2 and FMA.
+    if x.len() >= 16 && super::gemm::has_avx512() && has_avx2_fma() {
+        // SAFETY: the CPU supports AVX-512F, AVX2 and FMA (checked above).
         return unsafe { exp_avx512(x) };
     }
     #[cfg(target_arch = "x86_64")]

@@ -33,7 +33,7 @@ pub fn check<F>(m: usize, k: usize, n: usize, x: &Strided<F>, w: &[F], y: &[F]) 
 
 /// Rows of W per chunk of a long reduction (weight gradients sum over all rows): the chunk stays
 /// in L1/L2 while every tile of Y passes over it.
-const KC: usize = 256;
+pub const KC: usize = 256;
 
 /// The (k0, kc) chunks of a k-long reduction, in order; one empty chunk when k = 0 (so that
 /// beta still scales Y). Each kernel applies beta in the first chunk and accumulates after it.

@@ -57,7 +57,7 @@ pub const LIFT: f64 = 0.12;
 /// Swing amplitude (peak to peak) and period in control steps.
 pub const SWING_PP: f64 = 0.10;
 pub const SWING_PERIOD: usize = 12;
-/// The object's centre (x, y) while swinging (at the lift height).
+/// The object's centre (x, y) while swinging (at [`SWING_LIFT`] above its rest height).
 pub const SWING_XY: [f64; 2] = [0.30, 0.0];
 /// The object's centre this far above its rest height in the middle of the swing: 3 cm below
 /// [`LIFT`] (swinging about the lift height ran the shoulders into their limits at the top of
