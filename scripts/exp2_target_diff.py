@@ -36,10 +36,7 @@ def main(argv=None) -> int:
     lo, hi = np.asarray(sc["lo"]), np.asarray(sc["hi"])
     data = hl.teaching_data()
     starts = np.asarray(data["object_start"])
-    rng = np.random.default_rng(a.seed + 2000)  # exp2a's draws: (goal, object) per place trial
-    for _ in range(a.trial + 1):
-        g = float(rng.uniform(-1, 1))
-        xy = rng.uniform(starts.min(0), starts.max(0))
+    g, xy = exp2a.place_draws(np.random.default_rng(a.seed + 2000), starts, a.trial + 1)[-1]
     teacher = hw.teach(xy, g)
     res = hl.run_closed_loop(exp2a._planner(net, 100, a.seed + a.trial), hw.Humanoid(xy, g), g, lo, hi,
                              steps=a.steps, settle_steps=0, target_offset=hl.squeeze_offset_from_data(data))

@@ -301,7 +301,7 @@ fn output<F: Real>(arch: &Arch, w: &[F], tape: &mut Tape<F>) {
         F::one(),
         &mut tape.logits,
     );
-    let lse = tape.want_lse.then_some(&mut tape.lse[..]);
+    let lse = (!tape.partial).then_some(&mut tape.lse[..]);
     let spans = tape.partial.then_some(&tape.out_span[..]);
     softmax_blocks(arch.bins, units, &tape.logits, &mut tape.x, lse, spans);
 }

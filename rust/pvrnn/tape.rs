@@ -65,11 +65,11 @@ pub struct Tape<F> {
     pub batch: usize,
     /// Whether row 0 is the sequence's first step (prior N(0, 1), KL weight w1).
     pub initial: bool,
-    /// Whether the forward pass writes `lse` (the reconstruction error's value needs it, its
-    /// gradient does not: the planning engine turns it off except on a call's last iteration).
-    pub want_lse: bool,
-    /// Whether the passes compute only each row's [`Tape::out_span`] of the output: the
-    /// softmax forwards, the output error backwards. Outside the spans `x` and `go` are stale.
+    /// Whether the passes compute only what the objective's gradient reads: each row's
+    /// [`Tape::out_span`] of the output (the softmax forwards, the output error backwards) and
+    /// no `lse` (the reconstruction error's value needs it, its gradient does not). Outside the
+    /// spans `x` and `go` are stale. The planning engine turns it on for every iteration but a
+    /// call's scored last one.
     pub partial: bool,
     /// Per row, the output units the objective reads (default all): the planner's rows need
     /// only their masked blocks (and the TTM's marker block).
@@ -124,7 +124,6 @@ impl<F: Real> Tape<F> {
             steps,
             batch,
             initial: true,
-            want_lse: true,
             partial: false,
             out_span: vec![0..arch.units(); rows],
             layers,

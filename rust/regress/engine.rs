@@ -306,9 +306,8 @@ impl Regressor {
         let mut result = None;
         for it in 0..n_iter {
             let last = it + 1 == n_iter || deadline.is_some_and(|d| Instant::now() >= d);
-            // only the last iteration is scored (collect), so only it needs the log-sum-exps
-            self.tape.want_lse = last;
-            // the scored iteration decodes every output; the others compute what F_plan reads
+            // the scored (last) iteration decodes every output and needs the log-sum-exps; the
+            // others compute only what the gradient of F_plan reads
             self.tape.partial = !last;
             self.tape.fill_noise(&mut self.rng, 1.0);
             forward_posterior(&self.arch, &self.wt, &self.latent, &mut self.tape);

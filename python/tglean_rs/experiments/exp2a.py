@@ -41,6 +41,13 @@ def _planner(net, iterations, seed, head_weight: float = 1.0):
                              marker_dim=hl.MARKER_DIM, dim_weights=hl.dim_weights(head_weight))
 
 
+def place_draws(rng: np.random.Generator, starts: np.ndarray, n: int):
+    """The place trials' (g_alpha, object xy), drawn in order from ``rng``: the goal uniform on
+    [-1, 1], the object uniform in the box of the teaching starts ``starts`` (n, 2)."""
+    lo, hi = starts.min(0), starts.max(0)
+    return [(float(rng.uniform(-1, 1)), rng.uniform(lo, hi)) for _ in range(n)]
+
+
 def swing_nrmsd(joints: np.ndarray, teach_raw: np.ndarray, rng_lo: np.ndarray, rng_hi: np.ndarray,
                 rows=SWING_ROWS):
     """(NRMSD to the closest teaching trajectory, its index) for measured ``joints`` (>= 100, 14)
@@ -125,13 +132,12 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
     hold = hold_gain * hl.squeeze_offset_from_data(data) if hold_gain else None
     rng = np.random.default_rng(seed + 2000)
     s_lo, s_hi = starts.min(0), starts.max(0)
+    draws = place_draws(rng, starts, n_place)
 
     rows, timings, traces = [], [], {}
     gif_path = None
     place_err = []
-    for k in range(n_place):
-        g = float(rng.uniform(-1, 1))
-        xy = rng.uniform(s_lo, s_hi)
+    for k, (g, xy) in enumerate(draws):
         w = hw.Humanoid(xy, g)
         frames = [] if (gif and k == 0) else None
         t0 = time.time()
