@@ -4,11 +4,14 @@
 use std::sync::OnceLock;
 
 use tglean_rs::world::humanoid::dataset::{generate, Dataset, GenConfig, N_DIMS, REST_SPEED};
-use tglean_rs::world::humanoid::robot::{forward_kinematics, JOINTS, N_CMD, N_JOINTS};
+use tglean_rs::world::humanoid::robot::{
+    forward_kinematics, JOINTS, LEFT_ARM, N_CMD, N_JOINTS, RIGHT_ARM,
+};
 use tglean_rs::world::humanoid::scene::{rest_z_table, GOAL_X};
 use tglean_rs::world::humanoid::sim::HOME;
 use tglean_rs::world::humanoid::teacher::{
-    run_episode, SEQ_LEN, SWING_CARRY_END, SWING_PP, SWING_XY,
+    run_episode, LIFT_END, LIFT_START, SEQ_LEN, SWING_CARRY_END, SWING_PP, SWING_XY,
+    WRIST_YAW_CARRY,
 };
 use tglean_rs::world::humanoid::{Goal, HumanoidWorld, WorldConfig};
 use tglean_rs::Error;
@@ -115,10 +118,9 @@ fn every_swing_is_about_the_same_point() {
             t.episode.object_start
         );
     }
-    // the joints of the swinging phase: each swing's RMS difference to the closest other one,
-    // in rad. (Not to every other one: the arm on the object's side keeps the IK branch it
-    // grasped with, so there are three swing postures, for objects on the left, in the middle
-    // and on the right; the metric compares with the closest teaching swing.)
+    // the joints of the swinging phase: each swing's RMS difference to the closest other one
+    // (what the spec's metric compares with) and to the farthest, in rad. Every arm swings in
+    // the same IK branch, so the farthest is close too.
     let rms = |a: &[[f64; N_DIMS]], b: &[[f64; N_DIMS]]| {
         let mut ss = 0.0;
         for r in rows.clone() {
@@ -128,23 +130,69 @@ fn every_swing_is_about_the_same_point() {
         }
         (ss / (rows.len() * N_CMD) as f64).sqrt()
     };
-    let mut worst: f64 = 0.0;
+    let (mut worst, mut farthest): (f64, f64) = (0.0, 0.0);
     for (i, a) in swings.iter().enumerate() {
-        let closest = swings
+        let others: Vec<f64> = swings
             .iter()
             .enumerate()
             .filter(|(k, _)| *k != i)
             .map(|(_, b)| rms(&a.raw, &b.raw))
-            .fold(f64::INFINITY, f64::min);
-        worst = worst.max(closest);
+            .collect();
+        worst = worst.max(others.iter().copied().fold(f64::INFINITY, f64::min));
+        farthest = farthest.max(others.iter().copied().fold(0.0, f64::max));
     }
     eprintln!(
-        "largest RMS joint difference of a swinging phase to the closest other: {worst:.4} rad"
+        "RMS joint difference of a swinging phase: to the closest other at most {worst:.4} rad, \
+         to the farthest {farthest:.4} rad"
     );
     assert!(
         worst < 0.05,
         "a swinging phase is {worst:.4} rad RMS from every other"
     );
+    assert!(
+        farthest < 0.15,
+        "two swinging phases are {farthest:.4} rad RMS apart (two IK branches?)"
+    );
+}
+
+/// The lift keeps one IK branch: both wrists end it with the carry yaw's sign, and teaching
+/// trajectories from nearby object positions (within 3 cm) stay close through the lift (left
+/// to the solver, the arm on the object's side flipped to the mirrored branch, and nearby
+/// starts ended up to 2.1 rad apart).
+#[test]
+fn the_lift_keeps_one_ik_branch() {
+    let ds = dataset();
+    // targets[k] is the command of step k + 1: the steps of the lift
+    let lift = LIFT_START - 1..LIFT_END;
+    for t in &ds.trajectories {
+        let top = &t.episode.targets[lift.end - 1];
+        for arm in [LEFT_ARM, RIGHT_ARM] {
+            assert!(
+                top[arm + 4] * WRIST_YAW_CARRY > 0.0,
+                "start {:?}: wrist yaw {:.2} at the top of the lift is in the mirrored branch",
+                t.episode.object_start,
+                top[arm + 4]
+            );
+        }
+    }
+    let (mut pairs, mut worst): (usize, f64) = (0, 0.0);
+    for (i, a) in ds.trajectories.iter().enumerate() {
+        for b in &ds.trajectories[i + 1..] {
+            let (sa, sb) = (a.episode.object_start, b.episode.object_start);
+            if (sa[0] - sb[0]).hypot(sa[1] - sb[1]) > 0.03 {
+                continue;
+            }
+            pairs += 1;
+            for r in lift.clone() {
+                for j in 0..N_CMD {
+                    worst = worst.max((a.episode.targets[r][j] - b.episode.targets[r][j]).abs());
+                }
+            }
+        }
+    }
+    eprintln!("{pairs} pairs of starts within 3 cm: lift targets at most {worst:.3} rad apart");
+    assert!(pairs >= 10, "only {pairs} nearby pairs");
+    assert!(worst < 0.5, "nearby starts lift {worst:.3} rad apart");
 }
 
 #[test]

@@ -5,8 +5,10 @@
 //! The hip angles are fixed by the caller (the teacher chooses them); the solver moves the six
 //! joints of one arm to put the palm centre at a target point with the palm normal and finger
 //! direction near target directions. The residual is
-//! `[w_pos (p - p*), w_normal (n - n*), w_finger (f - f*), w_rest (q - q_rest)]`; the last
-//! term is a weak pull toward a rest posture that resolves the arm's redundancy smoothly.
+//! `[w_pos (p - p*), w_normal (n - n*), w_finger (f - f*), w_rest (q - q_rest),
+//! w_wrist (q_wrist_yaw - wrist_rest)]`; the fourth term is a weak pull toward a rest posture
+//! that resolves the arm's redundancy smoothly, the last an optional pull of the wrist yaw that
+//! picks one of two mirrored solutions where the solver would otherwise choose by chance.
 //! Joint limits are enforced by clamping after each step. The result is used as motor targets
 //! (the solver never touches the physics state).
 
@@ -34,6 +36,10 @@ pub struct IkParams {
     pub w_rest: f64,
     pub damping: f64,
     pub iterations: usize,
+    /// Weight of the wrist-yaw pull (0: off).
+    pub w_wrist: f64,
+    /// The wrist yaw the pull draws toward, radians.
+    pub wrist_rest: f64,
 }
 
 impl Default for IkParams {
@@ -45,6 +51,8 @@ impl Default for IkParams {
             w_rest: 0.002,
             damping: 1e-4,
             iterations: 60,
+            w_wrist: 0.0,
+            wrist_rest: 0.0,
         }
     }
 }
@@ -58,7 +66,7 @@ pub struct IkResult {
     pub normal_error: f64,
 }
 
-const NR: usize = 12;
+const NR: usize = 13;
 
 fn residual(
     q: &[f64; N_JOINTS],
@@ -83,6 +91,7 @@ fn residual(
     for k in 0..3 {
         r[9 + k] = p.w_rest * (q[arm + k] - rest[k]);
     }
+    r[12] = p.w_wrist * (q[arm + 4] - p.wrist_rest);
     r
 }
 

@@ -29,9 +29,16 @@
 //!   same place, wherever the object started, so the swinging phases of the teaching
 //!   trajectories agree with each other (the spec's swing metric compares a run with the
 //!   closest teaching swing: swinging about the lift point left each teaching swing 0.021
-//!   NRMSD from its closest neighbour, above the paper's 0.015; now 0.0025). The arm on the
-//!   object's side keeps the IK branch it grasped with, so there are three swing postures (object
-//!   on the left, in the middle, on the right).
+//!   NRMSD from its closest neighbour, above the paper's 0.015; now 0.0025).
+//!
+//! One IK branch: at the grasp each wrist's yaw is near 0, where the lift has two mirrored
+//! solutions (shoulder roll and wrist yaw about +0.85 or -0.85 rad at the top). Left to the
+//! solver, the arm on the object's side took the + branch for objects more than 7-9 cm off the
+//! centre line, and nearby objects could end in different branches: the teaching set was a
+//! discontinuous function of the object's position (nearby starts up to 2.1 rad apart in the
+//! lift), which the network could not follow. From the lift on, a weak pull
+//! ([`WRIST_PULL`]) draws both wrists' yaw toward [`WRIST_YAW_CARRY`], ramped in over the
+//! lift, so every arm lifts, carries and swings in the same branch.
 
 use nalgebra::Vector3;
 
@@ -114,17 +121,20 @@ pub fn hip_for(c: &Vector3<f64>) -> [f64; 2] {
 /// Solves both arms for the hand pair (c, w); `q` is the warm start and the output.
 /// Returns the larger palm position error.
 /// `fingers`: (left, right) finger directions and their weight (`None`: the default,
-/// forward and slightly down, weakly weighted).
+/// forward and slightly down, weakly weighted). `wrist`: the wrist-yaw pull (target, weight)
+/// for both arms ([`IkParams::wrist_rest`], [`IkParams::w_wrist`]).
 pub fn solve_pair(
     q: &mut [f64; N_JOINTS],
     c: &Vector3<f64>,
     w: f64,
     fingers: Option<([Vector3<f64>; 2], f64)>,
+    wrist: (f64, f64),
 ) -> f64 {
     let hip = hip_for(c);
     q[0] = hip[0];
     q[1] = hip[1];
     let mut params = IkParams::default();
+    (params.wrist_rest, params.w_wrist) = wrist;
     let (fl, fr) = match fingers {
         Some((f, weight)) => {
             params.w_finger = weight;
@@ -213,7 +223,7 @@ pub fn run_episode(world: &mut HumanoidWorld) -> Result<Episode> {
             w: r - SQUEEZE,
         },
         Key {
-            t: 39,
+            t: LIFT_END,
             c: lifted,
             w: r - SQUEEZE,
         },
@@ -298,7 +308,7 @@ pub fn run_episode(world: &mut HumanoidWorld) -> Result<Episode> {
                     (Goal::Place(_), Some(f)) if t > 59 => Some(place_fingers(f, t)),
                     _ => None,
                 };
-                let e = solve_pair(&mut q, &c, w, fingers);
+                let e = solve_pair(&mut q, &c, w, fingers, wrist_pull(t));
                 max_ik_error = max_ik_error.max(e);
                 ik_errors.push(e);
                 last_ik = q;
@@ -358,6 +368,26 @@ fn swing_point(t: usize) -> Vector3<f64> {
 /// The finger direction the IK asks for when nothing else is set: forward and slightly down.
 fn default_fingers() -> Vector3<f64> {
     Vector3::new(1.0, 0.0, -0.15).normalize()
+}
+
+/// The wrist yaw both arms carry with (the same angle is the mirrored pose), radians.
+pub const WRIST_YAW_CARRY: f64 = -0.85;
+/// Weight of the wrist-yaw pull (palm position error is weighted 1 per metre).
+pub const WRIST_PULL: f64 = 0.02;
+/// The first step of the lift (after the grasp has closed).
+pub const LIFT_START: usize = 32;
+/// The last step of the lift.
+pub const LIFT_END: usize = 39;
+
+/// The wrist-yaw pull at step `t` as (target, weight): off up to the lift's start, then
+/// toward [`WRIST_YAW_CARRY`], the target ramping from 0 (the grasp's yaw) over the lift
+/// (min-jerk) so no joint jumps.
+fn wrist_pull(t: usize) -> (f64, f64) {
+    if t <= LIFT_START {
+        return (0.0, 0.0);
+    }
+    let s = min_jerk((t - LIFT_START) as f64 / (LIFT_END - LIFT_START) as f64);
+    (WRIST_YAW_CARRY * s, WRIST_PULL)
 }
 
 /// Putting down (t > 59): the finger directions pulled back to the grasp's, `weight`
