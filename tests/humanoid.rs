@@ -10,7 +10,7 @@ use tglean_rs::world::humanoid::robot::{
 use tglean_rs::world::humanoid::scene::{rest_z_table, GOAL_X};
 use tglean_rs::world::humanoid::sim::HOME;
 use tglean_rs::world::humanoid::teacher::{
-    run_episode, LIFT_END, LIFT_START, SEQ_LEN, SWING_CARRY_END, SWING_PP, SWING_XY,
+    run_episode, APPROACH_END, LIFT_END, SEQ_LEN, SWING_CARRY_END, SWING_PP, SWING_XY,
     WRIST_YAW_CARRY,
 };
 use tglean_rs::world::humanoid::{Goal, HumanoidWorld, WorldConfig};
@@ -155,24 +155,27 @@ fn every_swing_is_about_the_same_point() {
     );
 }
 
-/// The lift keeps one IK branch: both wrists end it with the carry yaw's sign, and teaching
-/// trajectories from nearby object positions (within 3 cm) stay close through the lift (left
-/// to the solver, the arm on the object's side flipped to the mirrored branch, and nearby
-/// starts ended up to 2.1 rad apart).
+/// The arms keep one IK branch: both wrists' yaw has the carry yaw's sign above the object (end
+/// of the approach) and at the top of the lift, and teaching trajectories from nearby object
+/// positions (within 3 cm) stay close from home to the top of the lift (left to the solver, the
+/// arm on the object's side took the mirrored branch, and nearby starts ended up to 1.5 rad
+/// apart in the approach and 2.1 rad in the lift).
 #[test]
-fn the_lift_keeps_one_ik_branch() {
+fn the_arms_keep_one_ik_branch() {
     let ds = dataset();
-    // targets[k] is the command of step k + 1: the steps of the lift
-    let lift = LIFT_START - 1..LIFT_END;
+    // targets[k] is the command of step k + 1: steps 1 to the top of the lift
+    let rows = 0..LIFT_END;
     for t in &ds.trajectories {
-        let top = &t.episode.targets[lift.end - 1];
-        for arm in [LEFT_ARM, RIGHT_ARM] {
-            assert!(
-                top[arm + 4] * WRIST_YAW_CARRY > 0.0,
-                "start {:?}: wrist yaw {:.2} at the top of the lift is in the mirrored branch",
-                t.episode.object_start,
-                top[arm + 4]
-            );
+        for step in [APPROACH_END, LIFT_END] {
+            let q = &t.episode.targets[step - 1];
+            for arm in [LEFT_ARM, RIGHT_ARM] {
+                assert!(
+                    q[arm + 4] * WRIST_YAW_CARRY > 0.0,
+                    "start {:?}: wrist yaw {:.2} at step {step} is in the mirrored branch",
+                    t.episode.object_start,
+                    q[arm + 4]
+                );
+            }
         }
     }
     let (mut pairs, mut worst): (usize, f64) = (0, 0.0);
@@ -183,16 +186,16 @@ fn the_lift_keeps_one_ik_branch() {
                 continue;
             }
             pairs += 1;
-            for r in lift.clone() {
+            for r in rows.clone() {
                 for j in 0..N_CMD {
                     worst = worst.max((a.episode.targets[r][j] - b.episode.targets[r][j]).abs());
                 }
             }
         }
     }
-    eprintln!("{pairs} pairs of starts within 3 cm: lift targets at most {worst:.3} rad apart");
+    eprintln!("{pairs} pairs of starts within 3 cm: targets up to the lift's top at most {worst:.3} rad apart");
     assert!(pairs >= 10, "only {pairs} nearby pairs");
-    assert!(worst < 0.5, "nearby starts lift {worst:.3} rad apart");
+    assert!(worst < 0.5, "nearby starts are {worst:.3} rad apart");
 }
 
 #[test]

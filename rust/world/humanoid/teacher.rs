@@ -31,14 +31,15 @@
 //!   closest teaching swing: swinging about the lift point left each teaching swing 0.021
 //!   NRMSD from its closest neighbour, above the paper's 0.015; now 0.0025).
 //!
-//! One IK branch: at the grasp each wrist's yaw is near 0, where the lift has two mirrored
-//! solutions (shoulder roll and wrist yaw about +0.85 or -0.85 rad at the top). Left to the
-//! solver, the arm on the object's side took the + branch for objects more than 7-9 cm off the
-//! centre line, and nearby objects could end in different branches: the teaching set was a
-//! discontinuous function of the object's position (nearby starts up to 2.1 rad apart in the
-//! lift), which the network could not follow. From the lift on, a weak pull
-//! ([`WRIST_PULL`]) draws both wrists' yaw toward [`WRIST_YAW_CARRY`], ramped in over the
-//! lift, so every arm lifts, carries and swings in the same branch.
+//! One IK branch: with the palm normals along the hand pair's axis, each arm has two mirrored
+//! IK solutions (shoulder roll and wrist yaw of opposite signs), which meet near wrist yaw 0
+//! (at the grasp). Left to the solver, the branch an arm took in the approach and again in the
+//! lift depended on where the object was (the arm on the object's side took the + branch for
+//! objects more than 7-9 cm off the centre line, with a ragged boundary), so the teaching set
+//! was a discontinuous function of the object's position (nearby starts up to 1.5 rad apart in
+//! the approach and 2.1 rad in the lift), which the network could not follow. A weak pull
+//! ([`WRIST_PULL`]) draws both wrists' yaw toward [`WRIST_YAW_CARRY`] throughout, ramped in with
+//! the approach, so every arm approaches, lifts, carries and swings in the same branch.
 
 use nalgebra::Vector3;
 
@@ -208,7 +209,7 @@ pub fn run_episode(world: &mut HumanoidWorld) -> Result<Episode> {
     let lifted = o + Vector3::new(0.0, 0.0, LIFT);
     let mut keys = vec![
         Key {
-            t: 17,
+            t: APPROACH_END,
             c: pre,
             w: r + OPEN,
         },
@@ -374,19 +375,16 @@ fn default_fingers() -> Vector3<f64> {
 pub const WRIST_YAW_CARRY: f64 = -0.85;
 /// Weight of the wrist-yaw pull (palm position error is weighted 1 per metre).
 pub const WRIST_PULL: f64 = 0.02;
-/// The first step of the lift (after the grasp has closed).
-pub const LIFT_START: usize = 32;
+/// The last step of the approach (the hands open, 8 cm above the object).
+pub const APPROACH_END: usize = 17;
 /// The last step of the lift.
 pub const LIFT_END: usize = 39;
 
-/// The wrist-yaw pull at step `t` as (target, weight): off up to the lift's start, then
-/// toward [`WRIST_YAW_CARRY`], the target ramping from 0 (the grasp's yaw) over the lift
-/// (min-jerk) so no joint jumps.
+/// The wrist-yaw pull at step `t` as (target, weight): toward [`WRIST_YAW_CARRY`] for the
+/// whole IK-driven episode, the target ramping in from 0 (home's yaw) with the approach's
+/// home-to-target blend (min-jerk over steps 2-17), so no joint jumps.
 fn wrist_pull(t: usize) -> (f64, f64) {
-    if t <= LIFT_START {
-        return (0.0, 0.0);
-    }
-    let s = min_jerk((t - LIFT_START) as f64 / (LIFT_END - LIFT_START) as f64);
+    let s = min_jerk(t.saturating_sub(2) as f64 / (APPROACH_END - 2) as f64);
     (WRIST_YAW_CARRY * s, WRIST_PULL)
 }
 
