@@ -85,8 +85,9 @@ fn teacher_starts_at_home_and_moves_smoothly() {
 
 /// Every swing happens about the same point (rows after the carry): the object stays within
 /// 2 cm of [`SWING_XY`] in (x, y) and goes up and down by about [`SWING_PP`], wherever it
-/// started; and each swinging phase's joint angles agree with those of another swing from a
-/// different start (the spec's swing metric compares with the closest teaching swing).
+/// started; each swinging phase's joint angles agree with those of another swing from a
+/// different start (the spec's swing metric compares with the closest teaching swing), and
+/// with every other swing's (one IK branch: one swing posture).
 #[test]
 fn every_swing_is_about_the_same_point() {
     let ds = dataset();
@@ -159,7 +160,7 @@ fn every_swing_is_about_the_same_point() {
 /// of the approach) and at the top of the lift, and teaching trajectories from nearby object
 /// positions (within 3 cm) stay close from home to the top of the lift (left to the solver, the
 /// arm on the object's side took the mirrored branch, and nearby starts ended up to 1.5 rad
-/// apart in the approach and 2.1 rad in the lift).
+/// apart before the lift and 2.1 rad in it).
 #[test]
 fn the_arms_keep_one_ik_branch() {
     let ds = dataset();
@@ -193,7 +194,10 @@ fn the_arms_keep_one_ik_branch() {
             }
         }
     }
-    eprintln!("{pairs} pairs of starts within 3 cm: targets up to the lift's top at most {worst:.3} rad apart");
+    eprintln!(
+        "{pairs} pairs of starts within 3 cm: targets up to the lift's top at most \
+         {worst:.3} rad apart"
+    );
     assert!(pairs >= 10, "only {pairs} nearby pairs");
     assert!(worst < 0.5, "nearby starts are {worst:.3} rad apart");
 }

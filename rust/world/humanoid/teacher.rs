@@ -29,15 +29,16 @@
 //!   same place, wherever the object started, so the swinging phases of the teaching
 //!   trajectories agree with each other (the spec's swing metric compares a run with the
 //!   closest teaching swing: swinging about the lift point left each teaching swing 0.021
-//!   NRMSD from its closest neighbour, above the paper's 0.015; now 0.0025).
+//!   NRMSD from its closest neighbour, above the paper's 0.015; about one point 0.0025, and
+//!   0.0013 with the arms in one IK branch, below).
 //!
 //! One IK branch: with the palm normals along the hand pair's axis, each arm has two mirrored
 //! IK solutions (shoulder roll and wrist yaw of opposite signs), which meet near wrist yaw 0
 //! (at the grasp). Left to the solver, the branch an arm took in the approach and again in the
 //! lift depended on where the object was (the arm on the object's side took the + branch for
 //! objects more than 7-9 cm off the centre line, with a ragged boundary), so the teaching set
-//! was a discontinuous function of the object's position (nearby starts up to 1.5 rad apart in
-//! the approach and 2.1 rad in the lift), which the network could not follow. A weak pull
+//! was a discontinuous function of the object's position (nearby starts up to 1.5 rad apart
+//! before the lift and 2.1 rad in it), which the network could not follow. A weak pull
 //! ([`WRIST_PULL`]) draws both wrists' yaw toward [`WRIST_YAW_CARRY`] throughout, ramped in with
 //! the approach, so every arm approaches, lifts, carries and swings in the same branch.
 
@@ -51,6 +52,15 @@ use super::robot::{
 use super::scene::{goal_xy, rest_z_platform, OBJ_HALF_HEIGHT, OBJ_RADIUS, TABLE_TOP};
 use super::sim::{Goal, HumanoidWorld, Observation, HOME};
 use crate::error::Result;
+
+/// The wrist yaw both arms carry with (the same angle is the mirrored pose), radians.
+pub const WRIST_YAW_CARRY: f64 = -0.85;
+/// Weight of the wrist-yaw pull (palm position error is weighted 1 per metre).
+pub const WRIST_PULL: f64 = 0.02;
+/// The last step of the approach (the hands open, 8 cm above the object).
+pub const APPROACH_END: usize = 17;
+/// The last step of the lift.
+pub const LIFT_END: usize = 39;
 
 /// Rows per teaching trajectory (row 0 = the initial state, then one row per control step).
 pub const SEQ_LEN: usize = 100;
@@ -313,11 +323,11 @@ pub fn run_episode(world: &mut HumanoidWorld) -> Result<Episode> {
                 max_ik_error = max_ik_error.max(e);
                 ik_errors.push(e);
                 last_ik = q;
-                if t <= 17 {
+                if t <= APPROACH_END {
                     // rows 0-2 hold home: s = 0 up to t = 2 (`t - 2` in usize wrapped at t = 1
                     // and sent the full approach posture for one step: a jerk in every
                     // trajectory of the session 1-5 datasets)
-                    let s = min_jerk(t.saturating_sub(2) as f64 / 15.0);
+                    let s = min_jerk(t.saturating_sub(2) as f64 / (APPROACH_END - 2) as f64);
                     std::array::from_fn(|i| HOME[i] + (q[i] - HOME[i]) * s)
                 } else {
                     q
@@ -370,15 +380,6 @@ fn swing_point(t: usize) -> Vector3<f64> {
 fn default_fingers() -> Vector3<f64> {
     Vector3::new(1.0, 0.0, -0.15).normalize()
 }
-
-/// The wrist yaw both arms carry with (the same angle is the mirrored pose), radians.
-pub const WRIST_YAW_CARRY: f64 = -0.85;
-/// Weight of the wrist-yaw pull (palm position error is weighted 1 per metre).
-pub const WRIST_PULL: f64 = 0.02;
-/// The last step of the approach (the hands open, 8 cm above the object).
-pub const APPROACH_END: usize = 17;
-/// The last step of the lift.
-pub const LIFT_END: usize = 39;
 
 /// The wrist-yaw pull at step `t` as (target, weight): toward [`WRIST_YAW_CARRY`] for the
 /// whole IK-driven episode, the target ramping in from 0 (home's yaw) with the approach's
