@@ -55,11 +55,12 @@ fn teacher_places_within_2cm_and_swings_keep_the_grasp() {
     );
 }
 
-/// Rows 0-2 hold home (the teacher's timing) and no joint turns by more than 0.5 rad in one
-/// 0.1 s step anywhere. The session 1-5 teacher sent the full approach posture at t = 1 (a
-/// wrapped `t - 2`), a 0.4 rad mean jerk of every trajectory that the trained networks learned
-/// and that knocked the object over in closed-loop runs; and it switched the put-down wrist
-/// constraint on in one step (0.70 rad).
+/// Rows 0-2 hold home (the teacher's timing) and no joint turns by more than 0.4 rad in one
+/// 0.1 s step anywhere (0.27 on this set; 0.42 before the arms kept one IK branch, when an arm
+/// switching branch swung through). The session 1-5 teacher sent the full approach posture at
+/// t = 1 (a wrapped `t - 2`), a 0.4 rad mean jerk of every trajectory that the trained networks
+/// learned and that knocked the object over in closed-loop runs; and it switched the put-down
+/// wrist constraint on in one step (0.70 rad).
 #[test]
 fn teacher_starts_at_home_and_moves_smoothly() {
     let ds = dataset();
@@ -80,7 +81,7 @@ fn teacher_starts_at_home_and_moves_smoothly() {
         }
     }
     eprintln!("largest joint change in one step: {worst:.3} rad");
-    assert!(worst < 0.5, "a joint turned {worst:.3} rad in one step");
+    assert!(worst < 0.4, "a joint turned {worst:.3} rad in one step");
 }
 
 /// Every swing happens about the same point (rows after the carry): the object stays within
