@@ -5,7 +5,7 @@ use std::sync::OnceLock;
 
 use tglean_rs::world::humanoid::dataset::{generate, Dataset, GenConfig, N_DIMS, REST_SPEED};
 use tglean_rs::world::humanoid::robot::{
-    forward_kinematics, JOINTS, LEFT_ARM, N_CMD, N_JOINTS, RIGHT_ARM,
+    forward_kinematics, JOINTS, LEFT_ARM, N_CMD, N_JOINTS, RIGHT_ARM, WRIST_YAW,
 };
 use tglean_rs::world::humanoid::scene::{rest_z_table, GOAL_X};
 use tglean_rs::world::humanoid::sim::HOME;
@@ -172,10 +172,10 @@ fn the_arms_keep_one_ik_branch() {
             let q = &t.episode.targets[step - 1];
             for arm in [LEFT_ARM, RIGHT_ARM] {
                 assert!(
-                    q[arm + 4] * WRIST_YAW_CARRY > 0.0,
+                    q[arm + WRIST_YAW] * WRIST_YAW_CARRY > 0.0,
                     "start {:?}: wrist yaw {:.2} at step {step} is in the mirrored branch",
                     t.episode.object_start,
-                    q[arm + 4]
+                    q[arm + WRIST_YAW]
                 );
             }
         }

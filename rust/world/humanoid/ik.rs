@@ -14,7 +14,7 @@
 
 use nalgebra::{SMatrix, SVector, Vector3};
 
-use super::robot::{clamp_to_limits, forward_kinematics, palm_frame, N_JOINTS};
+use super::robot::{clamp_to_limits, forward_kinematics, palm_frame, N_JOINTS, WRIST_YAW};
 
 /// What one hand should do.
 #[derive(Debug, Clone, Copy)]
@@ -91,7 +91,7 @@ fn residual(
     for k in 0..3 {
         r[9 + k] = p.w_rest * (q[arm + k] - rest[k]);
     }
-    r[12] = p.w_wrist * (q[arm + 4] - p.wrist_rest);
+    r[12] = p.w_wrist * (q[arm + WRIST_YAW] - p.wrist_rest);
     r
 }
 

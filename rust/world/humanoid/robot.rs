@@ -28,6 +28,8 @@ pub const HEAD_TILT: usize = 15;
 pub const LEFT_ARM: usize = 2;
 /// First joint of the right arm.
 pub const RIGHT_ARM: usize = 8;
+/// The wrist yaw's place among an arm's six joints (`LEFT_ARM + WRIST_YAW` is the left one).
+pub const WRIST_YAW: usize = 4;
 
 /// World position of the fixed base (the hip joints' centre), metres.
 pub const BASE: [f64; 3] = [-0.10, 0.0, 0.02];

@@ -327,7 +327,7 @@ pub fn run_episode(world: &mut HumanoidWorld) -> Result<Episode> {
                     // rows 0-2 hold home: s = 0 up to t = 2 (`t - 2` in usize wrapped at t = 1
                     // and sent the full approach posture for one step: a jerk in every
                     // trajectory of the session 1-5 datasets)
-                    let s = min_jerk(t.saturating_sub(2) as f64 / (APPROACH_END - 2) as f64);
+                    let s = approach_blend(t);
                     std::array::from_fn(|i| HOME[i] + (q[i] - HOME[i]) * s)
                 } else {
                     q
@@ -381,12 +381,17 @@ fn default_fingers() -> Vector3<f64> {
     Vector3::new(1.0, 0.0, -0.15).normalize()
 }
 
+/// The approach's home-to-target blend at step `t`: 0 up to step 2, min-jerk to 1 at
+/// [`APPROACH_END`].
+fn approach_blend(t: usize) -> f64 {
+    min_jerk(t.saturating_sub(2) as f64 / (APPROACH_END - 2) as f64)
+}
+
 /// The wrist-yaw pull at step `t` as (target, weight): toward [`WRIST_YAW_CARRY`] for the
-/// whole IK-driven episode, the target ramping in from 0 (home's yaw) with the approach's
-/// home-to-target blend (min-jerk over steps 2-17), so no joint jumps.
+/// whole IK-driven episode, the target ramping in from 0 (home's yaw) with
+/// [`approach_blend`], so no joint jumps.
 fn wrist_pull(t: usize) -> (f64, f64) {
-    let s = min_jerk(t.saturating_sub(2) as f64 / (APPROACH_END - 2) as f64);
-    (WRIST_YAW_CARRY * s, WRIST_PULL)
+    (WRIST_YAW_CARRY * approach_blend(t), WRIST_PULL)
 }
 
 /// Putting down (t > 59): the finger directions pulled back to the grasp's, `weight`
