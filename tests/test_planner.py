@@ -242,3 +242,16 @@ def test_dim_weights_scale_each_dims_reconstruction_error(our_net):
             Planner(our_net, dim_weights=bad)
     with pytest.raises(ValueError, match="dim_weights"):
         GoalInferencer(our_net, dim_weights=[1.0])
+
+
+def test_restarts_let_goal_inference_leave_the_reaching_basin(our_net):
+    # The teaching cw row observed: warm-started samples stay in the default (reaching) basin
+    # while the loop is observed (4 samples x 200 iterations: "reach" at the end for 6 of 6
+    # seeds without restarts, session 9); one fresh sample per step finds the cycle.
+    cw = np.ascontiguousarray(mobile2d.dataset("a")[26, :, :2])
+    for seed in (0, 3):
+        gi = GoalInferencer(our_net, iterations=200, samples=4, restarts=1, seed=seed)
+        cats = [r.category for r in gi.run(cw)]
+        assert cats[-10:] == ["cw"] * 10, (seed, cats)
+    with pytest.raises(ValueError, match="restarts"):
+        GoalInferencer(our_net, samples=2, restarts=2)

@@ -175,6 +175,7 @@ class GoalInferencer:
         time_budget: Optional[float] = None,
         calibrated_decode: bool = False,
         dim_weights: Optional[Sequence[float]] = None,
+        restarts: int = 0,
     ) -> None: ...
     def step(
         self,

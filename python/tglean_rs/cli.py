@@ -229,7 +229,8 @@ def _experiment(name: str):
         for n in names:
             mod = importlib.import_module(f"tglean_rs.experiments.{n}")
             kw = {}
-            for k in ("epochs", "iterations", "seeds", "goals", "samples", "networks", "cycles", "smooth", "calibrated"):
+            for k in ("epochs", "iterations", "seeds", "goals", "samples", "networks", "cycles", "smooth", "calibrated",
+                      "restarts", "seed_base"):
                 v = getattr(args, k, None)
                 if v is not None and k in (mod.FULL if hasattr(mod, "FULL") else {}):
                     kw[k] = v
@@ -266,6 +267,11 @@ def _add_experiment(subparsers: argparse._SubParsersAction, name: str, help_: st
     if name == "exp1c":
         p.add_argument("--samples", type=int, default=None,
                        help="posterior samples per step, the best by free energy reported (1C, full default 8)")
+        p.add_argument("--restarts", type=int, default=None,
+                       help="samples restarted from A = 0 at each step, the previous step's worst (default 1; "
+                            "0 = all warm-started)")
+        p.add_argument("--seed-base", dest="seed_base", type=int, default=None,
+                       help="the inferencer of trajectory k is seeded SEED_BASE + k (default 0)")
     if name in ("exp1a", "exp1b", "exp1"):
         p.add_argument("--smooth", action=argparse.BooleanOptionalAction, default=None,
                        help="execute the smoothed plan (the reference scripts' blend of the last 3 plans; "

@@ -175,6 +175,7 @@ fn make_config(
     time_budget: Option<f64>,
     calibrated_decode: bool,
     dim_weights: Option<Vec<f64>>,
+    restarts: usize,
 ) -> RegressConfig {
     RegressConfig {
         window,
@@ -192,6 +193,7 @@ fn make_config(
         time_budget,
         calibrated_decode,
         dim_weights,
+        restarts,
     }
 }
 
@@ -264,6 +266,7 @@ impl PyPlanner {
             time_budget,
             calibrated_decode,
             dim_weights,
+            0,
         );
         Ok(Self {
             inner: Planner::new(&network.inner, cfg, roles)
@@ -332,7 +335,8 @@ impl PyPlanner {
     }
 }
 
-/// Goal inference from observed sensory dims only (paper Sec. 3.4).
+/// Goal inference from observed sensory dims only (paper Sec. 3.4). `restarts` samples (the
+/// previous step's worst by free energy, never its best) start each step afresh from A = 0.
 #[pyclass(name = "GoalInferencer", module = "tglean_rs._core")]
 pub struct PyGoalInferencer {
     inner: GoalInferencer,
@@ -341,7 +345,7 @@ pub struct PyGoalInferencer {
 #[pymethods]
 impl PyGoalInferencer {
     #[new]
-    #[pyo3(signature = (network, window = 70, iterations = 500, lr = 0.04, samples = 1, seed = 0, kappa = None, distal_threshold = 0.5, observed_dims = None, goal_dims = None, marker_dim = None, time_budget = None, calibrated_decode = false, dim_weights = None))]
+    #[pyo3(signature = (network, window = 70, iterations = 500, lr = 0.04, samples = 1, seed = 0, kappa = None, distal_threshold = 0.5, observed_dims = None, goal_dims = None, marker_dim = None, time_budget = None, calibrated_decode = false, dim_weights = None, restarts = 0))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         network: &PyNetwork,
@@ -358,6 +362,7 @@ impl PyGoalInferencer {
         time_budget: Option<f64>,
         calibrated_decode: bool,
         dim_weights: Option<Vec<f64>>,
+        restarts: usize,
     ) -> PyResult<Self> {
         let roles = roles_for(
             network,
@@ -378,6 +383,7 @@ impl PyGoalInferencer {
             time_budget,
             calibrated_decode,
             dim_weights,
+            restarts,
         );
         Ok(Self {
             inner: GoalInferencer::new(&network.inner, cfg, roles).py_err()?,

@@ -50,6 +50,12 @@ pub struct RegressConfig {
     /// exteroceptive dims count as much as many proprioceptive ones. Length = the network's
     /// dims; each finite and >= 0.
     pub dim_weights: Option<Vec<f64>>,
+    /// Samples re-initialised (A = 0 over the whole window, their start states kept) at the
+    /// start of each call: the ones with the highest F_plan in the previous call, never its
+    /// best. Warm-started samples can all stay in the basin of an explanation the observations
+    /// have left (goal inference holding "reach" while a cycle is observed); fresh ones search
+    /// the window anew. 0 (the default) = every sample warm-started, the spec's engine.
+    pub restarts: usize,
 }
 
 /// Per-call overrides of the iteration count and time budget.
@@ -96,6 +102,7 @@ impl RegressConfig {
             time_budget: None,
             calibrated_decode: false,
             dim_weights: None,
+            restarts: 0,
         }
     }
 
@@ -109,6 +116,12 @@ impl RegressConfig {
         }
         if self.samples == 0 {
             return bad("samples must be >= 1".into());
+        }
+        if self.restarts >= self.samples {
+            return bad(format!(
+                "restarts = {} must be below samples = {} (the best sample is kept)",
+                self.restarts, self.samples
+            ));
         }
         if !(self.adam.lr > 0.0 && self.adam.lr.is_finite()) {
             return bad(format!("lr = {} must be > 0", self.adam.lr));
@@ -202,6 +215,8 @@ pub struct Regressor {
     scratch_m: Vec<f64>,
     /// Observed raw rows so far (per dim: Some(value) or not observed).
     history: Vec<Vec<Option<f64>>>,
+    /// F_plan per sample of the previous call (empty before the first): picks the restarts.
+    last_fe: Vec<f64>,
     rng: ChaCha8Rng,
 }
 
@@ -232,6 +247,7 @@ impl Regressor {
             },
             pos: WindowPos::new(steps),
             history: Vec::new(),
+            last_fe: Vec::new(),
             rng: ChaCha8Rng::seed_from_u64(cfg.seed),
             arch,
             w,
@@ -254,6 +270,7 @@ impl Regressor {
     pub fn reset(&mut self) {
         self.pos = WindowPos::new(self.cfg.window);
         self.history.clear();
+        self.last_fe.clear();
         self.latent.fill(0.0);
         self.tape.clear_start(&self.arch);
         self.rng = ChaCha8Rng::seed_from_u64(self.cfg.seed);
@@ -291,6 +308,7 @@ impl Regressor {
             self.pos.advance();
         }
         self.build_targets(goal);
+        self.restart_worst();
         self.tape.initial = self.pos.initial();
         self.adam.reset();
         let kappa = self.cfg.kappa.unwrap_or(1.0 / self.cfg.window as f64) as f32;
@@ -340,7 +358,32 @@ impl Regressor {
                 break;
             }
         }
-        Ok(result.expect("iterations >= 1"))
+        let result = result.expect("iterations >= 1");
+        self.last_fe.clone_from(&result.free_energy);
+        Ok(result)
+    }
+
+    /// Re-initialises A (to 0, over every window row) of the `cfg.restarts` samples with the
+    /// highest F_plan in the previous call.
+    fn restart_worst(&mut self) {
+        if self.cfg.restarts == 0 || self.last_fe.len() != self.cfg.samples {
+            return;
+        }
+        let batch = self.cfg.samples;
+        let mut order: Vec<usize> = (0..batch).collect();
+        order.sort_by(|&a, &b| self.last_fe[b].total_cmp(&self.last_fe[a]));
+        let rows = self.cfg.window * batch;
+        for &b in &order[..self.cfg.restarts] {
+            for l in 0..self.arch.n_layers() {
+                let z = self.arch.layers[l].z;
+                let (rm, rs) = self.arch.latent_slots(rows, l);
+                for t in 0..self.cfg.window {
+                    let r = (t * batch + b) * z;
+                    self.latent[rm.start + r..rm.start + r + z].fill(0.0);
+                    self.latent[rs.start + r..rs.start + r + z].fill(0.0);
+                }
+            }
+        }
     }
 
     /// Targets and masks of every window row for every sample.
@@ -556,6 +599,53 @@ mod tests {
             let err = cfg.validate(5).unwrap_err().to_string();
             assert!(err.contains("dim_weights"), "{bad:?}: {err}");
         }
+    }
+
+    /// A of sample `b`, every layer and row.
+    fn sample_latent(e: &Regressor, b: usize) -> Vec<f32> {
+        let (batch, rows) = (e.cfg.samples, e.cfg.window * e.cfg.samples);
+        let mut out = Vec::new();
+        for l in 0..e.arch.n_layers() {
+            let z = e.arch.layers[l].z;
+            let (rm, rs) = e.arch.latent_slots(rows, l);
+            for r in [rm, rs] {
+                for t in 0..e.cfg.window {
+                    let i = r.start + (t * batch + b) * z;
+                    out.extend_from_slice(&e.latent[i..i + z]);
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn restarts_zero_the_worst_samples_and_keep_the_best() {
+        let mut e = engine(6, 3);
+        e.cfg.restarts = 2;
+        let obs = [Some(-0.6), Some(0.6), None, None, None];
+        let goal = [None, None, Some(0.5), Some(1.0), None];
+        let r = e.step(&obs, &goal).unwrap();
+        let before: Vec<Vec<f32>> = (0..3).map(|b| sample_latent(&e, b)).collect();
+        assert!(before.iter().all(|a| a.iter().any(|&v| v != 0.0)));
+        e.restart_worst();
+        for (b, was) in before.iter().enumerate() {
+            let after = sample_latent(&e, b);
+            if b == r.best {
+                assert_eq!(&after, was, "the best sample is kept");
+            } else {
+                assert!(after.iter().all(|&v| v == 0.0), "sample {b} restarted");
+            }
+        }
+        let bad = RegressConfig {
+            samples: 2,
+            restarts: 2,
+            ..RegressConfig::experiment1()
+        };
+        assert!(bad
+            .validate(5)
+            .unwrap_err()
+            .to_string()
+            .contains("restarts"));
     }
 
     #[test]

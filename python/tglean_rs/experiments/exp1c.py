@@ -31,8 +31,15 @@ CAT_OF = {1.0: "reach", 0.0: "cw", -1.0: "ccw"}
 #: the lowest-free-energy sample's. One sample can stay in the basin of the default (reaching)
 #: explanation while the observation departs from it (the cw loop with the 1B network: never
 #: recognised with 1 sample, stable from step 38 with 8).
-FULL = dict(iterations=500, samples=8, animate_every=2, max_steps=None, calibrated=False)
-QUICK = dict(iterations=40, samples=1, animate_every=10, max_steps=None, calibrated=False)
+#: ``restarts``: samples re-initialised (A = 0) at each step, the previous step's worst by free
+#: energy (``GoalInferencer(restarts=...)``). Warm-started samples alone recognised the cw loop
+#: for only some inferencer seeds (2 of 5 on the teaching cw row, 1 of 2 on ``gi_cycle``'s cw);
+#: with one restart per step, every seed tried (session 9).
+#: ``seed_base``: the inferencer of trajectory k is seeded ``seed_base + k``.
+FULL = dict(iterations=500, samples=8, restarts=1, seed_base=0, animate_every=2, max_steps=None,
+            calibrated=False)
+QUICK = dict(iterations=40, samples=2, restarts=1, seed_base=0, animate_every=10, max_steps=None,
+             calibrated=False)
 GX_TOL = 0.03
 
 
@@ -89,7 +96,8 @@ def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int
 
     def one(k: int, s: Dict[str, Any]):
         ts = time.perf_counter()
-        inf = GoalInferencer(net, iterations=p["iterations"], samples=p["samples"], seed=k,
+        inf = GoalInferencer(net, iterations=p["iterations"], samples=p["samples"],
+                             restarts=p["restarts"], seed=p["seed_base"] + k,
                              calibrated_decode=p["calibrated"])
         results = inf.run(np.ascontiguousarray(s["seq"][:, :2]))
         return s, results, time.perf_counter() - ts
