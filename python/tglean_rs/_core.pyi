@@ -134,6 +134,7 @@ class Planner:
         time_budget: Optional[float] = None,
         calibrated_decode: bool = False,
         dim_weights: Optional[Sequence[float]] = None,
+        prior_init: bool = False,
     ) -> None: ...
     def step(
         self,

@@ -176,6 +176,7 @@ fn make_config(
     calibrated_decode: bool,
     dim_weights: Option<Vec<f64>>,
     restarts: usize,
+    prior_init: bool,
 ) -> RegressConfig {
     RegressConfig {
         window,
@@ -194,6 +195,7 @@ fn make_config(
         calibrated_decode,
         dim_weights,
         restarts,
+        prior_init,
     }
 }
 
@@ -224,7 +226,8 @@ fn roles_for(
     })
 }
 
-/// Online goal-directed planning (paper Sec. 3.3) over a trained network.
+/// Online goal-directed planning (paper Sec. 3.3) over a trained network. `prior_init`: start
+/// an episode's posterior on a path of the network's prior instead of N(0, 1) (A = 0).
 #[pyclass(name = "Planner", module = "tglean_rs._core")]
 pub struct PyPlanner {
     inner: Planner,
@@ -233,7 +236,7 @@ pub struct PyPlanner {
 #[pymethods]
 impl PyPlanner {
     #[new]
-    #[pyo3(signature = (network, window = 70, iterations = 500, lr = 0.04, samples = 1, ttm = 0.0, seed = 0, kappa = None, distal_threshold = 0.5, sensory_dims = None, goal_dims = None, marker_dim = None, smooth = false, time_budget = None, calibrated_decode = false, dim_weights = None))]
+    #[pyo3(signature = (network, window = 70, iterations = 500, lr = 0.04, samples = 1, ttm = 0.0, seed = 0, kappa = None, distal_threshold = 0.5, sensory_dims = None, goal_dims = None, marker_dim = None, smooth = false, time_budget = None, calibrated_decode = false, dim_weights = None, prior_init = false))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         network: &PyNetwork,
@@ -252,6 +255,7 @@ impl PyPlanner {
         time_budget: Option<f64>,
         calibrated_decode: bool,
         dim_weights: Option<Vec<f64>>,
+        prior_init: bool,
     ) -> PyResult<Self> {
         let roles = roles_for(network, sensory_dims, goal_dims, marker_dim, None)?;
         let cfg = make_config(
@@ -267,6 +271,7 @@ impl PyPlanner {
             calibrated_decode,
             dim_weights,
             0,
+            prior_init,
         );
         Ok(Self {
             inner: Planner::new(&network.inner, cfg, roles)
@@ -384,6 +389,7 @@ impl PyGoalInferencer {
             calibrated_decode,
             dim_weights,
             restarts,
+            false,
         );
         Ok(Self {
             inner: GoalInferencer::new(&network.inner, cfg, roles).py_err()?,

@@ -16,7 +16,7 @@ use crate::error::{check_finite, Error, Result};
 use crate::pvrnn::adam::{Adam, AdamConfig};
 use crate::pvrnn::objective::{kl_coeff, neg_entropy, rec_rows};
 use crate::pvrnn::softmax::{Calibration, Coding};
-use crate::pvrnn::{forward_posterior, Arch, Network, Objective, Tape};
+use crate::pvrnn::{forward_posterior, forward_prior, Arch, Network, Objective, Tape};
 
 /// Settings of a regression engine.
 #[derive(Debug, Clone, PartialEq)]
@@ -56,6 +56,10 @@ pub struct RegressConfig {
     /// have left (goal inference holding "reach" while a cycle is observed); fresh ones search
     /// the window anew. 0 (the default) = every sample warm-started, the spec's engine.
     pub restarts: usize,
+    /// Start an episode's A from a path of the network's prior (eq. 4: A_mu = atanh mu_p,
+    /// A_sigma = log sigma_p along one prior sample per sample) instead of 0 (N(0, 1) on every
+    /// row). Only the first call of an episode differs; false (the default) = the spec's zero.
+    pub prior_init: bool,
 }
 
 /// Per-call overrides of the iteration count and time budget.
@@ -103,6 +107,7 @@ impl RegressConfig {
             calibrated_decode: false,
             dim_weights: None,
             restarts: 0,
+            prior_init: false,
         }
     }
 
@@ -308,6 +313,9 @@ impl Regressor {
             self.pos.advance();
         }
         self.build_targets(goal);
+        if self.cfg.prior_init && self.pos.observed() == 1 {
+            self.init_from_prior();
+        }
         self.restart_worst();
         self.tape.initial = self.pos.initial();
         self.adam.reset();
@@ -361,6 +369,24 @@ impl Regressor {
         let result = result.expect("iterations >= 1");
         self.last_fe.clone_from(&result.free_energy);
         Ok(result)
+    }
+
+    /// Sets A of every sample and row to the prior along one prior sample path (eq. 4; row 0 of
+    /// an initial window: N(0, 1), A = 0).
+    fn init_from_prior(&mut self) {
+        self.tape.initial = self.pos.initial();
+        self.tape.fill_noise(&mut self.rng, 1.0);
+        forward_prior(&self.arch, &self.wt, &mut self.tape);
+        let rows = self.cfg.window * self.cfg.samples;
+        let lim = 1.0 - 1e-6;
+        for l in 0..self.arch.n_layers() {
+            let (rm, rs) = self.arch.latent_slots(rows, l);
+            let lt = &self.tape.layers[l];
+            for (a, &m) in self.latent[rm].iter_mut().zip(&lt.mu_p) {
+                *a = m.clamp(-lim, lim).atanh();
+            }
+            self.latent[rs].copy_from_slice(&lt.s_p[..rows * self.arch.layers[l].z]);
+        }
     }
 
     /// Re-initialises A (to 0, over every window row) of the `cfg.restarts` samples with the
@@ -646,6 +672,34 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("restarts"));
+    }
+
+    #[test]
+    fn prior_init_starts_the_posterior_on_a_prior_path() {
+        let mut e = engine(6, 2);
+        e.cfg.prior_init = true;
+        e.cfg.iterations = 1;
+        // The init's prior pass, redone from the same rng state.
+        let mut rng = e.rng.clone();
+        let mut tape = Tape::new(&e.arch, 6, 2);
+        tape.initial = true;
+        tape.fill_noise(&mut rng, 1.0);
+        forward_prior(&e.arch, &e.wt, &mut tape);
+        e.pos.advance();
+        e.init_from_prior();
+        let rows = 12;
+        for l in 0..e.arch.n_layers() {
+            let (rm, rs) = e.arch.latent_slots(rows, l);
+            let lt = &tape.layers[l];
+            for (a, &m) in e.latent[rm].iter().zip(&lt.mu_p) {
+                assert!((a.tanh() - m).abs() < 1e-5, "{} vs {m}", a.tanh());
+            }
+            assert_eq!(&e.latent[rs], &lt.s_p[..rows * e.arch.layers[l].z]);
+            // Row 0 of an initial window: the N(0, 1) prior, A = 0.
+            let z = e.arch.layers[l].z;
+            assert!(lt.mu_p[..2 * z].iter().all(|&v| v == 0.0));
+            assert!(lt.mu_p[2 * z..].iter().any(|&v| v != 0.0));
+        }
     }
 
     #[test]
