@@ -230,7 +230,7 @@ def _experiment(name: str):
             mod = importlib.import_module(f"tglean_rs.experiments.{n}")
             kw = {}
             for k in ("epochs", "iterations", "seeds", "goals", "samples", "networks", "cycles", "smooth", "calibrated",
-                      "restarts", "seed_base"):
+                      "restarts", "seed_base", "prior_init"):
                 v = getattr(args, k, None)
                 if v is not None and k in (mod.FULL if hasattr(mod, "FULL") else {}):
                     kw[k] = v
@@ -281,6 +281,9 @@ def _add_experiment(subparsers: argparse._SubParsersAction, name: str, help_: st
                        help="decode plans and inferred goals through the inverse of the softmax expectation's "
                             "bias towards the centre (Planner/GoalInferencer(calibrated_decode=True); 1A-1C; "
                             "1D classifies routes and is unaffected); default: the spec's expectation")
+    if name == "exp1d":
+        p.add_argument("--prior-init", dest="prior_init", action="store_true", default=None,
+                       help="start each plan's posterior on a path of the network's prior instead of A = 0")
     if name in ("exp1b", "exp1c"):
         p.add_argument("--network", default=None, help="use this checkpoint instead of training (1C default: shipped 1B)")
     if name in ("exp1a", "exp1b", "exp1d", "exp1"):

@@ -28,8 +28,10 @@ from tglean_rs.worlds import Mobile2D, mobile2d
 
 GOALS = (0.3125, 0.4125, 0.5875, 0.6875)
 TTM_K = 0.1
-FULL = dict(epochs=100000, networks=3, samples=1000, chunks=4, iterations=500)
-QUICK = dict(epochs=300, networks=1, samples=16, chunks=2, iterations=40)
+#: ``prior_init``: start each plan's posterior on a path of the network's prior
+#: (``Planner(prior_init=True)``) instead of A = 0, the spec's (the default).
+FULL = dict(epochs=100000, networks=3, samples=1000, chunks=4, iterations=500, prior_init=False)
+QUICK = dict(epochs=300, networks=1, samples=16, chunks=2, iterations=40, prior_init=False)
 
 
 def route_side(plan: np.ndarray) -> str:
@@ -69,7 +71,7 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, quiet: boo
 
     def one(ni: int, gi: int, g: float, ttm: float, chunk: int):
         ts = time.perf_counter()
-        pl = Planner(nets[ni], iterations=p["iterations"], samples=per, ttm=ttm,
+        pl = Planner(nets[ni], iterations=p["iterations"], samples=per, ttm=ttm, prior_init=p["prior_init"],
                      seed=10_000 * ni + 1000 * gi + 10 * chunk + (1 if ttm else 0))
         r = pl.step(start, (g, REACH))
         plans = np.asarray(r.plans)
