@@ -53,10 +53,11 @@ def main() -> None:
         report(name, timeit(lambda: net.train(d, epochs=epochs), r), epochs, "ms")
     net = Network(NetworkConfig.experiment1(), seed=0)
     net.train(toy_data(27, 70), epochs=5)
-    for window, samples, iters in ((70, 1, 100), (35, 1, 100), (140, 1, 100), (70, 32, 10)):
-        p = Planner(net, window=window, iterations=iters, samples=samples)
+    for window, samples, iters, threads in ((70, 1, 100, 1), (35, 1, 100, 1), (140, 1, 100, 1), (70, 32, 10, 1),
+                                            (70, 32, 10, 2)):
+        p = Planner(net, window=window, iterations=iters, samples=samples, threads=threads)
         p.step([-0.6747, 0.6403], [0.35, 1.0])
-        name = f"plan_iteration_w{window}_b{samples}"
+        name = f"plan_iteration_w{window}_b{samples}" + (f"_t{threads}" if threads > 1 else "")
         report(name, timeit(lambda: p.step([-0.6747, 0.6403], [0.35, 1.0]), r), iters, "us")
     p = Planner(net, iterations=500)
     report("plan_step_500_iterations", timeit(lambda: p.step([-0.6747, 0.6403], [0.35, 1.0]), max(3, r // 2)), 1, "ms")

@@ -1,6 +1,6 @@
 //! Criterion benchmarks of the hot loops (spec/performance.md): one training epoch at
 //! Experiment 1 size (27 x 70), one planning iteration (window 70, batch 1), batched planning
-//! (32 samples), and the scaling in sequences and window length. Run: `cargo bench --bench engine`.
+//! (32 samples, on 1 and 2 threads), and the scaling in sequences and window length. Run: `cargo bench --bench engine`.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use tglean_rs::config::NetworkConfig;
@@ -36,7 +36,7 @@ fn train_epoch(c: &mut Criterion) {
     g.finish();
 }
 
-fn planner(window: usize, samples: usize, iterations: usize) -> Planner {
+fn planner(window: usize, samples: usize, iterations: usize, threads: usize) -> Planner {
     let mut net = Network::new(NetworkConfig::experiment1(), 0).unwrap();
     let d = data(27, 70, &net);
     let mut t = Trainer::new(&mut net, &d).unwrap();
@@ -47,6 +47,7 @@ fn planner(window: usize, samples: usize, iterations: usize) -> Planner {
         window,
         samples,
         iterations,
+        threads,
         ..RegressConfig::experiment1()
     };
     Planner::new(&net, cfg, Roles::experiment1()).unwrap()
@@ -56,10 +57,21 @@ fn plan_iteration(c: &mut Criterion) {
     let mut g = c.benchmark_group("plan_iteration");
     g.sample_size(30);
     // A call with 10 iterations; criterion reports per call, divide by 10 for one iteration.
-    for (window, samples) in [(70, 1), (35, 1), (140, 1), (70, 32)] {
-        let mut p = planner(window, samples, 10);
+    for (window, samples, threads) in [
+        (70, 1, 1),
+        (35, 1, 1),
+        (140, 1, 1),
+        (70, 32, 1),
+        (70, 32, 2),
+    ] {
+        let mut p = planner(window, samples, 10, threads);
+        let t = if threads > 1 {
+            format!("_t{threads}")
+        } else {
+            String::new()
+        };
         g.bench_with_input(
-            BenchmarkId::new("10_iterations", format!("w{window}_b{samples}")),
+            BenchmarkId::new("10_iterations", format!("w{window}_b{samples}{t}")),
             &(),
             |b, _| b.iter(|| p.step(&[-0.6747, 0.6403], &[0.35, 1.0]).unwrap()),
         );

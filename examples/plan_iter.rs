@@ -1,5 +1,5 @@
 //! Times planning iterations (window 70, Experiment 1 network, authors' checkpoint):
-//! `cargo run --release --example plan_iter -- [samples] [iterations] [calls]`.
+//! `cargo run --release --example plan_iter -- [samples] [iterations] [calls] [threads]`.
 use std::time::Instant;
 use tglean_rs::checkpoint::libpvrnn;
 use tglean_rs::config::NetworkConfig;
@@ -11,6 +11,7 @@ fn main() {
     let samples: usize = a.get(1).map_or(1, |s| s.parse().unwrap());
     let iters: usize = a.get(2).map_or(500, |s| s.parse().unwrap());
     let calls: usize = a.get(3).map_or(5, |s| s.parse().unwrap());
+    let threads: usize = a.get(4).map_or(1, |s| s.parse().unwrap());
     let net = libpvrnn::load(
         "../shared/reference/libpvrnn-2dagent_1bc/parameters".as_ref(),
         NetworkConfig::experiment1(),
@@ -19,6 +20,7 @@ fn main() {
     let cfg = RegressConfig {
         iterations: iters,
         samples,
+        threads,
         ..RegressConfig::experiment1()
     };
     let mut p = Planner::new(&net, cfg, Roles::experiment1()).unwrap();
@@ -30,7 +32,7 @@ fn main() {
     }
     times.sort_by(f64::total_cmp);
     println!(
-        "samples {samples}: median {:.1} us/iteration (min {:.1})",
+        "samples {samples}, threads {threads}: median {:.1} us/iteration (min {:.1})",
         times[times.len() / 2],
         times[0]
     );

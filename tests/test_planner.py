@@ -127,6 +127,8 @@ def test_bad_planner_inputs():
         Planner(net, window=1)
     with pytest.raises(ValueError, match="lr"):
         Planner(net, lr=-1.0)
+    with pytest.raises(ValueError, match="threads"):
+        Planner(net, threads=0)
     gi = GoalInferencer(net, iterations=2)
     with pytest.raises(tglean_rs.ShapeError, match="observations"):
         gi.run(np.zeros((5, 3)))

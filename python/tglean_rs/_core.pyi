@@ -135,6 +135,7 @@ class Planner:
         calibrated_decode: bool = False,
         dim_weights: Optional[Sequence[float]] = None,
         prior_init: bool = False,
+        threads: int = 1,
     ) -> None: ...
     def step(
         self,
@@ -177,6 +178,7 @@ class GoalInferencer:
         calibrated_decode: bool = False,
         dim_weights: Optional[Sequence[float]] = None,
         restarts: int = 0,
+        threads: int = 1,
     ) -> None: ...
     def step(
         self,

@@ -177,6 +177,7 @@ fn make_config(
     dim_weights: Option<Vec<f64>>,
     restarts: usize,
     prior_init: bool,
+    threads: usize,
 ) -> RegressConfig {
     RegressConfig {
         window,
@@ -196,6 +197,7 @@ fn make_config(
         dim_weights,
         restarts,
         prior_init,
+        threads,
     }
 }
 
@@ -228,6 +230,8 @@ fn roles_for(
 
 /// Online goal-directed planning (paper Sec. 3.3) over a trained network. `prior_init`: start
 /// an episode's posterior on a path of the network's prior instead of N(0, 1) (A = 0).
+/// `threads`: how many threads the parts of a batch of more than 16 samples run on (the results
+/// do not depend on it).
 #[pyclass(name = "Planner", module = "tglean_rs._core")]
 pub struct PyPlanner {
     inner: Planner,
@@ -236,7 +240,7 @@ pub struct PyPlanner {
 #[pymethods]
 impl PyPlanner {
     #[new]
-    #[pyo3(signature = (network, window = 70, iterations = 500, lr = 0.04, samples = 1, ttm = 0.0, seed = 0, kappa = None, distal_threshold = 0.5, sensory_dims = None, goal_dims = None, marker_dim = None, smooth = false, time_budget = None, calibrated_decode = false, dim_weights = None, prior_init = false))]
+    #[pyo3(signature = (network, window = 70, iterations = 500, lr = 0.04, samples = 1, ttm = 0.0, seed = 0, kappa = None, distal_threshold = 0.5, sensory_dims = None, goal_dims = None, marker_dim = None, smooth = false, time_budget = None, calibrated_decode = false, dim_weights = None, prior_init = false, threads = 1))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         network: &PyNetwork,
@@ -256,6 +260,7 @@ impl PyPlanner {
         calibrated_decode: bool,
         dim_weights: Option<Vec<f64>>,
         prior_init: bool,
+        threads: usize,
     ) -> PyResult<Self> {
         let roles = roles_for(network, sensory_dims, goal_dims, marker_dim, None)?;
         let cfg = make_config(
@@ -272,6 +277,7 @@ impl PyPlanner {
             dim_weights,
             0,
             prior_init,
+            threads,
         );
         Ok(Self {
             inner: Planner::new(&network.inner, cfg, roles)
@@ -342,6 +348,7 @@ impl PyPlanner {
 
 /// Goal inference from observed sensory dims only (paper Sec. 3.4). `restarts` samples (the
 /// previous step's worst by free energy, never its best) start each step afresh from A = 0.
+/// `threads` as for `Planner`.
 #[pyclass(name = "GoalInferencer", module = "tglean_rs._core")]
 pub struct PyGoalInferencer {
     inner: GoalInferencer,
@@ -350,7 +357,7 @@ pub struct PyGoalInferencer {
 #[pymethods]
 impl PyGoalInferencer {
     #[new]
-    #[pyo3(signature = (network, window = 70, iterations = 500, lr = 0.04, samples = 1, seed = 0, kappa = None, distal_threshold = 0.5, observed_dims = None, goal_dims = None, marker_dim = None, time_budget = None, calibrated_decode = false, dim_weights = None, restarts = 0))]
+    #[pyo3(signature = (network, window = 70, iterations = 500, lr = 0.04, samples = 1, seed = 0, kappa = None, distal_threshold = 0.5, observed_dims = None, goal_dims = None, marker_dim = None, time_budget = None, calibrated_decode = false, dim_weights = None, restarts = 0, threads = 1))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         network: &PyNetwork,
@@ -368,6 +375,7 @@ impl PyGoalInferencer {
         calibrated_decode: bool,
         dim_weights: Option<Vec<f64>>,
         restarts: usize,
+        threads: usize,
     ) -> PyResult<Self> {
         let roles = roles_for(
             network,
@@ -390,6 +398,7 @@ impl PyGoalInferencer {
             dim_weights,
             restarts,
             false,
+            threads,
         );
         Ok(Self {
             inner: GoalInferencer::new(&network.inner, cfg, roles).py_err()?,

@@ -1,8 +1,9 @@
 //! The window engine: one mechanism for planning and goal inference (spec/planning.md "One
 //! call"). Each call appends an observation (sliding the window when its past part is full),
 //! builds the masked targets, resets Adam on A and iterates forward -> F_plan -> BPTT into A
-//! only -> Adam, with fresh noise each iteration and the weights frozen. B independent samples
-//! (own noise, same targets) run together as the batch of one forward pass.
+//! only -> Adam, with fresh noise each iteration and the weights frozen. Up to
+//! [`PART_SAMPLES`] independent samples (own noise, same targets) run together as the batch of
+//! one forward pass; [`Regressor`](super::regressor::Regressor) runs larger batches as parts.
 
 use std::time::{Duration, Instant};
 
@@ -60,6 +61,10 @@ pub struct RegressConfig {
     /// A_sigma = log sigma_p along one prior sample per sample) instead of 0 (N(0, 1) on every
     /// row). Only the first call of an episode differs; false (the default) = the spec's zero.
     pub prior_init: bool,
+    /// Threads the parts of a batch run on (1 = the calling thread only). A batch of more than
+    /// [`PART_SAMPLES`] samples runs as parts, each with its own noise stream; the parts depend
+    /// only on the batch size, so every result is the same for any thread count.
+    pub threads: usize,
 }
 
 /// Per-call overrides of the iteration count and time budget.
@@ -70,7 +75,7 @@ pub struct Budget {
 }
 
 impl Budget {
-    fn validate(&self) -> Result<()> {
+    pub(crate) fn validate(&self) -> Result<()> {
         if self.iterations == Some(0) {
             return Err(Error::InvalidArgument("iterations must be >= 1".into()));
         }
@@ -108,10 +113,11 @@ impl RegressConfig {
             dim_weights: None,
             restarts: 0,
             prior_init: false,
+            threads: 1,
         }
     }
 
-    fn validate(&self, dims: usize) -> Result<()> {
+    pub(crate) fn validate(&self, dims: usize) -> Result<()> {
         let bad = |m: String| Err(Error::InvalidArgument(m));
         if self.window < 2 {
             return bad(format!("window = {} must be >= 2", self.window));
@@ -162,6 +168,9 @@ impl RegressConfig {
                 return bad(format!("dim_weights[{k}] = {v} must be finite and >= 0"));
             }
         }
+        if self.threads == 0 {
+            return bad("threads must be >= 1".into());
+        }
         check_time_budget(self.time_budget)
     }
 }
@@ -198,8 +207,13 @@ pub struct StepResult {
     pub best: usize,
 }
 
-/// A regression engine over a trained network (weights frozen).
-pub struct Regressor {
+/// Samples one [`WindowEngine`] holds at most: larger batches run as parts of this size (a
+/// bigger tape outgrows L2 and costs more per sample: 74 us per sample-iteration at 32, 120 at
+/// 128, 127 at 250).
+pub const PART_SAMPLES: usize = 16;
+
+/// One window over a trained network (weights frozen) for a batch of samples in one tape.
+pub struct WindowEngine {
     arch: Arch,
     coding: Coding,
     /// Set when `cfg.calibrated_decode`.
@@ -220,13 +234,22 @@ pub struct Regressor {
     scratch_m: Vec<f64>,
     /// Observed raw rows so far (per dim: Some(value) or not observed).
     history: Vec<Vec<Option<f64>>>,
-    /// F_plan per sample of the previous call (empty before the first): picks the restarts.
-    last_fe: Vec<f64>,
     rng: ChaCha8Rng,
+    stream: u64,
 }
 
-impl Regressor {
-    pub fn new(net: &Network, cfg: RegressConfig) -> Result<Self> {
+/// The noise generator of a part: ChaCha8 from `seed`, on stream `stream`.
+fn noise_rng(seed: u64, stream: u64) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    if stream != 0 {
+        rng.set_stream(stream);
+    }
+    rng
+}
+
+impl WindowEngine {
+    /// `stream`: the ChaCha stream of this engine's noise (0 for the first part of a batch).
+    pub fn new(net: &Network, cfg: RegressConfig, stream: u64) -> Result<Self> {
         cfg.validate(net.arch.dims)?;
         let (arch, w) = (net.arch.clone(), net.weights.clone());
         let mut wt = vec![0.0; w.len()];
@@ -234,7 +257,7 @@ impl Regressor {
         let (steps, batch) = (cfg.window, cfg.samples);
         let rows = steps * batch;
         let n = arch.latent_len(rows);
-        Ok(Regressor {
+        Ok(WindowEngine {
             tape: Tape::new(&arch, steps, batch),
             latent: vec![0.0; n],
             grad: vec![0.0; n],
@@ -252,8 +275,8 @@ impl Regressor {
             },
             pos: WindowPos::new(steps),
             history: Vec::new(),
-            last_fe: Vec::new(),
-            rng: ChaCha8Rng::seed_from_u64(cfg.seed),
+            rng: noise_rng(cfg.seed, stream),
+            stream,
             arch,
             w,
             wt,
@@ -275,10 +298,9 @@ impl Regressor {
     pub fn reset(&mut self) {
         self.pos = WindowPos::new(self.cfg.window);
         self.history.clear();
-        self.last_fe.clear();
         self.latent.fill(0.0);
         self.tape.clear_start(&self.arch);
-        self.rng = ChaCha8Rng::seed_from_u64(self.cfg.seed);
+        self.rng = noise_rng(self.cfg.seed, self.stream);
     }
 
     fn check_row(&self, name: &str, row: &[Option<f64>]) -> Result<()> {
@@ -296,7 +318,7 @@ impl Regressor {
         self.step_with(observed, goal, Budget::default())
     }
 
-    /// [`Regressor::step`] with this call's iteration count and time budget overridden.
+    /// [`WindowEngine::step`] with this call's iteration count and time budget overridden.
     pub fn step_with(
         &mut self,
         observed: &[Option<f64>],
@@ -316,7 +338,6 @@ impl Regressor {
         if self.cfg.prior_init && self.pos.observed() == 1 {
             self.init_from_prior();
         }
-        self.restart_worst();
         self.tape.initial = self.pos.initial();
         self.adam.reset();
         let kappa = self.cfg.kappa.unwrap_or(1.0 / self.cfg.window as f64) as f32;
@@ -366,9 +387,7 @@ impl Regressor {
                 break;
             }
         }
-        let result = result.expect("iterations >= 1");
-        self.last_fe.clone_from(&result.free_energy);
-        Ok(result)
+        Ok(result.expect("iterations >= 1"))
     }
 
     /// Sets A of every sample and row to the prior along one prior sample path (eq. 4; row 0 of
@@ -389,17 +408,30 @@ impl Regressor {
         }
     }
 
-    /// Re-initialises A (to 0, over every window row) of the `cfg.restarts` samples with the
-    /// highest F_plan in the previous call.
-    fn restart_worst(&mut self) {
-        if self.cfg.restarts == 0 || self.last_fe.len() != self.cfg.samples {
-            return;
+    /// A of sample `b`, every layer and row (mu then sigma per layer).
+    #[cfg(test)]
+    pub(crate) fn latent_of(&self, b: usize) -> Vec<f32> {
+        let (batch, rows) = (self.cfg.samples, self.cfg.window * self.cfg.samples);
+        let mut out = Vec::new();
+        for l in 0..self.arch.n_layers() {
+            let z = self.arch.layers[l].z;
+            let (rm, rs) = self.arch.latent_slots(rows, l);
+            for r in [rm, rs] {
+                for t in 0..self.cfg.window {
+                    let i = r.start + (t * batch + b) * z;
+                    out.extend_from_slice(&self.latent[i..i + z]);
+                }
+            }
         }
+        out
+    }
+
+    /// Re-initialises A (to 0, over every window row) of the given samples (see
+    /// [`RegressConfig::restarts`]).
+    pub fn restart(&mut self, samples: &[usize]) {
         let batch = self.cfg.samples;
-        let mut order: Vec<usize> = (0..batch).collect();
-        order.sort_by(|&a, &b| self.last_fe[b].total_cmp(&self.last_fe[a]));
         let rows = self.cfg.window * batch;
-        for &b in &order[..self.cfg.restarts] {
+        for &b in samples {
             for l in 0..self.arch.n_layers() {
                 let z = self.arch.layers[l].z;
                 let (rm, rs) = self.arch.latent_slots(rows, l);
@@ -545,7 +577,7 @@ mod tests {
     use super::*;
     use crate::config::NetworkConfig;
 
-    fn engine(window: usize, samples: usize) -> Regressor {
+    fn engine(window: usize, samples: usize) -> WindowEngine {
         let mut cfg = NetworkConfig::experiment1();
         cfg.layers.d = vec![6, 4];
         cfg.layers.z = vec![2, 2];
@@ -558,11 +590,11 @@ mod tests {
             iterations: 1,
             ..RegressConfig::experiment1()
         };
-        Regressor::new(&net, rc).unwrap()
+        WindowEngine::new(&net, rc, 0).unwrap()
     }
 
     /// mask[t][dim] of sample `b`.
-    fn masks(e: &Regressor, b: usize) -> Vec<Vec<f32>> {
+    fn masks(e: &WindowEngine, b: usize) -> Vec<Vec<f32>> {
         let (dims, batch) = (e.arch.dims, e.cfg.samples);
         (0..e.cfg.window)
             .map(|t| e.mask[(t * batch + b) * dims..(t * batch + b + 1) * dims].to_vec())
@@ -627,37 +659,19 @@ mod tests {
         }
     }
 
-    /// A of sample `b`, every layer and row.
-    fn sample_latent(e: &Regressor, b: usize) -> Vec<f32> {
-        let (batch, rows) = (e.cfg.samples, e.cfg.window * e.cfg.samples);
-        let mut out = Vec::new();
-        for l in 0..e.arch.n_layers() {
-            let z = e.arch.layers[l].z;
-            let (rm, rs) = e.arch.latent_slots(rows, l);
-            for r in [rm, rs] {
-                for t in 0..e.cfg.window {
-                    let i = r.start + (t * batch + b) * z;
-                    out.extend_from_slice(&e.latent[i..i + z]);
-                }
-            }
-        }
-        out
-    }
-
     #[test]
-    fn restarts_zero_the_worst_samples_and_keep_the_best() {
+    fn restart_zeroes_the_given_samples_only() {
         let mut e = engine(6, 3);
-        e.cfg.restarts = 2;
         let obs = [Some(-0.6), Some(0.6), None, None, None];
         let goal = [None, None, Some(0.5), Some(1.0), None];
-        let r = e.step(&obs, &goal).unwrap();
-        let before: Vec<Vec<f32>> = (0..3).map(|b| sample_latent(&e, b)).collect();
+        e.step(&obs, &goal).unwrap();
+        let before: Vec<Vec<f32>> = (0..3).map(|b| e.latent_of(b)).collect();
         assert!(before.iter().all(|a| a.iter().any(|&v| v != 0.0)));
-        e.restart_worst();
+        e.restart(&[0, 2]);
         for (b, was) in before.iter().enumerate() {
-            let after = sample_latent(&e, b);
-            if b == r.best {
-                assert_eq!(&after, was, "the best sample is kept");
+            let after = e.latent_of(b);
+            if b == 1 {
+                assert_eq!(&after, was, "sample 1 is kept");
             } else {
                 assert!(after.iter().all(|&v| v == 0.0), "sample {b} restarted");
             }

@@ -1,12 +1,14 @@
 //! The error-regression engine: online planning and goal inference (paper Sec. 3.3-3.4,
-//! eqs. 12-14; spec/planning.md). One window engine ([`engine`]) over a trained network's A, two
-//! thin modes on it ([`modes`]).
+//! eqs. 12-14; spec/planning.md). One window engine ([`engine`]) over a trained network's A, run
+//! for a batch of any size as parts ([`regressor`]), two thin modes on it ([`modes`]).
 
 pub mod distal;
 pub mod engine;
 pub mod modes;
 pub mod objective;
+pub mod regressor;
 pub mod smoothing;
 pub mod window;
 
-pub use engine::{Budget, RegressConfig, Regressor, StepResult};
+pub use engine::{Budget, RegressConfig, StepResult, WindowEngine, PART_SAMPLES};
+pub use regressor::Regressor;

@@ -3,7 +3,8 @@
 //! paper eq. 12) and goal inference (only the observed exteroception; eq. 13). Both track the
 //! distal step with the spec's acceptance and stop rules.
 
-use super::engine::{Budget, RegressConfig, Regressor, StepResult};
+use super::engine::{Budget, RegressConfig, StepResult};
+use super::regressor::Regressor;
 use super::smoothing::PlanSmoother;
 use crate::error::{Error, Result};
 use crate::pvrnn::Network;

@@ -1,0 +1,285 @@
+//! A batch of plan or inference samples of any size: [`WindowEngine`]s of at most
+//! [`PART_SAMPLES`] samples each (own tape and noise stream, the same targets), run one after
+//! another or on several threads, their results joined sample by sample. A part is a whole
+//! call's work (its samples never interact with another part's), so the parts need no
+//! synchronisation within a call; the restarts are chosen over the whole batch.
+
+use std::time::Instant;
+
+use super::engine::{Budget, RegressConfig, StepResult, WindowEngine, PART_SAMPLES};
+use crate::error::Result;
+use crate::pvrnn::Network;
+
+/// A regression engine over a trained network (weights frozen), for `cfg.samples` samples.
+pub struct Regressor {
+    pub cfg: RegressConfig,
+    parts: Vec<WindowEngine>,
+    /// F_plan per sample of the previous call (empty before the first): picks the restarts.
+    last_fe: Vec<f64>,
+}
+
+impl Regressor {
+    pub fn new(net: &Network, cfg: RegressConfig) -> Result<Self> {
+        cfg.validate(net.arch.dims)?;
+        let parts = part_sizes(cfg.samples)
+            .into_iter()
+            .enumerate()
+            .map(|(k, n)| {
+                let pc = RegressConfig {
+                    samples: n,
+                    restarts: 0,
+                    ..cfg.clone()
+                };
+                WindowEngine::new(net, pc, k as u64)
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Regressor {
+            cfg,
+            parts,
+            last_fe: Vec::new(),
+        })
+    }
+
+    /// Raw dims of a row.
+    pub fn dims(&self) -> usize {
+        self.parts[0].dims()
+    }
+
+    /// Observations taken so far.
+    pub fn observed(&self) -> usize {
+        self.parts[0].observed()
+    }
+
+    /// Forgets the episode: empty history, window at t = 1, A = 0.
+    pub fn reset(&mut self) {
+        self.parts.iter_mut().for_each(WindowEngine::reset);
+        self.last_fe.clear();
+    }
+
+    /// One sensorimotor step (see [`WindowEngine::step`]).
+    pub fn step(&mut self, observed: &[Option<f64>], goal: &[Option<f64>]) -> Result<StepResult> {
+        self.step_with(observed, goal, Budget::default())
+    }
+
+    /// [`Regressor::step`] with this call's iteration count and time budget overridden. With
+    /// parts run one after another, each gets an equal share of what is left of the budget.
+    pub fn step_with(
+        &mut self,
+        observed: &[Option<f64>],
+        goal: &[Option<f64>],
+        budget: Budget,
+    ) -> Result<StepResult> {
+        budget.validate()?;
+        self.restart_worst();
+        let time = budget.time.or(self.cfg.time_budget);
+        let threads = self.cfg.threads.min(self.parts.len()).max(1);
+        let results = if threads == 1 {
+            run_parts(&mut self.parts, observed, goal, budget, time)
+        } else {
+            let per = self.parts.len().div_ceil(threads);
+            std::thread::scope(|s| {
+                let handles: Vec<_> = self
+                    .parts
+                    .chunks_mut(per)
+                    .map(|chunk| s.spawn(move || run_parts(chunk, observed, goal, budget, time)))
+                    .collect();
+                let mut all = Vec::new();
+                for h in handles {
+                    all.extend(h.join().expect("a regression part panicked")?);
+                }
+                Ok(all)
+            })
+        }?;
+        let joined = join(results);
+        self.last_fe.clone_from(&joined.free_energy);
+        Ok(joined)
+    }
+
+    /// Re-initialises the `cfg.restarts` samples with the highest F_plan of the previous call
+    /// (never its best), over the whole batch.
+    fn restart_worst(&mut self) {
+        if self.cfg.restarts == 0 || self.last_fe.len() != self.cfg.samples {
+            return;
+        }
+        let worst = worst_samples(&self.last_fe, self.cfg.restarts);
+        let mut first = 0;
+        for part in &mut self.parts {
+            let n = part.cfg.samples;
+            let local: Vec<usize> = worst
+                .iter()
+                .filter(|&&b| (first..first + n).contains(&b))
+                .map(|&b| b - first)
+                .collect();
+            part.restart(&local);
+            first += n;
+        }
+    }
+}
+
+/// Sizes of the parts of a batch of `samples`: as few as hold at most [`PART_SAMPLES`] each,
+/// as equal as possible.
+fn part_sizes(samples: usize) -> Vec<usize> {
+    let n = samples.div_ceil(PART_SAMPLES).max(1);
+    (0..n)
+        .map(|k| samples / n + usize::from(k < samples % n))
+        .collect()
+}
+
+/// The `k` samples with the highest free energy (a NaN counts as the highest).
+fn worst_samples(fe: &[f64], k: usize) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..fe.len()).collect();
+    order.sort_by(|&a, &b| fe[b].total_cmp(&fe[a]));
+    order.truncate(k);
+    order
+}
+
+/// Runs `parts` one after another, each with an equal share of the time left.
+fn run_parts(
+    parts: &mut [WindowEngine],
+    observed: &[Option<f64>],
+    goal: &[Option<f64>],
+    budget: Budget,
+    time: Option<f64>,
+) -> Result<Vec<StepResult>> {
+    let start = Instant::now();
+    let n = parts.len();
+    let mut out = Vec::with_capacity(n);
+    for (k, part) in parts.iter_mut().enumerate() {
+        let share = time.map(|t| {
+            let left = (t - start.elapsed().as_secs_f64()).max(1e-9);
+            left / (n - k) as f64
+        });
+        let b = Budget {
+            iterations: budget.iterations,
+            time: share,
+        };
+        out.push(part.step_with(observed, goal, b)?);
+    }
+    Ok(out)
+}
+
+/// One result from the parts' (samples in part order; `iterations` the fewest any part ran).
+fn join(parts: Vec<StepResult>) -> StepResult {
+    let mut it = parts.into_iter();
+    let mut r = it.next().expect("at least one part");
+    for p in it {
+        r.samples += p.samples;
+        r.iterations = r.iterations.min(p.iterations);
+        r.plan.extend(p.plan);
+        r.free_energy.extend(p.free_energy);
+        r.evidence_rec.extend(p.evidence_rec);
+        r.evidence_kl.extend(p.evidence_kl);
+        r.expected_rec.extend(p.expected_rec);
+        r.expected_kl.extend(p.expected_kl);
+        r.z_info.extend(p.z_info);
+        r.distal_p.extend(p.distal_p);
+        r.gamma.extend(p.gamma);
+    }
+    r.best = (0..r.samples)
+        .min_by(|&a, &b| r.free_energy[a].total_cmp(&r.free_energy[b]))
+        .unwrap_or(0);
+    r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::NetworkConfig;
+
+    fn net() -> Network {
+        let mut cfg = NetworkConfig::experiment1();
+        cfg.layers.d = vec![6, 4];
+        cfg.layers.z = vec![2, 2];
+        cfg.layers.tau = vec![2.0, 4.0];
+        cfg.layers.w = vec![0.01, 0.01];
+        Network::new(cfg, 0).unwrap()
+    }
+
+    fn config(samples: usize, threads: usize) -> RegressConfig {
+        RegressConfig {
+            window: 8,
+            samples,
+            threads,
+            iterations: 3,
+            ..RegressConfig::experiment1()
+        }
+    }
+
+    const OBS: [Option<f64>; 5] = [Some(-0.6), Some(0.6), None, None, None];
+    const GOAL: [Option<f64>; 5] = [None, None, Some(0.4), Some(1.0), None];
+
+    #[test]
+    fn parts_hold_at_most_part_samples_each() {
+        assert_eq!(part_sizes(1), vec![1]);
+        assert_eq!(part_sizes(PART_SAMPLES), vec![PART_SAMPLES]);
+        assert_eq!(part_sizes(PART_SAMPLES + 1).len(), 2);
+        let s = part_sizes(1000);
+        assert_eq!(s.iter().sum::<usize>(), 1000);
+        assert!(s
+            .iter()
+            .all(|&n| n <= PART_SAMPLES && n + 1 >= 1000 / s.len()));
+    }
+
+    #[test]
+    fn a_small_batch_is_one_window_engine() {
+        let net = net();
+        let mut r = Regressor::new(&net, config(3, 2)).unwrap();
+        let mut e = WindowEngine::new(&net, config(3, 1), 0).unwrap();
+        for _ in 0..3 {
+            let (a, b) = (r.step(&OBS, &GOAL).unwrap(), e.step(&OBS, &GOAL).unwrap());
+            assert_eq!(a.plan, b.plan);
+            assert_eq!(a.free_energy, b.free_energy);
+        }
+    }
+
+    #[test]
+    fn threads_do_not_change_the_results_and_parts_are_joined() {
+        let net = net();
+        let n = 2 * PART_SAMPLES + 3;
+        let mut one = Regressor::new(&net, config(n, 1)).unwrap();
+        let mut two = Regressor::new(&net, config(n, 2)).unwrap();
+        let (mut a, mut b) = (None, None);
+        for _ in 0..2 {
+            a = Some(one.step(&OBS, &GOAL).unwrap());
+            b = Some(two.step(&OBS, &GOAL).unwrap());
+        }
+        let (a, b) = (a.unwrap(), b.unwrap());
+        assert_eq!(a.plan, b.plan);
+        assert_eq!(a.free_energy, b.free_energy);
+        assert_eq!(a.samples, n);
+        assert_eq!(a.plan.len(), n * 8 * 5);
+        assert_eq!(a.z_info.len(), n * 2 * 8);
+        assert_eq!(a.distal_p.len(), n * 8);
+        let best = (0..n)
+            .min_by(|&x, &y| a.free_energy[x].total_cmp(&a.free_energy[y]))
+            .unwrap();
+        assert_eq!(a.best, best);
+        // The parts have their own noise: no two samples share a plan.
+        let first = &a.plan[..8 * 5];
+        let other = &a.plan[PART_SAMPLES * 8 * 5..(PART_SAMPLES + 1) * 8 * 5];
+        assert_ne!(first, other);
+    }
+
+    #[test]
+    fn restarts_pick_the_worst_over_the_whole_batch() {
+        assert_eq!(worst_samples(&[0.3, f64::NAN, 0.1, 0.5], 2), vec![1, 3]);
+        let net = net();
+        let cfg = RegressConfig {
+            restarts: 2,
+            ..config(PART_SAMPLES + 2, 1)
+        };
+        let mut r = Regressor::new(&net, cfg).unwrap();
+        r.step(&OBS, &GOAL).unwrap();
+        // The two worst: sample 0 (part 0) and the last sample (the last of part 1).
+        let n = PART_SAMPLES + 2;
+        r.last_fe = (0..n).map(|b| b as f64 * 1e-3).collect();
+        r.last_fe[0] = 9.0;
+        let last = r.parts[1].cfg.samples - 1;
+        assert!(r.parts[1].latent_of(last).iter().any(|&v| v != 0.0));
+        r.restart_worst();
+        assert!(r.parts[0].latent_of(0).iter().all(|&v| v == 0.0));
+        assert!(r.parts[1].latent_of(last).iter().all(|&v| v == 0.0));
+        assert!(r.parts[0].latent_of(1).iter().any(|&v| v != 0.0));
+        assert!(r.parts[1].latent_of(0).iter().any(|&v| v != 0.0));
+    }
+}
