@@ -313,12 +313,8 @@ impl WindowEngine {
     }
 
     /// One sensorimotor step: append `observed` (per raw dim, None = not observed) and optimise
-    /// the window against it, with `goal` (per raw dim, None = free) as the target of every row.
-    pub fn step(&mut self, observed: &[Option<f64>], goal: &[Option<f64>]) -> Result<StepResult> {
-        self.step_with(observed, goal, Budget::default())
-    }
-
-    /// [`WindowEngine::step`] with this call's iteration count and time budget overridden.
+    /// the window against it, with `goal` (per raw dim, None = free) as the target of every row,
+    /// for `budget`'s iterations and time (where given; else the config's).
     pub fn step_with(
         &mut self,
         observed: &[Option<f64>],
@@ -577,6 +573,10 @@ mod tests {
     use super::*;
     use crate::config::NetworkConfig;
 
+    fn step(e: &mut WindowEngine, obs: &[Option<f64>], goal: &[Option<f64>]) -> Result<StepResult> {
+        e.step_with(obs, goal, Budget::default())
+    }
+
     fn engine(window: usize, samples: usize) -> WindowEngine {
         let mut cfg = NetworkConfig::experiment1();
         cfg.layers.d = vec![6, 4];
@@ -607,7 +607,7 @@ mod tests {
         let obs = [Some(-0.6), Some(0.6), None, None, None];
         let goal = [None, None, Some(0.4), Some(1.0), None];
         for _ in 0..3 {
-            e.step(&obs, &goal).unwrap();
+            step(&mut e, &obs, &goal).unwrap();
         }
         for b in 0..2 {
             let m = masks(&e, b);
@@ -635,7 +635,7 @@ mod tests {
         let obs = [Some(-0.6), Some(0.6), None, None, None];
         let goal = [None, None, Some(0.4), Some(1.0), None];
         for _ in 0..2 {
-            e.step(&obs, &goal).unwrap();
+            step(&mut e, &obs, &goal).unwrap();
         }
         for (t, row) in masks(&e, 0).iter().enumerate() {
             let want: [f32; 5] = if t < 2 {
@@ -664,7 +664,7 @@ mod tests {
         let mut e = engine(6, 3);
         let obs = [Some(-0.6), Some(0.6), None, None, None];
         let goal = [None, None, Some(0.5), Some(1.0), None];
-        e.step(&obs, &goal).unwrap();
+        step(&mut e, &obs, &goal).unwrap();
         let before: Vec<Vec<f32>> = (0..3).map(|b| e.latent_of(b)).collect();
         assert!(before.iter().all(|a| a.iter().any(|&v| v != 0.0)));
         e.restart(&[0, 2]);
@@ -722,7 +722,7 @@ mod tests {
         let obs = [Some(-0.6), Some(0.6), None, None, None];
         let none = [None; 5];
         for _ in 0..5 {
-            e.step(&obs, &none).unwrap();
+            step(&mut e, &obs, &none).unwrap();
         }
         // W = 6: past grows to 3, then slides: after 5 observations start = 2, past = 3.
         assert_eq!((e.pos.start, e.pos.past), (2, 3));
@@ -737,15 +737,19 @@ mod tests {
     fn bad_rows_are_rejected() {
         let mut e = engine(6, 1);
         assert!(matches!(
-            e.step(&[None; 4], &[None; 5]),
+            step(&mut e, &[None; 4], &[None; 5]),
             Err(Error::Shape { .. })
         ));
         assert!(matches!(
-            e.step(&[Some(f64::NAN), None, None, None, None], &[None; 5]),
+            step(
+                &mut e,
+                &[Some(f64::NAN), None, None, None, None],
+                &[None; 5]
+            ),
             Err(Error::NonFinite { .. })
         ));
         assert!(matches!(
-            e.step(&[None; 5], &[Some(3.0), None, None, None, None]),
+            step(&mut e, &[None; 5], &[Some(3.0), None, None, None, None]),
             Err(Error::OutOfRange { .. })
         ));
         assert_eq!(e.observed(), 0, "a rejected row is not appended");
@@ -757,7 +761,7 @@ mod tests {
         let obs = [Some(-0.6), Some(0.6), None, None, None];
         let goal = [None, None, Some(0.5), Some(1.0), None];
         e.cfg.iterations = 7;
-        assert_eq!(e.step(&obs, &goal).unwrap().iterations, 7);
+        assert_eq!(step(&mut e, &obs, &goal).unwrap().iterations, 7);
         let three = Budget {
             iterations: Some(3),
             time: None,

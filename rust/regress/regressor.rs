@@ -56,7 +56,7 @@ impl Regressor {
         self.last_fe.clear();
     }
 
-    /// One sensorimotor step (see [`WindowEngine::step`]).
+    /// One sensorimotor step (see [`WindowEngine::step_with`]).
     pub fn step(&mut self, observed: &[Option<f64>], goal: &[Option<f64>]) -> Result<StepResult> {
         self.step_with(observed, goal, Budget::default())
     }
@@ -226,7 +226,10 @@ mod tests {
         let mut r = Regressor::new(&net, config(3, 2)).unwrap();
         let mut e = WindowEngine::new(&net, config(3, 1), 0).unwrap();
         for _ in 0..3 {
-            let (a, b) = (r.step(&OBS, &GOAL).unwrap(), e.step(&OBS, &GOAL).unwrap());
+            let (a, b) = (
+                r.step(&OBS, &GOAL).unwrap(),
+                e.step_with(&OBS, &GOAL, Budget::default()).unwrap(),
+            );
             assert_eq!(a.plan, b.plan);
             assert_eq!(a.free_energy, b.free_energy);
         }
@@ -240,7 +243,7 @@ mod tests {
         let mut two = Regressor::new(&net, config(n, 2)).unwrap();
         let (mut a, mut b) = (None, None);
         for _ in 0..2 {
-            a = Some(one.step(&OBS, &GOAL).unwrap());
+            a = Some(one.step_with(&OBS, &GOAL, Budget::default()).unwrap());
             b = Some(two.step(&OBS, &GOAL).unwrap());
         }
         let (a, b) = (a.unwrap(), b.unwrap());
