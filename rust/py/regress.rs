@@ -324,7 +324,7 @@ impl PyPlanner {
     }
     #[getter]
     fn window(&self) -> usize {
-        self.inner.engine.cfg.window
+        self.inner.engine.cfg().window
     }
     #[getter]
     fn smooth(&self) -> bool {
@@ -332,13 +332,13 @@ impl PyPlanner {
     }
     #[getter]
     fn calibrated_decode(&self) -> bool {
-        self.inner.engine.cfg.calibrated_decode
+        self.inner.engine.cfg().calibrated_decode
     }
 
     /// The per-dim reconstruction weights (None: all 1).
     #[getter]
     fn dim_weights(&self) -> Option<Vec<f64>> {
-        self.inner.engine.cfg.dim_weights.clone()
+        self.inner.engine.cfg().dim_weights.clone()
     }
     #[getter]
     fn observed(&self) -> usize {
@@ -462,13 +462,13 @@ impl PyGoalInferencer {
     }
     #[getter]
     fn calibrated_decode(&self) -> bool {
-        self.inner.engine.cfg.calibrated_decode
+        self.inner.engine.cfg().calibrated_decode
     }
 
     /// The per-dim reconstruction weights (None: all 1).
     #[getter]
     fn dim_weights(&self) -> Option<Vec<f64>> {
-        self.inner.engine.cfg.dim_weights.clone()
+        self.inner.engine.cfg().dim_weights.clone()
     }
 }
 

@@ -176,7 +176,7 @@ impl Planner {
             g[d] = Some(v);
         }
         let result = self.engine.step_with(&obs, &g, budget)?;
-        let threshold = self.engine.cfg.distal_threshold;
+        let threshold = self.engine.cfg().distal_threshold;
         let mut s = finish(&self.engine, &mut self.tracker, threshold, result);
         if let Some(sm) = self.smoother.as_mut() {
             let r = &s.result;
@@ -233,7 +233,7 @@ impl GoalInferencer {
             obs[d] = Some(v);
         }
         let result = self.engine.step_with(&obs, &vec![None; dims], budget)?;
-        let threshold = self.engine.cfg.distal_threshold;
+        let threshold = self.engine.cfg().distal_threshold;
         Ok(finish(&self.engine, &mut self.tracker, threshold, result))
     }
 

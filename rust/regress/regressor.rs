@@ -12,7 +12,8 @@ use crate::pvrnn::Network;
 
 /// A regression engine over a trained network (weights frozen), for `cfg.samples` samples.
 pub struct Regressor {
-    pub cfg: RegressConfig,
+    /// The batch's settings (each part holds a copy with its own sample count).
+    cfg: RegressConfig,
     parts: Vec<WindowEngine>,
     /// F_plan per sample of the previous call (empty before the first): picks the restarts.
     last_fe: Vec<f64>,
@@ -38,6 +39,11 @@ impl Regressor {
             parts,
             last_fe: Vec::new(),
         })
+    }
+
+    /// The settings it was made with.
+    pub fn cfg(&self) -> &RegressConfig {
+        &self.cfg
     }
 
     /// Raw dims of a row.
@@ -261,6 +267,19 @@ mod tests {
         let first = &a.plan[..8 * 5];
         let other = &a.plan[PART_SAMPLES * 8 * 5..(PART_SAMPLES + 1) * 8 * 5];
         assert_ne!(first, other);
+    }
+
+    #[test]
+    fn every_part_runs_within_a_spent_time_budget() {
+        let net = net();
+        let mut r = Regressor::new(&net, config(2 * PART_SAMPLES + 1, 1)).unwrap();
+        let tiny = Budget {
+            iterations: None,
+            time: Some(1e-9),
+        };
+        let res = r.step_with(&OBS, &GOAL, tiny).unwrap();
+        assert_eq!((res.iterations, res.samples), (1, 2 * PART_SAMPLES + 1));
+        assert!(res.free_energy.iter().all(|v| v.is_finite()));
     }
 
     #[test]
