@@ -312,6 +312,12 @@ impl WindowEngine {
         self.coding.check_raw(name, &vals)
     }
 
+    /// Checks a call's observation and goal rows (length, finite, in the coding's range).
+    pub(crate) fn check_rows(&self, observed: &[Option<f64>], goal: &[Option<f64>]) -> Result<()> {
+        self.check_row("observation", observed)?;
+        self.check_row("goal", goal)
+    }
+
     /// One sensorimotor step: append `observed` (per raw dim, None = not observed) and optimise
     /// the window against it, with `goal` (per raw dim, None = free) as the target of every row,
     /// for `budget`'s iterations and time (where given; else the config's).
@@ -322,8 +328,7 @@ impl WindowEngine {
         budget: Budget,
     ) -> Result<StepResult> {
         budget.validate()?;
-        self.check_row("observation", observed)?;
-        self.check_row("goal", goal)?;
+        self.check_rows(observed, goal)?;
         self.history.push(observed.to_vec());
         if self.pos.past > 0 && self.pos.advance() {
             slide(&self.arch, &mut self.tape, &mut self.latent);

@@ -76,6 +76,8 @@ impl Regressor {
         budget: Budget,
     ) -> Result<StepResult> {
         budget.validate()?;
+        // a rejected call changes nothing (the restarts come after the checks)
+        self.parts[0].check_rows(observed, goal)?;
         self.restart_worst();
         let time = budget.time.or(self.cfg.time_budget);
         let threads = self.cfg.threads.min(self.parts.len()).max(1);
