@@ -272,6 +272,23 @@ mod tests {
     }
 
     #[test]
+    fn a_rejected_call_restarts_nothing() {
+        let net = net();
+        let cfg = RegressConfig {
+            restarts: 1,
+            ..config(3, 1)
+        };
+        let mut r = Regressor::new(&net, cfg).unwrap();
+        r.step(&OBS, &GOAL).unwrap();
+        let before: Vec<Vec<f32>> = (0..3).map(|b| r.parts[0].latent_of(b)).collect();
+        let bad = [Some(f64::NAN), None, None, None, None];
+        assert!(r.step(&bad, &GOAL).is_err());
+        let after: Vec<Vec<f32>> = (0..3).map(|b| r.parts[0].latent_of(b)).collect();
+        assert_eq!(before, after);
+        assert_eq!(r.observed(), 1);
+    }
+
+    #[test]
     fn every_part_runs_within_a_spent_time_budget() {
         let net = net();
         let mut r = Regressor::new(&net, config(2 * PART_SAMPLES + 1, 1)).unwrap();
