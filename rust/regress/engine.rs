@@ -55,7 +55,9 @@ pub struct RegressConfig {
     /// start of each call: the ones with the highest F_plan in the previous call, never its
     /// best. Warm-started samples can all stay in the basin of an explanation the observations
     /// have left (goal inference holding "reach" while a cycle is observed); fresh ones search
-    /// the window anew. 0 (the default) = every sample warm-started, the spec's engine.
+    /// the window anew. 0 (the default) = every sample warm-started, the spec's engine. Chosen
+    /// over the whole batch by [`Regressor`](super::regressor::Regressor); a [`WindowEngine`]
+    /// alone only restarts the samples it is given ([`WindowEngine::restart`]).
     pub restarts: usize,
     /// Start an episode's A from a path of the network's prior (eq. 4: A_mu = atanh mu_p,
     /// A_sigma = log sigma_p along one prior sample per sample) instead of 0 (N(0, 1) on every
@@ -710,14 +712,19 @@ mod tests {
         for l in 0..e.arch.n_layers() {
             let (rm, rs) = e.arch.latent_slots(rows, l);
             let lt = &tape.layers[l];
-            for (a, &m) in e.latent[rm].iter().zip(&lt.mu_p) {
+            for (a, &m) in e.latent[rm.clone()].iter().zip(&lt.mu_p) {
                 assert!((a.tanh() - m).abs() < 1e-5, "{} vs {m}", a.tanh());
             }
-            assert_eq!(&e.latent[rs], &lt.s_p[..rows * e.arch.layers[l].z]);
-            // Row 0 of an initial window: the N(0, 1) prior, A = 0.
+            assert_eq!(&e.latent[rs.clone()], &lt.s_p[..rows * e.arch.layers[l].z]);
+            // Row 0 of an initial window (both samples): the N(0, 1) prior, A = 0 exactly;
+            // the later rows follow the learned prior.
             let z = e.arch.layers[l].z;
-            assert!(lt.mu_p[..2 * z].iter().all(|&v| v == 0.0));
-            assert!(lt.mu_p[2 * z..].iter().any(|&v| v != 0.0));
+            for r in [rm, rs] {
+                let a = &e.latent[r];
+                assert!(a[..2 * z].iter().all(|&v| v == 0.0), "layer {l} row 0");
+            }
+            let (rm, _) = e.arch.latent_slots(rows, l);
+            assert!(e.latent[rm][2 * z..].iter().any(|&v| v != 0.0), "layer {l}");
         }
     }
 
