@@ -11,6 +11,7 @@ use std::ops::Range;
 
 use super::gemm::{Strided, KC};
 use super::kernels::{atb_acc, col_sum_acc, xw};
+use super::lone_row::LoneRow;
 use super::objective::{kl_coeff, Objective};
 use super::params::Arch;
 use super::real::Real;
@@ -57,7 +58,8 @@ pub fn backward<F: Real>(
         let lt = &mut lower[l];
         kl_grads(arch, l, rows, batch, initial, obj.kl_scale, lt);
         prior_error(arch, l, w, rows, batch, lt, g_w.as_deref_mut());
-        recursion_back(arch, l, w, tape.steps, batch, lt);
+        let lone = tape.lone_row.get(l).and_then(Option::as_ref);
+        recursion_back(arch, l, w, lone, tape.steps, batch, lt);
         let above = upper.first_mut();
         layer_input_back(arch, l, w, rows, batch, lt, above, g_w.as_deref_mut());
         let (rmu, rsig) = arch.latent_slots(rows, l);
@@ -240,11 +242,13 @@ fn prior_error<F: Real>(
 }
 
 /// Backwards in time through h_t = (1 - 1/tau) h_{t-1} + (1/tau) u_t, d_t = tanh(h_t) (eq. 3):
-/// writes du_t = dF/du_t for every row.
+/// writes du_t = dF/du_t for every row. With `lone` (batch 1) the W_dd products run on its
+/// padded copy.
 fn recursion_back<F: Real>(
     arch: &Arch,
     l: usize,
     w: &[F],
+    lone: Option<&LoneRow<F>>,
     steps: usize,
     batch: usize,
     lt: &mut LayerTape<F>,
@@ -253,12 +257,15 @@ fn recursion_back<F: Real>(
     let n = batch * la.d;
     let inv = F::c(1.0 / la.tau);
     let keep = F::one() - inv;
-    let w_dd = &w[s.w_dd.clone()];
+    let (w_dd, cols) = match lone {
+        Some(p) => (p.backward.flat(), p.backward.stride),
+        None => (&w[s.w_dd.clone()], la.d),
+    };
     lt.dh_next.fill(F::zero());
     for t in (0..steps).rev() {
         if t + 1 < steps {
             let next = &lt.du[(t + 1) * n..(t + 2) * n];
-            xw(batch, la.d, la.d, next, w_dd, F::zero(), &mut lt.tmp);
+            xw(batch, la.d, cols, next, w_dd, F::zero(), &mut lt.tmp);
         } else {
             lt.tmp.fill(F::zero());
         }

@@ -13,6 +13,7 @@ use std::ops::Range;
 
 use super::elementwise::{kl_terms, leaky_step, posterior_z as posterior_units, Inputs};
 use super::kernels::{exp_into, set_bias, tanh_inplace, xw};
+use super::lone_row::LoneRow;
 use super::params::Arch;
 use super::real::Real;
 use super::tape::{LayerTape, Tape};
@@ -33,7 +34,8 @@ pub fn forward_posterior<F: Real>(arch: &Arch, wt: &[F], latent: &[F], tape: &mu
         let (rmu, rsig) = arch.latent_slots(rows, l);
         posterior_z(&latent[rmu], &latent[rsig.clone()], lt);
         layer_inputs(arch, l, w, rows, above, lt);
-        recursion(arch, l, w, steps, batch, lt);
+        let lone = tape.lone_row.get(l).and_then(Option::as_ref);
+        recursion(arch, l, w, lone, steps, batch, lt);
         prior_rows(arch, l, w, rows, batch, tape.initial, lt);
         kl_rows(arch.layers[l].z, &latent[rsig], lt);
     }
@@ -117,23 +119,27 @@ fn layer_inputs<F: Real>(
 }
 
 /// h_t = (1 - 1/tau) h_{t-1} + (1/tau)(W_dd d_{t-1} + W_zd z_t + W_top d^{l+1}_t + b_h),
-/// d_t = tanh(h_t) (eq. 3).
+/// d_t = tanh(h_t) (eq. 3). With `lone` (batch 1) the W_dd products run on its padded copy.
 fn recursion<F: Real>(
     arch: &Arch,
     l: usize,
     w: &[F],
+    lone: Option<&LoneRow<F>>,
     steps: usize,
     batch: usize,
     lt: &mut LayerTape<F>,
 ) {
     let (la, s) = (&arch.layers[l], &arch.slots[l]);
     let n = batch * la.d;
-    let w_dd_t = &w[s.w_dd.clone()];
+    let (w_dd_t, cols) = match lone {
+        Some(p) => (p.forward.flat(), p.forward.stride),
+        None => (&w[s.w_dd.clone()], la.d),
+    };
     for t in 0..steps {
         xw(
             batch,
             la.d,
-            la.d,
+            cols,
             &lt.d[t * n..(t + 1) * n],
             w_dd_t,
             F::zero(),

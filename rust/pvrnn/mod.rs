@@ -6,6 +6,7 @@ pub mod elementwise;
 pub mod forward;
 pub mod gemm;
 pub mod kernels;
+pub mod lone_row;
 pub mod objective;
 pub mod params;
 pub mod real;

@@ -11,6 +11,7 @@ use std::ops::Range;
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 
+use super::lone_row::{LoneRow, LANES};
 use super::params::Arch;
 use super::real::Real;
 
@@ -53,7 +54,7 @@ pub struct LayerTape<F> {
     pub dmu_q: Vec<F>,
     pub ds_q: Vec<F>,
     pub dz: Vec<F>,
-    /// Backward scratch of one step (batch x d).
+    /// Scratch of one step's W_dd product (batch x d, at least a padded row: [`LoneRow`]).
     pub tmp: Vec<F>,
     pub dh_next: Vec<F>,
 }
@@ -82,6 +83,9 @@ pub struct Tape<F> {
     pub lse: Vec<F>,
     /// Backward: dF/dlogits.
     pub go: Vec<F>,
+    /// Per layer, the padded W_dd for batch-1 recursions ([`Tape::use_lone_row_weights`];
+    /// empty: the passes use the weights they are given).
+    pub lone_row: Vec<Option<LoneRow<F>>>,
 }
 
 impl<F: Real> Tape<F> {
@@ -116,7 +120,7 @@ impl<F: Real> Tape<F> {
                 dmu_q: z(rows * la.z),
                 ds_q: z(rows * la.z),
                 dz: z(rows * la.z),
-                tmp: z(batch * la.d),
+                tmp: z((batch * la.d).max(la.d.div_ceil(LANES) * LANES)),
                 dh_next: z(batch * la.d),
             })
             .collect();
@@ -131,6 +135,16 @@ impl<F: Real> Tape<F> {
             x: z(rows * arch.units()),
             lse: z(rows * arch.dims),
             go: z(rows * arch.units()),
+            lone_row: Vec::new(),
+        }
+    }
+
+    /// At batch 1, makes the passes over this tape run their W_dd products on padded copies of
+    /// the weights (`w` and its transpose `wt`), which must then be the weights every pass over
+    /// it is given: for engines whose weights are frozen. Same results, fewer loads ([`LoneRow`]).
+    pub fn use_lone_row_weights(&mut self, arch: &Arch, w: &[F], wt: &[F]) {
+        if self.batch == 1 {
+            self.lone_row = LoneRow::for_layers(arch, w, wt);
         }
     }
 

@@ -259,8 +259,10 @@ impl WindowEngine {
         let (steps, batch) = (cfg.window, cfg.samples);
         let rows = steps * batch;
         let n = arch.latent_len(rows);
+        let mut tape = Tape::new(&arch, steps, batch);
+        tape.use_lone_row_weights(&arch, &w, &wt);
         Ok(WindowEngine {
-            tape: Tape::new(&arch, steps, batch),
+            tape,
             latent: vec![0.0; n],
             grad: vec![0.0; n],
             adam: Adam::new(n),
