@@ -10,9 +10,9 @@ use super::elementwise::{kl_grads as kl_unit_grads, latent_grads, leaky_step_bac
 use std::ops::Range;
 
 use super::gemm::{Strided, KC};
-use super::kernels::{atb_acc, col_sum_acc, xw};
-use super::lone_row::LoneRow;
+use super::kernels::{atb_acc, col_sum_acc, xw, xw_ld};
 use super::objective::{kl_coeff, Objective};
+use super::padded::PaddedMatrix;
 use super::params::Arch;
 use super::real::Real;
 use super::tape::{LayerTape, Tape};
@@ -58,8 +58,8 @@ pub fn backward<F: Real>(
         let lt = &mut lower[l];
         kl_grads(arch, l, rows, batch, initial, obj.kl_scale, lt);
         prior_error(arch, l, w, rows, batch, lt, g_w.as_deref_mut());
-        let lone = tape.lone_row.get(l).and_then(Option::as_ref);
-        recursion_back(arch, l, w, lone, tape.steps, batch, lt);
+        let w_dd = tape.padded.as_ref().map(|p| &p.w_dd[l]);
+        recursion_back(arch, l, w, w_dd, tape.steps, batch, lt);
         let above = upper.first_mut();
         layer_input_back(arch, l, w, rows, batch, lt, above, g_w.as_deref_mut());
         let (rmu, rsig) = arch.latent_slots(rows, l);
@@ -89,12 +89,17 @@ fn output_to_d<F: Real>(arch: &Arch, w: &[F], tape: &mut Tape<F>) {
         rs: units,
         cs: 1,
     };
-    F::gemm(
+    let (w_out, ldw) = match &tape.padded {
+        Some(p) => (p.w_out.flat(), p.w_out.stride),
+        None => (&w[arch.w_out.clone()], n0),
+    };
+    F::gemm_ld(
         rows,
         u.len(),
         n0,
         go,
-        &w[arch.w_out.clone()][u.start * n0..u.end * n0],
+        &w_out[(u.start * ldw).min(w_out.len())..],
+        ldw,
         F::zero(),
         &mut tape.layers[0].gd,
     );
@@ -242,13 +247,12 @@ fn prior_error<F: Real>(
 }
 
 /// Backwards in time through h_t = (1 - 1/tau) h_{t-1} + (1/tau) u_t, d_t = tanh(h_t) (eq. 3):
-/// writes du_t = dF/du_t for every row. With `lone` (batch 1) the W_dd products run on its
-/// padded copy.
+/// writes du_t = dF/du_t for every row. With `padded`, the W_dd products read that copy.
 fn recursion_back<F: Real>(
     arch: &Arch,
     l: usize,
     w: &[F],
-    lone: Option<&LoneRow<F>>,
+    padded: Option<&PaddedMatrix<F>>,
     steps: usize,
     batch: usize,
     lt: &mut LayerTape<F>,
@@ -257,15 +261,15 @@ fn recursion_back<F: Real>(
     let n = batch * la.d;
     let inv = F::c(1.0 / la.tau);
     let keep = F::one() - inv;
-    let (w_dd, cols) = match lone {
-        Some(p) => (p.backward.flat(), p.backward.stride),
+    let (w_dd, ldw) = match padded {
+        Some(p) => (p.flat(), p.stride),
         None => (&w[s.w_dd.clone()], la.d),
     };
     lt.dh_next.fill(F::zero());
     for t in (0..steps).rev() {
         if t + 1 < steps {
             let next = &lt.du[(t + 1) * n..(t + 2) * n];
-            xw(batch, la.d, cols, next, w_dd, F::zero(), &mut lt.tmp);
+            xw_ld(batch, la.d, la.d, next, w_dd, ldw, F::zero(), &mut lt.tmp);
         } else {
             lt.tmp.fill(F::zero());
         }

@@ -12,8 +12,8 @@
 use std::ops::Range;
 
 use super::elementwise::{kl_terms, leaky_step, posterior_z as posterior_units, Inputs};
-use super::kernels::{exp_into, set_bias, tanh_inplace, xw};
-use super::lone_row::LoneRow;
+use super::kernels::{exp_into, set_bias, tanh_inplace, xw, xw_ld};
+use super::padded::PaddedMatrix;
 use super::params::Arch;
 use super::real::Real;
 use super::tape::{LayerTape, Tape};
@@ -34,8 +34,8 @@ pub fn forward_posterior<F: Real>(arch: &Arch, wt: &[F], latent: &[F], tape: &mu
         let (rmu, rsig) = arch.latent_slots(rows, l);
         posterior_z(&latent[rmu], &latent[rsig.clone()], lt);
         layer_inputs(arch, l, w, rows, above, lt);
-        let lone = tape.lone_row.get(l).and_then(Option::as_ref);
-        recursion(arch, l, w, lone, steps, batch, lt);
+        let w_dd_t = tape.padded.as_ref().map(|p| &p.w_dd_t[l]);
+        recursion(arch, l, w, w_dd_t, steps, batch, lt);
         prior_rows(arch, l, w, rows, batch, tape.initial, lt);
         kl_rows(arch.layers[l].z, &latent[rsig], lt);
     }
@@ -119,29 +119,30 @@ fn layer_inputs<F: Real>(
 }
 
 /// h_t = (1 - 1/tau) h_{t-1} + (1/tau)(W_dd d_{t-1} + W_zd z_t + W_top d^{l+1}_t + b_h),
-/// d_t = tanh(h_t) (eq. 3). With `lone` (batch 1) the W_dd products run on its padded copy.
+/// d_t = tanh(h_t) (eq. 3). With `padded`, the W_dd^T products read that copy.
 fn recursion<F: Real>(
     arch: &Arch,
     l: usize,
     w: &[F],
-    lone: Option<&LoneRow<F>>,
+    padded: Option<&PaddedMatrix<F>>,
     steps: usize,
     batch: usize,
     lt: &mut LayerTape<F>,
 ) {
     let (la, s) = (&arch.layers[l], &arch.slots[l]);
     let n = batch * la.d;
-    let (w_dd_t, cols) = match lone {
-        Some(p) => (p.forward.flat(), p.forward.stride),
+    let (w_dd_t, ldw) = match padded {
+        Some(p) => (p.flat(), p.stride),
         None => (&w[s.w_dd.clone()], la.d),
     };
     for t in 0..steps {
-        xw(
+        xw_ld(
             batch,
             la.d,
-            cols,
+            la.d,
             &lt.d[t * n..(t + 1) * n],
             w_dd_t,
+            ldw,
             F::zero(),
             &mut lt.tmp,
         );
@@ -298,12 +299,17 @@ fn output<F: Real>(arch: &Arch, w: &[F], tape: &mut Tape<F>) {
     let units = arch.units();
     let d1 = &tape.layers[0].d[tape.batch * n0..];
     set_bias(units, &w[arch.b_out.clone()], &mut tape.logits);
-    xw(
+    let (w_out_t, ldw) = match &tape.padded {
+        Some(p) => (p.w_out_t.flat(), p.w_out_t.stride),
+        None => (&w[arch.w_out.clone()], units),
+    };
+    xw_ld(
         rows,
         n0,
         units,
         d1,
-        &w[arch.w_out.clone()],
+        w_out_t,
+        ldw,
         F::one(),
         &mut tape.logits,
     );

@@ -1,5 +1,6 @@
 //! The one matrix-multiply kernel of the engine: Y (m x n) = X (m x k) W (k x n) + beta Y, with W
-//! row-major and X addressed through strides (so X may be a transposed view). The shapes here are
+//! row-major (its rows `ldw >= n` apart: a padded copy, `padded.rs`) and X addressed through
+//! strides (so X may be a transposed view). The shapes here are
 //! skinny (k or n as small as 2) or short (m = 1 for a single planning sample), where general
 //! GEMM packing costs more than the arithmetic; instead a tile of 4 x 16 of Y stays in registers
 //! across the whole k loop, streaming W's rows from L1/L2 (spec/performance.md "How").
@@ -21,14 +22,18 @@ pub struct Strided<'a, F> {
     pub cs: usize,
 }
 
-/// Panics unless X, W and Y hold an (m x k), (k x n) and (m x n) matrix (a bug, not user input).
+/// Panics unless X, W and Y hold an (m x k), (k x n, rows `ldw` apart) and (m x n) matrix (a
+/// bug, not user input).
 #[inline]
-pub fn check<F>(m: usize, k: usize, n: usize, x: &Strided<F>, w: &[F], y: &[F]) {
+#[allow(clippy::too_many_arguments)]
+pub fn check<F>(m: usize, k: usize, n: usize, x: &Strided<F>, w: &[F], ldw: usize, y: &[F]) {
     if m > 0 && k > 0 {
         let last = (m - 1) * x.rs + (k - 1) * x.cs;
         assert!(last < x.data.len(), "X too short");
     }
-    assert!(w.len() >= k * n && y.len() >= m * n, "W or Y too short");
+    assert!(ldw >= n, "W's row stride below its width");
+    let w_len = if k == 0 { 0 } else { (k - 1) * ldw + n };
+    assert!(w.len() >= w_len && y.len() >= m * n, "W or Y too short");
 }
 
 /// Rows of W per chunk of a long reduction (weight gradients sum over all rows): the chunk stays
@@ -44,32 +49,35 @@ fn k_chunks(k: usize) -> impl Iterator<Item = (usize, usize)> {
         .map(move |k0| (k0, KC.min(k - k0)))
 }
 
-/// Y = X W + beta Y (generic body; see [`gemm_f32`] for the dispatching entry point).
+/// Y = X W + beta Y, W's rows `ldw` apart (generic body; see [`gemm_f32`] for the dispatching
+/// entry point).
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 pub fn gemm_body<F: Real>(
     m: usize,
     k: usize,
     n: usize,
     x: Strided<F>,
     w: &[F],
+    ldw: usize,
     beta: F,
     y: &mut [F],
 ) {
-    check(m, k, n, &x, w, y);
+    check(m, k, n, &x, w, ldw, y);
     for (k0, kc) in k_chunks(k) {
         let beta = if k0 == 0 { beta } else { F::one() };
         let xk = Strided {
             data: &x.data[(k0 * x.cs).min(x.data.len())..],
             ..x
         };
-        let wk = &w[k0 * n..];
+        let wk = &w[(k0 * ldw).min(w.len())..];
         let mut r0 = 0;
         while r0 + 4 <= m {
-            row_block::<F, 4>(r0, kc, n, xk, wk, beta, y);
+            row_block::<F, 4>(r0, kc, n, xk, wk, ldw, beta, y);
             r0 += 4;
         }
         while r0 < m {
-            row_block::<F, 1>(r0, kc, n, xk, wk, beta, y);
+            row_block::<F, 1>(r0, kc, n, xk, wk, ldw, beta, y);
             r0 += 1;
         }
     }
@@ -83,20 +91,21 @@ fn row_block<F: Real, const RB: usize>(
     n: usize,
     x: Strided<F>,
     w: &[F],
+    ldw: usize,
     beta: F,
     y: &mut [F],
 ) {
     let mut c0 = 0;
     while c0 + 16 <= n {
-        tile::<F, RB, 16>(r0, c0, k, n, x, w, beta, y);
+        tile::<F, RB, 16>(r0, c0, k, n, x, w, ldw, beta, y);
         c0 += 16;
     }
     while c0 + 4 <= n {
-        tile::<F, RB, 4>(r0, c0, k, n, x, w, beta, y);
+        tile::<F, RB, 4>(r0, c0, k, n, x, w, ldw, beta, y);
         c0 += 4;
     }
     while c0 < n {
-        tile::<F, RB, 1>(r0, c0, k, n, x, w, beta, y);
+        tile::<F, RB, 1>(r0, c0, k, n, x, w, ldw, beta, y);
         c0 += 1;
     }
 }
@@ -110,12 +119,13 @@ fn tile<F: Real, const RB: usize, const CB: usize>(
     n: usize,
     x: Strided<F>,
     w: &[F],
+    ldw: usize,
     beta: F,
     y: &mut [F],
 ) {
     let mut acc = [[F::zero(); CB]; RB];
     for j in 0..k {
-        let wr: &[F; CB] = w[j * n + c0..j * n + c0 + CB].try_into().unwrap();
+        let wr: &[F; CB] = w[j * ldw + c0..j * ldw + c0 + CB].try_into().unwrap();
         for (r, a) in acc.iter_mut().enumerate() {
             // SAFETY: (r0 + r, j) is inside X, checked once in gemm_body.
             let xv = unsafe { *x.data.get_unchecked((r0 + r) * x.rs + j * x.cs) };
@@ -144,26 +154,28 @@ mod avx2 {
     use std::arch::x86_64::*;
 
     #[target_feature(enable = "avx2,fma")]
+    #[allow(clippy::too_many_arguments)]
     pub unsafe fn gemm(
         m: usize,
         k: usize,
         n: usize,
         x: Strided<f32>,
         w: &[f32],
+        ldw: usize,
         beta: f32,
         y: &mut [f32],
     ) {
-        super::check(m, k, n, &x, w, y);
+        super::check(m, k, n, &x, w, ldw, y);
         for (k0, kc) in super::k_chunks(k) {
             let beta = if k0 == 0 { beta } else { 1.0 };
             let xp = x.data.as_ptr().add(k0 * x.cs);
-            let wp = w.as_ptr().add(k0 * n);
+            let wp = w.as_ptr().add((k0 * ldw).min(w.len()));
             let mut r0 = 0;
             while r0 < m {
                 if m - r0 < 4 {
                     // Single rows (a batch-1 recursion step, or a tail of rows): the whole row
                     // of Y in registers; k split over two FMA chains only for a lone row.
-                    row_wide(r0, kc, n, xp, x.rs, x.cs, wp, beta, m == 1, y);
+                    row_wide(r0, kc, n, ldw, xp, x.rs, x.cs, wp, beta, m == 1, y);
                     r0 += 1;
                     continue;
                 }
@@ -172,9 +184,9 @@ mod avx2 {
                     let left = n - c0;
                     let cb = if left >= 16 { 16 } else { left.min(8) };
                     match cb {
-                        16 => tile4x16(r0, c0, kc, n, xp, x.rs, x.cs, wp, beta, y),
-                        8 => tile::<4, 1>(r0, c0, kc, n, xp, x.rs, x.cs, wp, beta, y),
-                        c => masked::<4>(r0, c0, c, kc, n, xp, x.rs, x.cs, wp, beta, y),
+                        16 => tile4x16(r0, c0, kc, n, ldw, xp, x.rs, x.cs, wp, beta, y),
+                        8 => tile::<4, 1>(r0, c0, kc, n, ldw, xp, x.rs, x.cs, wp, beta, y),
+                        c => masked::<4>(r0, c0, c, kc, n, ldw, xp, x.rs, x.cs, wp, beta, y),
                     }
                     c0 += cb;
                 }
@@ -192,6 +204,7 @@ mod avx2 {
         c0: usize,
         k: usize,
         n: usize,
+        ldw: usize,
         xp: *const f32,
         rs: usize,
         cs: usize,
@@ -225,7 +238,7 @@ mod avx2 {
             let v = _mm256_set1_ps(*x3.add(o));
             d0 = _mm256_fmadd_ps(v, w0, d0);
             d1 = _mm256_fmadd_ps(v, w1, d1);
-            wrow = wrow.add(n);
+            wrow = wrow.add(ldw);
         }
         let bv = _mm256_set1_ps(beta);
         for (r, (lo, hi)) in [(a0, a1), (b0, b1), (c0v, c1v), (d0, d1)]
@@ -255,6 +268,7 @@ mod avx2 {
         r0: usize,
         k: usize,
         n: usize,
+        ldw: usize,
         xp: *const f32,
         rs: usize,
         cs: usize,
@@ -266,7 +280,7 @@ mod avx2 {
         let mut c0 = 0;
         while c0 < n {
             let cols = (n - c0).min(64);
-            let a = (r0, c0, cols, k, n, xp, rs, cs, wp, beta);
+            let a = (r0, c0, cols, k, n, ldw, xp, rs, cs, wp, beta);
             match (cols.div_ceil(8), split) {
                 (1, true) => wide::<1, 2>(a, y),
                 (2, true) => wide::<2, 2>(a, y),
@@ -291,6 +305,7 @@ mod avx2 {
         usize,
         usize,
         usize,
+        usize,
         *const f32,
         usize,
         usize,
@@ -301,7 +316,7 @@ mod avx2 {
     /// Columns c0 .. c0 + cols (8 (NV - 1) < cols <= 8 NV) of row r0, with k split KS ways.
     #[inline(always)]
     unsafe fn wide<const NV: usize, const KS: usize>(a: WideArgs, y: &mut [f32]) {
-        let (r0, c0, cols, k, n, xp, rs, cs, wp, beta) = a;
+        let (r0, c0, cols, k, n, ldw, xp, rs, cs, wp, beta) = a;
         let lanes = (cols - 8 * (NV - 1)) as i32;
         let mask = _mm256_cmpgt_epi32(
             _mm256_set1_epi32(lanes),
@@ -313,7 +328,7 @@ mod avx2 {
         while j + KS <= k {
             for (s, accs) in acc.iter_mut().enumerate() {
                 let xv = _mm256_set1_ps(*xr.add((j + s) * cs));
-                let wrow = wp.add((j + s) * n + c0);
+                let wrow = wp.add((j + s) * ldw + c0);
                 for (v, av) in accs.iter_mut().enumerate().take(NV - 1) {
                     *av = _mm256_fmadd_ps(xv, _mm256_loadu_ps(wrow.add(8 * v)), *av);
                 }
@@ -324,7 +339,7 @@ mod avx2 {
         }
         while j < k {
             let xv = _mm256_set1_ps(*xr.add(j * cs));
-            let wrow = wp.add(j * n + c0);
+            let wrow = wp.add(j * ldw + c0);
             for (v, av) in acc[0].iter_mut().enumerate().take(NV - 1) {
                 *av = _mm256_fmadd_ps(xv, _mm256_loadu_ps(wrow.add(8 * v)), *av);
             }
@@ -365,6 +380,7 @@ mod avx2 {
         c0: usize,
         k: usize,
         n: usize,
+        ldw: usize,
         xp: *const f32,
         rs: usize,
         cs: usize,
@@ -374,7 +390,7 @@ mod avx2 {
     ) {
         let mut acc = [[_mm256_setzero_ps(); NV]; RB];
         for j in 0..k {
-            let wrow = wp.add(j * n + c0);
+            let wrow = wp.add(j * ldw + c0);
             let mut wv = [_mm256_setzero_ps(); NV];
             for (v, wvv) in wv.iter_mut().enumerate() {
                 *wvv = _mm256_loadu_ps(wrow.add(8 * v));
@@ -409,6 +425,7 @@ mod avx2 {
         cols: usize,
         k: usize,
         n: usize,
+        ldw: usize,
         xp: *const f32,
         rs: usize,
         cs: usize,
@@ -422,7 +439,7 @@ mod avx2 {
         );
         let mut acc = [_mm256_setzero_ps(); RB];
         for j in 0..k {
-            let wv = _mm256_maskload_ps(wp.add(j * n + c0), mask);
+            let wv = _mm256_maskload_ps(wp.add(j * ldw + c0), mask);
             for (r, a) in acc.iter_mut().enumerate() {
                 let xv = _mm256_set1_ps(*xp.add((r0 + r) * rs + j * cs));
                 *a = _mm256_fmadd_ps(xv, wv, *a);
@@ -451,26 +468,29 @@ mod avx512 {
     use std::arch::x86_64::*;
 
     #[target_feature(enable = "avx512f")]
+    #[allow(clippy::too_many_arguments)]
     pub unsafe fn gemm(
         m: usize,
         k: usize,
         n: usize,
         x: Strided<f32>,
         w: &[f32],
+        ldw: usize,
         beta: f32,
         y: &mut [f32],
     ) {
-        super::check(m, k, n, &x, w, y);
+        super::check(m, k, n, &x, w, ldw, y);
         for (k0, kc) in super::k_chunks(k) {
             let beta = if k0 == 0 { beta } else { 1.0 };
             let a = Args {
                 m,
                 k: kc,
                 n,
+                ldw,
                 xp: x.data.as_ptr().add((k0 * x.cs).min(x.data.len())),
                 rs: x.rs,
                 cs: x.cs,
-                wp: w.as_ptr().add(k0 * n),
+                wp: w.as_ptr().add((k0 * ldw).min(w.len())),
                 beta,
             };
             let mut c0 = 0;
@@ -492,6 +512,8 @@ mod avx512 {
         m: usize,
         k: usize,
         n: usize,
+        /// W's row stride.
+        ldw: usize,
         xp: *const f32,
         rs: usize,
         cs: usize,
@@ -556,7 +578,7 @@ mod avx512 {
         let mut kk = 0;
         while kk + KS <= a.k {
             for (s, accs) in acc.iter_mut().enumerate() {
-                let wrow = a.wp.add((kk + s) * a.n + c0);
+                let wrow = a.wp.add((kk + s) * a.ldw + c0);
                 let xv = _mm512_set1_ps(*xo.add((kk + s) * a.cs));
                 for (v, av) in accs.iter_mut().enumerate() {
                     *av = _mm512_fmadd_ps(xv, load(wrow, v), *av);
@@ -565,7 +587,7 @@ mod avx512 {
             kk += KS;
         }
         while kk < a.k {
-            let wrow = a.wp.add(kk * a.n + c0);
+            let wrow = a.wp.add(kk * a.ldw + c0);
             let xv = _mm512_set1_ps(*xo.add(kk * a.cs));
             for (v, av) in acc[0].iter_mut().enumerate() {
                 *av = _mm512_fmadd_ps(xv, load(wrow, v), *av);
@@ -614,7 +636,7 @@ mod avx512 {
                     *av = _mm512_fmadd_ps(xv, wvv, *av);
                 }
             }
-            wrow = wrow.add(a.n);
+            wrow = wrow.add(a.ldw);
             xo = xo.add(a.cs);
         }
         let bv = _mm512_set1_ps(a.beta);
@@ -643,6 +665,22 @@ pub fn gemm_f32(
     beta: f32,
     y: &mut [f32],
 ) {
+    gemm_f32_ld(m, k, n, x, w, n, beta, y)
+}
+
+/// [`gemm_f32`] with W's rows `ldw >= n` floats apart (a padded, aligned copy: `lone_row.rs`).
+/// The stride changes no arithmetic: every element of Y is the same FMA chain as at `ldw = n`.
+#[allow(clippy::too_many_arguments)]
+pub fn gemm_f32_ld(
+    m: usize,
+    k: usize,
+    n: usize,
+    x: Strided<f32>,
+    w: &[f32],
+    ldw: usize,
+    beta: f32,
+    y: &mut [f32],
+) {
     #[cfg(target_arch = "x86_64")]
     {
         let avx2 = super::fastmath::has_avx2_fma();
@@ -650,14 +688,14 @@ pub fn gemm_f32(
         // the AVX-512 one would mask off half of every 16-lane one (measured ~20% slower).
         if has_avx512() && (n > 8 || !avx2) {
             // SAFETY: the CPU supports AVX-512F (checked above).
-            return unsafe { avx512::gemm(m, k, n, x, w, beta, y) };
+            return unsafe { avx512::gemm(m, k, n, x, w, ldw, beta, y) };
         }
         if avx2 {
             // SAFETY: the CPU supports AVX2 and FMA (checked above).
-            return unsafe { avx2::gemm(m, k, n, x, w, beta, y) };
+            return unsafe { avx2::gemm(m, k, n, x, w, ldw, beta, y) };
         }
     }
-    gemm_body(m, k, n, x, w, beta, y)
+    gemm_body(m, k, n, x, w, ldw, beta, y)
 }
 
 /// Whether the AVX-512 kernel runs here (`TGLEAN_NO_AVX512=1` turns it off, for comparisons).
@@ -704,7 +742,7 @@ mod tests {
                     let y0: Vec<f32> = (0..m * n).map(|i| (i % 3) as f32).collect();
                     let (mut a, mut b) = (y0.clone(), y0.clone());
                     let xs = Strided { data: &x, rs, cs };
-                    gemm_body(m, k, n, xs, &w, beta, &mut b);
+                    gemm_body(m, k, n, xs, &w, n, beta, &mut b);
                     gemm_f32(m, k, n, xs, &w, beta, &mut a);
                     let mut outs = vec![("dispatched", a)];
                     #[cfg(target_arch = "x86_64")]
@@ -712,13 +750,13 @@ mod tests {
                         if crate::pvrnn::fastmath::has_avx2_fma() {
                             let mut c = y0.clone();
                             // SAFETY: AVX2 and FMA are present (checked).
-                            unsafe { avx2::gemm(m, k, n, xs, &w, beta, &mut c) };
+                            unsafe { avx2::gemm(m, k, n, xs, &w, n, beta, &mut c) };
                             outs.push(("avx2", c));
                         }
                         if std::is_x86_feature_detected!("avx512f") {
                             let mut c = y0.clone();
                             // SAFETY: AVX-512F is present (checked).
-                            unsafe { avx512::gemm(m, k, n, xs, &w, beta, &mut c) };
+                            unsafe { avx512::gemm(m, k, n, xs, &w, n, beta, &mut c) };
                             outs.push(("avx512", c));
                         }
                     }
@@ -729,6 +767,65 @@ mod tests {
                                 "{name} {m}x{k}x{n}: {p} vs {q}"
                             );
                         }
+                    }
+                }
+            }
+        }
+    }
+
+    /// A product Y = X W with W's rows the given stride apart.
+    type Kernel<'a> = dyn Fn(&[f32], usize, &mut [f32]) + 'a;
+
+    /// W with rows `ldw > n` apart (the gap filled with NaN, so a read of it shows) gives the
+    /// same bits as the dense W, in every build of the kernel.
+    #[test]
+    fn a_row_stride_on_w_changes_no_bits() {
+        for (m, k, n, ldw) in [
+            (1, 60, 60, 64),
+            (1, 40, 40, 48),
+            (1, 20, 20, 32),
+            (16, 60, 60, 64),
+            (70, 60, 50, 64),
+            (70, 50, 60, 64),
+            (5, 300, 21, 32),
+            (9, 17, 5, 16),
+        ] {
+            let x: Vec<f32> = (0..m * k)
+                .map(|i| ((i * 7 % 13) as f32 - 6.0) * 0.1)
+                .collect();
+            let w: Vec<f32> = (0..k * n)
+                .map(|i| ((i * 5 % 11) as f32 - 5.0) * 0.2)
+                .collect();
+            let mut wp = vec![f32::NAN; k * ldw];
+            for j in 0..k {
+                wp[j * ldw..j * ldw + n].copy_from_slice(&w[j * n..(j + 1) * n]);
+            }
+            let xs = Strided {
+                data: &x,
+                rs: k,
+                cs: 1,
+            };
+            for beta in [0.0f32, 1.0] {
+                let y0: Vec<f32> = (0..m * n).map(|i| (i % 3) as f32).collect();
+                let run = |f: &Kernel| {
+                    let (mut dense, mut strided) = (y0.clone(), y0.clone());
+                    f(&w, n, &mut dense);
+                    f(&wp, ldw, &mut strided);
+                    for (p, q) in dense.iter().zip(&strided) {
+                        assert_eq!(p.to_bits(), q.to_bits(), "{m}x{k}x{n} ldw {ldw}");
+                    }
+                };
+                run(&|w, ld, y| gemm_body(m, k, n, xs, w, ld, beta, y));
+                run(&|w, ld, y| gemm_f32_ld(m, k, n, xs, w, ld, beta, y));
+                #[cfg(target_arch = "x86_64")]
+                {
+                    if crate::pvrnn::fastmath::has_avx2_fma() {
+                        // SAFETY: AVX2 and FMA are present (checked).
+                        run(&|w, ld, y| unsafe { avx2::gemm(m, k, n, xs, w, ld, beta, y) });
+                    }
+                    if std::is_x86_feature_detected!("avx512f") {
+                        // SAFETY: AVX-512F is present (checked).
+                        run(&|w, ld, y| unsafe { avx512::gemm(m, k, n, xs, w, ld, beta, y) });
                     }
                 }
             }
@@ -777,6 +874,7 @@ mod tests {
                             cs,
                         },
                         &w,
+                        n,
                         beta,
                         &mut y,
                     );

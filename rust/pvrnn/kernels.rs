@@ -12,13 +12,29 @@ use super::real::Real;
 /// takes its transposed weights here (see [`Arch::transpose_weights`](super::params::Arch)).
 #[inline]
 pub fn xw<F: Real>(m: usize, k: usize, n: usize, x: &[F], w: &[F], beta: F, y: &mut [F]) {
+    xw_ld(m, k, n, x, w, n, beta, y)
+}
+
+/// [`xw`] with W's rows `ldw >= n` apart (a padded copy: [`super::lone_row`]); same bits.
+#[inline]
+#[allow(clippy::too_many_arguments)]
+pub fn xw_ld<F: Real>(
+    m: usize,
+    k: usize,
+    n: usize,
+    x: &[F],
+    w: &[F],
+    ldw: usize,
+    beta: F,
+    y: &mut [F],
+) {
     assert!(x.len() >= m * k);
     let x = Strided {
         data: x,
         rs: k,
         cs: 1,
     };
-    F::gemm(m, k, n, x, w, beta, y)
+    F::gemm_ld(m, k, n, x, w, ldw, beta, y)
 }
 
 /// C (m x n) += A^T B with A (k x m) and B (k x n) row-major: a weight gradient summed over k rows.

@@ -37,7 +37,21 @@ pub trait Real:
         beta: Self,
         y: &mut [Self],
     ) {
-        super::gemm::gemm_body(m, k, n, x, w, beta, y)
+        Self::gemm_ld(m, k, n, x, w, n, beta, y)
+    }
+    /// [`Real::gemm`] with W's rows `ldw >= n` apart (the same bits as the dense W).
+    #[allow(clippy::too_many_arguments)]
+    fn gemm_ld(
+        m: usize,
+        k: usize,
+        n: usize,
+        x: Strided<Self>,
+        w: &[Self],
+        ldw: usize,
+        beta: Self,
+        y: &mut [Self],
+    ) {
+        super::gemm::gemm_body(m, k, n, x, w, ldw, beta, y)
     }
     /// The same product through a packing GEMM (matrixmultiply), better for tall-and-narrow Y.
     fn gemm_packed(
@@ -63,7 +77,7 @@ macro_rules! packed_gemm {
             beta: Self,
             y: &mut [Self],
         ) {
-            super::gemm::check(m, k, n, &x, w, y);
+            super::gemm::check(m, k, n, &x, w, n, y);
             let (rs, cs, ns) = (x.rs as isize, x.cs as isize, n as isize);
             // SAFETY: shapes and lengths checked above; y is a distinct borrow.
             unsafe {
@@ -115,16 +129,17 @@ impl Real for f32 {
     fn exp_slice(x: &mut [Self]) {
         super::fastmath::exp_f32(x)
     }
-    fn gemm(
+    fn gemm_ld(
         m: usize,
         k: usize,
         n: usize,
         x: Strided<Self>,
         w: &[Self],
+        ldw: usize,
         beta: Self,
         y: &mut [Self],
     ) {
-        super::gemm::gemm_f32(m, k, n, x, w, beta, y)
+        super::gemm::gemm_f32_ld(m, k, n, x, w, ldw, beta, y)
     }
     packed_gemm!(sgemm);
 }

@@ -11,7 +11,7 @@ use std::ops::Range;
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-use super::lone_row::{LoneRow, LANES};
+use super::padded::PaddedWeights;
 use super::params::Arch;
 use super::real::Real;
 
@@ -54,7 +54,7 @@ pub struct LayerTape<F> {
     pub dmu_q: Vec<F>,
     pub ds_q: Vec<F>,
     pub dz: Vec<F>,
-    /// Scratch of one step's W_dd product (batch x d, at least a padded row: [`LoneRow`]).
+    /// Scratch of one step's W_dd product (batch x d).
     pub tmp: Vec<F>,
     pub dh_next: Vec<F>,
 }
@@ -83,9 +83,9 @@ pub struct Tape<F> {
     pub lse: Vec<F>,
     /// Backward: dF/dlogits.
     pub go: Vec<F>,
-    /// Per layer, the padded W_dd for batch-1 recursions ([`Tape::use_lone_row_weights`];
-    /// empty: the passes use the weights they are given).
-    pub lone_row: Vec<Option<LoneRow<F>>>,
+    /// Padded copies of the weights for the W_dd and output products
+    /// ([`Tape::use_padded_weights`]; `None`: the passes use the weights they are given).
+    pub padded: Option<PaddedWeights<F>>,
 }
 
 impl<F: Real> Tape<F> {
@@ -120,7 +120,7 @@ impl<F: Real> Tape<F> {
                 dmu_q: z(rows * la.z),
                 ds_q: z(rows * la.z),
                 dz: z(rows * la.z),
-                tmp: z((batch * la.d).max(la.d.div_ceil(LANES) * LANES)),
+                tmp: z(batch * la.d),
                 dh_next: z(batch * la.d),
             })
             .collect();
@@ -135,17 +135,16 @@ impl<F: Real> Tape<F> {
             x: z(rows * arch.units()),
             lse: z(rows * arch.dims),
             go: z(rows * arch.units()),
-            lone_row: Vec::new(),
+            padded: None,
         }
     }
 
-    /// At batch 1, makes the passes over this tape run their W_dd products on padded copies of
-    /// the weights (`w` and its transpose `wt`), which must then be the weights every pass over
-    /// it is given: for engines whose weights are frozen. Same results, fewer loads ([`LoneRow`]).
-    pub fn use_lone_row_weights(&mut self, arch: &Arch, w: &[F], wt: &[F]) {
-        if self.batch == 1 {
-            self.lone_row = LoneRow::for_layers(arch, w, wt);
-        }
+    /// Makes the passes over this tape run their W_dd and output products on padded copies
+    /// of the weights `w` and their transpose `wt` ([`PaddedWeights`]), which must then be
+    /// the weights every pass over it is given: for engines, whose weights are frozen. The
+    /// same results, with fewer loads.
+    pub fn use_padded_weights(&mut self, arch: &Arch, w: &[F], wt: &[F]) {
+        self.padded = Some(PaddedWeights::new(arch, w, wt));
     }
 
     /// Rows (steps x batch).

@@ -260,7 +260,7 @@ impl WindowEngine {
         let rows = steps * batch;
         let n = arch.latent_len(rows);
         let mut tape = Tape::new(&arch, steps, batch);
-        tape.use_lone_row_weights(&arch, &w, &wt);
+        tape.use_padded_weights(&arch, &w, &wt);
         Ok(WindowEngine {
             tape,
             latent: vec![0.0; n],

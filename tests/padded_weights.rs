@@ -1,6 +1,7 @@
-//! Batch-1 passes over a tape with padded recurrent weights (`Tape::use_lone_row_weights`) give
-//! the same bits as over the plain weights: outputs, states and the plan gradient, in f32 (the
-//! planning engine's float) and for layer widths that are and are not multiples of 16.
+//! Passes over a tape with padded weights (`Tape::use_padded_weights`) give the same bits as
+//! over the plain weights: outputs, states and the plan gradient (full and partial passes), in
+//! f32 (the planning engine's float), at batch 1 and 3, for layer widths that are and are not
+//! multiples of 16.
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -10,10 +11,18 @@ use tglean_rs::pvrnn::softmax::Coding;
 use tglean_rs::pvrnn::{forward_posterior, Arch, Objective, Tape};
 use tglean_rs::regress::objective::{plan_grad, PlanObjective, Ttm};
 
-/// Runs one forward pass and the plan gradient (TTM on) at batch 1 from a random start state,
-/// with or without the padded weights; returns the tape and dF/dA.
-fn pass(cfg: &NetworkConfig, padded: bool, seed: u64) -> (Tape<f32>, Vec<f32>) {
+/// Runs one forward pass and the plan gradient (TTM on) from a random start state, with or
+/// without the padded weights; returns the tape and dF/dA. `partial`: only the masked blocks
+/// (the planner's iterations; dims 1 and 3 are then unobserved).
+fn pass(
+    cfg: &NetworkConfig,
+    batch: usize,
+    partial: bool,
+    padded: bool,
+    seed: u64,
+) -> (Tape<f32>, Vec<f32>) {
     let (steps, arch) = (12, Arch::new(cfg));
+    let rows = steps * batch;
     let coding = Coding::new(&cfg.output);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let w: Vec<f32> = arch
@@ -23,29 +32,36 @@ fn pass(cfg: &NetworkConfig, padded: bool, seed: u64) -> (Tape<f32>, Vec<f32>) {
         .collect();
     let mut wt = vec![0.0; w.len()];
     arch.transpose_weights(&w, &mut wt);
-    let latent: Vec<f32> = (0..arch.latent_len(steps))
+    let latent: Vec<f32> = (0..arch.latent_len(rows))
         .map(|_| rng.random::<f32>() - 0.5)
         .collect();
-    let mut tape = Tape::<f32>::new(&arch, steps, 1);
+    let mut tape = Tape::<f32>::new(&arch, steps, batch);
     if padded {
-        tape.use_lone_row_weights(&arch, &w, &wt);
-        assert!(tape.lone_row.iter().any(Option::is_some));
+        tape.use_padded_weights(&arch, &w, &wt);
     }
     tape.initial = false;
     tape.fill_noise(&mut rng, 1.0);
     for (lt, la) in tape.layers.iter_mut().zip(&arch.layers) {
-        for i in 0..la.d {
+        for i in 0..batch * la.d {
             lt.h[i] = rng.random::<f32>() - 0.5;
             lt.d[i] = lt.h[i].tanh();
         }
     }
-    let mut targets = vec![0.0f32; steps * arch.units()];
+    let mut targets = vec![0.0f32; rows * arch.units()];
     let mut block = vec![0.0; arch.bins];
     for blk in targets.chunks_exact_mut(arch.bins) {
         coding.encode_value(2.0 * rng.random::<f64>() - 1.0, &mut block);
         blk.iter_mut().zip(&block).for_each(|(t, &b)| *t = b as f32);
     }
-    let mask = vec![1.0f32; steps * arch.dims];
+    let mask: Vec<f32> = (0..rows * arch.dims)
+        .map(|i| match (partial, i % arch.dims) {
+            (true, 1 | 3) => 0.0,
+            _ => 1.0,
+        })
+        .collect();
+    let marker = arch.dims - 1;
+    tape.set_out_spans(&arch, &mask, Some(marker));
+    tape.partial = partial;
     let ylogy = neg_entropy(arch.bins, &targets);
     let po = PlanObjective {
         obj: Objective {
@@ -57,13 +73,13 @@ fn pass(cfg: &NetworkConfig, padded: bool, seed: u64) -> (Tape<f32>, Vec<f32>) {
         },
         ttm: Some(Ttm {
             k: 0.1,
-            marker_dim: arch.dims - 1,
+            marker_dim: marker,
         }),
     };
     forward_posterior(&arch, &wt, &latent, &mut tape);
     let mut g = vec![0.0; latent.len()];
     let (mut gx, mut p, mut m) = (
-        vec![0.0; steps * arch.units()],
+        vec![0.0; rows * arch.units()],
         vec![0.0; steps],
         vec![0.0; steps],
     );
@@ -81,10 +97,10 @@ fn same_bits(what: &str, a: &[f32], b: &[f32]) {
 }
 
 fn check(cfg: &NetworkConfig) {
-    for seed in [1, 2] {
-        let (plain, g_plain) = pass(cfg, false, seed);
-        let (padded, g_padded) = pass(cfg, true, seed);
-        same_bits("x", &plain.x, &padded.x);
+    for (seed, batch, partial) in [(1, 1, false), (2, 1, true), (3, 3, false), (4, 3, true)] {
+        let (plain, g_plain) = pass(cfg, batch, partial, false, seed);
+        let (padded, g_padded) = pass(cfg, batch, partial, true, seed);
+        same_bits("logits", &plain.logits, &padded.logits);
         for (l, (a, b)) in plain.layers.iter().zip(&padded.layers).enumerate() {
             same_bits(&format!("layer {l} d"), &a.d, &b.d);
             same_bits(&format!("layer {l} du"), &a.du, &b.du);
@@ -95,14 +111,14 @@ fn check(cfg: &NetworkConfig) {
 }
 
 #[test]
-fn experiment1_network_same_bits_with_padded_recurrent_weights() {
+fn experiment1_network_same_bits_with_padded_weights() {
     check(&NetworkConfig::experiment1());
 }
 
 #[test]
-fn odd_layer_widths_same_bits_with_padded_recurrent_weights() {
+fn odd_layer_widths_same_bits_with_padded_weights() {
     let mut c = NetworkConfig::experiment1();
-    // 33 spans three 16-lane lines, 17 two, 16 exactly one, 8 none (not padded)
+    // 33 spans three 16-lane lines, 17 two, 16 exactly one, 8 half of one
     c.layers.d = vec![33, 17, 16, 8];
     c.layers.z = vec![3, 2, 2, 1];
     c.layers.tau = vec![2.0, 4.0, 8.0, 16.0];

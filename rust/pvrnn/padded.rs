@@ -1,13 +1,14 @@
-//! The recurrent weights of eq. 3 laid out for batch-1 passes (one planning sample).
+//! Frozen weights copied into padded, 64-byte-aligned rows, for the planning engine's products.
 //!
-//! At batch 1 each step's W_dd product is a lone row times a d x d matrix, run with the whole
-//! output row in registers (`gemm`'s lone-row kernel), and it is bound by its weight loads. A row
-//! of W_dd holds d floats: at d = 60 that is 240 bytes, so three rows in four start inside a
-//! 64-byte cache line and every 16-lane load from them straddles two lines, which costs two
-//! loads. Here both W_dd^T (forward) and W_dd (backward) are copied into rows padded with zeros
-//! to a whole number of 16-lane lines and aligned to 64 bytes. The kernel computes every real
-//! column by the same FMA chain over k as on the unpadded matrix, so the results are the same
-//! bits (test below and `tests/lone_row.rs`); the padded columns only fill the scratch row.
+//! The GEMM kernel streams W row by row in 16-lane loads. A row of d floats is 4d bytes: at
+//! d = 60 that is 240, so three rows in four start inside a 64-byte cache line and every load
+//! from them straddles two lines, which costs two loads. The lone-row (batch-1) W_dd product is
+//! bound by those loads (1x60x60: 390 cycles; on aligned rows 303), and the output layer's
+//! (70x60x50) runs a quarter faster on aligned rows. Here W_dd (both orientations) and W_out
+//! (both) are copied into rows padded to whole lines ([`PaddedMatrix`]) and the products read
+//! them with a row stride ([`super::kernels::xw_ld`]). The stride changes no arithmetic: the
+//! results are the same bits (tests/padded_weights.rs). For engines, whose weights are frozen:
+//! training updates its weights every epoch and does not use this.
 
 use super::params::Arch;
 use super::real::Real;
@@ -68,30 +69,35 @@ impl<F: Real> PaddedMatrix<F> {
     }
 }
 
-/// One layer's W_dd in both orientations, padded (see the module docs).
+/// The padded copies of a network's weights (`w` and its transpose `wt`,
+/// [`Arch::transpose_weights`]) that the passes use when a tape has them.
 #[derive(Debug, Clone)]
-pub struct LoneRow<F> {
-    /// W_dd^T (d_{t-1} -> h): the forward step's y = d_{t-1} W_dd^T.
-    pub forward: PaddedMatrix<F>,
-    /// W_dd (dF/du_{t+1} -> dF/dd_t): the backward step's y = du_{t+1} W_dd.
-    pub backward: PaddedMatrix<F>,
+pub struct PaddedWeights<F> {
+    /// Per layer W_dd^T (d_{t-1} -> h): the forward step's d_{t-1} W_dd^T.
+    pub w_dd_t: Vec<PaddedMatrix<F>>,
+    /// Per layer W_dd (dF/du_{t+1} -> dF/dd_t): the backward step's du_{t+1} W_dd.
+    pub w_dd: Vec<PaddedMatrix<F>>,
+    /// W_out^T (d^1 -> logits) and W_out (dF/dlogits -> dF/dd^1).
+    pub w_out_t: PaddedMatrix<F>,
+    pub w_out: PaddedMatrix<F>,
 }
 
-impl<F: Real> LoneRow<F> {
-    /// Every layer's padded W_dd from the weights `w` and their transpose `wt`
-    /// ([`Arch::transpose_weights`]). Layers of at most 8 units get none: their product runs
-    /// in one 8-lane register, which padding would turn into a 16-lane one (another kernel).
-    pub fn for_layers(arch: &Arch, w: &[F], wt: &[F]) -> Vec<Option<LoneRow<F>>> {
-        arch.layers
-            .iter()
-            .zip(&arch.slots)
-            .map(|(la, s)| {
-                (la.d > 8).then(|| LoneRow {
-                    forward: PaddedMatrix::new(la.d, la.d, &wt[s.w_dd.clone()]),
-                    backward: PaddedMatrix::new(la.d, la.d, &w[s.w_dd.clone()]),
-                })
-            })
-            .collect()
+impl<F: Real> PaddedWeights<F> {
+    pub fn new(arch: &Arch, w: &[F], wt: &[F]) -> Self {
+        let dd = |src: &[F]| {
+            arch.layers
+                .iter()
+                .zip(&arch.slots)
+                .map(|(la, s)| PaddedMatrix::new(la.d, la.d, &src[s.w_dd.clone()]))
+                .collect()
+        };
+        let (units, d0) = (arch.units(), arch.layers[0].d);
+        PaddedWeights {
+            w_dd_t: dd(wt),
+            w_dd: dd(w),
+            w_out_t: PaddedMatrix::new(d0, units, &wt[arch.w_out.clone()]),
+            w_out: PaddedMatrix::new(units, d0, &w[arch.w_out.clone()]),
+        }
     }
 }
 
