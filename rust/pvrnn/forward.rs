@@ -320,9 +320,11 @@ fn output<F: Real>(arch: &Arch, w: &[F], tape: &mut Tape<F>) {
 
 /// Softmax over each block of `bins` logits of every row of `units`; writes probabilities and,
 /// when `lse` is given, each block's log-sum-exp (eq. 7). With `spans`, only the blocks inside
-/// each row's span (the rest of `x` is left as it was). The shift before exp is the row's
-/// maximum over all its logits (one vectorised pass per row instead of a scalar pass per block;
-/// with spans too, so the values do not depend on them); a block whose exponentials all
+/// each row's span are normalised (the rest of `x` holds unnormalised exponentials: nothing
+/// reads them). The shift before exp is the row's maximum over all its logits (one vectorised
+/// pass per row instead of a scalar pass per block; with spans too, so the values do not
+/// depend on them), and the exponentials of all rows are one vectorised pass (per-row passes
+/// over the spans cost more in calls than the units they skip); a block whose exponentials all
 /// underflow under that shift (its logits some 87 below the row's largest) is redone with its
 /// own maximum.
 pub fn softmax_blocks<F: Real>(
@@ -340,20 +342,14 @@ pub fn softmax_blocks<F: Real>(
         .enumerate()
     {
         let m = row_max(o);
-        let s = spans.map_or(0..units, |s| s[r].clone());
-        for (pi, &oi) in p[s.clone()].iter_mut().zip(&o[s.clone()]) {
+        for (pi, &oi) in p.iter_mut().zip(o) {
             *pi = oi - m;
-        }
-        if spans.is_some() {
-            F::exp_slice(&mut p[s]);
         }
         if let Some(l) = lse.as_deref_mut() {
             l[r * blocks..(r + 1) * blocks].fill(m);
         }
     }
-    if spans.is_none() {
-        F::exp_slice(x);
-    }
+    F::exp_slice(x);
     for (b, (p, o)) in x
         .chunks_exact_mut(bins)
         .zip(logits.chunks_exact(bins))
