@@ -9,10 +9,13 @@
 
 use super::real::Real;
 
-/// Defines `pub fn $name<F: Real>(args)` whose body is compiled twice, portable and AVX2+FMA,
-/// and picks the second when the CPU has those features.
+/// Defines `pub fn $name<F: Real>(args)` whose body is compiled three times, portable,
+/// AVX2+FMA (8 lanes) and AVX-512 (16 lanes), and picks by the CPU's features. The 16-lane build
+/// runs only for functions that give `[len: expr]` and only when that length is at least
+/// [`WIDE512_MIN`]: on short slices (one batch-1 step) it measured no faster. Every lane does
+/// the same operations in every build, so all three give the same bits.
 macro_rules! elementwise {
-    ($(#[$doc:meta])* pub fn $name:ident<F: Real>($($a:ident: $t:ty),* $(,)?) $body:block) => {
+    ($(#[$doc:meta])* pub fn $name:ident<F: Real>($($a:ident: $t:ty),* $(,)?) $([len: $len:expr])? $body:block) => {
         $(#[$doc])*
         #[allow(clippy::too_many_arguments)]
         pub fn $name<F: Real>($($a: $t),*) {
@@ -26,7 +29,18 @@ macro_rules! elementwise {
                 body($($a),*)
             }
             #[cfg(target_arch = "x86_64")]
+            #[target_feature(enable = "avx512f,avx2,fma")]
+            #[allow(clippy::too_many_arguments)]
+            unsafe fn wide512<F: Real>($($a: $t),*) {
+                body($($a),*)
+            }
+            #[cfg(target_arch = "x86_64")]
             if super::fastmath::has_avx2_fma() {
+                let long = false $(|| $len >= WIDE512_MIN)?;
+                if long && crate::pvrnn::gemm::has_avx512() {
+                    // SAFETY: the CPU has AVX-512F, AVX2 and FMA (checked above).
+                    return unsafe { wide512($($a),*) };
+                }
                 // SAFETY: the CPU has AVX2 and FMA (checked above).
                 return unsafe { wide($($a),*) };
             }
@@ -34,6 +48,9 @@ macro_rules! elementwise {
         }
     };
 }
+
+/// The shortest slice on which an [`elementwise!`] function with a `len` runs 16 lanes wide.
+pub const WIDE512_MIN: usize = 512;
 
 elementwise! {
     /// One step of the leaky integrator of eq. 3: with v = ((u + zd) + top) + b (u = W_dd d_{t-1},
@@ -154,7 +171,7 @@ elementwise! {
     /// One step backwards through eq. 3: with g = dF/dd_t from outside the recursion and
     /// u = W_dd^T du_{t+1}, dh = (g + u)(1 - d_t^2) + keep dh_{t+1}; writes dh (into `dh_next`,
     /// for the step before) and du_t = inv dh.
-    pub fn leaky_step_back<F: Real>(keep: F, inv: F, g: &[F], u: &[F], d: &[F], dh_next: &mut [F], du: &mut [F]) {
+    pub fn leaky_step_back<F: Real>(keep: F, inv: F, g: &[F], u: &[F], d: &[F], dh_next: &mut [F], du: &mut [F]) [len: du.len()] {
         let n = du.len();
         let (g, u, d, dh_next) = (&g[..n], &u[..n], &d[..n], &mut dh_next[..n]);
         for i in 0..n {
@@ -169,7 +186,7 @@ elementwise! {
     /// The posterior of eq. 5 from A: mu = tanh(A_mu), sigma = exp(A_sigma), z = mu + sigma eps.
     pub fn posterior_z<F: Real>(
         a_mu: &[F], a_sigma: &[F], eps: &[F], mu: &mut [F], sigma: &mut [F], z: &mut [F],
-    ) {
+    ) [len: z.len()] {
         let n = z.len();
         let (a_mu, a_sigma, eps) = (&a_mu[..n], &a_sigma[..n], &eps[..n]);
         let (mu, sigma) = (&mut mu[..n], &mut sigma[..n]);
@@ -187,7 +204,7 @@ elementwise! {
     pub fn latent_grads<F: Real>(
         dz: &[F], dmu_q: &[F], ds_q: &[F], mu_q: &[F], sigma_q: &[F], eps: &[F],
         g_mu: &mut [F], g_sigma: &mut [F],
-    ) {
+    ) [len: g_mu.len()] {
         let n = g_mu.len();
         let (dz, dmu_q, ds_q) = (&dz[..n], &dmu_q[..n], &ds_q[..n]);
         let (mu_q, sigma_q, eps, g_sigma) = (&mu_q[..n], &sigma_q[..n], &eps[..n], &mut g_sigma[..n]);
@@ -207,7 +224,7 @@ elementwise! {
         c: F, fixed_prior: bool,
         mu_q: &[F], sigma_q: &[F], mu_p: &[F], sigma_p: &[F],
         dmu_q: &mut [F], ds_q: &mut [F], dpre_mu: &mut [F], dpre_s: &mut [F],
-    ) {
+    ) [len: dmu_q.len()] {
         let n = dmu_q.len();
         let (mu_q, sigma_q, mu_p, sigma_p) = (&mu_q[..n], &sigma_q[..n], &mu_p[..n], &sigma_p[..n]);
         let (ds_q, dpre_mu, dpre_s) = (&mut ds_q[..n], &mut dpre_mu[..n], &mut dpre_s[..n]);
@@ -238,7 +255,7 @@ elementwise! {
     pub fn kl_terms<F: Real>(
         s_p: &[F], a_sigma: &[F], mu_q: &[F], mu_p: &[F], sigma_q: &[F], sigma_p: &[F],
         out: &mut [F],
-    ) {
+    ) [len: out.len()] {
         let n = out.len();
         let (s_p, a_sigma, mu_q, mu_p) = (&s_p[..n], &a_sigma[..n], &mu_q[..n], &mu_p[..n]);
         let (sigma_q, sigma_p) = (&sigma_q[..n], &sigma_p[..n]);
@@ -256,7 +273,7 @@ elementwise! {
     /// m = b1 m + (1 - b1) g, v = b2 v + (1 - b2) g^2, p -= lr1 m / (sqrt(c2 v) + eps).
     pub fn adam_update<F: Real>(
         b1: F, b2: F, c2: F, lr1: F, eps: F, g: &[F], m: &mut [F], v: &mut [F], p: &mut [F],
-    ) {
+    ) [len: p.len()] {
         let n = p.len();
         let (g, m, v) = (&g[..n], &mut m[..n], &mut v[..n]);
         let (one_b1, one_b2) = (F::one() - b1, F::one() - b2);
@@ -271,6 +288,141 @@ elementwise! {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Values in (-1, 1) that differ from element to element.
+    fn vals(n: usize, seed: usize) -> Vec<f32> {
+        (0..n)
+            .map(|i| (((i * 7919 + seed * 104_729) % 2003) as f32 / 1001.5 - 1.0) * 0.999)
+            .collect()
+    }
+
+    /// Every function with a `len` gives the same bits in one long call (the 16-lane build
+    /// where AVX-512 runs) as in short calls (the 8-lane build).
+    #[test]
+    fn long_and_short_calls_give_the_same_bits() {
+        let n = 4 * WIDE512_MIN + 37;
+        let chunks = |f: &mut dyn FnMut(std::ops::Range<usize>)| {
+            f(0..n);
+            let mut i = 0;
+            while i < n {
+                let j = (i + 61).min(n);
+                f(i..j);
+                i = j;
+            }
+        };
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let (a, b, c, d) = (vals(n, 1), vals(n, 2), vals(n, 3), vals(n, 4));
+        let pos = |v: &[f32]| v.iter().map(|x| x.abs() + 0.05).collect::<Vec<_>>();
+        let (pa, pb) = (pos(&a), pos(&b));
+        let mut outs: Vec<Vec<Vec<u32>>> = Vec::new();
+        chunks(&mut |r| {
+            let (mut dh, mut du) = (c[r.clone()].to_vec(), vec![0.0; r.len()]);
+            leaky_step_back(
+                0.75,
+                0.25,
+                &a[r.clone()],
+                &b[r.clone()],
+                &d[r.clone()],
+                &mut dh,
+                &mut du,
+            );
+            let (mut mu, mut sg, mut z) =
+                (vec![0.0; r.len()], vec![0.0; r.len()], vec![0.0; r.len()]);
+            posterior_z(
+                &a[r.clone()],
+                &b[r.clone()],
+                &c[r.clone()],
+                &mut mu,
+                &mut sg,
+                &mut z,
+            );
+            let (mut gm, mut gs) = (vec![0.0; r.len()], vec![0.0; r.len()]);
+            latent_grads(
+                &a[r.clone()],
+                &b[r.clone()],
+                &c[r.clone()],
+                &d[r.clone()],
+                &pa[r.clone()],
+                &b[r.clone()],
+                &mut gm,
+                &mut gs,
+            );
+            let mut k = [
+                vec![0.0; r.len()],
+                vec![0.0; r.len()],
+                vec![0.0; r.len()],
+                vec![0.0; r.len()],
+            ];
+            let [k0, k1, k2, k3] = &mut k;
+            kl_grads(
+                0.5,
+                false,
+                &a[r.clone()],
+                &pa[r.clone()],
+                &c[r.clone()],
+                &pb[r.clone()],
+                k0,
+                k1,
+                k2,
+                k3,
+            );
+            let mut kt = vec![0.0; r.len()];
+            kl_terms(
+                &b[r.clone()],
+                &c[r.clone()],
+                &a[r.clone()],
+                &d[r.clone()],
+                &pa[r.clone()],
+                &pb[r.clone()],
+                &mut kt,
+            );
+            let (mut m, mut v, mut p) = (
+                b[r.clone()].to_vec(),
+                pa[r.clone()].to_vec(),
+                c[r.clone()].to_vec(),
+            );
+            adam_update(
+                0.9,
+                0.999,
+                1.5,
+                0.01,
+                1e-4,
+                &a[r.clone()],
+                &mut m,
+                &mut v,
+                &mut p,
+            );
+            let all = [
+                dh,
+                du,
+                mu,
+                sg,
+                z,
+                gm,
+                gs,
+                k0.clone(),
+                k1.clone(),
+                k2.clone(),
+                k3.clone(),
+                kt,
+                m,
+                v,
+                p,
+            ];
+            if r.len() == n {
+                outs.push(all.iter().map(|x| bits(x)).collect());
+            } else if outs.len() == 1 {
+                outs.push(all.iter().map(|x| bits(x)).collect());
+            } else {
+                for (o, x) in outs[1].iter_mut().zip(&all) {
+                    o.extend(bits(x));
+                }
+            }
+        });
+        for (i, (long, short)) in outs[0].iter().zip(&outs[1]).enumerate() {
+            assert_eq!(long, short, "output {i}");
+        }
+    }
 
     #[test]
     fn leaky_steps_match_the_formulas() {
