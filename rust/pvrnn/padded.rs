@@ -3,12 +3,13 @@
 //! The GEMM kernel streams W row by row in 16-lane loads. A row of d floats is 4d bytes: at
 //! d = 60 that is 240, so three rows in four start inside a 64-byte cache line and every load
 //! from them straddles two lines, which costs two loads. The lone-row (batch-1) W_dd product is
-//! bound by those loads (1x60x60: 390 cycles; on aligned rows 303), and the output layer's
-//! (70x60x50) runs a quarter faster on aligned rows. Here W_dd (both orientations) and W_out
-//! (both) are copied into rows padded to whole lines ([`PaddedMatrix`]) and the products read
-//! them with a row stride ([`super::kernels::xw_ld`]). The stride changes no arithmetic: the
-//! results are the same bits (tests/padded_weights.rs). For engines, whose weights are frozen:
-//! training updates its weights every epoch and does not use this.
+//! bound by those loads (1x60x60: 113 -> 90 ns on aligned rows, 1x40x40: 72 -> 54 ns), and
+//! the output layer's products (70x60x50, 70x50x60) run 8-10% faster. Here W_dd (both
+//! orientations) and W_out (both) are copied into rows padded to whole lines
+//! ([`PaddedMatrix`]) and the products read them with a row stride
+//! ([`super::kernels::xw_ld`]). The stride changes no arithmetic: the results are the same bits
+//! (tests/padded_weights.rs). For engines, whose weights are frozen: training updates its
+//! weights every epoch and does not use this.
 
 use super::params::Arch;
 use super::real::Real;
