@@ -10,9 +10,9 @@ use super::elementwise::{kl_grads as kl_unit_grads, latent_grads, leaky_step_bac
 use std::ops::Range;
 
 use super::gemm::{Strided, KC};
-use super::kernels::{atb_acc, col_sum_acc, xw, xw_ld};
+use super::kernels::{atb_acc, col_sum_acc, xw_ld};
 use super::objective::{kl_coeff, Objective};
-use super::padded::PaddedMatrix;
+use super::padded::{or_plain, PaddedLayer};
 use super::params::Arch;
 use super::real::Real;
 use super::tape::{LayerTape, Tape};
@@ -57,11 +57,11 @@ pub fn backward<F: Real>(
         let (lower, upper) = tape.layers.split_at_mut(l + 1);
         let lt = &mut lower[l];
         kl_grads(arch, l, rows, batch, initial, obj.kl_scale, lt);
-        prior_error(arch, l, w, rows, batch, lt, g_w.as_deref_mut());
-        let w_dd = tape.padded.as_ref().map(|p| &p.w_dd[l]);
-        recursion_back(arch, l, w, w_dd, tape.steps, batch, lt);
+        let pl = tape.padded.as_ref().map(|p| &p.layers[l]);
+        prior_error(arch, l, w, pl, rows, batch, lt, g_w.as_deref_mut());
+        recursion_back(arch, l, w, pl, tape.steps, batch, lt);
         let above = upper.first_mut();
-        layer_input_back(arch, l, w, rows, batch, lt, above, g_w.as_deref_mut());
+        layer_input_back(arch, l, w, pl, rows, batch, lt, above, g_w.as_deref_mut());
         let (rmu, rsig) = arch.latent_slots(rows, l);
         let (g_mu, g_sigma) = g_latent[rmu.start..rsig.end].split_at_mut(rmu.len());
         latent_grads(
@@ -89,10 +89,8 @@ fn output_to_d<F: Real>(arch: &Arch, w: &[F], tape: &mut Tape<F>) {
         rs: units,
         cs: 1,
     };
-    let (w_out, ldw) = match &tape.padded {
-        Some(p) => (p.w_out.flat(), p.w_out.stride),
-        None => (&w[arch.w_out.clone()], n0),
-    };
+    let padded = tape.padded.as_ref().map(|p| &p.w_out);
+    let (w_out, ldw) = or_plain(padded, &w[arch.w_out.clone()], n0);
     F::gemm_ld(
         rows,
         u.len(),
@@ -198,27 +196,32 @@ fn prior_error<F: Real>(
     arch: &Arch,
     l: usize,
     w: &[F],
+    pl: Option<&PaddedLayer<F>>,
     rows: usize,
     batch: usize,
     lt: &mut LayerTape<F>,
     g_w: Option<&mut [F]>,
 ) {
     let (la, s) = (&arch.layers[l], &arch.slots[l]);
-    xw(
+    let (w_mu, ld) = or_plain(pl.map(|p| &p.w_mu), &w[s.w_mu.clone()], la.d);
+    xw_ld(
         rows,
         la.z,
         la.d,
         &lt.dpre_mu,
-        &w[s.w_mu.clone()],
+        w_mu,
+        ld,
         F::zero(),
         &mut lt.gprev,
     );
-    xw(
+    let (w_sigma, ld) = or_plain(pl.map(|p| &p.w_sigma), &w[s.w_sigma.clone()], la.d);
+    xw_ld(
         rows,
         la.z,
         la.d,
         &lt.dpre_s,
-        &w[s.w_sigma.clone()],
+        w_sigma,
+        ld,
         F::one(),
         &mut lt.gprev,
     );
@@ -247,12 +250,12 @@ fn prior_error<F: Real>(
 }
 
 /// Backwards in time through h_t = (1 - 1/tau) h_{t-1} + (1/tau) u_t, d_t = tanh(h_t) (eq. 3):
-/// writes du_t = dF/du_t for every row. With `padded`, the W_dd products read that copy.
+/// writes du_t = dF/du_t for every row. With `pl`, the W_dd products read its padded copy.
 fn recursion_back<F: Real>(
     arch: &Arch,
     l: usize,
     w: &[F],
-    padded: Option<&PaddedMatrix<F>>,
+    pl: Option<&PaddedLayer<F>>,
     steps: usize,
     batch: usize,
     lt: &mut LayerTape<F>,
@@ -261,10 +264,7 @@ fn recursion_back<F: Real>(
     let n = batch * la.d;
     let inv = F::c(1.0 / la.tau);
     let keep = F::one() - inv;
-    let (w_dd, ldw) = match padded {
-        Some(p) => (p.flat(), p.stride),
-        None => (&w[s.w_dd.clone()], la.d),
-    };
+    let (w_dd, ldw) = or_plain(pl.map(|p| &p.w_dd), &w[s.w_dd.clone()], la.d);
     lt.dh_next.fill(F::zero());
     for t in (0..steps).rev() {
         if t + 1 < steps {
@@ -287,6 +287,7 @@ fn layer_input_back<F: Real>(
     arch: &Arch,
     l: usize,
     w: &[F],
+    pl: Option<&PaddedLayer<F>>,
     rows: usize,
     batch: usize,
     lt: &mut LayerTape<F>,
@@ -294,15 +295,8 @@ fn layer_input_back<F: Real>(
     g_w: Option<&mut [F]>,
 ) {
     let (la, s) = (&arch.layers[l], &arch.slots[l]);
-    xw(
-        rows,
-        la.d,
-        la.z,
-        &lt.du,
-        &w[s.w_zd.clone()],
-        F::zero(),
-        &mut lt.dz,
-    );
+    let (w_zd, ld) = or_plain(pl.map(|p| &p.w_zd), &w[s.w_zd.clone()], la.z);
+    xw_ld(rows, la.d, la.z, &lt.du, w_zd, ld, F::zero(), &mut lt.dz);
     if let Some(g) = g_w {
         atb_acc(rows, la.d, la.d, &lt.du, &lt.d, &mut g[s.w_dd.clone()]);
         col_sum_acc(la.d, &lt.du, &mut g[s.b_h.clone()]);
@@ -313,12 +307,14 @@ fn layer_input_back<F: Real>(
         }
     }
     if let Some(up) = above {
-        xw(
+        let (w_top, ld) = or_plain(pl.map(|p| &p.w_top), &w[s.w_top.clone()], la.d_above);
+        xw_ld(
             rows,
             la.d,
             la.d_above,
             &lt.du,
-            &w[s.w_top.clone()],
+            w_top,
+            ld,
             F::zero(),
             &mut up.gd,
         );

@@ -13,7 +13,7 @@ use std::ops::Range;
 
 use super::elementwise::{kl_terms, leaky_step, posterior_z as posterior_units, Inputs};
 use super::kernels::{exp_into, set_bias, tanh_inplace, xw, xw_ld};
-use super::padded::PaddedMatrix;
+use super::padded::{or_plain, PaddedLayer};
 use super::params::Arch;
 use super::real::Real;
 use super::tape::{LayerTape, Tape};
@@ -33,10 +33,10 @@ pub fn forward_posterior<F: Real>(arch: &Arch, wt: &[F], latent: &[F], tape: &mu
         let above = upper.first().map(|u| &u.d[batch * arch.layers[l + 1].d..]);
         let (rmu, rsig) = arch.latent_slots(rows, l);
         posterior_z(&latent[rmu], &latent[rsig.clone()], lt);
-        layer_inputs(arch, l, w, rows, above, lt);
-        let w_dd_t = tape.padded.as_ref().map(|p| &p.w_dd_t[l]);
-        recursion(arch, l, w, w_dd_t, steps, batch, lt);
-        prior_rows(arch, l, w, rows, batch, tape.initial, lt);
+        let pl = tape.padded.as_ref().map(|p| &p.layers[l]);
+        layer_inputs(arch, l, w, pl, rows, above, lt);
+        recursion(arch, l, w, pl, steps, batch, lt);
+        prior_rows(arch, l, w, pl, rows, batch, tape.initial, lt);
         kl_rows(arch.layers[l].z, &latent[rsig], lt);
     }
     output(arch, w, tape);
@@ -91,27 +91,23 @@ fn layer_inputs<F: Real>(
     arch: &Arch,
     l: usize,
     w: &[F],
+    pl: Option<&PaddedLayer<F>>,
     rows: usize,
     above: Option<&[F]>,
     lt: &mut LayerTape<F>,
 ) {
     let (la, s) = (&arch.layers[l], &arch.slots[l]);
-    xw(
-        rows,
-        la.z,
-        la.d,
-        &lt.zs,
-        &w[s.w_zd.clone()],
-        F::zero(),
-        &mut lt.pre,
-    );
+    let (w_zd_t, ld) = or_plain(pl.map(|p| &p.w_zd_t), &w[s.w_zd.clone()], la.d);
+    xw_ld(rows, la.z, la.d, &lt.zs, w_zd_t, ld, F::zero(), &mut lt.pre);
     if let Some(da) = above {
-        xw(
+        let (w_top_t, ld) = or_plain(pl.map(|p| &p.w_top_t), &w[s.w_top.clone()], la.d);
+        xw_ld(
             rows,
             la.d_above,
             la.d,
             da,
-            &w[s.w_top.clone()],
+            w_top_t,
+            ld,
             F::zero(),
             &mut lt.pre_top,
         );
@@ -119,22 +115,19 @@ fn layer_inputs<F: Real>(
 }
 
 /// h_t = (1 - 1/tau) h_{t-1} + (1/tau)(W_dd d_{t-1} + W_zd z_t + W_top d^{l+1}_t + b_h),
-/// d_t = tanh(h_t) (eq. 3). With `padded`, the W_dd^T products read that copy.
+/// d_t = tanh(h_t) (eq. 3). With `pl`, the W_dd^T products read its padded copy.
 fn recursion<F: Real>(
     arch: &Arch,
     l: usize,
     w: &[F],
-    padded: Option<&PaddedMatrix<F>>,
+    pl: Option<&PaddedLayer<F>>,
     steps: usize,
     batch: usize,
     lt: &mut LayerTape<F>,
 ) {
     let (la, s) = (&arch.layers[l], &arch.slots[l]);
     let n = batch * la.d;
-    let (w_dd_t, ldw) = match padded {
-        Some(p) => (p.flat(), p.stride),
-        None => (&w[s.w_dd.clone()], la.d),
-    };
+    let (w_dd_t, ldw) = or_plain(pl.map(|p| &p.w_dd_t), &w[s.w_dd.clone()], la.d);
     for t in 0..steps {
         xw_ld(
             batch,
@@ -175,10 +168,12 @@ fn step_state<F: Real>(tau: f64, t: usize, n: usize, lt: &mut LayerTape<F>) {
 
 /// The prior of every row from d_{t-1} (eq. 4), both halves in one product; row 0 of an
 /// initial window is N(0, 1).
+#[allow(clippy::too_many_arguments)]
 fn prior_rows<F: Real>(
     arch: &Arch,
     l: usize,
     w: &[F],
+    pl: Option<&PaddedLayer<F>>,
     rows: usize,
     batch: usize,
     initial: bool,
@@ -188,7 +183,8 @@ fn prior_rows<F: Real>(
     let (wp, bp) = arch.prior_slots_t(l);
     let pre = &mut lt.prior_pre[..rows * 2 * la.z];
     set_bias(2 * la.z, &w[bp], pre);
-    xw(rows, la.d, 2 * la.z, &lt.d, &w[wp], F::one(), pre);
+    let (prior_t, ld) = or_plain(pl.map(|p| &p.prior_t), &w[wp], 2 * la.z);
+    xw_ld(rows, la.d, 2 * la.z, &lt.d, prior_t, ld, F::one(), pre);
     split_prior(la.z, pre, &mut lt.mu_p, &mut lt.s_p);
     tanh_inplace(&mut lt.mu_p);
     if initial {
@@ -299,10 +295,8 @@ fn output<F: Real>(arch: &Arch, w: &[F], tape: &mut Tape<F>) {
     let units = arch.units();
     let d1 = &tape.layers[0].d[tape.batch * n0..];
     set_bias(units, &w[arch.b_out.clone()], &mut tape.logits);
-    let (w_out_t, ldw) = match &tape.padded {
-        Some(p) => (p.w_out_t.flat(), p.w_out_t.stride),
-        None => (&w[arch.w_out.clone()], units),
-    };
+    let padded = tape.padded.as_ref().map(|p| &p.w_out_t);
+    let (w_out_t, ldw) = or_plain(padded, &w[arch.w_out.clone()], units);
     xw_ld(
         rows,
         n0,

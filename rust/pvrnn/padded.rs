@@ -4,9 +4,10 @@
 //! d = 60 that is 240, so three rows in four start inside a 64-byte cache line and every load
 //! from them straddles two lines, which costs two loads. The lone-row (batch-1) W_dd product is
 //! bound by those loads (1x60x60: 113 -> 90 ns on aligned rows, 1x40x40: 72 -> 54 ns), and
-//! the output layer's products (70x60x50, 70x50x60) run 8-10% faster. Here W_dd (both
-//! orientations) and W_out (both) are copied into rows padded to whole lines
-//! ([`PaddedMatrix`]) and the products read them with a row stride
+//! the output layer's products (70x60x50, 70x50x60) run 8-10% faster, the others 0-10%. Here
+//! every weight matrix, in the orientation each product of the forward and backward passes
+//! reads it, is copied into rows padded to whole lines ([`PaddedMatrix`]) and the products
+//! read them with a row stride
 //! ([`super::kernels::xw_ld`]). The stride changes no arithmetic: the results are the same bits
 //! (tests/padded_weights.rs). For engines, whose weights are frozen: training updates its
 //! weights every epoch and does not use this.
@@ -43,9 +44,11 @@ impl<F: Real> PaddedMatrix<F> {
             cols,
             stride,
         };
-        let flat = p.flat_mut();
-        for (dst, src) in flat.chunks_exact_mut(stride).zip(m.chunks_exact(cols)) {
-            dst[..cols].copy_from_slice(src);
+        if cols > 0 {
+            let flat = p.flat_mut();
+            for (dst, src) in flat.chunks_exact_mut(stride).zip(m.chunks_exact(cols)) {
+                dst[..cols].copy_from_slice(src);
+            }
         }
         p
     }
@@ -70,14 +73,30 @@ impl<F: Real> PaddedMatrix<F> {
     }
 }
 
+/// One layer's weight matrices, padded, in the orientation each product reads them.
+#[derive(Debug, Clone)]
+pub struct PaddedLayer<F> {
+    /// Forward (from the transposed weights): W_dd^T (d x d), W_zd^T (z x d), W_top^T
+    /// (d_above x d; empty in the top layer), and the prior's merged [W_mu^T | W_sigma^T]
+    /// (d x 2z, [`Arch::prior_slots_t`]).
+    pub w_dd_t: PaddedMatrix<F>,
+    pub w_zd_t: PaddedMatrix<F>,
+    pub w_top_t: PaddedMatrix<F>,
+    pub prior_t: PaddedMatrix<F>,
+    /// Backward (from the weights): W_dd (d x d), W_zd (d x z), W_top (d x d_above), W_mu and
+    /// W_sigma (z x d each).
+    pub w_dd: PaddedMatrix<F>,
+    pub w_zd: PaddedMatrix<F>,
+    pub w_top: PaddedMatrix<F>,
+    pub w_mu: PaddedMatrix<F>,
+    pub w_sigma: PaddedMatrix<F>,
+}
+
 /// The padded copies of a network's weights (`w` and its transpose `wt`,
 /// [`Arch::transpose_weights`]) that the passes use when a tape has them.
 #[derive(Debug, Clone)]
 pub struct PaddedWeights<F> {
-    /// Per layer W_dd^T (d_{t-1} -> h): the forward step's d_{t-1} W_dd^T.
-    pub w_dd_t: Vec<PaddedMatrix<F>>,
-    /// Per layer W_dd (dF/du_{t+1} -> dF/dd_t): the backward step's du_{t+1} W_dd.
-    pub w_dd: Vec<PaddedMatrix<F>>,
+    pub layers: Vec<PaddedLayer<F>>,
     /// W_out^T (d^1 -> logits) and W_out (dF/dlogits -> dF/dd^1).
     pub w_out_t: PaddedMatrix<F>,
     pub w_out: PaddedMatrix<F>,
@@ -85,20 +104,44 @@ pub struct PaddedWeights<F> {
 
 impl<F: Real> PaddedWeights<F> {
     pub fn new(arch: &Arch, w: &[F], wt: &[F]) -> Self {
-        let dd = |src: &[F]| {
-            arch.layers
-                .iter()
-                .zip(&arch.slots)
-                .map(|(la, s)| PaddedMatrix::new(la.d, la.d, &src[s.w_dd.clone()]))
-                .collect()
-        };
+        let layers = (0..arch.n_layers())
+            .map(|l| {
+                let (la, s) = (&arch.layers[l], &arch.slots[l]);
+                let (d, z, da) = (la.d, la.z, la.d_above);
+                let (wp, _) = arch.prior_slots_t(l);
+                PaddedLayer {
+                    w_dd_t: PaddedMatrix::new(d, d, &wt[s.w_dd.clone()]),
+                    w_zd_t: PaddedMatrix::new(z, d, &wt[s.w_zd.clone()]),
+                    w_top_t: PaddedMatrix::new(da, d, &wt[s.w_top.clone()]),
+                    prior_t: PaddedMatrix::new(d, 2 * z, &wt[wp]),
+                    w_dd: PaddedMatrix::new(d, d, &w[s.w_dd.clone()]),
+                    w_zd: PaddedMatrix::new(d, z, &w[s.w_zd.clone()]),
+                    w_top: PaddedMatrix::new(d, da, &w[s.w_top.clone()]),
+                    w_mu: PaddedMatrix::new(z, d, &w[s.w_mu.clone()]),
+                    w_sigma: PaddedMatrix::new(z, d, &w[s.w_sigma.clone()]),
+                }
+            })
+            .collect();
         let (units, d0) = (arch.units(), arch.layers[0].d);
         PaddedWeights {
-            w_dd_t: dd(wt),
-            w_dd: dd(w),
+            layers,
             w_out_t: PaddedMatrix::new(d0, units, &wt[arch.w_out.clone()]),
             w_out: PaddedMatrix::new(units, d0, &w[arch.w_out.clone()]),
         }
+    }
+}
+
+/// `(matrix, row stride)` of a padded copy when there is one, else of the plain `rows x cols`
+/// slice `plain`.
+#[inline]
+pub fn or_plain<'a, F: Real>(
+    padded: Option<&'a PaddedMatrix<F>>,
+    plain: &'a [F],
+    cols: usize,
+) -> (&'a [F], usize) {
+    match padded {
+        Some(p) => (p.flat(), p.stride),
+        None => (plain, cols),
     }
 }
 
