@@ -56,22 +56,27 @@ fn planner(window: usize, samples: usize, iterations: usize, threads: usize) -> 
 fn plan_iteration(c: &mut Criterion) {
     let mut g = c.benchmark_group("plan_iteration");
     g.sample_size(30);
-    // A call with 10 iterations; criterion reports per call, divide by 10 for one iteration.
-    for (window, samples, threads) in [
-        (70, 1, 1),
-        (35, 1, 1),
-        (140, 1, 1),
-        (70, 32, 1),
-        (70, 32, 2),
+    // Criterion reports per call: divide by the call's iterations for one iteration. As in
+    // benches/bench.py, a batch-1 call runs 100 iterations and a 32-sample one 10, so that a
+    // call's set-up and its scored last pass (which decodes every output) weigh as they do there.
+    for (window, samples, iterations, threads) in [
+        (70, 1, 100, 1),
+        (35, 1, 100, 1),
+        (140, 1, 100, 1),
+        (70, 32, 10, 1),
+        (70, 32, 10, 2),
     ] {
-        let mut p = planner(window, samples, 10, threads);
+        let mut p = planner(window, samples, iterations, threads);
         let t = if threads > 1 {
             format!("_t{threads}")
         } else {
             String::new()
         };
         g.bench_with_input(
-            BenchmarkId::new("10_iterations", format!("w{window}_b{samples}{t}")),
+            BenchmarkId::new(
+                format!("{iterations}_iterations"),
+                format!("w{window}_b{samples}{t}"),
+            ),
             &(),
             |b, _| b.iter(|| p.step(&[-0.6747, 0.6403], &[0.35, 1.0]).unwrap()),
         );
