@@ -9,25 +9,14 @@
 
 use super::real::Real;
 
-/// Defines `pub fn $name<F: Real>(args)` whose body is compiled three times, portable,
-/// AVX2+FMA (8 lanes) and AVX-512 (16 lanes), and picks by the CPU's features. The 16-lane build
-/// runs only for functions that give `[len: expr]` and only when that length is at least
-/// [`WIDE512_MIN`]: on short slices (one batch-1 step) it measured no faster. Every lane does
-/// the same operations in every build, so all three give the same bits.
+/// Defines `pub fn $name<F: Real>(args)` whose body is compiled twice, portable and AVX2+FMA
+/// (8 lanes), and picks by the CPU's features. A function that gives `[len: expr]` gets a third
+/// build, AVX-512 (16 lanes), taken when that length is at least [`WIDE512_MIN`]: on short
+/// slices (one batch-1 step) it measured no faster. Every lane does the same operations in
+/// every build, so all of them give the same bits.
 macro_rules! elementwise {
-    ($(#[$doc:meta])* pub fn $name:ident<F: Real>($($a:ident: $t:ty),* $(,)?) $([len: $len:expr])? $body:block) => {
-        $(#[$doc])*
-        #[allow(clippy::too_many_arguments)]
-        pub fn $name<F: Real>($($a: $t),*) {
-            #[inline(always)]
-            #[allow(clippy::too_many_arguments)]
-            fn body<F: Real>($($a: $t),*) $body
-            #[cfg(target_arch = "x86_64")]
-            #[target_feature(enable = "avx2,fma")]
-            #[allow(clippy::too_many_arguments)]
-            unsafe fn wide<F: Real>($($a: $t),*) {
-                body($($a),*)
-            }
+    ($(#[$doc:meta])* pub fn $name:ident<F: Real>($($a:ident: $t:ty),* $(,)?) [len: $len:expr] $body:block) => {
+        elementwise!(@emit [$(#[$doc])*] $name ($($a: $t),*) $body {
             #[cfg(target_arch = "x86_64")]
             #[target_feature(enable = "avx512f,avx2,fma")]
             #[allow(clippy::too_many_arguments)]
@@ -35,12 +24,35 @@ macro_rules! elementwise {
                 body($($a),*)
             }
             #[cfg(target_arch = "x86_64")]
+            if $len >= WIDE512_MIN
+                && super::fastmath::has_avx2_fma()
+                && crate::pvrnn::gemm::has_avx512()
+            {
+                // SAFETY: the CPU has AVX-512F, AVX2 and FMA (checked above).
+                return unsafe { wide512($($a),*) };
+            }
+        });
+    };
+    ($(#[$doc:meta])* pub fn $name:ident<F: Real>($($a:ident: $t:ty),* $(,)?) $body:block) => {
+        elementwise!(@emit [$(#[$doc])*] $name ($($a: $t),*) $body {});
+    };
+    // The function itself; `$first` runs before the 8-lane dispatch (the 16-lane build, if any).
+    (@emit [$(#[$doc:meta])*] $name:ident ($($a:ident: $t:ty),*) $body:block { $($first:tt)* }) => {
+        $(#[$doc])*
+        #[allow(clippy::too_many_arguments)]
+        pub fn $name<F: Real>($($a: $t),*) {
+            #[inline(always)]
+            #[allow(clippy::too_many_arguments)]
+            fn body<F: Real>($($a: $t),*) $body
+            $($first)*
+            #[cfg(target_arch = "x86_64")]
+            #[target_feature(enable = "avx2,fma")]
+            #[allow(clippy::too_many_arguments)]
+            unsafe fn wide<F: Real>($($a: $t),*) {
+                body($($a),*)
+            }
+            #[cfg(target_arch = "x86_64")]
             if super::fastmath::has_avx2_fma() {
-                let long = false $(|| $len >= WIDE512_MIN)?;
-                if long && crate::pvrnn::gemm::has_avx512() {
-                    // SAFETY: the CPU has AVX-512F, AVX2 and FMA (checked above).
-                    return unsafe { wide512($($a),*) };
-                }
                 // SAFETY: the CPU has AVX2 and FMA (checked above).
                 return unsafe { wide($($a),*) };
             }

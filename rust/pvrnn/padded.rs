@@ -7,10 +7,10 @@
 //! the output layer's products (70x60x50, 70x50x60) run 8-10% faster, the others 0-10%. Here
 //! every weight matrix, in the orientation each product of the forward and backward passes
 //! reads it, is copied into rows padded to whole lines ([`PaddedMatrix`]) and the products
-//! read them with a row stride
-//! ([`super::kernels::xw_ld`]). The stride changes no arithmetic: the results are the same bits
-//! (tests/padded_weights.rs). For engines, whose weights are frozen: training updates its
-//! weights every epoch and does not use this.
+//! read them with a row stride ([`super::kernels::xw_ld`]). The stride changes no arithmetic:
+//! the results are the same bits (`regress::engine`'s test `padded_weights_change_no_bits`).
+//! For engines, whose weights are frozen: training updates its weights every epoch and does
+//! not use this.
 
 use super::params::Arch;
 use super::real::Real;
@@ -27,8 +27,6 @@ struct Line<F>([F; LANES]);
 #[derive(Debug, Clone)]
 pub struct PaddedMatrix<F> {
     lines: Vec<Line<F>>,
-    pub rows: usize,
-    pub cols: usize,
     /// Floats per row: `cols` rounded up to a multiple of [`LANES`].
     pub stride: usize,
 }
@@ -40,8 +38,6 @@ impl<F: Real> PaddedMatrix<F> {
         let stride = cols.div_ceil(LANES) * LANES;
         let mut p = PaddedMatrix {
             lines: vec![Line([F::zero(); LANES]); rows * stride / LANES],
-            rows,
-            cols,
             stride,
         };
         if cols > 0 {

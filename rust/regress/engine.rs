@@ -413,38 +413,37 @@ impl WindowEngine {
         }
     }
 
+    /// The ranges of `latent` that hold sample `b`'s A: per layer mu then sigma, one range of
+    /// z values per window row.
+    fn sample_ranges(&self, b: usize) -> impl Iterator<Item = std::ops::Range<usize>> + '_ {
+        let (batch, window) = (self.cfg.samples, self.cfg.window);
+        (0..self.arch.n_layers()).flat_map(move |l| {
+            let z = self.arch.layers[l].z;
+            let (rm, rs) = self.arch.latent_slots(window * batch, l);
+            [rm.start, rs.start].into_iter().flat_map(move |start| {
+                (0..window).map(move |t| {
+                    let i = start + (t * batch + b) * z;
+                    i..i + z
+                })
+            })
+        })
+    }
+
     /// A of sample `b`, every layer and row (mu then sigma per layer).
     #[cfg(test)]
     pub(crate) fn latent_of(&self, b: usize) -> Vec<f32> {
-        let (batch, rows) = (self.cfg.samples, self.cfg.window * self.cfg.samples);
-        let mut out = Vec::new();
-        for l in 0..self.arch.n_layers() {
-            let z = self.arch.layers[l].z;
-            let (rm, rs) = self.arch.latent_slots(rows, l);
-            for r in [rm, rs] {
-                for t in 0..self.cfg.window {
-                    let i = r.start + (t * batch + b) * z;
-                    out.extend_from_slice(&self.latent[i..i + z]);
-                }
-            }
-        }
-        out
+        self.sample_ranges(b)
+            .flat_map(|r| self.latent[r].iter().copied())
+            .collect()
     }
 
     /// Re-initialises A (to 0, over every window row) of the given samples (see
     /// [`RegressConfig::restarts`]).
     pub fn restart(&mut self, samples: &[usize]) {
-        let batch = self.cfg.samples;
-        let rows = self.cfg.window * batch;
         for &b in samples {
-            for l in 0..self.arch.n_layers() {
-                let z = self.arch.layers[l].z;
-                let (rm, rs) = self.arch.latent_slots(rows, l);
-                for t in 0..self.cfg.window {
-                    let r = (t * batch + b) * z;
-                    self.latent[rm.start + r..rm.start + r + z].fill(0.0);
-                    self.latent[rs.start + r..rs.start + r + z].fill(0.0);
-                }
+            let ranges: Vec<_> = self.sample_ranges(b).collect();
+            for r in ranges {
+                self.latent[r].fill(0.0);
             }
         }
     }
@@ -727,6 +726,66 @@ mod tests {
             }
             let (rm, _) = e.arch.latent_slots(rows, l);
             assert!(e.latent[rm][2 * z..].iter().any(|&v| v != 0.0), "layer {l}");
+        }
+    }
+
+    /// Calls of an engine on the padded weight copies (its default) give the same bits as on
+    /// the plain weights: results, A (so dF/dA of every partial and full pass) and the tape of
+    /// the last pass, through window slides, with TTM, at batch 1 and 3, for layer widths that
+    /// are and are not multiples of 16.
+    #[test]
+    fn padded_weights_change_no_bits() {
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let bits32 = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let shapes: [(&[usize], &[usize]); 2] = [
+            (&[60, 40, 20], &[6, 4, 2]),
+            (&[33, 17, 16, 8], &[3, 2, 2, 1]),
+        ];
+        for (d, z) in shapes {
+            let mut nc = NetworkConfig::experiment1();
+            nc.layers.d = d.to_vec();
+            nc.layers.z = z.to_vec();
+            nc.layers.tau = (0..d.len()).map(|l| 2.0 * (l + 1) as f64).collect();
+            nc.layers.w = vec![1e-3; d.len()];
+            let net = Network::new(nc, 3).unwrap();
+            for samples in [1, 3] {
+                let rc = RegressConfig {
+                    window: 8,
+                    samples,
+                    iterations: 3,
+                    ttm: 0.1,
+                    ..RegressConfig::experiment1()
+                };
+                let mut padded = WindowEngine::new(&net, rc.clone(), 0).unwrap();
+                let mut plain = WindowEngine::new(&net, rc, 0).unwrap();
+                assert!(padded.tape.padded.is_some());
+                plain.tape.padded = None;
+                let goal = [None, None, Some(0.45), Some(1.0), None];
+                for k in 0..7 {
+                    let obs = [Some(-0.6 + 0.02 * k as f64), Some(0.6), None, None, None];
+                    let a = step(&mut padded, &obs, &goal).unwrap();
+                    let b = step(&mut plain, &obs, &goal).unwrap();
+                    let what = format!("d {d:?}, {samples} samples, call {k}");
+                    for (x, y, name) in [
+                        (&a.plan, &b.plan, "plan"),
+                        (&a.free_energy, &b.free_energy, "F_plan"),
+                        (&a.gamma, &b.gamma, "gamma"),
+                        (&a.z_info, &b.z_info, "z_info"),
+                        (&a.distal_p, &b.distal_p, "distal_p"),
+                    ] {
+                        assert_eq!(bits(x), bits(y), "{name}: {what}");
+                    }
+                    assert_eq!(bits32(&padded.latent), bits32(&plain.latent), "A: {what}");
+                    let (ta, tb) = (&padded.tape, &plain.tape);
+                    assert_eq!(bits32(&ta.logits), bits32(&tb.logits), "logits: {what}");
+                    assert_eq!(bits32(&ta.x), bits32(&tb.x), "x: {what}");
+                    for (la, lb) in ta.layers.iter().zip(&tb.layers) {
+                        assert_eq!(bits32(&la.d), bits32(&lb.d), "d: {what}");
+                        assert_eq!(bits32(&la.du), bits32(&lb.du), "du: {what}");
+                    }
+                }
+                assert!(padded.pos.start > 0, "the window slid");
+            }
         }
     }
 
