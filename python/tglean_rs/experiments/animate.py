@@ -12,11 +12,12 @@ from typing import List, Optional, Sequence
 
 import numpy as np
 
+from tglean_rs._extras import require
 from tglean_rs.experiments.figures import episode_frame
 
 
 def _to_image(fig):
-    from PIL import Image
+    Image = require("PIL.Image")
 
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
@@ -51,7 +52,7 @@ def fast_frames(positions: np.ndarray, results: Sequence, goal: Optional[Sequenc
     history, agent, goal, distal step, expected goal) beside the free energies and the category
     confidence over time. One figure is drawn once and its artists updated per frame (about 20x
     faster than :func:`episode_frames`)."""
-    from PIL import Image
+    Image = require("PIL.Image")
     from matplotlib.patches import Rectangle
 
     from tglean_rs.experiments.figures import CAT_COLOURS, CAT_NAMES, _plt, _workspace, window_positions

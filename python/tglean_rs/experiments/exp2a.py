@@ -70,10 +70,9 @@ def swing_floor(teach_raw: np.ndarray, rng_lo: np.ndarray, rng_hi: np.ndarray) -
 
 
 def _plot(rows, traces, path, c):
-    import matplotlib
+    from tglean_rs._extras import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     a = ax[0]

@@ -63,10 +63,9 @@ def stable_from(correct: np.ndarray, end: int) -> Optional[int]:
 
 
 def _plot(rows, traces, path, source):
-    import matplotlib
+    from tglean_rs._extras import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, ax = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
     for r in rows:

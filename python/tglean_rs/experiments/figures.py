@@ -10,16 +10,11 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
+from tglean_rs._extras import pyplot
 from tglean_rs.worlds.mobile2d import OBSTACLE, from_polar
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+_plt = pyplot
 
 
 CAT_NAMES = ("reach", "cw", "ccw")

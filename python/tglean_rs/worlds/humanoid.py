@@ -226,10 +226,9 @@ def render_frames(frames, out_dir: str, every: int = 5, gif: Optional[str] = Non
                   prefix: str = "frame") -> list:
     """Renders worlds from an iterable (e.g. :func:`replay`) to PNGs every ``every`` steps and
     optionally a GIF (Pillow). Returns the PNG paths."""
-    import matplotlib
+    from tglean_rs._extras import pyplot, require
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     os.makedirs(out_dir, exist_ok=True)
     fig = plt.figure(figsize=(6, 5))
@@ -244,7 +243,7 @@ def render_frames(frames, out_dir: str, every: int = 5, gif: Optional[str] = Non
         paths.append(p)
     plt.close(fig)
     if gif:
-        from PIL import Image
+        Image = require("PIL.Image")
 
         imgs = [Image.open(p).convert("P", palette=Image.ADAPTIVE) for p in paths]
         imgs[0].save(gif, save_all=True, append_images=imgs[1:], duration=int(1000 * CONTROL_PERIOD * every), loop=0)

@@ -95,10 +95,9 @@ def plot_trajectories(
     """Draws the workspace, the obstacle, the goal line and every sequence of ``data``
     ((sequences, steps, >= 2) exteroception rows) to the PNG ``path``; colour by goal category
     (blue reach, red clockwise, green counter-clockwise) when the rows have the goal dims."""
-    import matplotlib
+    from tglean_rs._extras import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     from matplotlib.patches import Rectangle
 
     data = np.asarray(data, dtype=np.float64)

@@ -1,0 +1,29 @@
+"""The optional plot extra (matplotlib, Pillow): without it, a clear error naming the install."""
+
+import sys
+
+import pytest
+
+from tglean_rs import cli
+from tglean_rs._extras import PLOT_EXTRA, pyplot, require
+from tglean_rs.experiments import demo
+
+
+def test_a_missing_plot_extra_is_named_with_its_install_command(monkeypatch, tmp_path, capsys):
+    """Without matplotlib (`pip install .` has no plot extra) figures raise ModuleNotFoundError
+    naming the extra, and the CLI prints it as an error (exit 2), not a traceback."""
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib -> ModuleNotFoundError
+    monkeypatch.setitem(sys.modules, "PIL.Image", None)
+    for call in (pyplot, lambda: require("PIL.Image")):
+        with pytest.raises(ModuleNotFoundError, match="plot") as err:
+            call()
+        assert PLOT_EXTRA in str(err.value)
+    monkeypatch.setattr(demo, "run", lambda *a, **k: pyplot())
+    assert cli.main(["demo", "--out", str(tmp_path)]) == 2
+    assert PLOT_EXTRA in capsys.readouterr().err
+
+
+def test_the_plot_extra_loads_when_installed():
+    plt = pyplot()
+    assert plt.get_backend().lower() == "agg"
+    assert require("PIL.Image").__name__ == "PIL.Image"
