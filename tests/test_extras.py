@@ -11,13 +11,21 @@ from tglean_rs.experiments import demo
 
 def test_a_missing_plot_extra_is_named_with_its_install_command(monkeypatch, tmp_path, capsys):
     """Without matplotlib (`pip install .` has no plot extra) figures raise ModuleNotFoundError
-    naming the extra, and the CLI prints it as an error (exit 2), not a traceback."""
+    naming the extra, and the CLI prints it as an error (exit 2) before it starts working, not
+    a traceback after it."""
     monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib -> ModuleNotFoundError
     monkeypatch.setitem(sys.modules, "PIL.Image", None)
     for call in (pyplot, lambda: require("PIL.Image")):
         with pytest.raises(ModuleNotFoundError, match="plot") as err:
             call()
         assert PLOT_EXTRA in str(err.value)
+    ran = []
+    monkeypatch.setattr(demo, "run", lambda *a, **k: ran.append(1))
+    assert cli.main(["demo", "--out", str(tmp_path)]) == 2
+    assert PLOT_EXTRA in capsys.readouterr().err
+    assert not ran, "the check comes before any work"
+    # A figure drawn by a command that is not checked up front reports the same way.
+    monkeypatch.setattr(cli, "DRAWS", ())
     monkeypatch.setattr(demo, "run", lambda *a, **k: pyplot())
     assert cli.main(["demo", "--out", str(tmp_path)]) == 2
     assert PLOT_EXTRA in capsys.readouterr().err

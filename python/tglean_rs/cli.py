@@ -382,10 +382,26 @@ def build_parser() -> argparse.ArgumentParser:
 #: Experiment 2 subcommands: their options are the scripts' own (``tglean exp2a --help``).
 EXP2 = {"exp2a": "Experiment 2A: humanoid grasp-place and grasp-swing planning (simulated robot)",
         "exp2b": "Experiment 2B: humanoid goal inference from head angles"}
+#: Subcommands that write figures or animations: they check for the plot extra before any work,
+#: so that a run does not stop at its figures after minutes of planning.
+DRAWS = ("plan", "infer", "demo", "exp1", "exp1a", "exp1b", "exp1c", "exp1d", *EXP2)
+
+
+def _check_plot_extra(argv: List[str]) -> None:
+    if argv and argv[0] in DRAWS and not {"-h", "--help"} & set(argv):
+        from tglean_rs._extras import pyplot, require
+
+        pyplot()
+        require("PIL.Image")
 
 
 def main(argv: Optional[List[str]] = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        _check_plot_extra(argv)
+    except ModuleNotFoundError as err:
+        print(f"tglean: error: {err}", file=sys.stderr)
+        return 2
     if argv and argv[0] in EXP2:
         import importlib
 
