@@ -61,7 +61,7 @@ macro_rules! elementwise {
     };
 }
 
-/// The shortest slice on which an [`elementwise!`] function with a `len` runs 16 lanes wide.
+/// The shortest slice on which an `elementwise!` function with a `len` runs 16 lanes wide.
 pub const WIDE512_MIN: usize = 512;
 
 elementwise! {

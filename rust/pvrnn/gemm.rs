@@ -146,11 +146,30 @@ fn tile<F: Real, const RB: usize, const CB: usize>(
     }
 }
 
-/// The f32 kernel in AVX2+FMA intrinsics: tiles of 4 rows x 16 columns (8 ymm accumulators),
-/// then 4 x 8, 4 x 4 and scalar columns; the same blocking as [`gemm_body`].
+/// One k chunk of a product for the SIMD kernels: X's and W's pointers already offset to the
+/// chunk, W's rows `ldw` apart, beta for this chunk.
+#[cfg(target_arch = "x86_64")]
+struct Chunk {
+    m: usize,
+    k: usize,
+    n: usize,
+    ldw: usize,
+    xp: *const f32,
+    rs: usize,
+    cs: usize,
+    wp: *const f32,
+    beta: f32,
+}
+
+/// The f32 kernel in AVX2+FMA intrinsics: tiles of 6 rows x 16 columns (12 ymm accumulators:
+/// two FMA pipes of latency 4 need 8 chains in flight), the last columns masked, or 12 x 8
+/// when Y is at most 8 wide; 4 or 5 rows left take 4 x 16, 4 x 8 and masked 4-row tiles; fewer,
+/// single rows. Measured on a Zen 3 core against 4-row tiles alone, alternating in one
+/// process: 1.14-1.29x on the planner's 70-row and training's 1890-row products, 1.08-1.12x on
+/// the 6-wide ones.
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    use super::Strided;
+    use super::{Chunk, Strided};
     use std::arch::x86_64::*;
 
     #[target_feature(enable = "avx2,fma")]
@@ -170,6 +189,18 @@ mod avx2 {
             let beta = if k0 == 0 { beta } else { 1.0 };
             let xp = x.data.as_ptr().add(k0 * x.cs);
             let wp = w.as_ptr().add((k0 * ldw).min(w.len()));
+            let (rs, cs) = (x.rs, x.cs);
+            let chunk = Chunk {
+                m,
+                k: kc,
+                n,
+                ldw,
+                xp,
+                rs,
+                cs,
+                wp,
+                beta,
+            };
             let mut r0 = 0;
             while r0 < m {
                 if m - r0 < 4 {
@@ -177,6 +208,17 @@ mod avx2 {
                     // of Y in registers; k split over two FMA chains only for a lone row.
                     row_wide(r0, kc, n, ldw, xp, x.rs, x.cs, wp, beta, m == 1, y);
                     r0 += 1;
+                    continue;
+                }
+                if n <= 8 && m - r0 >= 12 {
+                    // One register wide: 12 rows keep 12 chains in flight.
+                    tile_m::<12, 1, true>(&chunk, r0, 0, n, y);
+                    r0 += 12;
+                    continue;
+                }
+                if m - r0 >= 6 {
+                    rows6(&chunk, r0, y);
+                    r0 += 6;
                     continue;
                 }
                 let mut c0 = 0;
@@ -191,6 +233,81 @@ mod avx2 {
                     c0 += cb;
                 }
                 r0 += 4;
+            }
+        }
+    }
+
+    /// Six rows of Y across all columns: tiles of 6 x 16 (12 ymm accumulators, so the two FMA
+    /// pipes never wait on a chain's latency), the last 1-15 columns as 6 x 16 or 6 x 8 with a
+    /// masked last register. Every element is still one FMA chain over k in order.
+    #[inline(always)]
+    unsafe fn rows6(t: &Chunk, r0: usize, y: &mut [f32]) {
+        let mut c0 = 0;
+        while c0 + 16 <= t.n {
+            tile_m::<6, 2, false>(t, r0, c0, 16, y);
+            c0 += 16;
+        }
+        match t.n - c0 {
+            0 => {}
+            left if left > 8 => tile_m::<6, 2, true>(t, r0, c0, left, y),
+            left => tile_m::<6, 1, true>(t, r0, c0, left, y),
+        }
+    }
+
+    /// RB rows x `cols` columns (8 (NV - 1) < cols <= 8 NV; the last register masked when
+    /// MASKED) of Y in registers across the k loop.
+    #[inline(always)]
+    unsafe fn tile_m<const RB: usize, const NV: usize, const MASKED: bool>(
+        t: &Chunk,
+        r0: usize,
+        c0: usize,
+        cols: usize,
+        y: &mut [f32],
+    ) {
+        let lanes = (cols - 8 * (NV - 1)) as i32;
+        let mask = _mm256_cmpgt_epi32(
+            _mm256_set1_epi32(lanes),
+            _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+        );
+        let mut acc = [[_mm256_setzero_ps(); NV]; RB];
+        let mut wrow = t.wp.add(c0);
+        let mut xo = t.xp.add(r0 * t.rs);
+        for _ in 0..t.k {
+            let mut wv = [_mm256_setzero_ps(); NV];
+            for (v, wvv) in wv.iter_mut().enumerate() {
+                *wvv = if MASKED && v + 1 == NV {
+                    _mm256_maskload_ps(wrow.add(8 * v), mask)
+                } else {
+                    _mm256_loadu_ps(wrow.add(8 * v))
+                };
+            }
+            for (r, accr) in acc.iter_mut().enumerate() {
+                let xv = _mm256_set1_ps(*xo.add(r * t.rs));
+                for (av, &wvv) in accr.iter_mut().zip(&wv) {
+                    *av = _mm256_fmadd_ps(xv, wvv, *av);
+                }
+            }
+            wrow = wrow.add(t.ldw);
+            xo = xo.add(t.cs);
+        }
+        let bv = _mm256_set1_ps(t.beta);
+        for (r, accr) in acc.iter().enumerate() {
+            let yp = y.as_mut_ptr().add((r0 + r) * t.n + c0);
+            for (v, &av) in accr.iter().enumerate() {
+                let masked = MASKED && v + 1 == NV;
+                let p = yp.add(8 * v);
+                let out = if t.beta == 0.0 {
+                    av
+                } else if masked {
+                    _mm256_fmadd_ps(bv, _mm256_maskload_ps(p, mask), av)
+                } else {
+                    _mm256_fmadd_ps(bv, _mm256_loadu_ps(p), av)
+                };
+                if masked {
+                    _mm256_maskstore_ps(p, mask, out);
+                } else {
+                    _mm256_storeu_ps(p, out);
+                }
             }
         }
     }
@@ -261,7 +378,9 @@ mod avx2 {
 
     /// One row of Y, in chunks of up to 64 columns held in up to 8 ymm accumulators (the last
     /// one masked). A batch-1 matrix-vector product (`split`: m == 1) is latency-bound on the FMA
-    /// chains, so its narrow chunks (<= 32 columns) also split k over two accumulator sets.
+    /// chains, so it splits k over two accumulator sets (even and odd k, summed at the end), in
+    /// chunks of up to 32 columns: the same rounding as the AVX-512 kernel's lone row, so
+    /// batch-1 planning gives the same bits with either kernel.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     unsafe fn row_wide(
@@ -277,9 +396,12 @@ mod avx2 {
         split: bool,
         y: &mut [f32],
     ) {
+        // A lone row takes at most 32 columns at a time: their 2 x 4 accumulators fit the 16
+        // ymm registers beside the x broadcast.
+        let chunk = if split { 32 } else { 64 };
         let mut c0 = 0;
         while c0 < n {
-            let cols = (n - c0).min(64);
+            let cols = (n - c0).min(chunk);
             let a = (r0, c0, cols, k, n, ldw, xp, rs, cs, wp, beta);
             match (cols.div_ceil(8), split) {
                 (1, true) => wide::<1, 2>(a, y),
@@ -464,7 +586,7 @@ mod avx2 {
 /// x values enter as broadcasts folded into the FMAs.
 #[cfg(target_arch = "x86_64")]
 mod avx512 {
-    use super::Strided;
+    use super::{Chunk, Strided};
     use std::arch::x86_64::*;
 
     #[target_feature(enable = "avx512f")]
@@ -482,7 +604,7 @@ mod avx512 {
         super::check(m, k, n, &x, w, ldw, y);
         for (k0, kc) in super::k_chunks(k) {
             let beta = if k0 == 0 { beta } else { 1.0 };
-            let a = Args {
+            let a = Chunk {
                 m,
                 k: kc,
                 n,
@@ -507,23 +629,9 @@ mod avx512 {
         }
     }
 
-    /// One k chunk of the product (pointers already offset to the chunk).
-    struct Args {
-        m: usize,
-        k: usize,
-        n: usize,
-        /// W's row stride.
-        ldw: usize,
-        xp: *const f32,
-        rs: usize,
-        cs: usize,
-        wp: *const f32,
-        beta: f32,
-    }
-
     #[inline(always)]
     unsafe fn rows<const NV: usize, const RB: usize>(
-        a: &Args,
+        a: &Chunk,
         c0: usize,
         cols: usize,
         y: &mut [f32],
@@ -559,7 +667,7 @@ mod avx512 {
     /// half as long; with KS = 1 every output is one FMA chain over k in order, as in the tiles.
     #[inline(always)]
     unsafe fn row<const NV: usize, const KS: usize>(
-        a: &Args,
+        a: &Chunk,
         r0: usize,
         c0: usize,
         cols: usize,
@@ -614,7 +722,7 @@ mod avx512 {
     /// Rows r0 .. r0 + RB, columns c0 .. c0 + cols (16 (NV - 1) < cols <= 16 NV).
     #[inline(always)]
     unsafe fn tile<const NV: usize, const RB: usize>(
-        a: &Args,
+        a: &Chunk,
         r0: usize,
         c0: usize,
         cols: usize,
@@ -668,7 +776,7 @@ pub fn gemm_f32(
     gemm_f32_ld(m, k, n, x, w, n, beta, y)
 }
 
-/// [`gemm_f32`] with W's rows `ldw >= n` floats apart (a padded, aligned copy: `lone_row.rs`).
+/// [`gemm_f32`] with W's rows `ldw >= n` floats apart (a padded, aligned copy: `padded.rs`).
 /// The stride changes no arithmetic: every element of Y is the same FMA chain as at `ldw = n`.
 #[allow(clippy::too_many_arguments)]
 pub fn gemm_f32_ld(
@@ -826,6 +934,118 @@ mod tests {
                     if std::is_x86_feature_detected!("avx512f") {
                         // SAFETY: AVX-512F is present (checked).
                         run(&|w, ld, y| unsafe { avx512::gemm(m, k, n, xs, w, ld, beta, y) });
+                    }
+                }
+            }
+        }
+    }
+
+    /// The rounding contract of the header, element by element in scalar FMAs: per k chunk one
+    /// chain over k in order (a lone row in the SIMD kernels: a chain over the even k plus one
+    /// over the odd k), then Y = chain (beta = 0) or fma(beta, Y, chain) (the portable build:
+    /// beta Y + chain, two roundings); later chunks add.
+    #[allow(clippy::too_many_arguments)]
+    fn contract(
+        m: usize,
+        k: usize,
+        n: usize,
+        x: &[f32],
+        w: &[f32],
+        beta: f32,
+        y: &mut [f32],
+        split: bool,
+        fused: bool,
+    ) {
+        for r in 0..m {
+            for c in 0..n {
+                let mut out = y[r * n + c];
+                for (ci, (k0, kc)) in k_chunks(k).enumerate() {
+                    let chain = |par: Option<usize>| {
+                        (0..kc)
+                            .filter(|j| par.is_none_or(|p| j % 2 == p))
+                            .fold(0.0f32, |a, j| {
+                                x[r * k + k0 + j].mul_add(w[(k0 + j) * n + c], a)
+                            })
+                    };
+                    let sum = if split {
+                        chain(Some(0)) + chain(Some(1))
+                    } else {
+                        chain(None)
+                    };
+                    let b = if ci == 0 { beta } else { 1.0 };
+                    out = if ci == 0 && b == 0.0 {
+                        sum
+                    } else if fused {
+                        b.mul_add(out, sum)
+                    } else {
+                        b * out + sum
+                    };
+                }
+                y[r * n + c] = out;
+            }
+        }
+    }
+
+    #[test]
+    fn f32_kernels_keep_the_rounding_contract_bit_for_bit() {
+        let mut shapes = vec![
+            (1, 60, 60),
+            (1, 40, 40),
+            (1, 20, 20),
+            (1, 300, 70),
+            (70, 60, 50),
+        ];
+        for n in [
+            1, 2, 5, 6, 8, 9, 15, 16, 17, 24, 31, 32, 33, 40, 47, 50, 60, 64, 65, 70,
+        ] {
+            for m in [1, 2, 3, 4, 5, 6, 7, 11, 12, 13] {
+                shapes.push((m, 7 + n % 5, n));
+            }
+        }
+        for (m, k, n) in shapes {
+            let x: Vec<f32> = (0..m * k)
+                .map(|i| (((i * 7919) % 1009) as f32 / 1009.0 - 0.5) * 1.7)
+                .collect();
+            let w: Vec<f32> = (0..k * n)
+                .map(|i| (((i * 104_729) % 997) as f32 / 997.0 - 0.5) * 0.9)
+                .collect();
+            let xs = Strided {
+                data: &x,
+                rs: k,
+                cs: 1,
+            };
+            for beta in [0.0f32, 1.0, 0.37] {
+                let y0: Vec<f32> = (0..m * n)
+                    .map(|i| ((i % 17) as f32 - 8.0) * 0.113)
+                    .collect();
+                let mut outs = Vec::new();
+                let mut g = y0.clone();
+                gemm_body(m, k, n, xs, &w, n, beta, &mut g);
+                outs.push(("generic", false, false, g));
+                #[cfg(target_arch = "x86_64")]
+                {
+                    if crate::pvrnn::fastmath::has_avx2_fma() {
+                        let mut c = y0.clone();
+                        // SAFETY: AVX2 and FMA are present (checked).
+                        unsafe { avx2::gemm(m, k, n, xs, &w, n, beta, &mut c) };
+                        outs.push(("avx2", m == 1, true, c));
+                    }
+                    if std::is_x86_feature_detected!("avx512f") {
+                        let mut c = y0.clone();
+                        // SAFETY: AVX-512F is present (checked).
+                        unsafe { avx512::gemm(m, k, n, xs, &w, n, beta, &mut c) };
+                        outs.push(("avx512", m == 1, true, c));
+                    }
+                }
+                for (name, split, fused, got) in outs {
+                    let mut want = y0.clone();
+                    contract(m, k, n, &x, &w, beta, &mut want, split, fused);
+                    for (i, (a, b)) in got.iter().zip(&want).enumerate() {
+                        assert_eq!(
+                            a.to_bits(),
+                            b.to_bits(),
+                            "{name} {m}x{k}x{n} beta {beta} element {i}: {a} vs {b}"
+                        );
                     }
                 }
             }

@@ -15,7 +15,7 @@ pub fn xw<F: Real>(m: usize, k: usize, n: usize, x: &[F], w: &[F], beta: F, y: &
     xw_ld(m, k, n, x, w, n, beta, y)
 }
 
-/// [`xw`] with W's rows `ldw >= n` apart (a padded copy: [`super::lone_row`]); same bits.
+/// [`xw`] with W's rows `ldw >= n` apart (a padded copy: [`super::padded`]); same bits.
 #[inline]
 #[allow(clippy::too_many_arguments)]
 pub fn xw_ld<F: Real>(
