@@ -132,8 +132,13 @@ def test_exp1d_quick(tmp_path):
         ps, pl, pn = float(r["p_short"]), float(r["p_long"]), float(r["p_none"])
         assert 0 <= ps <= 1 and math.isclose(ps + pl + pn, 1.0)
         assert int(r["samples"]) == 16
+        for b in (1, 2, 4, 8, 16):
+            assert 0 <= float(r[f"p_short_best_of_{b}"]) <= 1
+        assert math.isclose(float(r["p_short_best_of_1"]), ps)
     assert np.asarray(s["p_short_with_ttm"]).shape == (4,)
+    assert np.asarray(s["best_of"]["8"]["with_ttm_per_goal"]).shape == (4,)
     _png(tmp_path / "fig17_short_path.png")
+    _png(tmp_path / "fig17_short_path_best_of_8.png")
 
 
 def test_route_classification():
@@ -186,3 +191,18 @@ def test_cli_plan_and_train(tmp_path):
     assert main(["train", "--data", "lr8", "--config", str(cfg), "--epochs", "20", "--quiet",
                  "--out", str(tmp_path / "n.tgl")]) == 0
     assert Network.load(tmp_path / "n.tgl").epoch == 20
+
+
+def test_best_of_probability_is_exact():
+    from itertools import combinations
+
+    rng = np.random.default_rng(3)
+    fe = rng.random(9)
+    short = rng.random(9) < 0.4
+    for b in (1, 2, 3, 9):
+        subsets = list(combinations(range(9), b))
+        direct = np.mean([short[min(c, key=lambda i: fe[i])] for c in subsets])
+        assert math.isclose(exp1d.best_of_probability(short, fe, b), direct, rel_tol=0, abs_tol=1e-12)
+    assert exp1d.best_of_probability(short, fe, 1) == pytest.approx(short.mean())
+    with pytest.raises(ValueError, match="b = 10"):
+        exp1d.best_of_probability(short, fe, 10)

@@ -9,13 +9,22 @@ the start (one planning call of ``iterations`` iterations, samples batched in th
 plan row with y >= 0.5 (the obstacle's height) lies on the goal's side of x = 0.5; plans that
 never get there are "none" (counted as not short).
 
-Writes exp1d.csv (per network, goal, condition), exp1d.json, fig17_short_path.png and
-fig15_samples_<cond>.png.
+Plan selection: the planner returns the best of its B samples by free energy (F_plan, F'_plan
+with TTM). ``p_short_best_of_B`` is P(short) for that selected plan, estimated from the same
+samples without further planning: the probability that the lowest-free-energy sample of a random
+B-subset is short, averaged over all B-subsets (a U-statistic; its expectation is P(short) of the
+best of B fresh independent samples). B = 1 is ``p_short``. ``SELECT_B`` = 8, the sample count ``tglean exp1c``
+uses, gets its own figure; every B in ``BEST_OF`` is in the CSV and JSON.
+
+Writes exp1d.csv (per network, goal, condition), exp1d.json, fig17_short_path.png,
+fig17_short_path_best_of_8.png and fig15_samples_<cond>.png.
 """
 
 from __future__ import annotations
 
 import time
+from fractions import Fraction
+from math import comb
 from pathlib import Path
 from typing import Any, Dict, Optional
 
@@ -28,6 +37,9 @@ from tglean_rs.worlds import Mobile2D, mobile2d
 
 GOALS = (0.3125, 0.4125, 0.5875, 0.6875)
 TTM_K = 0.1
+#: Sample counts B whose best-of-B P(short) is reported, and the headline one.
+BEST_OF = (1, 2, 4, 8, 16, 32)
+SELECT_B = 8
 #: ``prior_init``: start each plan's posterior on a path of the network's prior
 #: (``Planner(prior_init=True)``) instead of A = 0, the spec's (the default).
 FULL = dict(epochs=100000, networks=3, samples=1000, chunks=4, iterations=500, prior_init=False)
@@ -51,6 +63,20 @@ def classify(plans: np.ndarray, gx: float) -> np.ndarray:
         s = route_side(p)
         out.append("none" if s == "none" else ("short" if s == goal_side else "long"))
     return np.array(out)
+
+
+def best_of_probability(short: np.ndarray, fe: np.ndarray, b: int) -> float:
+    """P(the lowest-``fe`` sample of a random ``b``-subset of the samples is short), exactly:
+    sample i (rank i by ascending free energy, 0-based) is a subset's best iff the other b - 1
+    members all rank after it, C(n - 1 - i, b - 1) of the C(n, b) subsets."""
+    short, fe = np.asarray(short, dtype=bool), np.asarray(fe, dtype=np.float64)
+    n = len(fe)
+    if short.shape != fe.shape or not 1 <= b <= n:
+        raise ValueError(f"best_of_probability: {n} samples, {short.size} labels, b = {b}")
+    order = np.argsort(fe, kind="stable")
+    weights = [comb(n - 1 - i, b - 1) for i in range(n)]
+    hits = sum(w for w, s in zip(weights, short[order]) if s)
+    return float(Fraction(hits, comb(n, b)))
 
 
 def run(out: Path, quick: bool = False, cache: Optional[Path] = None, quiet: bool = False,
@@ -92,28 +118,52 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, quiet: boo
         a["fe"].append(fes)
         a["sec"] += dt
     P = np.zeros((2, len(seeds), len(goals)))
+    bests = [b for b in BEST_OF if b <= p["samples"]]
+    PB = {b: np.zeros((2, len(seeds), len(goals))) for b in bests}
     for (ni, gi, ttm), a in sorted(agg.items()):
-        cls = np.concatenate(a["cls"])
+        cls, fe = np.concatenate(a["cls"]), np.concatenate(a["fe"])
         ps, pl, pn = (float(np.mean(cls == k)) for k in ("short", "long", "none"))
         P[1 if ttm else 0, ni, gi] = ps
+        best = {b: best_of_probability(cls == "short", fe, b) for b in bests}
+        for b, v in best.items():
+            PB[b][1 if ttm else 0, ni, gi] = v
         res.add(network_seed=seeds[ni], goal=gi + 1, goal_x=a["g"], ttm=ttm, samples=len(cls), p_short=ps,
-                p_long=pl, p_none=pn, mean_fe=float(np.mean(np.concatenate(a["fe"]))), seconds=a["sec"])
+                p_long=pl, p_none=pn, mean_fe=float(np.mean(fe)),
+                mean_fe_short=float(np.mean(fe[cls == "short"])) if np.any(cls == "short") else None,
+                mean_fe_long=float(np.mean(fe[cls == "long"])) if np.any(cls == "long") else None,
+                **{f"p_short_best_of_{b}": v for b, v in best.items()}, seconds=a["sec"])
         log(f"  net {seeds[ni]} goal {gi + 1} (x={a['g']:.4f}) ttm={ttm}: P(short) {ps:.3f} "
-            f"long {pl:.3f} none {pn:.3f} ({a['sec']:.1f} s)")
+            f"long {pl:.3f} none {pn:.3f}; best of B " + " ".join(f"{b}:{v:.3f}" for b, v in best.items())
+            + f" ({a['sec']:.1f} s)")
     p_no, p_ttm = P[0].mean(axis=0), P[1].mean(axis=0)
     res.summary = {
         "p_short_without_ttm": p_no, "p_short_with_ttm": p_ttm,
         "p_short_without_ttm_mean": float(P[0].mean()), "p_short_with_ttm_mean": float(P[1].mean()),
         "p_short_per_network_without_ttm": P[0], "p_short_per_network_with_ttm": P[1],
+        "best_of": {str(b): {"without_ttm_mean": float(PB[b][0].mean()), "with_ttm_mean": float(PB[b][1].mean()),
+                             "without_ttm_per_goal": PB[b][0].mean(axis=0), "with_ttm_per_goal": PB[b][1].mean(axis=0),
+                             "per_network_without_ttm": PB[b][0], "per_network_with_ttm": PB[b][1]}
+                    for b in bests},
+        "select_b": SELECT_B,
         "teaching_ratio_short": 0.5, "paper": {"without_ttm": "about 0.5", "with_ttm": "over 0.9"},
     }
     log(f"1D P(short) without TTM {P[0].mean():.3f} per goal {np.round(p_no, 3)}; "
         f"with TTM {P[1].mean():.3f} per goal {np.round(p_ttm, 3)}")
+    log("1D P(short) of the best of B by free energy, without / with TTM: "
+        + "; ".join(f"B={b} {PB[b][0].mean():.3f} / {PB[b][1].mean():.3f}" for b in bests))
     from tglean_rs.experiments import figures
 
     sd = (P.std(axis=1) if len(seeds) > 1 else None)
     figures.short_path_probabilities(list(goals), p_no, p_ttm, str(res.file(out / "fig17_short_path.png")),
                                      None if sd is None else sd[0], None if sd is None else sd[1])
+    if SELECT_B in PB:
+        q = PB[SELECT_B]
+        qsd = q.std(axis=1) if len(seeds) > 1 else None
+        figures.short_path_probabilities(
+            list(goals), q[0].mean(axis=0), q[1].mean(axis=0),
+            str(res.file(out / f"fig17_short_path_best_of_{SELECT_B}.png")),
+            None if qsd is None else qsd[0], None if qsd is None else qsd[1],
+            title=f"plan = best of {SELECT_B} samples by free energy")
     for ttm, name in ((0.0, "no_ttm"), (TTM_K, "ttm")):
         a = agg[(0, 1, ttm)]
         figures.plan_samples(np.concatenate(a["plans"]), np.concatenate(a["cls40"]) == "short",

@@ -280,7 +280,8 @@ def inference_timeline(results: Sequence, path: str, truth_cat: Optional[Sequenc
 
 
 def short_path_probabilities(goals: Sequence[float], p_no: np.ndarray, p_ttm: np.ndarray, path: str,
-                             err_no: Optional[np.ndarray] = None, err_ttm: Optional[np.ndarray] = None) -> None:
+                             err_no: Optional[np.ndarray] = None, err_ttm: Optional[np.ndarray] = None,
+                             title: str = "") -> None:
     """Fig. 17: P(short plan) per test goal without and with TTM (mean over networks, with the
     spread over networks as error bars)."""
     plt = _plt()
@@ -295,7 +296,7 @@ def short_path_probabilities(goals: Sequence[float], p_no: np.ndarray, p_ttm: np
     ax.set_ylim(0, 1.05)
     ax.set_ylabel("P(short plan)")
     ax.legend(fontsize=8, loc="lower right")
-    ax.set_title("Exp. 1D: short-path probability", fontsize=9)
+    ax.set_title("Exp. 1D: short-path probability" + (f" ({title})" if title else ""), fontsize=9)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
