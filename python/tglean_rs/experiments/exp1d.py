@@ -118,7 +118,7 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, quiet: boo
         a["fe"].append(fes)
         a["sec"] += dt
     P = np.zeros((2, len(seeds), len(goals)))
-    bests = [b for b in BEST_OF if b <= p["samples"]]
+    bests = [b for b in BEST_OF if b <= per * p["chunks"]]  # the samples each cell holds
     PB = {b: np.zeros((2, len(seeds), len(goals))) for b in bests}
     for (ni, gi, ttm), a in sorted(agg.items()):
         cls, fe = np.concatenate(a["cls"]), np.concatenate(a["fe"])
