@@ -163,8 +163,8 @@ struct Chunk {
 
 /// The f32 kernel in AVX2+FMA intrinsics: tiles of 6 rows x 16 columns (12 ymm accumulators:
 /// two FMA pipes of latency 4 need 8 chains in flight), the last columns masked, or 12 x 8
-/// when Y is at most 8 wide; 4 or 5 rows left take 4 x 16, 4 x 8 and masked 4-row tiles; fewer,
-/// single rows. Measured on a Zen 3 core against 4-row tiles alone, alternating in one
+/// when Y is at most 8 wide; 4 or 5 rows left take the same tiles 4 rows high; fewer, single
+/// rows. Measured on a Zen 3 core against 4-row tiles alone, alternating in one
 /// process: 1.14-1.29x on the planner's 70-row and training's 1890-row products, 1.08-1.12x on
 /// the 6-wide ones.
 #[cfg(target_arch = "x86_64")]
@@ -217,40 +217,31 @@ mod avx2 {
                     continue;
                 }
                 if m - r0 >= 6 {
-                    rows6(&chunk, r0, y);
+                    row_block::<6>(&chunk, r0, y);
                     r0 += 6;
-                    continue;
+                } else {
+                    row_block::<4>(&chunk, r0, y);
+                    r0 += 4;
                 }
-                let mut c0 = 0;
-                while c0 < n {
-                    let left = n - c0;
-                    let cb = if left >= 16 { 16 } else { left.min(8) };
-                    match cb {
-                        16 => tile4x16(r0, c0, kc, n, ldw, xp, x.rs, x.cs, wp, beta, y),
-                        8 => tile::<4, 1>(r0, c0, kc, n, ldw, xp, x.rs, x.cs, wp, beta, y),
-                        c => masked::<4>(r0, c0, c, kc, n, ldw, xp, x.rs, x.cs, wp, beta, y),
-                    }
-                    c0 += cb;
-                }
-                r0 += 4;
             }
         }
     }
 
-    /// Six rows of Y across all columns: tiles of 6 x 16 (12 ymm accumulators, so the two FMA
-    /// pipes never wait on a chain's latency), the last 1-15 columns as 6 x 16 or 6 x 8 with a
-    /// masked last register. Every element is still one FMA chain over k in order.
+    /// RB rows of Y across all columns: tiles of RB x 16 (at RB = 6, 12 ymm accumulators, so
+    /// the two FMA pipes never wait on a chain's latency), the last 1-15 columns as RB x 16 or
+    /// RB x 8 with a masked last register. Every element is still one FMA chain over k in order.
     #[inline(always)]
-    unsafe fn rows6(t: &Chunk, r0: usize, y: &mut [f32]) {
+    unsafe fn row_block<const RB: usize>(t: &Chunk, r0: usize, y: &mut [f32]) {
         let mut c0 = 0;
         while c0 + 16 <= t.n {
-            tile_m::<6, 2, false>(t, r0, c0, 16, y);
+            tile_m::<RB, 2, false>(t, r0, c0, 16, y);
             c0 += 16;
         }
         match t.n - c0 {
             0 => {}
-            left if left > 8 => tile_m::<6, 2, true>(t, r0, c0, left, y),
-            left => tile_m::<6, 1, true>(t, r0, c0, left, y),
+            left if left > 8 => tile_m::<RB, 2, true>(t, r0, c0, left, y),
+            8 => tile_m::<RB, 1, false>(t, r0, c0, 8, y),
+            left => tile_m::<RB, 1, true>(t, r0, c0, left, y),
         }
     }
 
@@ -308,70 +299,6 @@ mod avx2 {
                 } else {
                     _mm256_storeu_ps(p, out);
                 }
-            }
-        }
-    }
-
-    /// The main tile, 4 rows x 16 columns, unrolled by hand so the 8 accumulators stay in
-    /// registers.
-    #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
-    unsafe fn tile4x16(
-        r0: usize,
-        c0: usize,
-        k: usize,
-        n: usize,
-        ldw: usize,
-        xp: *const f32,
-        rs: usize,
-        cs: usize,
-        wp: *const f32,
-        beta: f32,
-        y: &mut [f32],
-    ) {
-        let z = _mm256_setzero_ps();
-        let (mut a0, mut a1, mut b0, mut b1, mut c0v, mut c1v, mut d0, mut d1) =
-            (z, z, z, z, z, z, z, z);
-        let (x0, x1, x2, x3) = (
-            xp.add(r0 * rs),
-            xp.add((r0 + 1) * rs),
-            xp.add((r0 + 2) * rs),
-            xp.add((r0 + 3) * rs),
-        );
-        let mut wrow = wp.add(c0);
-        for j in 0..k {
-            let w0 = _mm256_loadu_ps(wrow);
-            let w1 = _mm256_loadu_ps(wrow.add(8));
-            let o = j * cs;
-            let v = _mm256_set1_ps(*x0.add(o));
-            a0 = _mm256_fmadd_ps(v, w0, a0);
-            a1 = _mm256_fmadd_ps(v, w1, a1);
-            let v = _mm256_set1_ps(*x1.add(o));
-            b0 = _mm256_fmadd_ps(v, w0, b0);
-            b1 = _mm256_fmadd_ps(v, w1, b1);
-            let v = _mm256_set1_ps(*x2.add(o));
-            c0v = _mm256_fmadd_ps(v, w0, c0v);
-            c1v = _mm256_fmadd_ps(v, w1, c1v);
-            let v = _mm256_set1_ps(*x3.add(o));
-            d0 = _mm256_fmadd_ps(v, w0, d0);
-            d1 = _mm256_fmadd_ps(v, w1, d1);
-            wrow = wrow.add(ldw);
-        }
-        let bv = _mm256_set1_ps(beta);
-        for (r, (lo, hi)) in [(a0, a1), (b0, b1), (c0v, c1v), (d0, d1)]
-            .into_iter()
-            .enumerate()
-        {
-            let yp = y.as_mut_ptr().add((r0 + r) * n + c0);
-            if beta == 0.0 {
-                _mm256_storeu_ps(yp, lo);
-                _mm256_storeu_ps(yp.add(8), hi);
-            } else {
-                _mm256_storeu_ps(yp, _mm256_fmadd_ps(bv, _mm256_loadu_ps(yp), lo));
-                _mm256_storeu_ps(
-                    yp.add(8),
-                    _mm256_fmadd_ps(bv, _mm256_loadu_ps(yp.add(8)), hi),
-                );
             }
         }
     }
@@ -492,91 +419,6 @@ mod avx2 {
             _mm256_fmadd_ps(bv, _mm256_maskload_ps(yl, mask), sum[NV - 1])
         };
         _mm256_maskstore_ps(yl, mask, out);
-    }
-
-    /// RB rows x (8 * NV) columns of Y in registers across the k loop.
-    #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
-    unsafe fn tile<const RB: usize, const NV: usize>(
-        r0: usize,
-        c0: usize,
-        k: usize,
-        n: usize,
-        ldw: usize,
-        xp: *const f32,
-        rs: usize,
-        cs: usize,
-        wp: *const f32,
-        beta: f32,
-        y: &mut [f32],
-    ) {
-        let mut acc = [[_mm256_setzero_ps(); NV]; RB];
-        for j in 0..k {
-            let wrow = wp.add(j * ldw + c0);
-            let mut wv = [_mm256_setzero_ps(); NV];
-            for (v, wvv) in wv.iter_mut().enumerate() {
-                *wvv = _mm256_loadu_ps(wrow.add(8 * v));
-            }
-            for (r, a) in acc.iter_mut().enumerate() {
-                let xv = _mm256_set1_ps(*xp.add((r0 + r) * rs + j * cs));
-                for v in 0..NV {
-                    a[v] = _mm256_fmadd_ps(xv, wv[v], a[v]);
-                }
-            }
-        }
-        let bv = _mm256_set1_ps(beta);
-        for (r, a) in acc.iter().enumerate() {
-            let yp = y.as_mut_ptr().add((r0 + r) * n + c0);
-            for (v, &av) in a.iter().enumerate() {
-                let out = if beta == 0.0 {
-                    av
-                } else {
-                    _mm256_fmadd_ps(bv, _mm256_loadu_ps(yp.add(8 * v)), av)
-                };
-                _mm256_storeu_ps(yp.add(8 * v), out);
-            }
-        }
-    }
-
-    /// RB rows x `cols` (< 8) columns: one ymm accumulator per row with masked loads/stores.
-    #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
-    unsafe fn masked<const RB: usize>(
-        r0: usize,
-        c0: usize,
-        cols: usize,
-        k: usize,
-        n: usize,
-        ldw: usize,
-        xp: *const f32,
-        rs: usize,
-        cs: usize,
-        wp: *const f32,
-        beta: f32,
-        y: &mut [f32],
-    ) {
-        let mask = _mm256_cmpgt_epi32(
-            _mm256_set1_epi32(cols as i32),
-            _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
-        );
-        let mut acc = [_mm256_setzero_ps(); RB];
-        for j in 0..k {
-            let wv = _mm256_maskload_ps(wp.add(j * ldw + c0), mask);
-            for (r, a) in acc.iter_mut().enumerate() {
-                let xv = _mm256_set1_ps(*xp.add((r0 + r) * rs + j * cs));
-                *a = _mm256_fmadd_ps(xv, wv, *a);
-            }
-        }
-        let bv = _mm256_set1_ps(beta);
-        for (r, &a) in acc.iter().enumerate() {
-            let yp = y.as_mut_ptr().add((r0 + r) * n + c0);
-            let out = if beta == 0.0 {
-                a
-            } else {
-                _mm256_fmadd_ps(bv, _mm256_maskload_ps(yp, mask), a)
-            };
-            _mm256_maskstore_ps(yp, mask, out);
-        }
     }
 }
 
