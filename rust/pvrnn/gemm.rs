@@ -2,8 +2,9 @@
 //! row-major (its rows `ldw >= n` apart: a padded copy, `padded.rs`) and X addressed through
 //! strides (so X may be a transposed view). The shapes here are
 //! skinny (k or n as small as 2) or short (m = 1 for a single planning sample), where general
-//! GEMM packing costs more than the arithmetic; instead a tile of 4 x 16 of Y stays in registers
-//! across the whole k loop, streaming W's rows from L1/L2 (spec/performance.md "How").
+//! GEMM packing costs more than the arithmetic; instead a tile of Y (6 x 16 or 4 x 16 on AVX2)
+//! stays in registers across the whole k loop, streaming W's rows from L1/L2
+//! (spec/performance.md "How").
 //!
 //! Rounding: every element of Y is one FMA chain over k in order, from zero, then added to
 //! beta Y (the order of the authors' library, which tests/reference.rs checks bit for bit), in
@@ -159,6 +160,9 @@ struct Chunk {
     cs: usize,
     wp: *const f32,
     beta: f32,
+    /// W's slice reaches a whole register past its last row's n-th column (a padded copy), so
+    /// the last register of a row loads unmasked (its extra lanes are never stored).
+    padded: bool,
 }
 
 /// The f32 kernel in AVX2+FMA intrinsics: tiles of 6 rows x 16 columns (12 ymm accumulators:
@@ -166,7 +170,9 @@ struct Chunk {
 /// when Y is at most 8 wide; 4 or 5 rows left take the same tiles 4 rows high; fewer, single
 /// rows. Measured on a Zen 3 core against 4-row tiles alone, alternating in one
 /// process: 1.14-1.29x on the planner's 70-row and training's 1890-row products, 1.08-1.12x on
-/// the 6-wide ones.
+/// the 6-wide ones. On padded W (the engines' copies) the last register of a row loads
+/// unmasked: the 6 x 16 tile's mask no longer spills an accumulator, and the lone row loses its
+/// masked loads (planning 1.04x at 1, 4 and 16 samples, alternating in one process).
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
     use super::{Chunk, Strided};
@@ -185,6 +191,7 @@ mod avx2 {
         y: &mut [f32],
     ) {
         super::check(m, k, n, &x, w, ldw, y);
+        let padded = k == 0 || (k - 1) * ldw + n.next_multiple_of(8) <= w.len();
         for (k0, kc) in super::k_chunks(k) {
             let beta = if k0 == 0 { beta } else { 1.0 };
             let xp = x.data.as_ptr().add(k0 * x.cs);
@@ -200,19 +207,24 @@ mod avx2 {
                 cs,
                 wp,
                 beta,
+                padded,
             };
             let mut r0 = 0;
             while r0 < m {
                 if m - r0 < 4 {
                     // Single rows (a batch-1 recursion step, or a tail of rows): the whole row
                     // of Y in registers; k split over two FMA chains only for a lone row.
-                    row_wide(r0, kc, n, ldw, xp, x.rs, x.cs, wp, beta, m == 1, y);
+                    row_wide(r0, &chunk, m == 1, y);
                     r0 += 1;
                     continue;
                 }
                 if n <= 8 && m - r0 >= 12 {
                     // One register wide: 12 rows keep 12 chains in flight.
-                    tile_m::<12, 1, true>(&chunk, r0, 0, n, y);
+                    if padded {
+                        tile_m::<12, 1, true, false>(&chunk, r0, 0, n, y);
+                    } else {
+                        tile_m::<12, 1, true, true>(&chunk, r0, 0, n, y);
+                    }
                     r0 += 12;
                     continue;
                 }
@@ -234,21 +246,30 @@ mod avx2 {
     unsafe fn row_block<const RB: usize>(t: &Chunk, r0: usize, y: &mut [f32]) {
         let mut c0 = 0;
         while c0 + 16 <= t.n {
-            tile_m::<RB, 2, false>(t, r0, c0, 16, y);
+            tile_m::<RB, 2, false, false>(t, r0, c0, 16, y);
             c0 += 16;
         }
-        match t.n - c0 {
-            0 => {}
-            left if left > 8 => tile_m::<RB, 2, true>(t, r0, c0, left, y),
-            8 => tile_m::<RB, 1, false>(t, r0, c0, 8, y),
-            left => tile_m::<RB, 1, true>(t, r0, c0, left, y),
+        match (t.n - c0, t.padded) {
+            (0, _) => {}
+            (left, false) if left > 8 => tile_m::<RB, 2, true, true>(t, r0, c0, left, y),
+            (left, true) if left > 8 => tile_m::<RB, 2, true, false>(t, r0, c0, left, y),
+            (8, _) => tile_m::<RB, 1, false, false>(t, r0, c0, 8, y),
+            (left, false) => tile_m::<RB, 1, true, true>(t, r0, c0, left, y),
+            (left, true) => tile_m::<RB, 1, true, false>(t, r0, c0, left, y),
         }
     }
 
-    /// RB rows x `cols` columns (8 (NV - 1) < cols <= 8 NV; the last register masked when
-    /// MASKED) of Y in registers across the k loop.
+    /// RB rows x `cols` columns (8 (NV - 1) < cols <= 8 NV; the last register stored masked
+    /// when MASKED, and loaded masked when also MASK_LOADS: a register of mask would push RB = 6,
+    /// NV = 2 past the 16 ymm registers, spilling an accumulator) of Y in registers across the
+    /// k loop.
     #[inline(always)]
-    unsafe fn tile_m<const RB: usize, const NV: usize, const MASKED: bool>(
+    unsafe fn tile_m<
+        const RB: usize,
+        const NV: usize,
+        const MASKED: bool,
+        const MASK_LOADS: bool,
+    >(
         t: &Chunk,
         r0: usize,
         c0: usize,
@@ -266,7 +287,7 @@ mod avx2 {
         for _ in 0..t.k {
             let mut wv = [_mm256_setzero_ps(); NV];
             for (v, wvv) in wv.iter_mut().enumerate() {
-                *wvv = if MASKED && v + 1 == NV {
+                *wvv = if MASK_LOADS && v + 1 == NV {
                     _mm256_maskload_ps(wrow.add(8 * v), mask)
                 } else {
                     _mm256_loadu_ps(wrow.add(8 * v))
@@ -309,63 +330,56 @@ mod avx2 {
     /// chunks of up to 32 columns: the same rounding as the AVX-512 kernel's lone row, so
     /// batch-1 planning gives the same bits with either kernel.
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
-    unsafe fn row_wide(
-        r0: usize,
-        k: usize,
-        n: usize,
-        ldw: usize,
-        xp: *const f32,
-        rs: usize,
-        cs: usize,
-        wp: *const f32,
-        beta: f32,
-        split: bool,
-        y: &mut [f32],
-    ) {
+    unsafe fn row_wide(r0: usize, t: &Chunk, split: bool, y: &mut [f32]) {
         // A lone row takes at most 32 columns at a time: their 2 x 4 accumulators fit the 16
         // ymm registers beside the x broadcast.
         let chunk = if split { 32 } else { 64 };
         let mut c0 = 0;
-        while c0 < n {
-            let cols = (n - c0).min(chunk);
-            let a = (r0, c0, cols, k, n, ldw, xp, rs, cs, wp, beta);
+        while c0 < t.n {
+            let cols = (t.n - c0).min(chunk);
+            let a = (r0, c0, cols);
             match (cols.div_ceil(8), split) {
-                (1, true) => wide::<1, 2>(a, y),
-                (2, true) => wide::<2, 2>(a, y),
-                (3, true) => wide::<3, 2>(a, y),
-                (4, true) => wide::<4, 2>(a, y),
-                (1, false) => wide::<1, 1>(a, y),
-                (2, false) => wide::<2, 1>(a, y),
-                (3, false) => wide::<3, 1>(a, y),
-                (4, false) => wide::<4, 1>(a, y),
-                (5, _) => wide::<5, 1>(a, y),
-                (6, _) => wide::<6, 1>(a, y),
-                (7, _) => wide::<7, 1>(a, y),
-                _ => wide::<8, 1>(a, y),
+                (1, true) => wide_loads::<1, 2>(t, a, y),
+                (2, true) => wide_loads::<2, 2>(t, a, y),
+                (3, true) => wide_loads::<3, 2>(t, a, y),
+                (4, true) => wide_loads::<4, 2>(t, a, y),
+                (1, false) => wide_loads::<1, 1>(t, a, y),
+                (2, false) => wide_loads::<2, 1>(t, a, y),
+                (3, false) => wide_loads::<3, 1>(t, a, y),
+                (4, false) => wide_loads::<4, 1>(t, a, y),
+                (5, _) => wide_loads::<5, 1>(t, a, y),
+                (6, _) => wide_loads::<6, 1>(t, a, y),
+                (7, _) => wide_loads::<7, 1>(t, a, y),
+                _ => wide_loads::<8, 1>(t, a, y),
             }
             c0 += cols;
         }
     }
 
-    type WideArgs = (
-        usize,
-        usize,
-        usize,
-        usize,
-        usize,
-        usize,
-        *const f32,
-        usize,
-        usize,
-        *const f32,
-        f32,
-    );
-
-    /// Columns c0 .. c0 + cols (8 (NV - 1) < cols <= 8 NV) of row r0, with k split KS ways.
+    /// [`wide`] with its last register loaded unmasked when W is padded.
     #[inline(always)]
-    unsafe fn wide<const NV: usize, const KS: usize>(a: WideArgs, y: &mut [f32]) {
-        let (r0, c0, cols, k, n, ldw, xp, rs, cs, wp, beta) = a;
+    unsafe fn wide_loads<const NV: usize, const KS: usize>(
+        t: &Chunk,
+        a: (usize, usize, usize),
+        y: &mut [f32],
+    ) {
+        if t.padded {
+            wide::<NV, KS, false>(t, a, y)
+        } else {
+            wide::<NV, KS, true>(t, a, y)
+        }
+    }
+
+    /// Columns c0 .. c0 + cols (8 (NV - 1) < cols <= 8 NV) of row r0 (`a`: r0, c0, cols), with
+    /// k split KS ways; the last register loaded masked when MASK_LOADS.
+    #[inline(always)]
+    unsafe fn wide<const NV: usize, const KS: usize, const MASK_LOADS: bool>(
+        t: &Chunk,
+        a: (usize, usize, usize),
+        y: &mut [f32],
+    ) {
+        let (r0, c0, cols) = a;
+        let (k, n, ldw, xp, rs, cs, wp, beta) = (t.k, t.n, t.ldw, t.xp, t.rs, t.cs, t.wp, t.beta);
         let lanes = (cols - 8 * (NV - 1)) as i32;
         let mask = _mm256_cmpgt_epi32(
             _mm256_set1_epi32(lanes),
@@ -381,7 +395,7 @@ mod avx2 {
                 for (v, av) in accs.iter_mut().enumerate().take(NV - 1) {
                     *av = _mm256_fmadd_ps(xv, _mm256_loadu_ps(wrow.add(8 * v)), *av);
                 }
-                let wl = _mm256_maskload_ps(wrow.add(8 * (NV - 1)), mask);
+                let wl = last_register::<MASK_LOADS>(wrow.add(8 * (NV - 1)), mask);
                 accs[NV - 1] = _mm256_fmadd_ps(xv, wl, accs[NV - 1]);
             }
             j += KS;
@@ -392,7 +406,7 @@ mod avx2 {
             for (v, av) in acc[0].iter_mut().enumerate().take(NV - 1) {
                 *av = _mm256_fmadd_ps(xv, _mm256_loadu_ps(wrow.add(8 * v)), *av);
             }
-            let wl = _mm256_maskload_ps(wrow.add(8 * (NV - 1)), mask);
+            let wl = last_register::<MASK_LOADS>(wrow.add(8 * (NV - 1)), mask);
             acc[0][NV - 1] = _mm256_fmadd_ps(xv, wl, acc[0][NV - 1]);
             j += 1;
         }
@@ -419,6 +433,17 @@ mod avx2 {
             _mm256_fmadd_ps(bv, _mm256_maskload_ps(yl, mask), sum[NV - 1])
         };
         _mm256_maskstore_ps(yl, mask, out);
+    }
+
+    /// The last register of a row of W: masked to the row's columns, or (MASKED = false, W
+    /// padded) a plain load whose extra lanes reach the padding and are never stored.
+    #[inline(always)]
+    unsafe fn last_register<const MASKED: bool>(p: *const f32, mask: __m256i) -> __m256 {
+        if MASKED {
+            _mm256_maskload_ps(p, mask)
+        } else {
+            _mm256_loadu_ps(p)
+        }
     }
 }
 
@@ -456,6 +481,7 @@ mod avx512 {
                 cs: x.cs,
                 wp: w.as_ptr().add((k0 * ldw).min(w.len())),
                 beta,
+                padded: false,
             };
             let mut c0 = 0;
             while c0 < n {
@@ -871,6 +897,17 @@ mod tests {
                         // SAFETY: AVX2 and FMA are present (checked).
                         unsafe { avx2::gemm(m, k, n, xs, &w, n, beta, &mut c) };
                         outs.push(("avx2", m == 1, true, c));
+                        // W padded (rows 16-aligned, as `padded.rs`), the padding NaN: the
+                        // unmasked loads of the last register must leave no trace in Y.
+                        let ld = n.next_multiple_of(16);
+                        let mut wp = vec![f32::NAN; k * ld];
+                        for (dst, src) in wp.chunks_exact_mut(ld).zip(w.chunks_exact(n)) {
+                            dst[..n].copy_from_slice(src);
+                        }
+                        let mut c = y0.clone();
+                        // SAFETY: as above.
+                        unsafe { avx2::gemm(m, k, n, xs, &wp, ld, beta, &mut c) };
+                        outs.push(("avx2 padded", m == 1, true, c));
                     }
                     if std::is_x86_feature_detected!("avx512f") {
                         let mut c = y0.clone();
