@@ -9,8 +9,8 @@
 //! reads it, is copied into rows padded to whole lines ([`PaddedMatrix`]) and the products
 //! read them with a row stride ([`super::kernels::xw_ld`]). The stride changes no arithmetic:
 //! the results are the same bits (`regress::engine`'s test `padded_weights_change_no_bits`).
-//! For engines, whose weights are frozen: training updates its weights every epoch and does
-//! not use this.
+//! Engines, whose weights are frozen, copy once; training refreshes the copies after each
+//! epoch's weight transpose ([`PaddedWeights::refresh`], about 100 KB, no allocation).
 
 use super::params::Arch;
 use super::real::Real;
@@ -29,6 +29,8 @@ pub struct PaddedMatrix<F> {
     lines: Vec<Line<F>>,
     /// Floats per row: `cols` rounded up to a multiple of [`LANES`].
     pub stride: usize,
+    rows: usize,
+    cols: usize,
 }
 
 impl<F: Real> PaddedMatrix<F> {
@@ -39,6 +41,8 @@ impl<F: Real> PaddedMatrix<F> {
         let mut p = PaddedMatrix {
             lines: vec![Line([F::zero(); LANES]); rows * stride / LANES],
             stride,
+            rows,
+            cols,
         };
         if cols > 0 {
             let flat = p.flat_mut();
@@ -47,6 +51,19 @@ impl<F: Real> PaddedMatrix<F> {
             }
         }
         p
+    }
+
+    /// Overwrites the copy with the row-major matrix `m` of the same shape (the padding stays
+    /// zero); no allocation.
+    pub fn refill(&mut self, m: &[F]) {
+        assert_eq!(m.len(), self.rows * self.cols, "matrix size");
+        let (stride, cols) = (self.stride, self.cols);
+        if cols > 0 {
+            let flat = self.flat_mut();
+            for (dst, src) in flat.chunks_exact_mut(stride).zip(m.chunks_exact(cols)) {
+                dst[..cols].copy_from_slice(src);
+            }
+        }
     }
 
     /// All rows x stride floats, row-major.
@@ -125,6 +142,26 @@ impl<F: Real> PaddedWeights<F> {
             w_out: PaddedMatrix::new(units, d0, &w[arch.w_out.clone()]),
         }
     }
+
+    /// Overwrites every copy from new weights of the same network (training: once per
+    /// epoch, after the weights' transpose); no allocation.
+    pub fn refresh(&mut self, arch: &Arch, w: &[F], wt: &[F]) {
+        for (l, pl) in self.layers.iter_mut().enumerate() {
+            let s = &arch.slots[l];
+            let (wp, _) = arch.prior_slots_t(l);
+            pl.w_dd_t.refill(&wt[s.w_dd.clone()]);
+            pl.w_zd_t.refill(&wt[s.w_zd.clone()]);
+            pl.w_top_t.refill(&wt[s.w_top.clone()]);
+            pl.prior_t.refill(&wt[wp]);
+            pl.w_dd.refill(&w[s.w_dd.clone()]);
+            pl.w_zd.refill(&w[s.w_zd.clone()]);
+            pl.w_top.refill(&w[s.w_top.clone()]);
+            pl.w_mu.refill(&w[s.w_mu.clone()]);
+            pl.w_sigma.refill(&w[s.w_sigma.clone()]);
+        }
+        self.w_out_t.refill(&wt[arch.w_out.clone()]);
+        self.w_out.refill(&w[arch.w_out.clone()]);
+    }
 }
 
 /// `(matrix, row stride)` of a padded copy when there is one, else of the plain `rows x cols`
@@ -160,6 +197,19 @@ mod tests {
         let c = p.clone();
         assert_eq!(c.flat(), p.flat());
         assert_eq!(c.flat().as_ptr() as usize % 64, 0);
+        let m2: Vec<f32> = m.iter().map(|v| -v).collect();
+        let mut r = p.clone();
+        r.refill(&m2);
+        assert_eq!(r.flat().as_ptr() as usize % 64, 0);
+        for row in 0..60 {
+            assert_eq!(
+                &r.flat()[row * 64..row * 64 + 60],
+                &m2[row * 60..(row + 1) * 60]
+            );
+            assert!(r.flat()[row * 64 + 60..(row + 1) * 64]
+                .iter()
+                .all(|&v| v == 0.0));
+        }
         let q = PaddedMatrix::new(3, 16, &vec![1.0f64; 48]);
         assert_eq!(q.stride, 16);
         assert_eq!(q.flat().as_ptr() as usize % 64, 0);

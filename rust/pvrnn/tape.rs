@@ -147,6 +147,15 @@ impl<F: Real> Tape<F> {
         self.padded = Some(PaddedWeights::new(arch, w, wt));
     }
 
+    /// [`Tape::use_padded_weights`] for weights that change between passes (training): the
+    /// first call makes the copies, later ones overwrite them in place.
+    pub fn refresh_padded_weights(&mut self, arch: &Arch, w: &[F], wt: &[F]) {
+        match self.padded.as_mut() {
+            Some(p) => p.refresh(arch, w, wt),
+            None => self.use_padded_weights(arch, w, wt),
+        }
+    }
+
     /// Rows (steps x batch).
     pub fn rows(&self) -> usize {
         self.steps * self.batch

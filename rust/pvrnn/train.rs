@@ -64,6 +64,9 @@ pub struct Trainer {
     rec: Vec<f64>,
     /// The weights transposed, refreshed after every update.
     wt: Vec<f32>,
+    /// Whether the passes read padded copies of the weights (refreshed every epoch; the
+    /// same bits, fewer masked loads).
+    padded: bool,
 }
 
 impl Trainer {
@@ -114,7 +117,17 @@ impl Trainer {
             g_a: vec![0.0; net.arch.latent_len(rows)],
             rec: vec![0.0; rows],
             wt: vec![0.0; net.arch.n_params],
+            padded: true,
         })
+    }
+
+    /// Runs the passes on the weights as they are stored instead of padded copies (for the
+    /// test that the copies change no bits, and for timing them).
+    #[doc(hidden)]
+    pub fn without_padded_weights(mut self) -> Self {
+        self.padded = false;
+        self.tape.padded = None;
+        self
     }
 
     /// One epoch: forward with fresh noise, BPTT, one Adam step on weights and A.
@@ -128,6 +141,7 @@ impl Trainer {
             g_a,
             rec,
             wt,
+            padded,
         } = self;
         let n = tape.batch as f32;
         let cfg = net.adam_config();
@@ -138,6 +152,9 @@ impl Trainer {
             .as_mut()
             .expect("Trainer::new set the posterior");
         net.arch.transpose_weights(&net.weights, wt);
+        if *padded {
+            tape.refresh_padded_weights(&net.arch, &net.weights, wt);
+        }
         forward_posterior(&net.arch, wt, &post.a, tape);
         let obj = Objective {
             targets,
@@ -209,4 +226,36 @@ pub fn train(
         crate::checkpoint::save(net, c.path)?;
     }
     Ok(curve)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::NetworkConfig;
+
+    /// Training on the padded weight copies (the default) gives the same bits as on the
+    /// weights as stored: weights, A and every logged figure, over epochs of updates.
+    #[test]
+    fn padded_weights_change_no_training_bits() {
+        let (n_seq, steps) = (7, 20);
+        let cfg = NetworkConfig::experiment1();
+        let raw: Vec<f64> = (0..n_seq * steps * 5)
+            .map(|i| 0.9 * ((i % 5) as f64 + 0.07 * (i / 5) as f64).sin())
+            .collect();
+        let mut a = Network::new(cfg.clone(), 3).unwrap();
+        let mut b = Network::new(cfg, 3).unwrap();
+        let d = Dataset::new(raw, [n_seq, steps, 5], &a.coding).unwrap();
+        let mut ta = Trainer::new(&mut a, &d).unwrap();
+        let mut tb = Trainer::new(&mut b, &d).unwrap().without_padded_weights();
+        for _ in 0..15 {
+            let (la, lb) = (ta.epoch(&mut a), tb.epoch(&mut b));
+            assert_eq!(la.rec_err.to_bits(), lb.rec_err.to_bits());
+            assert_eq!(la.kld, lb.kld);
+        }
+        assert!(ta.tape.padded.is_some() && tb.tape.padded.is_none());
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&a.weights), bits(&b.weights));
+        let (pa, pb) = (a.posterior.as_ref().unwrap(), b.posterior.as_ref().unwrap());
+        assert_eq!(bits(&pa.a), bits(&pb.a));
+    }
 }
