@@ -172,7 +172,9 @@ struct Chunk {
 /// process: 1.14-1.29x on the planner's 70-row and training's 1890-row products, 1.08-1.12x on
 /// the 6-wide ones. On padded W (the engines' copies) the last register of a row loads
 /// unmasked: the 6 x 16 tile's mask no longer spills an accumulator, and the lone row loses its
-/// masked loads (planning 1.04x at 1, 4 and 16 samples, alternating in one process).
+/// masked loads (planning 1.04x at 1, 4 and 16 samples, alternating in one process). Single
+/// rows enter through [`avx2::lone_row`], a small function of their own: batch-1 planning
+/// 1.03x (same measurement).
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
     use super::{Chunk, Strided};
@@ -236,6 +238,39 @@ mod avx2 {
                     r0 += 4;
                 }
             }
+        }
+    }
+
+    /// Y = x W + beta Y for a single row x (a batch-1 step's matrix-vector product): [`gemm`]'s
+    /// lone-row path as a function of its own, whose entry costs less than the general
+    /// kernel's (a batch-1 planning iteration makes about 420 of these calls).
+    #[target_feature(enable = "avx2,fma")]
+    #[allow(clippy::too_many_arguments)]
+    pub unsafe fn lone_row(
+        k: usize,
+        n: usize,
+        x: Strided<f32>,
+        w: &[f32],
+        ldw: usize,
+        beta: f32,
+        y: &mut [f32],
+    ) {
+        super::check(1, k, n, &x, w, ldw, y);
+        let padded = k == 0 || (k - 1) * ldw + n.next_multiple_of(8) <= w.len();
+        for (k0, kc) in super::k_chunks(k) {
+            let chunk = Chunk {
+                m: 1,
+                k: kc,
+                n,
+                ldw,
+                xp: x.data.as_ptr().add(k0 * x.cs),
+                rs: x.rs,
+                cs: x.cs,
+                wp: w.as_ptr().add((k0 * ldw).min(w.len())),
+                beta: if k0 == 0 { beta } else { 1.0 },
+                padded,
+            };
+            row_wide(0, &chunk, true, y);
         }
     }
 
@@ -666,6 +701,10 @@ pub fn gemm_f32_ld(
             // SAFETY: the CPU supports AVX-512F (checked above).
             return unsafe { avx512::gemm(m, k, n, x, w, ldw, beta, y) };
         }
+        if avx2 && m == 1 {
+            // SAFETY: the CPU supports AVX2 and FMA (checked above).
+            return unsafe { avx2::lone_row(k, n, x, w, ldw, beta, y) };
+        }
         if avx2 {
             // SAFETY: the CPU supports AVX2 and FMA (checked above).
             return unsafe { avx2::gemm(m, k, n, x, w, ldw, beta, y) };
@@ -908,6 +947,16 @@ mod tests {
                         // SAFETY: as above.
                         unsafe { avx2::gemm(m, k, n, xs, &wp, ld, beta, &mut c) };
                         outs.push(("avx2 padded", m == 1, true, c));
+                        if m == 1 {
+                            for (name, wl, l) in
+                                [("avx2 lone row", &w, n), ("avx2 lone row padded", &wp, ld)]
+                            {
+                                let mut c = y0.clone();
+                                // SAFETY: as above.
+                                unsafe { avx2::lone_row(k, n, xs, wl, l, beta, &mut c) };
+                                outs.push((name, true, true, c));
+                            }
+                        }
                     }
                     if std::is_x86_feature_detected!("avx512f") {
                         let mut c = y0.clone();
