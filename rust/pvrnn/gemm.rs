@@ -165,6 +165,37 @@ struct Chunk {
     padded: bool,
 }
 
+#[cfg(target_arch = "x86_64")]
+impl Chunk {
+    /// Rows `k0 .. k0 + kc` (`kk`) of the reduction Y = X W + beta Y: beta in the first chunk,
+    /// 1 after it (the earlier chunks are in Y).
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        m: usize,
+        n: usize,
+        x: &Strided<f32>,
+        w: &[f32],
+        ldw: usize,
+        beta: f32,
+        kk: (usize, usize),
+        padded: bool,
+    ) -> Chunk {
+        let (k0, kc) = kk;
+        Chunk {
+            m,
+            k: kc,
+            n,
+            ldw,
+            xp: x.data[(k0 * x.cs).min(x.data.len())..].as_ptr(),
+            rs: x.rs,
+            cs: x.cs,
+            wp: w[(k0 * ldw).min(w.len())..].as_ptr(),
+            beta: if k0 == 0 { beta } else { 1.0 },
+            padded,
+        }
+    }
+}
+
 /// The f32 kernel in AVX2+FMA intrinsics: tiles of 6 rows x 16 columns (12 ymm accumulators:
 /// two FMA pipes of latency 4 need 8 chains in flight), the last columns masked, or 12 x 8
 /// when Y is at most 8 wide; 4 or 5 rows left take the same tiles 4 rows high; fewer, single
@@ -194,23 +225,8 @@ mod avx2 {
     ) {
         super::check(m, k, n, &x, w, ldw, y);
         let padded = k == 0 || (k - 1) * ldw + n.next_multiple_of(8) <= w.len();
-        for (k0, kc) in super::k_chunks(k) {
-            let beta = if k0 == 0 { beta } else { 1.0 };
-            let xp = x.data.as_ptr().add(k0 * x.cs);
-            let wp = w.as_ptr().add((k0 * ldw).min(w.len()));
-            let (rs, cs) = (x.rs, x.cs);
-            let chunk = Chunk {
-                m,
-                k: kc,
-                n,
-                ldw,
-                xp,
-                rs,
-                cs,
-                wp,
-                beta,
-                padded,
-            };
+        for kk in super::k_chunks(k) {
+            let chunk = Chunk::new(m, n, &x, w, ldw, beta, kk, padded);
             let mut r0 = 0;
             while r0 < m {
                 if m - r0 < 4 {
@@ -257,19 +273,8 @@ mod avx2 {
     ) {
         super::check(1, k, n, &x, w, ldw, y);
         let padded = k == 0 || (k - 1) * ldw + n.next_multiple_of(8) <= w.len();
-        for (k0, kc) in super::k_chunks(k) {
-            let chunk = Chunk {
-                m: 1,
-                k: kc,
-                n,
-                ldw,
-                xp: x.data.as_ptr().add(k0 * x.cs),
-                rs: x.rs,
-                cs: x.cs,
-                wp: w.as_ptr().add((k0 * ldw).min(w.len())),
-                beta: if k0 == 0 { beta } else { 1.0 },
-                padded,
-            };
+        for kk in super::k_chunks(k) {
+            let chunk = Chunk::new(1, n, &x, w, ldw, beta, kk, padded);
             row_wide(0, &chunk, true, y);
         }
     }
@@ -504,20 +509,8 @@ mod avx512 {
         y: &mut [f32],
     ) {
         super::check(m, k, n, &x, w, ldw, y);
-        for (k0, kc) in super::k_chunks(k) {
-            let beta = if k0 == 0 { beta } else { 1.0 };
-            let a = Chunk {
-                m,
-                k: kc,
-                n,
-                ldw,
-                xp: x.data.as_ptr().add((k0 * x.cs).min(x.data.len())),
-                rs: x.rs,
-                cs: x.cs,
-                wp: w.as_ptr().add((k0 * ldw).min(w.len())),
-                beta,
-                padded: false,
-            };
+        for kk in super::k_chunks(k) {
+            let a = Chunk::new(m, n, &x, w, ldw, beta, kk, false);
             let mut c0 = 0;
             while c0 < n {
                 let cols = (n - c0).min(64);
