@@ -224,7 +224,7 @@ mod avx2 {
         y: &mut [f32],
     ) {
         super::check(m, k, n, &x, w, ldw, y);
-        let padded = k == 0 || (k - 1) * ldw + n.next_multiple_of(8) <= w.len();
+        let padded = reaches_padding(k, n, ldw, w);
         for kk in super::k_chunks(k) {
             let chunk = Chunk::new(m, n, &x, w, ldw, beta, kk, padded);
             let mut r0 = 0;
@@ -238,11 +238,7 @@ mod avx2 {
                 }
                 if n <= 8 && m - r0 >= 12 {
                     // One register wide: 12 rows keep 12 chains in flight.
-                    if padded {
-                        tile_m::<12, 1, true, false>(&chunk, r0, 0, n, y);
-                    } else {
-                        tile_m::<12, 1, true, true>(&chunk, r0, 0, n, y);
-                    }
+                    masked_tile::<12, 1>(&chunk, r0, 0, n, y);
                     r0 += 12;
                     continue;
                 }
@@ -272,7 +268,7 @@ mod avx2 {
         y: &mut [f32],
     ) {
         super::check(1, k, n, &x, w, ldw, y);
-        let padded = k == 0 || (k - 1) * ldw + n.next_multiple_of(8) <= w.len();
+        let padded = reaches_padding(k, n, ldw, w);
         for kk in super::k_chunks(k) {
             let chunk = Chunk::new(1, n, &x, w, ldw, beta, kk, padded);
             row_wide(0, &chunk, true, y);
@@ -289,13 +285,27 @@ mod avx2 {
             tile_m::<RB, 2, false, false>(t, r0, c0, 16, y);
             c0 += 16;
         }
-        match (t.n - c0, t.padded) {
-            (0, _) => {}
-            (left, false) if left > 8 => tile_m::<RB, 2, true, true>(t, r0, c0, left, y),
-            (left, true) if left > 8 => tile_m::<RB, 2, true, false>(t, r0, c0, left, y),
-            (8, _) => tile_m::<RB, 1, false, false>(t, r0, c0, 8, y),
-            (left, false) => tile_m::<RB, 1, true, true>(t, r0, c0, left, y),
-            (left, true) => tile_m::<RB, 1, true, false>(t, r0, c0, left, y),
+        match t.n - c0 {
+            0 => {}
+            left if left > 8 => masked_tile::<RB, 2>(t, r0, c0, left, y),
+            8 => tile_m::<RB, 1, false, false>(t, r0, c0, 8, y),
+            left => masked_tile::<RB, 1>(t, r0, c0, left, y),
+        }
+    }
+
+    /// [`tile_m`] with its last register stored masked, and loaded masked unless W is padded.
+    #[inline(always)]
+    unsafe fn masked_tile<const RB: usize, const NV: usize>(
+        t: &Chunk,
+        r0: usize,
+        c0: usize,
+        cols: usize,
+        y: &mut [f32],
+    ) {
+        if t.padded {
+            tile_m::<RB, NV, true, false>(t, r0, c0, cols, y)
+        } else {
+            tile_m::<RB, NV, true, true>(t, r0, c0, cols, y)
         }
     }
 
@@ -473,6 +483,13 @@ mod avx2 {
             _mm256_fmadd_ps(bv, _mm256_maskload_ps(yl, mask), sum[NV - 1])
         };
         _mm256_maskstore_ps(yl, mask, out);
+    }
+
+    /// Whether W (k rows `ldw` apart) reaches a whole ymm register past its last row's n-th
+    /// column, so every row's last register can load unmasked (a padded copy).
+    #[inline(always)]
+    fn reaches_padding(k: usize, n: usize, ldw: usize, w: &[f32]) -> bool {
+        k == 0 || (k - 1) * ldw + n.next_multiple_of(8) <= w.len()
     }
 
     /// The last register of a row of W: masked to the row's columns, or (MASKED = false, W

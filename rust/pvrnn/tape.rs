@@ -139,10 +139,10 @@ impl<F: Real> Tape<F> {
         }
     }
 
-    /// Makes the passes over this tape run their W_dd and output products on padded copies
-    /// of the weights `w` and their transpose `wt` ([`PaddedWeights`]), which must then be
-    /// the weights every pass over it is given: for engines, whose weights are frozen. The
-    /// same results, with fewer loads.
+    /// Makes the passes over this tape run their products on padded copies of the weights
+    /// `w` and their transpose `wt` ([`PaddedWeights`]), which must then be the weights every
+    /// pass over it is given (engines, whose weights are frozen; training refreshes them with
+    /// [`Tape::refresh_padded_weights`]). The same results, with fewer loads.
     pub fn use_padded_weights(&mut self, arch: &Arch, w: &[F], wt: &[F]) {
         self.padded = Some(PaddedWeights::new(arch, w, wt));
     }

@@ -153,17 +153,16 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, quiet: boo
         + "; ".join(f"B={b} {PB[b][0].mean():.3f} / {PB[b][1].mean():.3f}" for b in bests))
     from tglean_rs.experiments import figures
 
-    sd = (P.std(axis=1) if len(seeds) > 1 else None)
-    figures.short_path_probabilities(list(goals), p_no, p_ttm, str(res.file(out / "fig17_short_path.png")),
-                                     None if sd is None else sd[0], None if sd is None else sd[1])
+    def fig17(q: np.ndarray, name: str, title: str = "") -> None:
+        # q: (condition, network, goal); the bars are the mean over networks, the spread their sd
+        sd = q.std(axis=1) if len(seeds) > 1 else (None, None)
+        figures.short_path_probabilities(list(goals), q[0].mean(axis=0), q[1].mean(axis=0),
+                                         str(res.file(out / name)), sd[0], sd[1], title=title)
+
+    fig17(P, "fig17_short_path.png")
     if SELECT_B in PB:
-        q = PB[SELECT_B]
-        qsd = q.std(axis=1) if len(seeds) > 1 else None
-        figures.short_path_probabilities(
-            list(goals), q[0].mean(axis=0), q[1].mean(axis=0),
-            str(res.file(out / f"fig17_short_path_best_of_{SELECT_B}.png")),
-            None if qsd is None else qsd[0], None if qsd is None else qsd[1],
-            title=f"plan = best of {SELECT_B} samples by free energy")
+        fig17(PB[SELECT_B], f"fig17_short_path_best_of_{SELECT_B}.png",
+              title=f"plan = best of {SELECT_B} samples by free energy")
     for ttm, name in ((0.0, "no_ttm"), (TTM_K, "ttm")):
         a = agg[(0, 1, ttm)]
         figures.plan_samples(np.concatenate(a["plans"]), np.concatenate(a["cls40"]) == "short",
