@@ -141,6 +141,21 @@ def test_exp1d_quick(tmp_path):
     _png(tmp_path / "fig17_short_path_best_of_8.png")
 
 
+def test_exp1d_on_given_checkpoints(tmp_path, reference_dir):
+    """``tglean exp1d --network ...``: the protocol on the authors' network, no training."""
+    from tglean_rs.cli import main
+
+    authors = str(reference_dir / "parameters")
+    assert main(["exp1d", "--quick", "--out", str(tmp_path), "--network", authors]) == 0
+    doc = _json(tmp_path / "exp1d.json")
+    assert doc["config"]["networks_given"] == [authors]
+    rows = _csv(tmp_path / "exp1d.csv")
+    assert len(rows) == 4 * 2 and {r["network"] for r in rows} == {authors}
+    assert not (tmp_path / "networks").exists()  # nothing trained or cached
+    with pytest.raises(FileNotFoundError, match="no-such.tgl"):
+        common.load_network(tmp_path / "no-such.tgl")
+
+
 def test_route_classification():
     from tglean_rs.worlds import mobile2d
 

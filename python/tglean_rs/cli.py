@@ -234,7 +234,7 @@ def _experiment(name: str):
                 v = getattr(args, k, None)
                 if v is not None and k in (mod.FULL if hasattr(mod, "FULL") else {}):
                     kw[k] = v
-            if getattr(args, "network", None) and n in ("exp1b", "exp1c"):
+            if getattr(args, "network", None) and n in ("exp1b", "exp1c", "exp1d"):
                 kw["network"] = args.network
             if getattr(args, "cache", None) and n in ("exp1a", "exp1b", "exp1d"):
                 kw["cache"] = Path(args.cache)
@@ -286,6 +286,10 @@ def _add_experiment(subparsers: argparse._SubParsersAction, name: str, help_: st
                        help="start each plan's posterior on a path of the network's prior instead of A = 0")
     if name in ("exp1b", "exp1c"):
         p.add_argument("--network", default=None, help="use this checkpoint instead of training (1C default: shipped 1B)")
+    if name == "exp1d":
+        p.add_argument("--network", nargs="+", default=None, metavar="CHECKPOINT",
+                       help="run the protocol on these checkpoints (.tgl files or directories of the authors' "
+                            "library) instead of training --networks networks on ar")
     if name in ("exp1a", "exp1b", "exp1d", "exp1"):
         p.add_argument("--cache", default=None, help="directory of trained networks to reuse/save")
     p.set_defaults(func=_experiment(name))

@@ -175,6 +175,15 @@ def trained_goal_xs(data: np.ndarray) -> np.ndarray:
 
 # -------------------------------------------------------------------------------- networks
 
+def load_network(path) -> Network:
+    """A checkpoint given by the user: a ``.tgl`` file (``Network.load``) or a directory of the
+    authors' library (``Network.from_libpvrnn``)."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"network {path}: no such file or directory")
+    return Network.from_libpvrnn(path) if path.is_dir() else Network.load(path)
+
+
 def load_shipped(which: str = "exp1b") -> Network:
     path = SHIPPED[which]
     if not path.exists():

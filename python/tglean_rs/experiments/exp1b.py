@@ -26,7 +26,6 @@ from typing import Any, Dict, Optional
 
 import numpy as np
 
-from tglean_rs import Network
 from tglean_rs.experiments import common
 from tglean_rs.experiments.common import A_CCW_ROW, A_CW_ROW, CCW, CW, Results
 from tglean_rs.worlds import mobile2d
@@ -51,7 +50,7 @@ def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int
     data = mobile2d.dataset("a")
     t0 = time.perf_counter()
     if network:
-        net = Network.load(Path(network)) if not Path(network).is_dir() else Network.from_libpvrnn(Path(network))
+        net = common.load_network(network)
         src = str(network)
     elif p["epochs"] <= 0:
         net = common.load_shipped("exp1b")

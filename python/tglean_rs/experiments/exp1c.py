@@ -21,7 +21,7 @@ from typing import Any, Dict, List, Optional, Sequence
 
 import numpy as np
 
-from tglean_rs import GoalInferencer, Network
+from tglean_rs import GoalInferencer
 from tglean_rs.experiments import common
 from tglean_rs.experiments.common import Results
 from tglean_rs.worlds import mobile2d
@@ -89,7 +89,7 @@ def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int
     out = Path(out)
     res = Results(out, "exp1c", dict(p, seed=seed, network=network or "shipped exp1b_a.tgl", quick=quick))
     if network:
-        net = Network.from_libpvrnn(Path(network)) if Path(network).is_dir() else Network.load(Path(network))
+        net = common.load_network(network)
     else:
         net = common.load_shipped("exp1b")
     sets = trajectories(seed, quick)

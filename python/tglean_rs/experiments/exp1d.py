@@ -26,7 +26,7 @@ import time
 from fractions import Fraction
 from math import comb
 from pathlib import Path
-from typing import Any, Dict, Optional
+from typing import Any, Dict, Optional, Sequence
 
 import numpy as np
 
@@ -80,17 +80,26 @@ def best_of_probability(short: np.ndarray, fe: np.ndarray, b: int) -> float:
 
 
 def run(out: Path, quick: bool = False, cache: Optional[Path] = None, quiet: bool = False,
-        goals=GOALS, **overrides: Any) -> Dict[str, Any]:
+        goals=GOALS, network: Optional[Sequence[str]] = None, **overrides: Any) -> Dict[str, Any]:
+    """Runs Experiment 1D; returns the summary dict. ``network``: checkpoints (``.tgl`` files or
+    directories of the authors' library) to run the protocol on instead of training
+    ``networks`` networks on ``ar`` (their index takes the place of the seed in the tables)."""
     log = common.log_to_stdout(quiet)
     p = dict(QUICK if quick else FULL)
     p.update({k: v for k, v in overrides.items() if v is not None})
     out = Path(out)
     cache = Path(cache) if cache else out / "networks"
-    seeds = list(range(p["networks"]))
-    res = Results(out, "exp1d", dict(p, goals=list(goals), ttm_k=TTM_K, seeds=seeds, dataset="ar", quick=quick))
+    given = [str(n) for n in network] if network else None
+    seeds = list(range(len(given) if given else p["networks"]))
+    res = Results(out, "exp1d", dict(p, goals=list(goals), ttm_k=TTM_K, seeds=seeds, quick=quick,
+                                     dataset="given checkpoints" if given else "ar", networks_given=given))
     t0 = time.perf_counter()
-    log(f"1D: {len(seeds)} networks on ar, {p['epochs']} epochs")
-    nets = common.parallel(common.get_network, [("ar", s, p["epochs"], cache, log) for s in seeds])
+    if given:
+        log(f"1D: {len(given)} given networks: {', '.join(given)}")
+        nets = [common.load_network(n) for n in given]
+    else:
+        log(f"1D: {len(seeds)} networks on ar, {p['epochs']} epochs")
+        nets = common.parallel(common.get_network, [("ar", s, p["epochs"], cache, log) for s in seeds])
     res.time("training_seconds", time.perf_counter() - t0)
     start = np.asarray(Mobile2D().observe(), dtype=np.float64)
     per = p["samples"] // p["chunks"]
@@ -127,7 +136,7 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, quiet: boo
         best = {b: best_of_probability(cls == "short", fe, b) for b in bests}
         for b, v in best.items():
             PB[b][1 if ttm else 0, ni, gi] = v
-        res.add(network_seed=seeds[ni], goal=gi + 1, goal_x=a["g"], ttm=ttm, samples=len(cls), p_short=ps,
+        res.add(network_seed=seeds[ni], network=given[ni] if given else f"ar seed {seeds[ni]}", goal=gi + 1, goal_x=a["g"], ttm=ttm, samples=len(cls), p_short=ps,
                 p_long=pl, p_none=pn, mean_fe=float(np.mean(fe)),
                 mean_fe_short=float(np.mean(fe[cls == "short"])) if np.any(cls == "short") else None,
                 mean_fe_long=float(np.mean(fe[cls == "long"])) if np.any(cls == "long") else None,
