@@ -230,7 +230,7 @@ def _experiment(name: str):
             mod = importlib.import_module(f"tglean_rs.experiments.{n}")
             kw = {}
             for k in ("epochs", "iterations", "seeds", "goals", "samples", "networks", "cycles", "smooth", "calibrated",
-                      "restarts", "seed_base", "prior_init"):
+                      "restarts", "seed_base", "prior_init", "plan_samples"):
                 v = getattr(args, k, None)
                 if v is not None and k in (mod.FULL if hasattr(mod, "FULL") else {}):
                     kw[k] = v
@@ -261,6 +261,9 @@ def _add_experiment(subparsers: argparse._SubParsersAction, name: str, help_: st
         p.add_argument("--goals", type=int, default=None, help="untrained goals")
     if name in ("exp1b", "exp1"):
         p.add_argument("--cycles", type=int, default=None, help="runs per cycling direction (1B)")
+        p.add_argument("--plan-samples", dest="plan_samples", type=int, default=None,
+                       help="plan samples per planning call, the lowest-free-energy one executed (1B; default 1, "
+                            "the paper's protocol)")
     if name in ("exp1d", "exp1"):
         p.add_argument("--samples", type=int, default=None, help="plan samples per goal (1D)")
         p.add_argument("--networks", type=int, default=None, help="networks (1D)")

@@ -32,8 +32,12 @@ from tglean_rs.worlds import mobile2d
 
 PAPER = {"reaching": 0.033241, "cycling": 0.028158}
 
-FULL = dict(epochs=100000, goals=10, cycles=5, iterations=500, animate_every=1, smooth=True, calibrated=False)
-QUICK = dict(epochs=0, goals=2, cycles=1, iterations=60, animate_every=6, smooth=True, calibrated=False)
+#: ``plan_samples``: plan samples per planning call, the lowest-free-energy one executed
+#: (``Planner(samples=...)``); 1 is the paper's protocol.
+FULL = dict(epochs=100000, goals=10, cycles=5, iterations=500, animate_every=1, smooth=True, calibrated=False,
+            plan_samples=1)
+QUICK = dict(epochs=0, goals=2, cycles=1, iterations=60, animate_every=6, smooth=True, calibrated=False,
+             plan_samples=1)
 
 
 def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int = 0,
@@ -71,12 +75,9 @@ def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int
 
     def one(kind: str, g: float, pseed: int):
         ts = time.perf_counter()
-        if kind == "reach":
-            ep = common.reach(net, g, iterations=it, seed=pseed, smooth=p["smooth"],
-                              calibrated_decode=p["calibrated"])
-        else:
-            ep = common.cycle(net, g, iterations=it, seed=pseed, smooth=p["smooth"],
-                              calibrated_decode=p["calibrated"])
+        kw = dict(iterations=it, seed=pseed, smooth=p["smooth"], calibrated_decode=p["calibrated"],
+                  samples=p["plan_samples"])
+        ep = common.reach(net, g, **kw) if kind == "reach" else common.cycle(net, g, **kw)
         return kind, g, pseed, ep, time.perf_counter() - ts
 
     t1 = time.perf_counter()
