@@ -183,6 +183,30 @@ def test_plan_smoothing_blends_the_last_three_plans():
     assert np.allclose(b.next_sensory, b.smoothed[0, :2])
 
 
+def test_commit_keeps_returning_the_first_calls_best_sample():
+    net = small_net()
+    obs, goal = [-0.6747, 0.6403], [0.4, 1.0]
+    switched = False
+    for seed in range(4):
+        free = Planner(net, iterations=3, samples=4, seed=seed)
+        kept = Planner(net, iterations=3, samples=4, seed=seed, commit=True)
+        assert kept.commit and not free.commit
+        first = None
+        for _ in range(8):
+            a, b = free.step(obs, goal), kept.step(obs, goal)
+            # Commitment changes which sample is returned, not the optimisation.
+            assert np.array_equal(a.plans, b.plans) and np.array_equal(a.free_energies, b.free_energies)
+            assert a.best == int(np.argmin(a.free_energies))
+            first = a.best if first is None else first
+            assert b.best == first and np.array_equal(b.plan, b.plans[first])
+            assert np.isclose(b.free_energy, b.free_energies[first])
+            switched |= a.best != first
+        kept.reset()
+        r = kept.step(obs, goal)
+        assert r.best == int(np.argmin(r.free_energies))  # chosen afresh after a reset
+    assert switched, "no call's best differed from the first's: the test shows nothing"
+
+
 def test_run_episode_can_ignore_the_stop_rule(our_net):
     ep = run_episode(Planner(our_net, iterations=60, seed=0), Mobile2D(), goal=(0.35, 1.0),
                      max_steps=60)

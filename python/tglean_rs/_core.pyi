@@ -136,6 +136,7 @@ class Planner:
         dim_weights: Optional[Sequence[float]] = None,
         prior_init: bool = False,
         threads: int = 1,
+        commit: bool = False,
     ) -> None: ...
     def step(
         self,
@@ -153,6 +154,8 @@ class Planner:
     def window(self) -> int: ...
     @property
     def smooth(self) -> bool: ...
+    @property
+    def commit(self) -> bool: ...
     @property
     def calibrated_decode(self) -> bool: ...
     @property

@@ -230,7 +230,7 @@ def _experiment(name: str):
             mod = importlib.import_module(f"tglean_rs.experiments.{n}")
             kw = {}
             for k in ("epochs", "iterations", "seeds", "goals", "samples", "networks", "cycles", "smooth", "calibrated",
-                      "restarts", "seed_base", "prior_init", "plan_samples"):
+                      "restarts", "seed_base", "prior_init", "plan_samples", "commit"):
                 v = getattr(args, k, None)
                 if v is not None and k in (mod.FULL if hasattr(mod, "FULL") else {}):
                     kw[k] = v
@@ -264,6 +264,9 @@ def _add_experiment(subparsers: argparse._SubParsersAction, name: str, help_: st
         p.add_argument("--plan-samples", dest="plan_samples", type=int, default=None,
                        help="plan samples per planning call, the lowest-free-energy one executed (1B; default 1, "
                             "the paper's protocol)")
+        p.add_argument("--commit", action="store_true", default=None,
+                       help="with --plan-samples > 1: execute the sample that was best at an episode's first call "
+                            "throughout, not each call's best (1B)")
     if name in ("exp1d", "exp1"):
         p.add_argument("--samples", type=int, default=None, help="plan samples per goal (1D)")
         p.add_argument("--networks", type=int, default=None, help="networks (1D)")

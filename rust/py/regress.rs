@@ -20,7 +20,8 @@ pub struct PyStepResult {
     plan: Py<PyArrayDyn<f64>>,
     /// Every sample's decoded window (samples, W, dims).
     plans: Py<PyArrayDyn<f64>>,
-    /// Index of the sample with the lowest free energy.
+    /// Index of the sample whose plan is returned: the lowest free energy, or with
+    /// `Planner(commit=True)` the sample chosen at the planner's first call.
     best: usize,
     /// F_plan of the best sample and of every sample.
     free_energy: f64,
@@ -240,7 +241,7 @@ pub struct PyPlanner {
 #[pymethods]
 impl PyPlanner {
     #[new]
-    #[pyo3(signature = (network, window = 70, iterations = 500, lr = 0.04, samples = 1, ttm = 0.0, seed = 0, kappa = None, distal_threshold = 0.5, sensory_dims = None, goal_dims = None, marker_dim = None, smooth = false, time_budget = None, calibrated_decode = false, dim_weights = None, prior_init = false, threads = 1))]
+    #[pyo3(signature = (network, window = 70, iterations = 500, lr = 0.04, samples = 1, ttm = 0.0, seed = 0, kappa = None, distal_threshold = 0.5, sensory_dims = None, goal_dims = None, marker_dim = None, smooth = false, time_budget = None, calibrated_decode = false, dim_weights = None, prior_init = false, threads = 1, commit = false))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         network: &PyNetwork,
@@ -261,6 +262,7 @@ impl PyPlanner {
         dim_weights: Option<Vec<f64>>,
         prior_init: bool,
         threads: usize,
+        commit: bool,
     ) -> PyResult<Self> {
         let roles = roles_for(network, sensory_dims, goal_dims, marker_dim, None)?;
         let cfg = make_config(
@@ -282,7 +284,8 @@ impl PyPlanner {
         Ok(Self {
             inner: Planner::new(&network.inner, cfg, roles)
                 .py_err()?
-                .with_smoothing(smooth),
+                .with_smoothing(smooth)
+                .with_commitment(commit),
         })
     }
 
@@ -329,6 +332,11 @@ impl PyPlanner {
     #[getter]
     fn smooth(&self) -> bool {
         self.inner.smoother.is_some()
+    }
+    /// Whether the planner commits to the first call's best sample (`commit=True`).
+    #[getter]
+    fn commit(&self) -> bool {
+        self.inner.commitment.is_some()
     }
     #[getter]
     fn calibrated_decode(&self) -> bool {

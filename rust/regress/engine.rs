@@ -205,7 +205,8 @@ pub struct StepResult {
     /// Distal probability per row (samples, W) and TTM gamma per sample (empty without a marker).
     pub distal_p: Vec<f64>,
     pub gamma: Vec<f64>,
-    /// The sample with the lowest F_plan.
+    /// The sample with the lowest F_plan (a committed planner sets its chosen sample here:
+    /// [`super::modes::Planner::with_commitment`]).
     pub best: usize,
 }
 

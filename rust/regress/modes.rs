@@ -132,6 +132,9 @@ pub struct Planner {
     pub tracker: DistalTracker,
     /// Plan smoothing (None: off, the default).
     pub smoother: Option<PlanSmoother>,
+    /// Commitment to one sample ([`Planner::with_commitment`]): off, or the sample chosen
+    /// (None until the first call).
+    pub commitment: Option<Option<usize>>,
 }
 
 impl Planner {
@@ -143,7 +146,18 @@ impl Planner {
             roles,
             tracker: DistalTracker::default(),
             smoother: None,
+            commitment: None,
         })
+    }
+
+    /// With `on`, the planner commits to one sample: the lowest-F_plan sample of the first call
+    /// (after [`Planner::reset`]), whose plan every later call returns, smooths and tracks the
+    /// distal step from. Off (the default), each call returns its own lowest-F_plan sample, so
+    /// consecutive plans in a closed loop may come from samples on different routes (and
+    /// smoothing then blends them).
+    pub fn with_commitment(mut self, on: bool) -> Self {
+        self.commitment = on.then_some(None);
+        self
     }
 
     /// Turns plan smoothing ([`super::smoothing`]) on or off.
@@ -175,7 +189,10 @@ impl Planner {
         for (&d, &v) in self.roles.goal.iter().zip(goal) {
             g[d] = Some(v);
         }
-        let result = self.engine.step_with(&obs, &g, budget)?;
+        let mut result = self.engine.step_with(&obs, &g, budget)?;
+        if let Some(chosen) = self.commitment.as_mut() {
+            result.best = *chosen.get_or_insert(result.best);
+        }
         let threshold = self.engine.cfg().distal_threshold;
         let mut s = finish(&self.engine, &mut self.tracker, threshold, result);
         if let Some(sm) = self.smoother.as_mut() {
@@ -192,6 +209,9 @@ impl Planner {
         self.tracker = DistalTracker::default();
         if let Some(sm) = self.smoother.as_mut() {
             sm.reset();
+        }
+        if let Some(chosen) = self.commitment.as_mut() {
+            *chosen = None;
         }
     }
 }

@@ -33,11 +33,13 @@ from tglean_rs.worlds import mobile2d
 PAPER = {"reaching": 0.033241, "cycling": 0.028158}
 
 #: ``plan_samples``: plan samples per planning call, the lowest-free-energy one executed
-#: (``Planner(samples=...)``); 1 is the paper's protocol.
+#: (``Planner(samples=...)``); 1 is the paper's protocol. ``commit``: with several samples,
+#: execute throughout the sample that was best at the episode's first call
+#: (``Planner(commit=True)``) instead of each call's best.
 FULL = dict(epochs=100000, goals=10, cycles=5, iterations=500, animate_every=1, smooth=True, calibrated=False,
-            plan_samples=1)
+            plan_samples=1, commit=False)
 QUICK = dict(epochs=0, goals=2, cycles=1, iterations=60, animate_every=6, smooth=True, calibrated=False,
-             plan_samples=1)
+             plan_samples=1, commit=False)
 
 
 def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int = 0,
@@ -76,7 +78,7 @@ def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int
     def one(kind: str, g: float, pseed: int):
         ts = time.perf_counter()
         kw = dict(iterations=it, seed=pseed, smooth=p["smooth"], calibrated_decode=p["calibrated"],
-                  samples=p["plan_samples"])
+                  samples=p["plan_samples"], commit=p["commit"])
         ep = common.reach(net, g, **kw) if kind == "reach" else common.cycle(net, g, **kw)
         return kind, g, pseed, ep, time.perf_counter() - ts
 
