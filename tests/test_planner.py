@@ -188,8 +188,8 @@ def test_commit_keeps_returning_the_first_calls_best_sample():
     obs, goal = [-0.6747, 0.6403], [0.4, 1.0]
     switched = False
     for seed in range(4):
-        free = Planner(net, iterations=3, samples=4, seed=seed)
-        kept = Planner(net, iterations=3, samples=4, seed=seed, commit=True)
+        free = Planner(net, iterations=3, samples=4, seed=seed, commit=False)
+        kept = Planner(net, iterations=3, samples=4, seed=seed)  # commits by default
         assert kept.commit and not free.commit
         first = None
         for _ in range(8):

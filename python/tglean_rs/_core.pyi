@@ -136,7 +136,7 @@ class Planner:
         dim_weights: Optional[Sequence[float]] = None,
         prior_init: bool = False,
         threads: int = 1,
-        commit: bool = False,
+        commit: bool = True,
     ) -> None: ...
     def step(
         self,

@@ -97,18 +97,13 @@ CATEGORIES = {"reach": 1.0, "cw": 0.0, "ccw": -1.0}
 
 
 def _network(spec: Optional[str]):
-    from pathlib import Path
-
-    from tglean_rs import Network
     from tglean_rs.experiments import common
 
     if spec in (None, "1b", "exp1b"):
         return common.load_shipped("exp1b")
     if spec in ("1a", "exp1a"):
         return common.load_shipped("exp1a")
-    if Path(spec).is_dir():
-        return Network.from_libpvrnn(Path(spec))
-    return Network.load(Path(spec))
+    return common.load_network(spec)
 
 
 def _plan(args: argparse.Namespace) -> int:
@@ -157,7 +152,7 @@ def add_plan(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--category", choices=sorted(CATEGORIES), default="reach")
     p.add_argument("--goal-x", type=float, default=0.35, help="goal x of a reach (on y = 0.9)")
     p.add_argument("--iterations", type=int, default=500)
-    p.add_argument("--samples", type=int, default=1, help="plan samples per call (the best is executed)")
+    p.add_argument("--samples", type=int, default=1, help="plan samples per call (the first call's best is executed throughout)")
     p.add_argument("--ttm", type=float, default=0.0, help="travel-time minimisation weight k (paper: 0.1)")
     p.add_argument("--steps", type=int, default=None, help="max calls (default 70 reach, 69 cycling)")
     p.add_argument("--seed", type=int, default=0)
@@ -264,9 +259,9 @@ def _add_experiment(subparsers: argparse._SubParsersAction, name: str, help_: st
         p.add_argument("--plan-samples", dest="plan_samples", type=int, default=None,
                        help="plan samples per planning call, the lowest-free-energy one executed (1B; default 1, "
                             "the paper's protocol)")
-        p.add_argument("--commit", action="store_true", default=None,
+        p.add_argument("--commit", action=argparse.BooleanOptionalAction, default=None,
                        help="with --plan-samples > 1: execute the sample that was best at an episode's first call "
-                            "throughout, not each call's best (1B)")
+                            "throughout (the default); --no-commit: each call's best (1B)")
     if name in ("exp1d", "exp1"):
         p.add_argument("--samples", type=int, default=None, help="plan samples per goal (1D)")
         p.add_argument("--networks", type=int, default=None, help="networks (1D)")

@@ -241,7 +241,7 @@ pub struct PyPlanner {
 #[pymethods]
 impl PyPlanner {
     #[new]
-    #[pyo3(signature = (network, window = 70, iterations = 500, lr = 0.04, samples = 1, ttm = 0.0, seed = 0, kappa = None, distal_threshold = 0.5, sensory_dims = None, goal_dims = None, marker_dim = None, smooth = false, time_budget = None, calibrated_decode = false, dim_weights = None, prior_init = false, threads = 1, commit = false))]
+    #[pyo3(signature = (network, window = 70, iterations = 500, lr = 0.04, samples = 1, ttm = 0.0, seed = 0, kappa = None, distal_threshold = 0.5, sensory_dims = None, goal_dims = None, marker_dim = None, smooth = false, time_budget = None, calibrated_decode = false, dim_weights = None, prior_init = false, threads = 1, commit = true))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         network: &PyNetwork,

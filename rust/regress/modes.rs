@@ -132,8 +132,8 @@ pub struct Planner {
     pub tracker: DistalTracker,
     /// Plan smoothing (None: off, the default).
     pub smoother: Option<PlanSmoother>,
-    /// Commitment to one sample ([`Planner::with_commitment`]): off, or the sample chosen
-    /// (None until the first call).
+    /// Commitment to one sample ([`Planner::with_commitment`], on by default): None when off,
+    /// else the sample chosen (None until the first call).
     pub commitment: Option<Option<usize>>,
 }
 
@@ -146,15 +146,16 @@ impl Planner {
             roles,
             tracker: DistalTracker::default(),
             smoother: None,
-            commitment: None,
+            commitment: Some(None),
         })
     }
 
-    /// With `on`, the planner commits to one sample: the lowest-F_plan sample of the first call
-    /// (after [`Planner::reset`]), whose plan every later call returns, smooths and tracks the
-    /// distal step from. Off (the default), each call returns its own lowest-F_plan sample, so
-    /// consecutive plans in a closed loop may come from samples on different routes (and
-    /// smoothing then blends them).
+    /// With `on` (the default), the planner commits to one sample: the lowest-F_plan sample of
+    /// the first call (after [`Planner::reset`]), whose plan every later call returns, smooths
+    /// and tracks the distal step from. Off, each call returns its own lowest-F_plan sample, so
+    /// consecutive plans in a closed loop may come from samples on different routes, and
+    /// smoothing then blends them (1B with 8 samples: 3 of 10 reaches of one network ended
+    /// against the obstacle; docs/results-exp1.md). With one sample both are the same.
     pub fn with_commitment(mut self, on: bool) -> Self {
         self.commitment = on.then_some(None);
         self
