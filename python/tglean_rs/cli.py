@@ -152,7 +152,8 @@ def add_plan(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--category", choices=sorted(CATEGORIES), default="reach")
     p.add_argument("--goal-x", type=float, default=0.35, help="goal x of a reach (on y = 0.9)")
     p.add_argument("--iterations", type=int, default=500)
-    p.add_argument("--samples", type=int, default=1, help="plan samples per call (the first call's best is executed throughout)")
+    p.add_argument("--samples", type=int, default=1,
+                   help="plan samples per call (the first call's best is executed throughout)")
     p.add_argument("--ttm", type=float, default=0.0, help="travel-time minimisation weight k (paper: 0.1)")
     p.add_argument("--steps", type=int, default=None, help="max calls (default 70 reach, 69 cycling)")
     p.add_argument("--seed", type=int, default=0)

@@ -12,18 +12,18 @@ use crate::pvrnn::adam::AdamConfig;
 use crate::regress::modes::{classify, GoalInferencer, ModeStep, Planner, Roles};
 use crate::regress::{Budget, RegressConfig};
 
-/// One planning or inference call's outcome (arrays are numpy; the best sample's unless
+/// One planning or inference call's outcome (arrays are numpy; those of sample `best` unless
 /// plural: `plans`, `free_energies`).
 #[pyclass(name = "StepResult", module = "tglean_rs._core", get_all)]
 pub struct PyStepResult {
-    /// Decoded window of the best sample (W, dims); rows from `past` on are the plan.
+    /// Decoded window of sample `best` (W, dims); rows from `past` on are the plan.
     plan: Py<PyArrayDyn<f64>>,
     /// Every sample's decoded window (samples, W, dims).
     plans: Py<PyArrayDyn<f64>>,
     /// Index of the sample whose plan is returned: the lowest free energy, or with
     /// `Planner(commit=True)` the sample chosen at the planner's first call.
     best: usize,
-    /// F_plan of the best sample and of every sample.
+    /// F_plan of sample `best` and of every sample.
     free_energy: f64,
     free_energies: Py<PyArrayDyn<f64>>,
     /// Evidence FE (past rows) and expected FE (future rows) of the best sample, their

@@ -136,8 +136,8 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, quiet: boo
         best = {b: best_of_probability(cls == "short", fe, b) for b in bests}
         for b, v in best.items():
             PB[b][1 if ttm else 0, ni, gi] = v
-        res.add(network_seed=seeds[ni], network=given[ni] if given else f"ar seed {seeds[ni]}", goal=gi + 1, goal_x=a["g"], ttm=ttm, samples=len(cls), p_short=ps,
-                p_long=pl, p_none=pn, mean_fe=float(np.mean(fe)),
+        res.add(network_seed=seeds[ni], network=given[ni] if given else f"ar seed {seeds[ni]}", goal=gi + 1,
+                goal_x=a["g"], ttm=ttm, samples=len(cls), p_short=ps, p_long=pl, p_none=pn, mean_fe=float(np.mean(fe)),
                 mean_fe_short=float(np.mean(fe[cls == "short"])) if np.any(cls == "short") else None,
                 mean_fe_long=float(np.mean(fe[cls == "long"])) if np.any(cls == "long") else None,
                 **{f"p_short_best_of_{b}": v for b, v in best.items()}, seconds=a["sec"])
