@@ -265,6 +265,20 @@ impl NetworkConfig {
 }
 
 #[cfg(test)]
+impl NetworkConfig {
+    /// A two-layer Experiment 1 variant for unit tests: d and z per layer (bottom first), tau
+    /// 2 / 4, meta-prior `w` in both layers.
+    pub(crate) fn two_layers(d: [usize; 2], z: [usize; 2], w: f64) -> Self {
+        let mut cfg = NetworkConfig::experiment1();
+        cfg.layers.d = d.to_vec();
+        cfg.layers.z = z.to_vec();
+        cfg.layers.tau = vec![2.0, 4.0];
+        cfg.layers.w = vec![w, w];
+        cfg
+    }
+}
+
+#[cfg(test)]
 mod tests {
     use super::*;
 

@@ -186,7 +186,7 @@ def test_plan_smoothing_blends_the_last_three_plans():
 def test_commit_keeps_returning_the_first_calls_best_sample():
     net = small_net()
     obs, goal = [-0.6747, 0.6403], [0.4, 1.0]
-    switched = False
+    switched = rechosen = False
     for seed in range(4):
         free = Planner(net, iterations=3, samples=4, seed=seed, commit=False)
         kept = Planner(net, iterations=3, samples=4, seed=seed)  # commits by default
@@ -201,10 +201,13 @@ def test_commit_keeps_returning_the_first_calls_best_sample():
             assert b.best == first and np.array_equal(b.plan, b.plans[first])
             assert np.isclose(b.free_energy, b.free_energies[first])
             switched |= a.best != first
+        # After a reset the choice is made afresh: another goal, so the first call differs.
         kept.reset()
-        r = kept.step(obs, goal)
-        assert r.best == int(np.argmin(r.free_energies))  # chosen afresh after a reset
+        r = kept.step(obs, [0.7, 1.0])
+        assert r.best == int(np.argmin(r.free_energies))
+        rechosen |= r.best != first
     assert switched, "no call's best differed from the first's: the test shows nothing"
+    assert rechosen, "every reset chose the old sample again: the reset check shows nothing"
 
 
 def test_run_episode_can_ignore_the_stop_rule(our_net):

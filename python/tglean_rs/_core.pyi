@@ -85,7 +85,7 @@ class Network:
 
 # --- error regression (rust/py/regress.rs) ---
 class StepResult:
-    """One planning/inference call; the best sample's arrays unless plural."""
+    """One planning/inference call; sample ``best``'s arrays unless plural."""
 
     plan: _F64
     plans: _F64

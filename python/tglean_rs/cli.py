@@ -119,7 +119,8 @@ def _plan(args: argparse.Namespace) -> int:
     net = _network(args.network)
     cat = CATEGORIES[args.category]
     gx = args.goal_x if cat == 1.0 else 0.0
-    planner = Planner(net, iterations=args.iterations, seed=args.seed, ttm=args.ttm, samples=args.samples)
+    planner = Planner(net, iterations=args.iterations, seed=args.seed, ttm=args.ttm, samples=args.samples,
+                      commit=args.commit)
     steps = args.steps or (70 if cat == 1.0 else 69)
     t0 = time.perf_counter()
     ep = run_episode(planner, Mobile2D(), goal=(gx, cat), max_steps=steps)
@@ -154,6 +155,9 @@ def add_plan(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--iterations", type=int, default=500)
     p.add_argument("--samples", type=int, default=1,
                    help="plan samples per call (the first call's best is executed throughout)")
+    p.add_argument("--commit", action=argparse.BooleanOptionalAction, default=True,
+                   help="with --samples > 1: execute the first call's best throughout (default); "
+                        "--no-commit: each call's best")
     p.add_argument("--ttm", type=float, default=0.0, help="travel-time minimisation weight k (paper: 0.1)")
     p.add_argument("--steps", type=int, default=None, help="max calls (default 70 reach, 69 cycling)")
     p.add_argument("--seed", type=int, default=0)
@@ -258,8 +262,8 @@ def _add_experiment(subparsers: argparse._SubParsersAction, name: str, help_: st
     if name in ("exp1b", "exp1"):
         p.add_argument("--cycles", type=int, default=None, help="runs per cycling direction (1B)")
         p.add_argument("--plan-samples", dest="plan_samples", type=int, default=None,
-                       help="plan samples per planning call, the lowest-free-energy one executed (1B; default 1, "
-                            "the paper's protocol)")
+                       help="plan samples per planning call; the first call's best is executed throughout (see "
+                            "--commit) (1B; default 1, the paper's protocol)")
         p.add_argument("--commit", action=argparse.BooleanOptionalAction, default=None,
                        help="with --plan-samples > 1: execute the sample that was best at an episode's first call "
                             "throughout (the default); --no-commit: each call's best (1B)")

@@ -26,7 +26,7 @@ pub struct PyStepResult {
     /// F_plan of sample `best` and of every sample.
     free_energy: f64,
     free_energies: Py<PyArrayDyn<f64>>,
-    /// Evidence FE (past rows) and expected FE (future rows) of the best sample, their
+    /// Evidence FE (past rows) and expected FE (future rows) of sample `best`, their
     /// reconstruction parts and per-layer complexity (layers,).
     evidence_fe: f64,
     expected_fe: f64,
@@ -41,7 +41,7 @@ pub struct PyStepResult {
     distal_p: Option<Py<PyArrayDyn<f64>>>,
     distal_step: Option<f64>,
     stop: bool,
-    /// TTM gamma of the best sample.
+    /// TTM gamma of sample `best`.
     gamma: f64,
     /// Expected goal per window row (W, goal dims).
     expected_goal: Py<PyArrayDyn<f64>>,
@@ -232,7 +232,9 @@ fn roles_for(
 /// Online goal-directed planning (paper Sec. 3.3) over a trained network. `prior_init`: start
 /// an episode's posterior on a path of the network's prior instead of N(0, 1) (A = 0).
 /// `threads`: how many threads the parts of a batch of more than 16 samples run on (the results
-/// do not depend on it).
+/// do not depend on it). `commit` (default True): with several samples, execute throughout the
+/// sample that was best at the first call after construction or `reset` (False: each call's
+/// best).
 #[pyclass(name = "Planner", module = "tglean_rs._core")]
 pub struct PyPlanner {
     inner: Planner,

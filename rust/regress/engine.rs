@@ -587,12 +587,7 @@ mod tests {
     }
 
     fn engine(window: usize, samples: usize) -> WindowEngine {
-        let mut cfg = NetworkConfig::experiment1();
-        cfg.layers.d = vec![6, 4];
-        cfg.layers.z = vec![2, 2];
-        cfg.layers.tau = vec![2.0, 4.0];
-        cfg.layers.w = vec![0.01, 0.01];
-        let net = Network::new(cfg, 0).unwrap();
+        let net = Network::new(NetworkConfig::two_layers([6, 4], [2, 2], 0.01), 0).unwrap();
         let rc = RegressConfig {
             window,
             samples,

@@ -140,6 +140,14 @@ pub struct Planner {
 impl Planner {
     pub fn new(net: &Network, mut cfg: RegressConfig, roles: Roles) -> Result<Self> {
         roles.validate(net.arch.dims)?;
+        if cfg.restarts > 0 {
+            // Restarts re-initialise the previous call's worst samples: a committed sample
+            // could be among them. They serve goal inference.
+            return Err(Error::InvalidArgument(format!(
+                "restarts = {} is for goal inference; a planner takes 0",
+                cfg.restarts
+            )));
+        }
         cfg.marker_dim = roles.marker;
         Ok(Planner {
             engine: Regressor::new(net, cfg)?,
@@ -152,7 +160,9 @@ impl Planner {
 
     /// With `on` (the default), the planner commits to one sample: the lowest-F_plan sample of
     /// the first call (after [`Planner::reset`]), whose plan every later call returns, smooths
-    /// and tracks the distal step from. Off, each call returns its own lowest-F_plan sample, so
+    /// and tracks the distal step from. The choice is made on the first call however short it
+    /// was (a small time budget or iteration override picks from a barely optimised batch).
+    /// Off, each call returns its own lowest-F_plan sample, so
     /// consecutive plans in a closed loop may come from samples on different routes, and
     /// smoothing then blends them (1B with 8 samples: 3 of 10 reaches of one network ended
     /// against the obstacle; docs/results-exp1.md). With one sample both are the same.
@@ -291,4 +301,26 @@ pub fn classify(g: f64) -> (&'static str, [f64; 3]) {
         })
         .unwrap();
     (CATEGORIES[best].0, p)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::NetworkConfig;
+
+    #[test]
+    fn a_planner_refuses_restarts() {
+        let net = Network::new(NetworkConfig::two_layers([6, 4], [2, 2], 0.01), 0).unwrap();
+        let cfg = RegressConfig {
+            samples: 4,
+            restarts: 1,
+            ..RegressConfig::experiment1()
+        };
+        let err = Planner::new(&net, cfg.clone(), Roles::experiment1())
+            .err()
+            .unwrap();
+        assert!(err.to_string().contains("restarts = 1"), "{err}");
+        let ok = RegressConfig { restarts: 0, ..cfg };
+        assert!(Planner::new(&net, ok, Roles::experiment1()).is_ok());
+    }
 }

@@ -195,12 +195,7 @@ mod tests {
     use crate::config::NetworkConfig;
 
     fn net() -> Network {
-        let mut cfg = NetworkConfig::experiment1();
-        cfg.layers.d = vec![6, 4];
-        cfg.layers.z = vec![2, 2];
-        cfg.layers.tau = vec![2.0, 4.0];
-        cfg.layers.w = vec![0.01, 0.01];
-        Network::new(cfg, 0).unwrap()
+        Network::new(NetworkConfig::two_layers([6, 4], [2, 2], 0.01), 0).unwrap()
     }
 
     fn config(samples: usize, threads: usize) -> RegressConfig {

@@ -91,12 +91,7 @@ mod tests {
 
     #[test]
     fn slide_moves_state_and_latent() {
-        let mut cfg = NetworkConfig::experiment1();
-        cfg.layers.d = vec![2, 1];
-        cfg.layers.z = vec![1, 1];
-        cfg.layers.tau = vec![2.0, 4.0];
-        cfg.layers.w = vec![0.1, 0.1];
-        let arch = Arch::new(&cfg);
+        let arch = Arch::new(&NetworkConfig::two_layers([2, 1], [1, 1], 0.1));
         let (steps, batch) = (4, 2);
         let mut tape = Tape::<f64>::new(&arch, steps, batch);
         for (i, v) in tape.layers[0].d.iter_mut().enumerate() {

@@ -32,8 +32,8 @@ from tglean_rs.worlds import mobile2d
 
 PAPER = {"reaching": 0.033241, "cycling": 0.028158}
 
-#: ``plan_samples``: plan samples per planning call, the lowest-free-energy one executed
-#: (``Planner(samples=...)``); 1 is the paper's protocol. ``commit``: with several samples,
+#: ``plan_samples``: plan samples per planning call (``Planner(samples=...)``); 1 is the
+#: paper's protocol. ``commit``: with several samples,
 #: execute throughout the sample that was best at the episode's first call (the planner's
 #: default); False: each call's best (``Planner(commit=False)``).
 FULL = dict(epochs=100000, goals=10, cycles=5, iterations=500, animate_every=1, smooth=True, calibrated=False,

@@ -90,12 +90,14 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, quiet: boo
     out = Path(out)
     cache = Path(cache) if cache else out / "networks"
     given = [str(n) for n in network] if network else None
+    if given:  # nothing is trained: the config records what was run
+        p.update(networks=len(given), epochs=None)
     seeds = list(range(len(given) if given else p["networks"]))
     res = Results(out, "exp1d", dict(p, goals=list(goals), ttm_k=TTM_K, seeds=seeds, quick=quick,
                                      dataset="given checkpoints" if given else "ar", networks_given=given))
     t0 = time.perf_counter()
     if given:
-        log(f"1D: {len(given)} given networks: {', '.join(given)}")
+        log(f"1D: {len(given)} given networks (nothing trained; --epochs and --cache unused): {', '.join(given)}")
         nets = [common.load_network(n) for n in given]
     else:
         log(f"1D: {len(seeds)} networks on ar, {p['epochs']} epochs")
