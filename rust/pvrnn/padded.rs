@@ -29,7 +29,6 @@ pub struct PaddedMatrix<F> {
     lines: Vec<Line<F>>,
     /// Floats per row: `cols` rounded up to a multiple of [`LANES`].
     pub stride: usize,
-    rows: usize,
     cols: usize,
 }
 
@@ -41,7 +40,6 @@ impl<F: Real> PaddedMatrix<F> {
         let mut p = PaddedMatrix {
             lines: vec![Line([F::zero(); LANES]); rows * stride / LANES],
             stride,
-            rows,
             cols,
         };
         if cols > 0 {
@@ -56,8 +54,9 @@ impl<F: Real> PaddedMatrix<F> {
     /// Overwrites the copy with the row-major matrix `m` of the same shape (the padding stays
     /// zero); no allocation.
     pub fn refill(&mut self, m: &[F]) {
-        assert_eq!(m.len(), self.rows * self.cols, "matrix size");
         let (stride, cols) = (self.stride, self.cols);
+        let rows = self.lines.len() * LANES / stride.max(1);
+        assert_eq!(m.len(), rows * cols, "matrix size");
         if cols > 0 {
             let flat = self.flat_mut();
             for (dst, src) in flat.chunks_exact_mut(stride).zip(m.chunks_exact(cols)) {

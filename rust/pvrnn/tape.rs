@@ -142,18 +142,9 @@ impl<F: Real> Tape<F> {
     /// Makes the passes over this tape run their products on padded copies of the weights
     /// `w` and their transpose `wt` ([`PaddedWeights`]), which must then be the weights every
     /// pass over it is given (engines, whose weights are frozen; training refreshes them with
-    /// [`Tape::refresh_padded_weights`]). The same results, with fewer loads.
+    /// [`PaddedWeights::refresh`]). The same results, with fewer loads.
     pub fn use_padded_weights(&mut self, arch: &Arch, w: &[F], wt: &[F]) {
         self.padded = Some(PaddedWeights::new(arch, w, wt));
-    }
-
-    /// [`Tape::use_padded_weights`] for weights that change between passes (training): the
-    /// first call makes the copies, later ones overwrite them in place.
-    pub fn refresh_padded_weights(&mut self, arch: &Arch, w: &[F], wt: &[F]) {
-        match self.padded.as_mut() {
-            Some(p) => p.refresh(arch, w, wt),
-            None => self.use_padded_weights(arch, w, wt),
-        }
     }
 
     /// Rows (steps x batch).

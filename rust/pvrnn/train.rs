@@ -64,9 +64,6 @@ pub struct Trainer {
     rec: Vec<f64>,
     /// The weights transposed, refreshed after every update.
     wt: Vec<f32>,
-    /// Whether the passes read padded copies of the weights (refreshed every epoch; the
-    /// same bits, fewer masked loads).
-    padded: bool,
 }
 
 impl Trainer {
@@ -108,16 +105,21 @@ impl Trainer {
         }
         let targets = data.targets_time_major(&net.coding);
         let ylogy = neg_entropy(net.arch.bins, &targets);
+        // The passes read padded copies of the weights (the same bits, fewer masked loads),
+        // made here and refreshed in place after each epoch's transpose.
+        let mut wt = vec![0.0; net.arch.n_params];
+        net.arch.transpose_weights(&net.weights, &mut wt);
+        let mut tape = Tape::new(&net.arch, data.steps, data.n_seq);
+        tape.use_padded_weights(&net.arch, &net.weights, &wt);
         Ok(Trainer {
-            tape: Tape::new(&net.arch, data.steps, data.n_seq),
+            tape,
             mask: vec![1.0; rows * net.arch.dims],
             ylogy,
             targets,
             g_w: vec![0.0; net.arch.n_params],
             g_a: vec![0.0; net.arch.latent_len(rows)],
             rec: vec![0.0; rows],
-            wt: vec![0.0; net.arch.n_params],
-            padded: true,
+            wt,
         })
     }
 
@@ -125,7 +127,6 @@ impl Trainer {
     /// test that the copies change no bits, and for timing them).
     #[doc(hidden)]
     pub fn without_padded_weights(mut self) -> Self {
-        self.padded = false;
         self.tape.padded = None;
         self
     }
@@ -141,7 +142,6 @@ impl Trainer {
             g_a,
             rec,
             wt,
-            padded,
         } = self;
         let n = tape.batch as f32;
         let cfg = net.adam_config();
@@ -152,8 +152,8 @@ impl Trainer {
             .as_mut()
             .expect("Trainer::new set the posterior");
         net.arch.transpose_weights(&net.weights, wt);
-        if *padded {
-            tape.refresh_padded_weights(&net.arch, &net.weights, wt);
+        if let Some(p) = tape.padded.as_mut() {
+            p.refresh(&net.arch, &net.weights, wt);
         }
         forward_posterior(&net.arch, wt, &post.a, tape);
         let obj = Objective {
