@@ -167,6 +167,16 @@ def test_exp1d_on_given_checkpoints(tmp_path, reference_dir):
         common.load_network(tmp_path / "no-such.tgl")
 
 
+def test_cli_names_a_missing_checkpoint(tmp_path, capsys):
+    from tglean_rs.cli import main
+
+    missing = str(tmp_path / "no-such.tgl")
+    for cmd in (["exp1d", "--quick", "--network", missing], ["exp1b", "--quick", "--network", missing],
+                ["plan", "--network", missing]):
+        assert main(cmd + ["--out", str(tmp_path / "o")]) == 2, cmd
+        assert f"network {missing}: no such file" in capsys.readouterr().err, cmd
+
+
 def test_route_classification():
     from tglean_rs.worlds import mobile2d
 

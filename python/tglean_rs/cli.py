@@ -418,13 +418,13 @@ def main(argv: Optional[List[str]] = None) -> int:
         mod = importlib.import_module(f"tglean_rs.experiments.{argv[0]}")
         try:
             return int(mod.main(argv[1:]) or 0)
-        except (ValueError, ModuleNotFoundError) as err:
+        except (ValueError, ModuleNotFoundError, FileNotFoundError) as err:
             print(f"tglean: error: {err}", file=sys.stderr)
             return 2
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ValueError, ModuleNotFoundError) as err:  # the core's error classes; a missing extra
+    except (ValueError, ModuleNotFoundError, FileNotFoundError) as err:  # the core's errors; a missing extra or file
         print(f"tglean: error: {err}", file=sys.stderr)
         return 2
 
