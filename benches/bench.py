@@ -55,7 +55,8 @@ def main() -> None:
     net.train(toy_data(27, 70), epochs=5)
     for window, samples, iters, threads in ((70, 1, 100, 1), (35, 1, 100, 1), (140, 1, 100, 1), (70, 32, 10, 1),
                                             (70, 32, 10, 2)):
-        p = Planner(net, window=window, iterations=iters, samples=samples, threads=threads)
+        # commit=False: a committed planner optimises only its chosen sample after the first call
+        p = Planner(net, window=window, iterations=iters, samples=samples, threads=threads, commit=False)
         p.step([-0.6747, 0.6403], [0.35, 1.0])
         name = f"plan_iteration_w{window}_b{samples}" + (f"_t{threads}" if threads > 1 else "")
         report(name, timeit(lambda: p.step([-0.6747, 0.6403], [0.35, 1.0]), r), iters, "us")

@@ -50,7 +50,10 @@ fn planner(window: usize, samples: usize, iterations: usize, threads: usize) -> 
         threads,
         ..RegressConfig::experiment1()
     };
-    Planner::new(&net, cfg, Roles::experiment1()).unwrap()
+    // Uncommitted: a committed planner optimises only its chosen sample after the first call.
+    Planner::new(&net, cfg, Roles::experiment1())
+        .unwrap()
+        .with_commitment(false)
 }
 
 fn plan_iteration(c: &mut Criterion) {

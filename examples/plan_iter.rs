@@ -23,7 +23,10 @@ fn main() {
         threads,
         ..RegressConfig::experiment1()
     };
-    let mut p = Planner::new(&net, cfg, Roles::experiment1()).unwrap();
+    // Uncommitted: a committed planner optimises only its chosen sample after the first call.
+    let mut p = Planner::new(&net, cfg, Roles::experiment1())
+        .unwrap()
+        .with_commitment(false);
     let mut times = Vec::new();
     for _ in 0..calls {
         let t0 = Instant::now();

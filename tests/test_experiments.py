@@ -91,14 +91,18 @@ def test_exp1b_quick(tmp_path):
 
 
 def test_exp1b_plan_samples(tmp_path):
-    """``--plan-samples B``: every planning call optimises B samples and executes the best."""
+    """``--plan-samples B``: B samples per planning call, the best executed; committed (the
+    default), only the first call's best is optimised after the first call."""
     s = exp1b.run(tmp_path, quick=True, quiet=True, animate=False, plan_samples=2, commit=False, goals=1,
                   cycles=1)
     cfg = _json(tmp_path / "exp1b.json")["config"]
     assert cfg["plan_samples"] == 2 and cfg["commit"] is False
     assert np.isfinite(s["nrmsd_reaching"]) and np.isfinite(s["nrmsd_cycling"])
-    ep = common.reach(common.load_shipped("exp1b"), 0.4, iterations=10, max_steps=2, samples=3)
-    assert [len(r.free_energies) for r in ep.results] == [3, 3]
+    net = common.load_shipped("exp1b")
+    ep = common.reach(net, 0.4, iterations=10, max_steps=3, samples=3, commit=False)
+    assert [len(r.free_energies) for r in ep.results] == [3, 3, 3]
+    ep = common.reach(net, 0.4, iterations=10, max_steps=3, samples=3)
+    assert [len(r.free_energies) for r in ep.results] == [3, 1, 1]
 
 
 def test_exp1a_quick(tmp_path):

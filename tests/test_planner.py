@@ -183,31 +183,28 @@ def test_plan_smoothing_blends_the_last_three_plans():
     assert np.allclose(b.next_sensory, b.smoothed[0, :2])
 
 
-def test_commit_keeps_returning_the_first_calls_best_sample():
+def test_commit_optimises_the_first_calls_best_sample_alone():
     net = small_net()
     obs, goal = [-0.6747, 0.6403], [0.4, 1.0]
-    switched = rechosen = False
-    for seed in range(4):
+    for seed in range(3):
         free = Planner(net, iterations=3, samples=4, seed=seed, commit=False)
         kept = Planner(net, iterations=3, samples=4, seed=seed)  # commits by default
         assert kept.commit and not free.commit
-        first = None
-        for _ in range(8):
+        # The first call is the batch's, and the choice its lowest-F_plan sample.
+        a, b = free.step(obs, goal), kept.step(obs, goal)
+        assert np.array_equal(a.plans, b.plans) and np.array_equal(a.free_energies, b.free_energies)
+        assert b.best == a.best == int(np.argmin(a.free_energies))
+        # From then on only the chosen sample is optimised: results hold it alone.
+        for _ in range(6):
             a, b = free.step(obs, goal), kept.step(obs, goal)
-            # Commitment changes which sample is returned, not the optimisation.
-            assert np.array_equal(a.plans, b.plans) and np.array_equal(a.free_energies, b.free_energies)
-            assert a.best == int(np.argmin(a.free_energies))
-            first = a.best if first is None else first
-            assert b.best == first and np.array_equal(b.plan, b.plans[first])
-            assert np.isclose(b.free_energy, b.free_energies[first])
-            switched |= a.best != first
-        # After a reset the choice is made afresh: another goal, so the first call differs.
+            assert a.plans.shape[0] == 4 and a.best == int(np.argmin(a.free_energies))
+            assert b.plans.shape[0] == 1 and b.best == 0 and b.free_energies.shape == (1,)
+            assert np.array_equal(b.plan, b.plans[0]) and np.isclose(b.free_energy, b.free_energies[0])
+        # After a reset the planner is as new: the whole batch, a fresh choice.
         kept.reset()
-        r = kept.step(obs, [0.7, 1.0])
-        assert r.best == int(np.argmin(r.free_energies))
-        rechosen |= r.best != first
-    assert switched, "no call's best differed from the first's: the test shows nothing"
-    assert rechosen, "every reset chose the old sample again: the reset check shows nothing"
+        r, fresh = kept.step(obs, [0.7, 1.0]), Planner(net, iterations=3, samples=4, seed=seed).step(obs, [0.7, 1.0])
+        assert r.plans.shape[0] == 4
+        assert np.array_equal(r.plans, fresh.plans) and r.best == fresh.best
 
 
 def test_run_episode_can_ignore_the_stop_rule(our_net):

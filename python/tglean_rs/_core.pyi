@@ -116,6 +116,10 @@ class StepResult:
     current: int
 
 class Planner:
+    """Online goal-directed planning. With ``samples > 1`` and ``commit`` (the default) the first
+    call's best sample is executed throughout and, from the second call on, optimised alone
+    (results then hold one sample); ``reset`` brings the whole batch back."""
+
     def __init__(
         self,
         network: Network,

@@ -156,8 +156,8 @@ def add_plan(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--samples", type=int, default=1,
                    help="plan samples per call (the first call's best is executed throughout)")
     p.add_argument("--commit", action=argparse.BooleanOptionalAction, default=True,
-                   help="with --samples > 1: execute the first call's best throughout (default); "
-                        "--no-commit: each call's best")
+                   help="with --samples > 1: execute the first call's best throughout and optimise only it "
+                        "from the second call (default); --no-commit: every call optimises all, executes its best")
     p.add_argument("--ttm", type=float, default=0.0, help="travel-time minimisation weight k (paper: 0.1)")
     p.add_argument("--steps", type=int, default=None, help="max calls (default 70 reach, 69 cycling)")
     p.add_argument("--seed", type=int, default=0)
@@ -266,7 +266,8 @@ def _add_experiment(subparsers: argparse._SubParsersAction, name: str, help_: st
                             "--commit) (1B; default 1, the paper's protocol)")
         p.add_argument("--commit", action=argparse.BooleanOptionalAction, default=None,
                        help="with --plan-samples > 1: execute the sample that was best at an episode's first call "
-                            "throughout (the default); --no-commit: each call's best (1B)")
+                            "throughout, optimising only it from the second call (the default); --no-commit: each "
+                            "call's best (1B)")
     if name in ("exp1d", "exp1"):
         p.add_argument("--samples", type=int, default=None, help="plan samples per goal (1D)")
         p.add_argument("--networks", type=int, default=None, help="networks (1D)")

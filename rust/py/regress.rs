@@ -18,10 +18,11 @@ use crate::regress::{Budget, RegressConfig};
 pub struct PyStepResult {
     /// Decoded window of sample `best` (W, dims); rows from `past` on are the plan.
     plan: Py<PyArrayDyn<f64>>,
-    /// Every sample's decoded window (samples, W, dims).
+    /// Every sample's decoded window (samples, W, dims). A committed planner (`commit=True`)
+    /// optimises only its chosen sample after the first call: then one sample.
     plans: Py<PyArrayDyn<f64>>,
-    /// Index of the sample whose plan is returned: the lowest free energy, or with
-    /// `Planner(commit=True)` the sample chosen at the planner's first call.
+    /// Index of the sample whose plan is returned: the lowest free energy (a committed
+    /// planner's first call chooses its sample so; later calls hold only that one, index 0).
     best: usize,
     /// F_plan of sample `best` and of every sample.
     free_energy: f64,
@@ -233,8 +234,9 @@ fn roles_for(
 /// an episode's posterior on a path of the network's prior instead of N(0, 1) (A = 0).
 /// `threads`: how many threads the parts of a batch of more than 16 samples run on (the results
 /// do not depend on it). `commit` (default True): with several samples, execute throughout the
-/// sample that was best at the first call after construction or `reset` (False: each call's
-/// best).
+/// sample that was best at the first call after construction or `reset`, and optimise only it
+/// from the second call (so B samples cost B only in the first call; False: every call
+/// optimises all and returns its own best).
 #[pyclass(name = "Planner", module = "tglean_rs._core")]
 pub struct PyPlanner {
     inner: Planner,

@@ -10,205 +10,16 @@ use std::time::{Duration, Instant};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+pub use super::config::{Budget, RegressConfig};
 use super::distal::{distal_probs, marker_values, DISTAL_TEMPERATURE};
 use super::objective::{gammas, plan_grad, PlanObjective, Ttm};
+pub use super::result::StepResult;
 use super::window::{slide, WindowPos};
 use crate::error::{check_finite, Error, Result};
-use crate::pvrnn::adam::{Adam, AdamConfig};
+use crate::pvrnn::adam::Adam;
 use crate::pvrnn::objective::{kl_coeff, neg_entropy, rec_rows};
 use crate::pvrnn::softmax::{Calibration, Coding};
 use crate::pvrnn::{forward_posterior, forward_prior, Arch, Network, Objective, Tape};
-
-/// Settings of a regression engine.
-#[derive(Debug, Clone, PartialEq)]
-pub struct RegressConfig {
-    /// Window length W (the training sequence length).
-    pub window: usize,
-    /// Optimisation iterations per call.
-    pub iterations: usize,
-    pub adam: AdamConfig,
-    /// Complexity scale kappa; None = 1 / W (the reference's).
-    pub kappa: Option<f64>,
-    /// Independent samples optimised together.
-    pub samples: usize,
-    /// TTM weight k (0 = off).
-    pub ttm: f64,
-    /// The raw dim of the distal marker (None: no distal step, TTM unavailable).
-    pub marker_dim: Option<usize>,
-    /// Minimum peak distal probability for a distal-step estimate to be accepted.
-    pub distal_threshold: f64,
-    pub seed: u64,
-    /// Wall-clock budget of one call, seconds (None: no limit): the iterations stop once it is
-    /// spent (after at least one), so a real-time loop keeps its control period.
-    pub time_budget: Option<f64>,
-    /// Return the decoded window through [`Calibration`] (the inverse of the expectation
-    /// decoding's bias towards the centre) instead of the plain expectation (the spec's, the
-    /// default). Only the returned plan changes (and what is read off it: motor targets, goals,
-    /// categories); the objective, the distal marker and TTM keep the expectation.
-    pub calibrated_decode: bool,
-    /// Weight of each raw dim's reconstruction error wherever that dim is a target (None: 1 for
-    /// every dim, the spec's objective): a per-dim sensory precision, e.g. to make a few
-    /// exteroceptive dims count as much as many proprioceptive ones. Length = the network's
-    /// dims; each finite and >= 0.
-    pub dim_weights: Option<Vec<f64>>,
-    /// Samples re-initialised (A = 0 over the whole window, their start states kept) at the
-    /// start of each call: the ones with the highest F_plan in the previous call, never its
-    /// best. Warm-started samples can all stay in the basin of an explanation the observations
-    /// have left (goal inference holding "reach" while a cycle is observed); fresh ones search
-    /// the window anew. 0 (the default) = every sample warm-started, the spec's engine. Chosen
-    /// over the whole batch by [`Regressor`](super::regressor::Regressor); a [`WindowEngine`]
-    /// alone only restarts the samples it is given ([`WindowEngine::restart`]).
-    pub restarts: usize,
-    /// Start an episode's A from a path of the network's prior (eq. 4: A_mu = atanh mu_p,
-    /// A_sigma = log sigma_p along one prior sample per sample) instead of 0 (N(0, 1) on every
-    /// row). Only the first call of an episode differs; false (the default) = the spec's zero.
-    pub prior_init: bool,
-    /// Threads the parts of a batch run on (1 = the calling thread only). A batch of more than
-    /// [`PART_SAMPLES`] samples runs as parts, each with its own noise stream; the parts depend
-    /// only on the batch size, so every result is the same for any thread count.
-    pub threads: usize,
-}
-
-/// Per-call overrides of the iteration count and time budget.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct Budget {
-    pub iterations: Option<usize>,
-    pub time: Option<f64>,
-}
-
-impl Budget {
-    pub(crate) fn validate(&self) -> Result<()> {
-        if self.iterations == Some(0) {
-            return Err(Error::InvalidArgument("iterations must be >= 1".into()));
-        }
-        check_time_budget(self.time)
-    }
-}
-
-fn check_time_budget(t: Option<f64>) -> Result<()> {
-    match t {
-        Some(t) if !(t > 0.0 && t.is_finite()) => Err(Error::InvalidArgument(format!(
-            "time_budget = {t} must be a positive number of seconds"
-        ))),
-        _ => Ok(()),
-    }
-}
-
-impl RegressConfig {
-    /// Experiment 1's planning settings: W 70, 500 iterations, lr 0.04, Adam eps 1e-4.
-    pub fn experiment1() -> Self {
-        RegressConfig {
-            window: 70,
-            iterations: 500,
-            adam: AdamConfig {
-                lr: 0.04,
-                ..AdamConfig::default()
-            },
-            kappa: None,
-            samples: 1,
-            ttm: 0.0,
-            marker_dim: Some(4),
-            distal_threshold: 0.5,
-            seed: 0,
-            time_budget: None,
-            calibrated_decode: false,
-            dim_weights: None,
-            restarts: 0,
-            prior_init: false,
-            threads: 1,
-        }
-    }
-
-    pub(crate) fn validate(&self, dims: usize) -> Result<()> {
-        let bad = |m: String| Err(Error::InvalidArgument(m));
-        if self.window < 2 {
-            return bad(format!("window = {} must be >= 2", self.window));
-        }
-        if self.iterations == 0 {
-            return bad("iterations must be >= 1".into());
-        }
-        if self.samples == 0 {
-            return bad("samples must be >= 1".into());
-        }
-        if self.restarts >= self.samples {
-            return bad(format!(
-                "restarts = {} must be below samples = {} (the best sample is kept)",
-                self.restarts, self.samples
-            ));
-        }
-        if !(self.adam.lr > 0.0 && self.adam.lr.is_finite()) {
-            return bad(format!("lr = {} must be > 0", self.adam.lr));
-        }
-        if let Some(k) = self.kappa {
-            if !(k >= 0.0 && k.is_finite()) {
-                return bad(format!("kappa = {k} must be finite and >= 0"));
-            }
-        }
-        if !(self.ttm >= 0.0 && self.ttm.is_finite()) {
-            return bad(format!("ttm = {} must be finite and >= 0", self.ttm));
-        }
-        if self.ttm > 0.0 && self.marker_dim.is_none() {
-            return bad("ttm needs a distal marker dim".into());
-        }
-        if let Some(m) = self.marker_dim {
-            if m >= dims {
-                return bad(format!("marker_dim = {m} but the network has {dims} dims"));
-            }
-        }
-        if let Some(w) = &self.dim_weights {
-            if w.len() != dims {
-                return bad(format!(
-                    "dim_weights has {} values but the network has {dims} dims",
-                    w.len()
-                ));
-            }
-            if let Some((k, v)) = w
-                .iter()
-                .enumerate()
-                .find(|(_, v)| !(**v >= 0.0 && v.is_finite()))
-            {
-                return bad(format!("dim_weights[{k}] = {v} must be finite and >= 0"));
-            }
-        }
-        if self.threads == 0 {
-            return bad("threads must be >= 1".into());
-        }
-        check_time_budget(self.time_budget)
-    }
-}
-
-/// What one call returns. Arrays are sample-major: (samples, W, ...).
-#[derive(Debug, Clone)]
-pub struct StepResult {
-    /// Global index (0-based) of the window's first row, observed rows in it, and whether its
-    /// first row is the episode's first step.
-    pub window_start: usize,
-    pub past: usize,
-    pub initial: bool,
-    pub samples: usize,
-    pub window: usize,
-    pub dims: usize,
-    pub layers: usize,
-    /// Optimisation iterations this call ran (fewer than configured when the time budget ran out).
-    pub iterations: usize,
-    /// Decoded output of every window row (samples, W, dims): future rows are the plan.
-    pub plan: Vec<f64>,
-    /// F_plan per sample, and its parts: evidence (past rows) and expected (future rows)
-    /// reconstruction, and per-layer complexity (samples x layers), as they enter F_plan.
-    pub free_energy: Vec<f64>,
-    pub evidence_rec: Vec<f64>,
-    pub evidence_kl: Vec<f64>,
-    pub expected_rec: Vec<f64>,
-    pub expected_kl: Vec<f64>,
-    /// KL[q || N(0, 1)] per layer and row (samples, layers, W): the "Z information".
-    pub z_info: Vec<f64>,
-    /// Distal probability per row (samples, W) and TTM gamma per sample (empty without a marker).
-    pub distal_p: Vec<f64>,
-    pub gamma: Vec<f64>,
-    /// The sample with the lowest F_plan (a committed planner sets its chosen sample here:
-    /// [`super::modes::Planner::with_commitment`]).
-    pub best: usize,
-}
 
 /// Samples one [`WindowEngine`] holds at most: larger batches run as parts of this size (a
 /// bigger tape outgrows L2 and costs more per sample: 74 us per sample-iteration at 32, 120 at
@@ -250,6 +61,15 @@ fn noise_rng(seed: u64, stream: u64) -> ChaCha8Rng {
     rng
 }
 
+/// What an engine holds of its network: the layout, the coding, the weights (and transposed).
+struct NetSide {
+    arch: Arch,
+    coding: Coding,
+    calibration: Option<Calibration>,
+    w: Vec<f32>,
+    wt: Vec<f32>,
+}
+
 impl WindowEngine {
     /// `stream`: the ChaCha stream of this engine's noise (0 for the first part of a batch).
     pub fn new(net: &Network, cfg: RegressConfig, stream: u64) -> Result<Self> {
@@ -257,12 +77,35 @@ impl WindowEngine {
         let (arch, w) = (net.arch.clone(), net.weights.clone());
         let mut wt = vec![0.0; w.len()];
         arch.transpose_weights(&w, &mut wt);
+        let calibration = match cfg.calibrated_decode {
+            true => Some(net.coding.calibration()?),
+            false => None,
+        };
+        let net_side = NetSide {
+            arch,
+            coding: net.coding.clone(),
+            calibration,
+            w,
+            wt,
+        };
+        Ok(Self::assemble(net_side, cfg, stream))
+    }
+
+    /// A fresh engine (t = 1, A = 0) over `net` for `cfg.samples` samples.
+    fn assemble(net: NetSide, cfg: RegressConfig, stream: u64) -> Self {
+        let NetSide {
+            arch,
+            coding,
+            calibration,
+            w,
+            wt,
+        } = net;
         let (steps, batch) = (cfg.window, cfg.samples);
         let rows = steps * batch;
         let n = arch.latent_len(rows);
         let mut tape = Tape::new(&arch, steps, batch);
         tape.use_padded_weights(&arch, &w, &wt);
-        Ok(WindowEngine {
+        WindowEngine {
             tape,
             latent: vec![0.0; n],
             grad: vec![0.0; n],
@@ -273,11 +116,8 @@ impl WindowEngine {
             gx: vec![0.0; rows * arch.units()],
             scratch_p: vec![0.0; steps],
             scratch_m: vec![0.0; steps],
-            coding: net.coding.clone(),
-            calibration: match cfg.calibrated_decode {
-                true => Some(net.coding.calibration()?),
-                false => None,
-            },
+            coding,
+            calibration,
             pos: WindowPos::new(steps),
             history: Vec::new(),
             rng: noise_rng(cfg.seed, stream),
@@ -286,7 +126,46 @@ impl WindowEngine {
             w,
             wt,
             cfg,
-        })
+        }
+    }
+
+    /// A one-sample engine that carries on sample `b` of this one where this one stands: the
+    /// window position and history, b's A over the window and its states of the last forward
+    /// pass (the start state, and the state after row 0 that the next call's slide keeps). Its
+    /// noise comes from its own `stream`. The samples of a batch never interact, so b goes on
+    /// as it would have in the batch, with other noise (and other roundings: one row's
+    /// products split k in two, a batch's do not).
+    pub fn narrowed(&self, b: usize, stream: u64) -> Self {
+        assert!(b < self.cfg.samples, "sample {b} of {}", self.cfg.samples);
+        let net_side = NetSide {
+            arch: self.arch.clone(),
+            coding: self.coding.clone(),
+            calibration: self.calibration.clone(),
+            w: self.w.clone(),
+            wt: self.wt.clone(),
+        };
+        let cfg = RegressConfig {
+            samples: 1,
+            ..self.cfg.clone()
+        };
+        let mut one = Self::assemble(net_side, cfg, stream);
+        one.pos = self.pos;
+        one.history.clone_from(&self.history);
+        one.latent = self
+            .sample_ranges(b)
+            .flat_map(|r| self.latent[r].iter().copied())
+            .collect();
+        let batch = self.cfg.samples;
+        let layers = self.tape.layers.iter().zip(&self.arch.layers);
+        for (dst, (src, la)) in one.tape.layers.iter_mut().zip(layers) {
+            let n = la.d;
+            for slot in 0..=self.cfg.window {
+                let from = (slot * batch + b) * n..(slot * batch + b + 1) * n;
+                dst.d[slot * n..(slot + 1) * n].copy_from_slice(&src.d[from.clone()]);
+                dst.h[slot * n..(slot + 1) * n].copy_from_slice(&src.h[from]);
+            }
+        }
+        one
     }
 
     /// Raw dims of a row.
@@ -690,6 +569,47 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("restarts"));
+    }
+
+    /// Steps `e` `calls` times toward the same goal (window 8: the third call slides).
+    fn steps(e: &mut WindowEngine, calls: usize) -> Vec<StepResult> {
+        let obs = [Some(-0.6), Some(0.6), None, None, None];
+        let goal = [None, None, Some(0.4), Some(1.0), None];
+        (0..calls).map(|_| step(e, &obs, &goal).unwrap()).collect()
+    }
+
+    #[test]
+    fn a_narrowed_engine_carries_on_its_sample() {
+        // Sample 2 of a batch of 3: its A, every state slot and the window position.
+        let mut e = engine(6, 3);
+        steps(&mut e, 4);
+        let one = e.narrowed(2, 9);
+        assert_eq!(one.cfg.samples, 1);
+        assert_eq!(one.latent, e.latent_of(2));
+        assert_eq!((one.pos, one.observed()), (e.pos, 4));
+        for (l, la) in e.arch.layers.iter().enumerate() {
+            let (src, dst) = (&e.tape.layers[l], &one.tape.layers[l]);
+            for slot in 0..=6 {
+                let n = la.d;
+                let from = (slot * 3 + 2) * n..(slot * 3 + 3) * n;
+                assert_eq!(dst.d[slot * n..(slot + 1) * n], src.d[from.clone()]);
+                assert_eq!(dst.h[slot * n..(slot + 1) * n], src.h[from]);
+            }
+        }
+        // Nothing else is carried: a one-sample engine narrowed on its own noise stream goes on
+        // exactly as the engine itself, through slides (window 6: every call from the fourth).
+        let mut a = engine(6, 1);
+        steps(&mut a, 4);
+        let mut b = a.narrowed(0, a.stream);
+        b.rng = a.rng.clone();
+        for (x, y) in steps(&mut a, 3).iter().zip(&steps(&mut b, 3)) {
+            assert_eq!(
+                (x.window_start, x.past, x.samples),
+                (y.window_start, y.past, 1)
+            );
+            assert_eq!(x.plan, y.plan);
+            assert_eq!(x.free_energy, y.free_energy);
+        }
     }
 
     #[test]

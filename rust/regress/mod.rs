@@ -2,11 +2,13 @@
 //! eqs. 12-14; spec/planning.md). One window engine ([`engine`]) over a trained network's A, run
 //! for a batch of any size as parts ([`regressor`]), two thin modes on it ([`modes`]).
 
+pub mod config;
 pub mod distal;
 pub mod engine;
 pub mod modes;
 pub mod objective;
 pub mod regressor;
+pub mod result;
 pub mod smoothing;
 pub mod window;
 

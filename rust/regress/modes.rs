@@ -133,7 +133,7 @@ pub struct Planner {
     /// Plan smoothing (None: off, the default).
     pub smoother: Option<PlanSmoother>,
     /// Commitment to one sample ([`Planner::with_commitment`], on by default): None when off,
-    /// else the sample chosen (None until the first call).
+    /// else the sample chosen, numbered over the batch (None until the first call).
     pub commitment: Option<Option<usize>>,
 }
 
@@ -159,8 +159,10 @@ impl Planner {
     }
 
     /// With `on` (the default), the planner commits to one sample: the lowest-F_plan sample of
-    /// the first call (after [`Planner::reset`]), whose plan every later call returns, smooths
-    /// and tracks the distal step from. The choice is made on the first call however short it
+    /// the first call (after [`Planner::reset`]). From the second call on it optimises that
+    /// sample alone ([`Regressor::narrow_to`]; the others wait for the reset), so a committed
+    /// B-sample planner costs B samples in its first call and one after, and its results hold
+    /// the one sample. The choice is made on the first call however short it
     /// was (a small time budget or iteration override picks from a barely optimised batch).
     /// Off, each call returns its own lowest-F_plan sample, so
     /// consecutive plans in a closed loop may come from samples on different routes, and
@@ -200,9 +202,10 @@ impl Planner {
         for (&d, &v) in self.roles.goal.iter().zip(goal) {
             g[d] = Some(v);
         }
-        let mut result = self.engine.step_with(&obs, &g, budget)?;
-        if let Some(chosen) = self.commitment.as_mut() {
-            result.best = *chosen.get_or_insert(result.best);
+        let result = self.engine.step_with(&obs, &g, budget)?;
+        if let Some(chosen @ None) = self.commitment.as_mut() {
+            *chosen = Some(result.best);
+            self.engine.narrow_to(result.best);
         }
         let threshold = self.engine.cfg().distal_threshold;
         let mut s = finish(&self.engine, &mut self.tracker, threshold, result);

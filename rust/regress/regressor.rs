@@ -17,7 +17,14 @@ pub struct Regressor {
     parts: Vec<WindowEngine>,
     /// F_plan per sample of the previous call (empty before the first): picks the restarts.
     last_fe: Vec<f64>,
+    /// While narrowed to one sample ([`Regressor::narrow_to`]): the whole batch's settings and
+    /// parts, back at [`Regressor::reset`].
+    parked: Option<(RegressConfig, Vec<WindowEngine>)>,
 }
+
+/// The noise stream of the one-sample engine a batch narrows to: past every part's (0, 1, ..),
+/// one per sample of the batch.
+const NARROWED_STREAM: u64 = 1 << 32;
 
 impl Regressor {
     pub fn new(net: &Network, cfg: RegressConfig) -> Result<Self> {
@@ -38,6 +45,7 @@ impl Regressor {
             cfg,
             parts,
             last_fe: Vec::new(),
+            parked: None,
         })
     }
 
@@ -56,10 +64,49 @@ impl Regressor {
         self.parts[0].observed()
     }
 
-    /// Forgets the episode: empty history, window at t = 1, A = 0.
+    /// Forgets the episode: empty history, window at t = 1, A = 0, the whole batch again.
     pub fn reset(&mut self) {
+        if let Some((cfg, parts)) = self.parked.take() {
+            self.cfg = cfg;
+            self.parts = parts;
+        }
         self.parts.iter_mut().for_each(WindowEngine::reset);
         self.last_fe.clear();
+    }
+
+    /// From the next call on, optimises sample `b` (numbered over the batch) alone, from where
+    /// it stands ([`WindowEngine::narrowed`]); the other samples are set aside until
+    /// [`Regressor::reset`]. Results then hold one sample. A committed planner uses it: the
+    /// samples it does not execute would cost their iterations for nothing.
+    pub fn narrow_to(&mut self, b: usize) {
+        assert!(b < self.cfg.samples, "sample {b} of {}", self.cfg.samples);
+        if self.cfg.samples == 1 {
+            return;
+        }
+        let mut first = 0;
+        let part = self
+            .parts
+            .iter()
+            .find(|p| {
+                first += p.cfg.samples;
+                b < first
+            })
+            .expect("b is in some part");
+        let local = b - (first - part.cfg.samples);
+        let one = part.narrowed(local, NARROWED_STREAM + b as u64);
+        let cfg = RegressConfig {
+            samples: 1,
+            ..self.cfg.clone()
+        };
+        let batch_cfg = std::mem::replace(&mut self.cfg, cfg);
+        let batch = std::mem::replace(&mut self.parts, vec![one]);
+        self.parked = Some((batch_cfg, batch));
+        self.last_fe.clear();
+    }
+
+    /// Whether [`Regressor::narrow_to`] has set the batch aside (until the next reset).
+    pub fn narrowed(&self) -> bool {
+        self.parked.is_some()
     }
 
     /// One sensorimotor step (see [`WindowEngine::step_with`]).
@@ -210,6 +257,27 @@ mod tests {
 
     const OBS: [Option<f64>; 5] = [Some(-0.6), Some(0.6), None, None, None];
     const GOAL: [Option<f64>; 5] = [None, None, Some(0.4), Some(1.0), None];
+
+    #[test]
+    fn narrowing_keeps_one_sample_of_its_part_until_reset() {
+        let net = net();
+        let n = PART_SAMPLES + 4; // two parts of 10
+        let mut r = Regressor::new(&net, config(n, 1)).unwrap();
+        assert_eq!(r.step(&OBS, &GOAL).unwrap().samples, n);
+        let want = r.parts[1].narrowed(3, NARROWED_STREAM + 13).latent_of(0);
+        r.narrow_to(13);
+        assert!(r.narrowed() && r.parts.len() == 1 && r.cfg().samples == 1);
+        assert_eq!(
+            r.parts[0].latent_of(0),
+            want,
+            "sample 13 = part 1's sample 3"
+        );
+        let one = r.step(&OBS, &GOAL).unwrap();
+        assert_eq!((one.samples, one.best, one.free_energy.len()), (1, 0, 1));
+        r.reset();
+        assert!(!r.narrowed() && r.cfg().samples == n && r.observed() == 0);
+        assert_eq!(r.step(&OBS, &GOAL).unwrap().samples, n);
+    }
 
     #[test]
     fn parts_hold_at_most_part_samples_each() {

@@ -34,8 +34,8 @@ PAPER = {"reaching": 0.033241, "cycling": 0.028158}
 
 #: ``plan_samples``: plan samples per planning call (``Planner(samples=...)``); 1 is the
 #: paper's protocol. ``commit``: with several samples,
-#: execute throughout the sample that was best at the episode's first call (the planner's
-#: default); False: each call's best (``Planner(commit=False)``).
+#: execute throughout the sample that was best at the episode's first call, optimising only it
+#: from the second call (the planner's default); False: each call's best (``Planner(commit=False)``).
 FULL = dict(epochs=100000, goals=10, cycles=5, iterations=500, animate_every=1, smooth=True, calibrated=False,
             plan_samples=1, commit=True)
 QUICK = dict(epochs=0, goals=2, cycles=1, iterations=60, animate_every=6, smooth=True, calibrated=False,

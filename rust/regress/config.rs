@@ -1,0 +1,164 @@
+//! The settings of a regression engine (spec/planning.md; paper Sec. 3.3-3.4) and the per-call
+//! budget overrides, with their checks.
+
+use crate::error::{Error, Result};
+use crate::pvrnn::adam::AdamConfig;
+
+/// Settings of a regression engine.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RegressConfig {
+    /// Window length W (the training sequence length).
+    pub window: usize,
+    /// Optimisation iterations per call.
+    pub iterations: usize,
+    pub adam: AdamConfig,
+    /// Complexity scale kappa; None = 1 / W (the reference's).
+    pub kappa: Option<f64>,
+    /// Independent samples optimised together.
+    pub samples: usize,
+    /// TTM weight k (0 = off).
+    pub ttm: f64,
+    /// The raw dim of the distal marker (None: no distal step, TTM unavailable).
+    pub marker_dim: Option<usize>,
+    /// Minimum peak distal probability for a distal-step estimate to be accepted.
+    pub distal_threshold: f64,
+    pub seed: u64,
+    /// Wall-clock budget of one call, seconds (None: no limit): the iterations stop once it is
+    /// spent (after at least one), so a real-time loop keeps its control period.
+    pub time_budget: Option<f64>,
+    /// Return the decoded window through [`Calibration`](crate::pvrnn::softmax::Calibration) (the inverse of the expectation
+    /// decoding's bias towards the centre) instead of the plain expectation (the spec's, the
+    /// default). Only the returned plan changes (and what is read off it: motor targets, goals,
+    /// categories); the objective, the distal marker and TTM keep the expectation.
+    pub calibrated_decode: bool,
+    /// Weight of each raw dim's reconstruction error wherever that dim is a target (None: 1 for
+    /// every dim, the spec's objective): a per-dim sensory precision, e.g. to make a few
+    /// exteroceptive dims count as much as many proprioceptive ones. Length = the network's
+    /// dims; each finite and >= 0.
+    pub dim_weights: Option<Vec<f64>>,
+    /// Samples re-initialised (A = 0 over the whole window, their start states kept) at the
+    /// start of each call: the ones with the highest F_plan in the previous call, never its
+    /// best. Warm-started samples can all stay in the basin of an explanation the observations
+    /// have left (goal inference holding "reach" while a cycle is observed); fresh ones search
+    /// the window anew. 0 (the default) = every sample warm-started, the spec's engine. Chosen
+    /// over the whole batch by [`Regressor`](super::regressor::Regressor); a
+    /// [`WindowEngine`](super::engine::WindowEngine) alone only restarts the samples it is
+    /// given ([`WindowEngine::restart`](super::engine::WindowEngine::restart)).
+    pub restarts: usize,
+    /// Start an episode's A from a path of the network's prior (eq. 4: A_mu = atanh mu_p,
+    /// A_sigma = log sigma_p along one prior sample per sample) instead of 0 (N(0, 1) on every
+    /// row). Only the first call of an episode differs; false (the default) = the spec's zero.
+    pub prior_init: bool,
+    /// Threads the parts of a batch run on (1 = the calling thread only). A batch of more than
+    /// [`PART_SAMPLES`](super::engine::PART_SAMPLES) samples runs as parts, each with its own noise stream; the parts depend
+    /// only on the batch size, so every result is the same for any thread count.
+    pub threads: usize,
+}
+
+/// Per-call overrides of the iteration count and time budget.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Budget {
+    pub iterations: Option<usize>,
+    pub time: Option<f64>,
+}
+
+impl Budget {
+    pub(crate) fn validate(&self) -> Result<()> {
+        if self.iterations == Some(0) {
+            return Err(Error::InvalidArgument("iterations must be >= 1".into()));
+        }
+        check_time_budget(self.time)
+    }
+}
+
+fn check_time_budget(t: Option<f64>) -> Result<()> {
+    match t {
+        Some(t) if !(t > 0.0 && t.is_finite()) => Err(Error::InvalidArgument(format!(
+            "time_budget = {t} must be a positive number of seconds"
+        ))),
+        _ => Ok(()),
+    }
+}
+
+impl RegressConfig {
+    /// Experiment 1's planning settings: W 70, 500 iterations, lr 0.04, Adam eps 1e-4.
+    pub fn experiment1() -> Self {
+        RegressConfig {
+            window: 70,
+            iterations: 500,
+            adam: AdamConfig {
+                lr: 0.04,
+                ..AdamConfig::default()
+            },
+            kappa: None,
+            samples: 1,
+            ttm: 0.0,
+            marker_dim: Some(4),
+            distal_threshold: 0.5,
+            seed: 0,
+            time_budget: None,
+            calibrated_decode: false,
+            dim_weights: None,
+            restarts: 0,
+            prior_init: false,
+            threads: 1,
+        }
+    }
+
+    pub(crate) fn validate(&self, dims: usize) -> Result<()> {
+        let bad = |m: String| Err(Error::InvalidArgument(m));
+        if self.window < 2 {
+            return bad(format!("window = {} must be >= 2", self.window));
+        }
+        if self.iterations == 0 {
+            return bad("iterations must be >= 1".into());
+        }
+        if self.samples == 0 {
+            return bad("samples must be >= 1".into());
+        }
+        if self.restarts >= self.samples {
+            return bad(format!(
+                "restarts = {} must be below samples = {} (the best sample is kept)",
+                self.restarts, self.samples
+            ));
+        }
+        if !(self.adam.lr > 0.0 && self.adam.lr.is_finite()) {
+            return bad(format!("lr = {} must be > 0", self.adam.lr));
+        }
+        if let Some(k) = self.kappa {
+            if !(k >= 0.0 && k.is_finite()) {
+                return bad(format!("kappa = {k} must be finite and >= 0"));
+            }
+        }
+        if !(self.ttm >= 0.0 && self.ttm.is_finite()) {
+            return bad(format!("ttm = {} must be finite and >= 0", self.ttm));
+        }
+        if self.ttm > 0.0 && self.marker_dim.is_none() {
+            return bad("ttm needs a distal marker dim".into());
+        }
+        if let Some(m) = self.marker_dim {
+            if m >= dims {
+                return bad(format!("marker_dim = {m} but the network has {dims} dims"));
+            }
+        }
+        if let Some(w) = &self.dim_weights {
+            if w.len() != dims {
+                return bad(format!(
+                    "dim_weights has {} values but the network has {dims} dims",
+                    w.len()
+                ));
+            }
+            if let Some((k, v)) = w
+                .iter()
+                .enumerate()
+                .find(|(_, v)| !(**v >= 0.0 && v.is_finite()))
+            {
+                return bad(format!("dim_weights[{k}] = {v} must be finite and >= 0"));
+            }
+        }
+        if self.threads == 0 {
+            return bad("threads must be >= 1".into());
+        }
+        check_time_budget(self.time_budget)
+    }
+}

@@ -1,0 +1,33 @@
+//! What one planning or inference call returns (spec/planning.md "One call", "Goal inference output").
+
+/// What one call returns. Arrays are sample-major: (samples, W, ...).
+#[derive(Debug, Clone)]
+pub struct StepResult {
+    /// Global index (0-based) of the window's first row, observed rows in it, and whether its
+    /// first row is the episode's first step.
+    pub window_start: usize,
+    pub past: usize,
+    pub initial: bool,
+    pub samples: usize,
+    pub window: usize,
+    pub dims: usize,
+    pub layers: usize,
+    /// Optimisation iterations this call ran (fewer than configured when the time budget ran out).
+    pub iterations: usize,
+    /// Decoded output of every window row (samples, W, dims): future rows are the plan.
+    pub plan: Vec<f64>,
+    /// F_plan per sample, and its parts: evidence (past rows) and expected (future rows)
+    /// reconstruction, and per-layer complexity (samples x layers), as they enter F_plan.
+    pub free_energy: Vec<f64>,
+    pub evidence_rec: Vec<f64>,
+    pub evidence_kl: Vec<f64>,
+    pub expected_rec: Vec<f64>,
+    pub expected_kl: Vec<f64>,
+    /// KL[q || N(0, 1)] per layer and row (samples, layers, W): the "Z information".
+    pub z_info: Vec<f64>,
+    /// Distal probability per row (samples, W) and TTM gamma per sample (empty without a marker).
+    pub distal_p: Vec<f64>,
+    pub gamma: Vec<f64>,
+    /// The sample with the lowest F_plan.
+    pub best: usize,
+}
