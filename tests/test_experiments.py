@@ -91,8 +91,8 @@ def test_exp1b_quick(tmp_path):
 
 
 def test_exp1b_plan_samples(tmp_path):
-    """``--plan-samples B``: B samples per planning call, the best executed; committed (the
-    default), only the first call's best is optimised after the first call."""
+    """``--plan-samples B`` with ``--no-commit`` through exp1b; and a planner's sample counts per
+    call, uncommitted (B every call) and committed (B, then its chosen one alone)."""
     s = exp1b.run(tmp_path, quick=True, quiet=True, animate=False, plan_samples=2, commit=False, goals=1,
                   cycles=1)
     cfg = _json(tmp_path / "exp1b.json")["config"]

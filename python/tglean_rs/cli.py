@@ -154,7 +154,8 @@ def add_plan(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--goal-x", type=float, default=0.35, help="goal x of a reach (on y = 0.9)")
     p.add_argument("--iterations", type=int, default=500)
     p.add_argument("--samples", type=int, default=1,
-                   help="plan samples per call (the first call's best is executed throughout)")
+                   help="plan samples in the first call (committed: its best is executed throughout and "
+                        "optimised alone from the second call; see --commit)")
     p.add_argument("--commit", action=argparse.BooleanOptionalAction, default=True,
                    help="with --samples > 1: execute the first call's best throughout and optimise only it "
                         "from the second call (default); --no-commit: every call optimises all, executes its best")
@@ -262,8 +263,8 @@ def _add_experiment(subparsers: argparse._SubParsersAction, name: str, help_: st
     if name in ("exp1b", "exp1"):
         p.add_argument("--cycles", type=int, default=None, help="runs per cycling direction (1B)")
         p.add_argument("--plan-samples", dest="plan_samples", type=int, default=None,
-                       help="plan samples per planning call; the first call's best is executed throughout (see "
-                            "--commit) (1B; default 1, the paper's protocol)")
+                       help="plan samples in an episode's first planning call; its best is executed throughout "
+                            "and optimised alone after it (see --commit) (1B; default 1, the paper's protocol)")
         p.add_argument("--commit", action=argparse.BooleanOptionalAction, default=None,
                        help="with --plan-samples > 1: execute the sample that was best at an episode's first call "
                             "throughout, optimising only it from the second call (the default); --no-commit: each "

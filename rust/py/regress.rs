@@ -316,7 +316,7 @@ impl PyPlanner {
         result_to_py(py, s, &self.inner.roles)
     }
 
-    /// Starts a new episode (empty window, A = 0, the seed's noise).
+    /// Starts a new episode (empty window, A = 0, the seed's noise, every sample again).
     fn reset(&mut self) {
         self.inner.reset()
     }

@@ -144,8 +144,10 @@ impl WindowEngine {
             w: self.w.clone(),
             wt: self.wt.clone(),
         };
+        // No restarts (they pick a batch's worst samples; a valid config has fewer than samples).
         let cfg = RegressConfig {
             samples: 1,
+            restarts: 0,
             ..self.cfg.clone()
         };
         let mut one = Self::assemble(net_side, cfg, stream);
@@ -571,7 +573,7 @@ mod tests {
             .contains("restarts"));
     }
 
-    /// Steps `e` `calls` times toward the same goal (window 8: the third call slides).
+    /// Steps `e` `calls` times toward the same goal.
     fn steps(e: &mut WindowEngine, calls: usize) -> Vec<StepResult> {
         let obs = [Some(-0.6), Some(0.6), None, None, None];
         let goal = [None, None, Some(0.4), Some(1.0), None];
@@ -580,23 +582,49 @@ mod tests {
 
     #[test]
     fn a_narrowed_engine_carries_on_its_sample() {
-        // Sample 2 of a batch of 3: its A, every state slot and the window position.
-        let mut e = engine(6, 3);
-        steps(&mut e, 4);
-        let one = e.narrowed(2, 9);
-        assert_eq!(one.cfg.samples, 1);
-        assert_eq!(one.latent, e.latent_of(2));
-        assert_eq!((one.pos, one.observed()), (e.pos, 4));
-        for (l, la) in e.arch.layers.iter().enumerate() {
-            let (src, dst) = (&e.tape.layers[l], &one.tape.layers[l]);
-            for slot in 0..=6 {
-                let n = la.d;
-                let from = (slot * 3 + 2) * n..(slot * 3 + 3) * n;
-                assert_eq!(dst.d[slot * n..(slot + 1) * n], src.d[from.clone()]);
-                assert_eq!(dst.h[slot * n..(slot + 1) * n], src.h[from]);
+        // Window 6, batch 3: narrowed while the past grows (after calls 1, 2) and once the window
+        // slides (from call 4), to samples 1 and 2. Given sample b's noise, the narrowed engine's
+        // forward pass redoes the batch's for b: every state slot and every output.
+        for calls in [1, 2, 4, 6] {
+            for b in [1, 2] {
+                let mut e = engine(6, 3);
+                steps(&mut e, calls);
+                let mut one = e.narrowed(b, 9);
+                assert_eq!((one.cfg.samples, one.pos), (1, e.pos));
+                assert_eq!(one.observed(), calls);
+                for (l, la) in e.arch.layers.iter().enumerate() {
+                    let z = la.z;
+                    for t in 0..6 {
+                        let from = &e.tape.layers[l].eps[(t * 3 + b) * z..(t * 3 + b + 1) * z];
+                        one.tape.layers[l].eps[t * z..(t + 1) * z].copy_from_slice(from);
+                    }
+                }
+                for en in [&mut e, &mut one] {
+                    en.tape.initial = en.pos.initial();
+                    en.tape.partial = false;
+                    forward_posterior(&en.arch, &en.wt, &en.latent, &mut en.tape);
+                }
+                let close =
+                    |x: &[f32], y: &[f32]| x.iter().zip(y).all(|(p, q)| (p - q).abs() <= 1e-5);
+                for (l, la) in e.arch.layers.iter().enumerate() {
+                    let n = la.d;
+                    for slot in 0..=6 {
+                        let batch_d = &e.tape.layers[l].d[(slot * 3 + b) * n..][..n];
+                        let one_d = &one.tape.layers[l].d[slot * n..][..n];
+                        assert!(
+                            close(batch_d, one_d),
+                            "calls {calls}, b {b}, layer {l}, slot {slot}"
+                        );
+                    }
+                }
+                let u = e.arch.units();
+                for t in 0..6 {
+                    let (bx, ox) = (&e.tape.x[(t * 3 + b) * u..][..u], &one.tape.x[t * u..][..u]);
+                    assert!(close(bx, ox), "calls {calls}, b {b}, output row {t}");
+                }
             }
         }
-        // Nothing else is carried: a one-sample engine narrowed on its own noise stream goes on
+        // And nothing else is needed: a one-sample engine narrowed on its own noise stream goes on
         // exactly as the engine itself, through slides (window 6: every call from the fourth).
         let mut a = engine(6, 1);
         steps(&mut a, 4);

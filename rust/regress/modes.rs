@@ -167,7 +167,8 @@ impl Planner {
     /// Off, each call returns its own lowest-F_plan sample, so
     /// consecutive plans in a closed loop may come from samples on different routes, and
     /// smoothing then blends them (1B with 8 samples: 3 of 10 reaches of one network ended
-    /// against the obstacle; docs/results-exp1.md). With one sample both are the same.
+    /// against the obstacle; docs/results-exp1.md). With one sample both are the same. Set it
+    /// before the first call (a planner already narrowed stays so until its reset).
     pub fn with_commitment(mut self, on: bool) -> Self {
         self.commitment = on.then_some(None);
         self
@@ -325,5 +326,48 @@ mod tests {
         assert!(err.to_string().contains("restarts = 1"), "{err}");
         let ok = RegressConfig { restarts: 0, ..cfg };
         assert!(Planner::new(&net, ok, Roles::experiment1()).is_ok());
+    }
+
+    #[test]
+    fn a_committed_planner_narrows_to_its_first_calls_best() {
+        let net = Network::new(NetworkConfig::two_layers([6, 4], [2, 2], 0.01), 0).unwrap();
+        let cfg = RegressConfig {
+            window: 8,
+            samples: 5,
+            iterations: 3,
+            ..RegressConfig::experiment1()
+        };
+        let (obs, goal) = ([-0.6, 0.6], [0.4, 1.0]);
+        let mut chosen = Vec::new();
+        for seed in 0..4 {
+            let cfg = RegressConfig {
+                seed,
+                ..cfg.clone()
+            };
+            let mut kept = Planner::new(&net, cfg.clone(), Roles::experiment1()).unwrap();
+            let mut free = Planner::new(&net, cfg, Roles::experiment1())
+                .unwrap()
+                .with_commitment(false);
+            let (a, b) = (
+                kept.step(&obs, &goal).unwrap(),
+                free.step(&obs, &goal).unwrap(),
+            );
+            assert_eq!(
+                (a.result.plan, a.result.best),
+                (b.result.plan, b.result.best)
+            );
+            // The one sample kept is the batch's best, as the batch left it.
+            assert_eq!(kept.commitment, Some(Some(b.result.best)));
+            assert!(kept.engine.narrowed() && !free.engine.narrowed());
+            assert_eq!(
+                kept.engine.latent_of(0),
+                free.engine.latent_of(b.result.best)
+            );
+            chosen.push(b.result.best);
+        }
+        assert!(
+            chosen.iter().any(|&b| b != 0),
+            "every best was sample 0: {chosen:?}"
+        );
     }
 }

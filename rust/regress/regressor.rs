@@ -12,7 +12,8 @@ use crate::pvrnn::Network;
 
 /// A regression engine over a trained network (weights frozen), for `cfg.samples` samples.
 pub struct Regressor {
-    /// The batch's settings (each part holds a copy with its own sample count).
+    /// The batch's settings (each part holds a copy with its own sample count); while narrowed,
+    /// the one sample's.
     cfg: RegressConfig,
     parts: Vec<WindowEngine>,
     /// F_plan per sample of the previous call (empty before the first): picks the restarts.
@@ -49,7 +50,8 @@ impl Regressor {
         })
     }
 
-    /// The settings it was made with.
+    /// The settings of the samples it optimises: those it was made with, or while narrowed
+    /// ([`Regressor::narrow_to`]) the same for one sample.
     pub fn cfg(&self) -> &RegressConfig {
         &self.cfg
     }
@@ -94,14 +96,24 @@ impl Regressor {
             .expect("b is in some part");
         let local = b - (first - part.cfg.samples);
         let one = part.narrowed(local, NARROWED_STREAM + b as u64);
-        let cfg = RegressConfig {
-            samples: 1,
-            ..self.cfg.clone()
-        };
+        let cfg = one.cfg.clone();
         let batch_cfg = std::mem::replace(&mut self.cfg, cfg);
         let batch = std::mem::replace(&mut self.parts, vec![one]);
         self.parked = Some((batch_cfg, batch));
         self.last_fe.clear();
+    }
+
+    /// A of sample `b` (numbered over the batch), every layer and row.
+    #[cfg(test)]
+    pub(crate) fn latent_of(&self, b: usize) -> Vec<f32> {
+        let mut first = 0;
+        for p in &self.parts {
+            if b < first + p.cfg.samples {
+                return p.latent_of(b - first);
+            }
+            first += p.cfg.samples;
+        }
+        panic!("sample {b} of {first}")
     }
 
     /// Whether [`Regressor::narrow_to`] has set the batch aside (until the next reset).
@@ -264,7 +276,7 @@ mod tests {
         let n = PART_SAMPLES + 4; // two parts of 10
         let mut r = Regressor::new(&net, config(n, 1)).unwrap();
         assert_eq!(r.step(&OBS, &GOAL).unwrap().samples, n);
-        let want = r.parts[1].narrowed(3, NARROWED_STREAM + 13).latent_of(0);
+        let want = r.parts[1].latent_of(3);
         r.narrow_to(13);
         assert!(r.narrowed() && r.parts.len() == 1 && r.cfg().samples == 1);
         assert_eq!(
@@ -277,6 +289,22 @@ mod tests {
         r.reset();
         assert!(!r.narrowed() && r.cfg().samples == n && r.observed() == 0);
         assert_eq!(r.step(&OBS, &GOAL).unwrap().samples, n);
+        // Restarts (goal inference's option) never touch the one sample kept.
+        let mut r = Regressor::new(
+            &net,
+            RegressConfig {
+                restarts: 2,
+                ..config(4, 1)
+            },
+        )
+        .unwrap();
+        r.step(&OBS, &GOAL).unwrap();
+        r.narrow_to(1);
+        assert_eq!(r.cfg().restarts, 0);
+        for _ in 0..3 {
+            r.step(&OBS, &GOAL).unwrap();
+        }
+        assert!(r.parts[0].latent_of(0).iter().any(|&v| v != 0.0));
     }
 
     #[test]

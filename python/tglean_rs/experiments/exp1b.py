@@ -32,7 +32,7 @@ from tglean_rs.worlds import mobile2d
 
 PAPER = {"reaching": 0.033241, "cycling": 0.028158}
 
-#: ``plan_samples``: plan samples per planning call (``Planner(samples=...)``); 1 is the
+#: ``plan_samples``: plan samples of the planner (``Planner(samples=...)``); 1 is the
 #: paper's protocol. ``commit``: with several samples,
 #: execute throughout the sample that was best at the episode's first call, optimising only it
 #: from the second call (the planner's default); False: each call's best (``Planner(commit=False)``).
