@@ -87,8 +87,12 @@ def test_bad_input_raises_clear_errors():
         w.step(heading=float("nan"), speed=0.01)
     with pytest.raises(tglean_rs.NonFiniteError):
         w.step((float("nan"), 0.5))
-    with pytest.raises(tglean_rs.RangeError, match="target"):
-        w.step((1.5, 0.5))
+    # A target past a wall is allowed (a poor plan can point there): the wall stops the agent.
+    w.reset(0.95, 0.2)
+    for _ in range(5):
+        w.step((1.5, 0.2))
+    assert w.collided and w.position[0] < 1.0
+    w.reset(0.5, 0.1)
     with pytest.raises(tglean_rs.RangeError):
         w.reset(-0.1, 0.5)
     with pytest.raises(ValueError, match="obstacle"):

@@ -5,13 +5,14 @@ use numpy::prelude::*;
 use numpy::{PyArray1, PyArray2, PyArray3};
 use pyo3::prelude::*;
 
+use super::convert::nonneg_u64;
 use super::errors::IntoPy;
 use crate::world::mobile2d::{self, Mobile2D};
 use crate::world::mobile2d_controller::{Controller, CRUISE};
 use crate::world::mobile2d_dataset::{dataset, DATASET_NAMES, DIMS};
 
 /// The rapier2d world of Experiment 1 with the agent, the obstacle and the walls.
-#[pyclass(name = "Mobile2D", module = "tglean_rs._core", unsendable, subclass)]
+#[pyclass(name = "Mobile2D", module = "tglean_rs._core", subclass)]
 pub struct PyMobile2D {
     world: Mobile2D,
     controller: Controller,
@@ -47,7 +48,8 @@ impl PyMobile2D {
         Ok(self.observe(py))
     }
 
-    /// Plan-following mode: straight toward (x, y) by at most `max_step`; returns the observation.
+    /// Plan-following mode: straight toward (x, y) by at most `max_step` (the target may lie
+    /// past a wall: the walls stop the agent); returns the observation.
     #[pyo3(signature = (x, y, max_step = CRUISE))]
     fn step_toward<'py>(
         &mut self,
@@ -143,8 +145,9 @@ impl PyMobile2D {
 fn mobile2d_dataset<'py>(
     py: Python<'py>,
     name: &str,
-    seed: u64,
+    seed: i64,
 ) -> PyResult<Bound<'py, PyArray3<f64>>> {
+    let seed = nonneg_u64("seed", seed)?;
     let d = dataset(name, seed).py_err()?;
     PyArray1::from_vec(py, d.data).reshape([d.sequences, d.steps, DIMS])
 }

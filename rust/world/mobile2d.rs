@@ -226,8 +226,10 @@ impl Mobile2D {
 
     /// Plan-following mode: moves straight toward `target` by `min(distance, max_step)` (the
     /// reference moved 0.025 per step toward the decoded next plan position, controller off).
+    /// The target may lie outside the workspace (a poorly trained network's plan can point
+    /// past a wall): only its direction and distance count, and the walls stop the agent.
     pub fn step_toward(&mut self, target: [f64; 2], max_step: f64) -> Result<()> {
-        check_in_workspace("target", target)?;
+        crate::error::check_finite("target", &target)?;
         crate::error::check_finite("max_step", &[max_step])?;
         if max_step < 0.0 {
             return Err(Error::OutOfRange {
@@ -426,11 +428,28 @@ mod tests {
     }
 
     #[test]
+    fn a_target_past_a_wall_moves_the_agent_to_the_wall() {
+        let mut w = Mobile2D::new();
+        w.reset([0.05, 0.2], 0.0).unwrap();
+        for _ in 0..10 {
+            w.step_toward([-0.5, 0.2], 0.025).unwrap();
+        }
+        let [x, y] = w.position();
+        // at the wall, the contact offset away, and no further
+        assert!(
+            (x - AGENT_RADIUS).abs() < 2e-4 && (y - 0.2).abs() < 1e-9,
+            "({x}, {y})"
+        );
+        assert!(w.collided());
+    }
+
+    #[test]
     fn bad_input_is_an_error() {
         let mut w = Mobile2D::new();
         assert!(w.step_heading(f64::NAN, 0.01).is_err());
         assert!(w.step_heading(0.0, -0.01).is_err());
-        assert!(w.step_toward([1.5, 0.5], 0.025).is_err());
+        assert!(w.step_toward([f64::NAN, 0.5], 0.025).is_err());
+        assert!(w.step_toward([0.5, 0.5], f64::INFINITY).is_err());
         assert!(w.reset([0.5, 0.5], 0.0).is_err());
         assert!(w.reset([-0.1, 0.5], 0.0).is_err());
         assert!(w.reset([0.5, f64::INFINITY], 0.0).is_err());
