@@ -117,6 +117,11 @@ impl Default for TrainConfig {
     }
 }
 
+/// The most weights and biases a network may have: 2^26 (with Adam's moments, gradients and
+/// padded copies about 2 GiB). Larger sizes are refused rather than left to abort the process
+/// when an allocation fails.
+pub const MAX_PARAMS: usize = 1 << 26;
+
 impl NetworkConfig {
     /// The paper's Experiment 1 network (Table 1): d 60/40/20, z 6/4/2, tau 2/4/8,
     /// w 1e-4/5e-4/1e-3, w1 1, 5 raw dims x 10 bins on [-1.25, 1.25], sigma 0.05.
@@ -180,6 +185,18 @@ impl NetworkConfig {
     }
 
     /// Checks every value, naming the offending key.
+    /// The weights and biases these sizes make (in f64, so that no size overflows).
+    fn params_estimate(&self) -> f64 {
+        let (d, z) = (&self.layers.d, &self.layers.z);
+        let layer = |i: usize| {
+            let (n, k) = (d[i] as f64, z[i] as f64);
+            let above = d.get(i + 1).map_or(0.0, |&a| a as f64);
+            n * (n + k + above + 1.0) + 2.0 * k * (n + 1.0)
+        };
+        let units = self.output.dims as f64 * self.output.bins as f64;
+        (0..d.len()).map(layer).sum::<f64>() + units * (d[0] as f64 + 1.0)
+    }
+
     pub fn validate(&self) -> Result<()> {
         let l = &self.layers;
         let n = l.d.len();
@@ -224,6 +241,13 @@ impl NetworkConfig {
             )));
         }
         let o = &self.output;
+        let params = self.params_estimate();
+        if params > MAX_PARAMS as f64 {
+            return Err(Error::Config(format!(
+                "layers.d / layers.z / output.dims x bins make {params:.3e} parameters; the \
+                 limit is {MAX_PARAMS} (the Experiment 1 network has 13,674)"
+            )));
+        }
         if o.dims == 0 {
             return Err(Error::Config("output.dims must be >= 1".into()));
         }
@@ -281,6 +305,23 @@ impl NetworkConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn oversized_networks_are_refused_before_any_allocation() {
+        for c in [
+            NetworkConfig::experiment1(),
+            NetworkConfig::two_layers([6, 4], [2, 3], 0.1),
+        ] {
+            let arch = crate::pvrnn::Arch::new(&c);
+            assert_eq!(c.params_estimate(), arch.n_params as f64);
+        }
+        let mut big = NetworkConfig::experiment1();
+        big.layers.d[0] = 100_000_000;
+        let err = big.validate().unwrap_err().to_string();
+        assert!(err.contains("parameters; the limit is 67108864"), "{err}");
+        big.layers.d[0] = 5000; // 5000^2 + ... = 2.6e7: allowed
+        assert!(big.validate().is_ok());
+    }
 
     #[test]
     fn experiment1_round_trips_through_toml() {

@@ -61,7 +61,8 @@ fn check_scale(eps_scale: f64) -> Result<()> {
 pub fn posterior(net: &Network, eps_scale: f64, seed: u64) -> Result<Generation> {
     check_scale(eps_scale)?;
     let p = net.trained_posterior()?;
-    let mut tape = Tape::<f32>::new(&net.arch, p.steps, p.n_seq);
+    let what = format!("posterior generation of {} x {} steps", p.n_seq, p.steps);
+    let mut tape = Tape::<f32>::try_new(&net.arch, p.steps, p.n_seq, &what)?;
     tape.fill_noise(&mut rng(seed), eps_scale);
     forward_posterior(&net.arch, &transposed(net), &p.a, &mut tape);
     Ok(collect(net, &tape, true))
@@ -81,7 +82,8 @@ pub fn prior(
             "steps and samples must be >= 1".into(),
         ));
     }
-    let mut tape = Tape::<f32>::new(&net.arch, steps, batch);
+    let what = format!("prior generation of {batch} samples x {steps} steps");
+    let mut tape = Tape::<f32>::try_new(&net.arch, steps, batch, &what)?;
     tape.fill_noise(&mut rng(seed), eps_scale);
     forward_prior(&net.arch, &transposed(net), &mut tape);
     Ok(collect(net, &tape, false))

@@ -14,6 +14,7 @@ use rand_distr::{Distribution, StandardNormal};
 use super::padded::PaddedWeights;
 use super::params::Arch;
 use super::real::Real;
+use crate::error::{Error, Result};
 
 /// One layer's forward record and backward scratch.
 #[derive(Debug, Clone)]
@@ -88,7 +89,48 @@ pub struct Tape<F> {
     pub padded: Option<PaddedWeights<F>>,
 }
 
+/// The most values one tape may hold: 2^30 (4 GiB in f32). A window or batch beyond it is
+/// refused with an error rather than left to abort the process when the allocation fails.
+pub const MAX_TAPE_VALUES: f64 = (1u64 << 30) as f64;
+
+/// The values a tape of `steps` x `batch` rows holds ([`Tape::new`]'s buffers), in f64 so
+/// that no size overflows.
+fn tape_values(arch: &Arch, steps: usize, batch: usize) -> f64 {
+    let (steps, batch) = (steps as f64, batch as f64);
+    let rows = steps * batch;
+    let per_layer: f64 = arch
+        .layers
+        .iter()
+        .map(|la| {
+            let (d, z) = (la.d as f64, la.z as f64);
+            2.0 * (steps + 1.0) * batch * d + rows * (5.0 * d + 15.0 * z + 1.0) + 3.0 * batch * d
+        })
+        .sum();
+    per_layer + rows * (3.0 * arch.units() as f64 + arch.dims as f64)
+}
+
 impl<F: Real> Tape<F> {
+    /// [`Tape::new`], refusing a tape of more than [`MAX_TAPE_VALUES`] values (`what` names
+    /// the caller's rows in the error, e.g. "window 70 x 16 samples").
+    pub fn try_new(arch: &Arch, steps: usize, batch: usize, what: &str) -> Result<Self> {
+        Self::check_size(arch, steps, batch, what)?;
+        Ok(Self::new(arch, steps, batch))
+    }
+
+    /// The check of [`Tape::try_new`] alone.
+    pub fn check_size(arch: &Arch, steps: usize, batch: usize, what: &str) -> Result<()> {
+        let values = tape_values(arch, steps, batch);
+        if values > MAX_TAPE_VALUES {
+            return Err(Error::InvalidArgument(format!(
+                "{what} needs {:.3e} values of working memory ({:.1} GiB); the limit is {:.0} GiB",
+                values,
+                values * std::mem::size_of::<F>() as f64 / (1u64 << 30) as f64,
+                MAX_TAPE_VALUES * std::mem::size_of::<F>() as f64 / (1u64 << 30) as f64,
+            )));
+        }
+        Ok(())
+    }
+
     /// Allocates a tape for `steps` x `batch` rows.
     pub fn new(arch: &Arch, steps: usize, batch: usize) -> Self {
         let rows = steps * batch;
@@ -185,5 +227,57 @@ impl<F: Real> Tape<F> {
             lt.d[..n].fill(F::zero());
             lt.h[..n].fill(F::zero());
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::NetworkConfig;
+
+    #[test]
+    fn the_size_estimate_counts_every_buffer() {
+        let arch = Arch::new(&NetworkConfig::two_layers([6, 4], [2, 3], 0.01));
+        let t = Tape::<f32>::new(&arch, 5, 3);
+        let mut held = t.logits.len() + t.x.len() + t.lse.len() + t.go.len();
+        for lt in &t.layers {
+            held += [
+                &lt.d,
+                &lt.h,
+                &lt.pre,
+                &lt.pre_top,
+                &lt.bias_rows,
+                &lt.mu_q,
+                &lt.sigma_q,
+                &lt.eps,
+                &lt.zs,
+                &lt.prior_pre,
+                &lt.mu_p,
+                &lt.s_p,
+                &lt.sigma_p,
+                &lt.kl,
+                &lt.kl_terms,
+                &lt.gd,
+                &lt.du,
+                &lt.gprev,
+                &lt.dpre_mu,
+                &lt.dpre_s,
+                &lt.dmu_q,
+                &lt.ds_q,
+                &lt.dz,
+                &lt.tmp,
+                &lt.dh_next,
+            ]
+            .iter()
+            .map(|v| v.len())
+            .sum::<usize>();
+        }
+        assert_eq!(tape_values(&arch, 5, 3), held as f64);
+        let err = Tape::<f32>::try_new(&arch, 1 << 28, 16, "window 268435456 x 16 samples");
+        assert!(err
+            .err()
+            .unwrap()
+            .to_string()
+            .contains("window 268435456 x 16 samples needs"));
     }
 }

@@ -109,7 +109,8 @@ impl Trainer {
         // made here and refreshed in place after each epoch's transpose.
         let mut wt = vec![0.0; net.arch.n_params];
         net.arch.transpose_weights(&net.weights, &mut wt);
-        let mut tape = Tape::new(&net.arch, data.steps, data.n_seq);
+        let what = format!("training on {} x {} steps", data.n_seq, data.steps);
+        let mut tape = Tape::try_new(&net.arch, data.steps, data.n_seq, &what)?;
         tape.use_padded_weights(&net.arch, &net.weights, &wt);
         Ok(Trainer {
             tape,

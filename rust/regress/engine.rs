@@ -74,6 +74,8 @@ impl WindowEngine {
     /// `stream`: the ChaCha stream of this engine's noise (0 for the first part of a batch).
     pub fn new(net: &Network, cfg: RegressConfig, stream: u64) -> Result<Self> {
         cfg.validate(net.arch.dims)?;
+        let what = format!("window {} x {} samples", cfg.window, cfg.samples);
+        Tape::<f32>::check_size(&net.arch, cfg.window, cfg.samples, &what)?;
         let (arch, w) = (net.arch.clone(), net.weights.clone());
         let mut wt = vec![0.0; w.len()];
         arch.transpose_weights(&w, &mut wt);
