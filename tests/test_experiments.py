@@ -47,11 +47,16 @@ def _gif(path: Path, min_frames: int = 2) -> None:
 
 
 def test_shipped_checkpoints_load_and_are_small():
+    import tglean_rs
+
+    assert set(common.SHIPPED) == {"exp1b", "exp1a", "exp2"}
     for which, path in common.SHIPPED.items():
         assert path.exists(), path
         assert path.stat().st_size < 600_000, (path, path.stat().st_size)
-        net = Network.load(path)
+        net = tglean_rs.shipped_network(which)
         assert net.epoch >= 1000, (which, net.epoch)
+    with pytest.raises(ValueError, match="no shipped network 'exp9'; there are exp1a, exp1b, exp2"):
+        tglean_rs.shipped_network("exp9")
 
 
 def test_metrics():
@@ -181,6 +186,26 @@ def test_cli_names_a_missing_checkpoint(tmp_path, capsys):
         assert f"network {missing}: no such file" in capsys.readouterr().err, cmd
 
 
+def test_cli_refuses_bad_numbers_in_one_line(tmp_path, capsys):
+    from tglean_rs.cli import main
+
+    out = ["--out", str(tmp_path / "o")]
+    for cmd, says in ((["train", "--data", "a", "--epochs", "0"], "--epochs: 0 must be >= 1"),
+                      (["train", "--data", "a", "--epochs", "-5"], "--epochs: -5 must be >= 1"),
+                      (["train", "--data", "a", "--seed", "-1"], "--seed: -1 must be >= 0"),
+                      (["plan", "--steps", "0"], "--steps: 0 must be >= 1"),
+                      (["plan", "--goal-x", "5"], "--goal-x: 5.0 is outside the arena's x range [0, 1]"),
+                      (["infer", "--iterations", "-1"], "--iterations: -1 must be >= 1"),
+                      (["exp1b", "--quick", "--plan-samples", "0"], "--plan-samples: 0 must be >= 1"),
+                      (["exp2a", "--quick", "--iterations", "0"], "--iterations: 0 must be >= 1")):
+        with pytest.raises(SystemExit) as stop:
+            main(cmd + out)
+        assert stop.value.code == 2, cmd
+        assert says in capsys.readouterr().err, cmd
+    assert main(["infer", "--index", "99"] + out) == 2
+    assert "--index 99: the set has 2 trajectories (0-1)" in capsys.readouterr().err
+
+
 def test_route_classification():
     from tglean_rs.worlds import mobile2d
 
@@ -219,11 +244,26 @@ def test_cli_parses_every_command():
         assert callable(p.parse_args(argv).func)
 
 
+def _short_reach(tmp_path):
+    """The first 6 steps of a generated reach observation, as a .npy (steps, dims)."""
+    from tglean_rs.worlds import mobile2d
+
+    path = tmp_path / "reach6.npy"
+    np.save(path, mobile2d.dataset("gi_reach")[0, :6])
+    return path
+
+
 def test_cli_plan_and_train(tmp_path):
     from tglean_rs.cli import main
 
     assert main(["plan", "--goal-x", "0.42", "--iterations", "40", "--steps", "8", "--out", str(tmp_path)]) == 0
     _png(tmp_path / "plan_reach.png")
+    assert main(["plan", "--category", "cw", "--iterations", "20", "--steps", "4", "--samples", "3", "--smooth",
+                 "--calibrated-decode", "--out", str(tmp_path)]) == 0
+    _png(tmp_path / "plan_cw.png")
+    assert main(["infer", "--iterations", "10", "--samples", "3", "--restarts", "1", "--data",
+                 str(_short_reach(tmp_path)), "--out", str(tmp_path)]) == 0
+    _png(tmp_path / "infer_timeline.png")
     cfg = tmp_path / "net.toml"
     from tglean_rs import NetworkConfig
 

@@ -35,3 +35,17 @@ def test_the_plot_extra_loads_when_installed():
     plt = pyplot()
     assert plt.get_backend().lower() == "agg"
     assert require("PIL.Image").__name__ == "PIL.Image"
+
+
+def test_training_progress_without_tqdm_is_a_line_on_stderr(monkeypatch, capfd):
+    """``progress=True`` without tqdm (no extra installs it) still reports: lines on stderr."""
+    import numpy as np
+
+    from tglean_rs import Network, NetworkConfig
+
+    monkeypatch.setitem(sys.modules, "tqdm", None)  # import tqdm -> ModuleNotFoundError
+    cfg = NetworkConfig.from_toml_str("[layers]\nd=[4]\nz=[1]\ntau=[2.0]\nw=[0.01]\n[output]\ndims=2\n")
+    data = 0.5 * np.sin(np.arange(2 * 6 * 2, dtype=np.float64).reshape(2, 6, 2))
+    Network(cfg, seed=0).train(data, epochs=3, progress=True)
+    err = capfd.readouterr().err
+    assert "epoch 3/3 (100%) rec_err=" in err, err

@@ -236,6 +236,18 @@ def test_bad_inputs_raise_named_errors(tmp_path):
         net.posterior()
     with pytest.raises(ValueError, match="eps_scale"):
         net.prior(5, eps_scale=float("nan"))
+    # Sizes that would not fit in memory are refused, not left to abort the process.
+    with pytest.raises(tglean_rs.ConfigError, match="parameters; the limit"):
+        NetworkConfig.from_toml_str("[layers]\nd=[100000000]\nz=[1]\ntau=[1.0]\nw=[0.1]\n[output]\ndims=1\n")
+    with pytest.raises(ValueError, match="prior generation of 1 samples x 1000000000000 steps needs"):
+        net.prior(10**12)
+    # Negative counts and seeds are ValueErrors naming the argument (not bare OverflowErrors).
+    with pytest.raises(ValueError, match="seed = -1 must be >= 0"):
+        Network(small_config(), seed=-1)
+    with pytest.raises(ValueError, match="epochs = -5 must be >= 0"):
+        net.train(toy_data(), epochs=-5)
+    with pytest.raises(ValueError, match="steps = -1 must be >= 0"):
+        net.prior(-1)
 
 
 def test_wrong_config_for_authors_checkpoint(reference_dir):

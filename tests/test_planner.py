@@ -129,6 +129,15 @@ def test_bad_planner_inputs():
         Planner(net, lr=-1.0)
     with pytest.raises(ValueError, match="threads"):
         Planner(net, threads=0)
+    with pytest.raises(ValueError, match="window 1000000000 x 16 samples needs"):
+        Planner(net, window=10**9, samples=16)
+    for kw in ("iterations", "samples", "seed", "threads", "window"):
+        with pytest.raises(ValueError, match=f"{kw} = -1 must be >= 0"):
+            Planner(net, **{kw: -1})
+    with pytest.raises(ValueError, match="restarts = -2 must be >= 0"):
+        GoalInferencer(net, restarts=-2)
+    with pytest.raises(ValueError, match="iterations = -3 must be >= 0"):
+        p.step([0.1, 0.2], [0.4, 1.0], iterations=-3)
     gi = GoalInferencer(net, iterations=2)
     with pytest.raises(tglean_rs.ShapeError, match="observations"):
         gi.run(np.zeros((5, 3)))

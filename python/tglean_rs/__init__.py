@@ -1,7 +1,8 @@
 """tglean_rs: T-GLean goal-directed planning and goal inference on PV-RNN, with a Rust core.
 
 Main entry points: :class:`NetworkConfig`, :class:`Network` (train, generate, save/load, import
-of the authors' LibPvrnn checkpoints) and :mod:`tglean_rs.worlds` (the physics worlds).
+of the authors' LibPvrnn checkpoints), :func:`shipped_network` (the checkpoints in the package)
+and :mod:`tglean_rs.worlds` (the physics worlds).
 """
 
 from tglean_rs._core import (
@@ -18,6 +19,7 @@ from tglean_rs._core import (
     StepResult,
 )
 from tglean_rs.episode import Episode, run_episode
+from tglean_rs.shipped import shipped_network
 
 __all__ = [
     "__version__",
@@ -33,4 +35,5 @@ __all__ = [
     "ShapeError",
     "StepResult",
     "run_episode",
+    "shipped_network",
 ]

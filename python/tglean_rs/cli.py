@@ -8,6 +8,30 @@ import sys
 from typing import Callable, List, Optional
 
 
+def positive_int(text: str) -> int:
+    """An argparse type: an integer >= 1."""
+    v = int(text)
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"{v} must be >= 1")
+    return v
+
+
+def nonnegative_int(text: str) -> int:
+    """An argparse type: an integer >= 0."""
+    v = int(text)
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"{v} must be >= 0")
+    return v
+
+
+def arena_x(text: str) -> float:
+    """An argparse type: an x position in the 2D world's arena, [0, 1]."""
+    v = float(text)
+    if not 0.0 <= v <= 1.0:
+        raise argparse.ArgumentTypeError(f"{v} is outside the arena's x range [0, 1]")
+    return v
+
+
 def _generate(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -28,7 +52,7 @@ def add_generate(subparsers: argparse._SubParsersAction) -> None:
         "generate", help="write an Experiment 1 (2D agent) dataset as .npy"
     )
     p.add_argument("set", choices=DATASET_NAMES, help="dataset name")
-    p.add_argument("--seed", type=int, default=0, help="seed of the gi_* sets (default 0)")
+    p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the gi_* sets (default 0)")
     p.add_argument("--out", default=None, help="output file (default 2dagent_<set>.npy)")
     p.set_defaults(func=_generate)
 
@@ -64,8 +88,9 @@ def _train(args: argparse.Namespace) -> int:
     dt = time.perf_counter() - t0
     net.save(args.out)
     n = len(curve["rec_err"])
+    final = f"final rec_err {curve['rec_err'][-1]:.3e}" if n else "no epochs run"
     print(f"trained {n} epochs on {args.data} {tuple(data.shape)} in {dt:.1f} s "
-          f"({1e3 * dt / max(n, 1):.2f} ms/epoch); final rec_err {curve['rec_err'][-1]:.3e}; wrote {args.out}")
+          f"({1e3 * dt / max(n, 1):.2f} ms/epoch); {final}; wrote {args.out}")
     if args.curve:
         import numpy as np
 
@@ -81,11 +106,11 @@ def add_train(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("train", help="train a network (config from a TOML file, default Experiment 1)")
     p.add_argument("--data", required=True, help="dataset name (a, ar, lr, lr2, lr4, lr8) or a .npy file")
     p.add_argument("--config", default=None, help="network config TOML (default: NetworkConfig.experiment1())")
-    p.add_argument("--epochs", type=int, default=None, help="epochs (default: the config's)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--epochs", type=positive_int, default=None, help="epochs (default: the config's)")
+    p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the initial weights and the noise")
     p.add_argument("--out", required=True, help="checkpoint to write")
     p.add_argument("--resume", default=None, help="continue training this checkpoint")
-    p.add_argument("--save-every", type=int, default=1000, help="periodic checkpoint every N epochs (0: off)")
+    p.add_argument("--save-every", type=nonnegative_int, default=1000, help="periodic checkpoint every N epochs (0: off)")
     p.add_argument("--curve", default=None, help="write the learning curve CSV here")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train)
@@ -120,8 +145,8 @@ def _plan(args: argparse.Namespace) -> int:
     cat = CATEGORIES[args.category]
     gx = args.goal_x if cat == 1.0 else 0.0
     planner = Planner(net, iterations=args.iterations, seed=args.seed, ttm=args.ttm, samples=args.samples,
-                      commit=args.commit)
-    steps = args.steps or (70 if cat == 1.0 else 69)
+                      commit=args.commit, smooth=args.smooth, calibrated_decode=args.calibrated)
+    steps = args.steps if args.steps is not None else (70 if cat == 1.0 else 69)
     t0 = time.perf_counter()
     ep = run_episode(planner, Mobile2D(), goal=(gx, cat), max_steps=steps)
     dt = time.perf_counter() - t0
@@ -151,17 +176,24 @@ def add_plan(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("plan", help="plan and execute one goal in the 2D world")
     p.add_argument("--network", default=None, help="checkpoint (.tgl), LibPvrnn directory, or 1b/1a (shipped; default 1b)")
     p.add_argument("--category", choices=sorted(CATEGORIES), default="reach")
-    p.add_argument("--goal-x", type=float, default=0.35, help="goal x of a reach (on y = 0.9)")
-    p.add_argument("--iterations", type=int, default=500)
-    p.add_argument("--samples", type=int, default=1,
+    p.add_argument("--goal-x", type=arena_x, default=0.35,
+                   help="goal x of a reach (on y = 0.9), in [0, 1]; the teaching goals span 0.2-0.8; "
+                        "unused by cw/ccw")
+    p.add_argument("--iterations", type=positive_int, default=500)
+    p.add_argument("--samples", type=positive_int, default=1,
                    help="plan samples in the first call (committed: its best is executed throughout and "
                         "optimised alone from the second call; see --commit)")
     p.add_argument("--commit", action=argparse.BooleanOptionalAction, default=True,
                    help="with --samples > 1: execute the first call's best throughout and optimise only it "
                         "from the second call (default); --no-commit: every call optimises all, executes its best")
     p.add_argument("--ttm", type=float, default=0.0, help="travel-time minimisation weight k (paper: 0.1)")
-    p.add_argument("--steps", type=int, default=None, help="max calls (default 70 reach, 69 cycling)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--smooth", action="store_true",
+                   help="execute the smoothed plan (the reference scripts' blend of the last 3 plans; exp1b's "
+                        "default)")
+    p.add_argument("--calibrated-decode", dest="calibrated", action="store_true",
+                   help="decode plans through the inverse of the softmax expectation's bias towards the centre")
+    p.add_argument("--steps", type=positive_int, default=None, help="max calls (default 70 reach, 69 cycling)")
+    p.add_argument("--seed", type=nonnegative_int, default=0)
     p.add_argument("--out", default="tglean_plan")
     p.add_argument("--gif", action="store_true", help="also write an animation")
     p.set_defaults(func=_plan)
@@ -179,9 +211,15 @@ def _infer(args: argparse.Namespace) -> int:
 
     net = _network(args.network)
     data = np.load(args.data) if args.data else mobile2d.dataset(args.set, args.data_seed)
+    if data.ndim == 3 and not args.index < len(data):
+        print(f"tglean: error: --index {args.index}: the set has {len(data)} trajectories (0-{len(data) - 1})",
+              file=sys.stderr)
+        return 2
     seq = data[args.index] if data.ndim == 3 else data
     t0 = time.perf_counter()
-    results = GoalInferencer(net, iterations=args.iterations, seed=args.seed).run(np.ascontiguousarray(seq[:, :2]))
+    inferencer = GoalInferencer(net, iterations=args.iterations, seed=args.seed, samples=args.samples,
+                                restarts=args.restarts)
+    results = inferencer.run(np.ascontiguousarray(seq[:, :2]))
     dt = time.perf_counter() - t0
     for r in results[:: args.every]:
         print(f"  step {r.current:3d}: {r.category:5s} ({r.category_confidence:.2f}) goal x {r.goal_x:.4f}  F {r.free_energy:.4f}")
@@ -206,12 +244,16 @@ def add_infer(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("infer", help="infer the goal of an observed trajectory")
     p.add_argument("--network", default=None, help="checkpoint, LibPvrnn directory, or 1b (shipped, default)")
     p.add_argument("--set", default="gi_reach", choices=["gi_reach", "gi_cycle", "gi_composite"])
-    p.add_argument("--index", type=int, default=0, help="which trajectory of the set")
-    p.add_argument("--data-seed", type=int, default=0, help="seed of the generated set")
+    p.add_argument("--index", type=nonnegative_int, default=0, help="which trajectory of the set")
+    p.add_argument("--data-seed", type=nonnegative_int, default=0, help="seed of the generated set")
     p.add_argument("--data", default=None, help="a .npy (steps, >=2) or (n, steps, >=2) instead of --set")
-    p.add_argument("--iterations", type=int, default=500)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--every", type=int, default=5, help="print every N-th step")
+    p.add_argument("--iterations", type=positive_int, default=500)
+    p.add_argument("--samples", type=positive_int, default=1,
+                   help="posterior samples per step, the lowest-free-energy one reported (exp1c: 8)")
+    p.add_argument("--restarts", type=nonnegative_int, default=0,
+                   help="samples restarted from A = 0 at each step, the previous step's worst (exp1c: 1)")
+    p.add_argument("--seed", type=nonnegative_int, default=0)
+    p.add_argument("--every", type=positive_int, default=5, help="print every N-th step")
     p.add_argument("--out", default="tglean_infer")
     p.set_defaults(func=_infer)
 
@@ -254,15 +296,15 @@ def _add_experiment(subparsers: argparse._SubParsersAction, name: str, help_: st
     p = subparsers.add_parser(name, help=help_)
     p.add_argument("--quick", action="store_true", help="reduced size (seconds; for tests)")
     p.add_argument("--out", default=f"results/{name}", help="output directory")
-    p.add_argument("--epochs", type=int, default=None, help="training epochs per network (full default 100000, the paper's)")
-    p.add_argument("--iterations", type=int, default=None, help="planning iterations per step (full default 500)")
+    p.add_argument("--epochs", type=nonnegative_int, default=None, help="training epochs per network (full default 100000, the paper's)")
+    p.add_argument("--iterations", type=positive_int, default=None, help="planning iterations per step (full default 500)")
     if name in ("exp1a", "exp1"):
-        p.add_argument("--seeds", type=int, default=None, help="networks per dataset (1A)")
+        p.add_argument("--seeds", type=positive_int, default=None, help="networks per dataset (1A)")
     if name in ("exp1a", "exp1b", "exp1"):
-        p.add_argument("--goals", type=int, default=None, help="untrained goals")
+        p.add_argument("--goals", type=positive_int, default=None, help="untrained goals")
     if name in ("exp1b", "exp1"):
-        p.add_argument("--cycles", type=int, default=None, help="runs per cycling direction (1B)")
-        p.add_argument("--plan-samples", dest="plan_samples", type=int, default=None,
+        p.add_argument("--cycles", type=positive_int, default=None, help="runs per cycling direction (1B)")
+        p.add_argument("--plan-samples", dest="plan_samples", type=positive_int, default=None,
                        help="plan samples in an episode's first planning call; its best is executed throughout "
                             "and optimised alone after it (see --commit) (1B; default 1, the paper's protocol)")
         p.add_argument("--commit", action=argparse.BooleanOptionalAction, default=None,
@@ -270,15 +312,15 @@ def _add_experiment(subparsers: argparse._SubParsersAction, name: str, help_: st
                             "throughout, optimising only it from the second call (the default); --no-commit: each "
                             "call's best (1B)")
     if name in ("exp1d", "exp1"):
-        p.add_argument("--samples", type=int, default=None, help="plan samples per goal (1D)")
-        p.add_argument("--networks", type=int, default=None, help="networks (1D)")
+        p.add_argument("--samples", type=positive_int, default=None, help="plan samples per goal (1D)")
+        p.add_argument("--networks", type=positive_int, default=None, help="networks (1D)")
     if name == "exp1c":
-        p.add_argument("--samples", type=int, default=None,
+        p.add_argument("--samples", type=positive_int, default=None,
                        help="posterior samples per step, the best by free energy reported (1C, full default 8)")
-        p.add_argument("--restarts", type=int, default=None,
+        p.add_argument("--restarts", type=nonnegative_int, default=None,
                        help="samples restarted from A = 0 at each step, the previous step's worst (default 1; "
                             "0 = all warm-started)")
-        p.add_argument("--seed-base", dest="seed_base", type=int, default=None,
+        p.add_argument("--seed-base", dest="seed_base", type=nonnegative_int, default=None,
                        help="the inferencer of trajectory k is seeded SEED_BASE + k (default 0)")
     if name in ("exp1a", "exp1b", "exp1"):
         p.add_argument("--smooth", action=argparse.BooleanOptionalAction, default=None,
@@ -352,8 +394,8 @@ def add_bench(subparsers: argparse._SubParsersAction) -> None:
     built-in timing of training and planning."""
     p = subparsers.add_parser("bench", help="time training and planning")
     p.add_argument("--builtin", action="store_true", help="the built-in timing even when benches/bench.py exists")
-    p.add_argument("--epochs", type=int, default=200)
-    p.add_argument("--iterations", type=int, default=200)
+    p.add_argument("--epochs", type=positive_int, default=200)
+    p.add_argument("--iterations", type=positive_int, default=200)
     p.add_argument("rest", nargs=argparse.REMAINDER, help="arguments for benches/bench.py")
     p.set_defaults(func=_bench)
 
@@ -371,8 +413,8 @@ def add_demo(subparsers: argparse._SubParsersAction) -> None:
     """``tglean demo``: the shipped 1B network reaches, cycles both ways and infers a goal."""
     p = subparsers.add_parser("demo", help="plan, act and infer with the shipped network (under a minute)")
     p.add_argument("--out", default="tglean_demo")
-    p.add_argument("--seed", type=int, default=None, help="seed of the random untrained goal (default: random)")
-    p.add_argument("--iterations", type=int, default=300, help="planning iterations per step (paper: 500)")
+    p.add_argument("--seed", type=nonnegative_int, default=None, help="seed of the random untrained goal (default: random)")
+    p.add_argument("--iterations", type=positive_int, default=300, help="planning iterations per step (paper: 500)")
     p.add_argument("--network", default=None, help="another checkpoint instead of the shipped one")
     p.set_defaults(func=_demo)
 

@@ -59,3 +59,16 @@ pub fn array_f64<'py>(
 pub fn dict(py: Python<'_>) -> Bound<'_, PyDict> {
     PyDict::new(py)
 }
+
+/// A count or seed from Python (an int >= 0). The bindings take these as i64: a negative one is
+/// then a ValueError naming `name`, where PyO3's conversion to an unsigned type raises an
+/// OverflowError that names nothing.
+pub fn nonneg(name: &str, v: i64) -> PyResult<usize> {
+    usize::try_from(v)
+        .map_err(|_| to_py(Error::InvalidArgument(format!("{name} = {v} must be >= 0"))))
+}
+
+/// [`nonneg`] as u64 (seeds, epochs).
+pub fn nonneg_u64(name: &str, v: i64) -> PyResult<u64> {
+    nonneg(name, v).map(|v| v as u64)
+}

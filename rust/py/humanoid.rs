@@ -5,6 +5,7 @@ use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
+use super::convert::{nonneg, nonneg_u64};
 use super::errors::IntoPy;
 use crate::error::Error;
 use crate::world::humanoid::dataset::{generate, teach, GenConfig, Trajectory, N_DIMS};
@@ -28,7 +29,7 @@ fn xy(v: &[f64]) -> PyResult<[f64; 2]> {
 }
 
 /// The simulated humanoid (rapier3d). `goal`: g_alpha in [-1, 1] for grasp-place, None for swing.
-#[pyclass(name = "HumanoidWorld", module = "tglean_rs._core", unsendable)]
+#[pyclass(name = "HumanoidWorld", module = "tglean_rs._core")]
 pub struct PyHumanoidWorld {
     inner: HumanoidWorld,
 }
@@ -41,8 +42,9 @@ impl PyHumanoidWorld {
         object_xy: Vec<f64>,
         goal: Option<f64>,
         tracking_noise: f64,
-        noise_seed: u64,
+        noise_seed: i64,
     ) -> PyResult<Self> {
+        let noise_seed = nonneg_u64("noise_seed", noise_seed)?;
         if !tracking_noise.is_finite() || tracking_noise < 0.0 {
             return Err(Error::Config(format!(
                 "tracking_noise must be >= 0, got {tracking_noise}"
@@ -175,12 +177,16 @@ fn humanoid_teach<'py>(
 #[pyo3(signature = (seed=0, n_place=120, n_swing=80, threads=2, tracking_noise=0.0))]
 fn humanoid_dataset<'py>(
     py: Python<'py>,
-    seed: u64,
-    n_place: usize,
-    n_swing: usize,
-    threads: usize,
+    seed: i64,
+    n_place: i64,
+    n_swing: i64,
+    threads: i64,
     tracking_noise: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let seed = nonneg_u64("seed", seed)?;
+    let n_place = nonneg("n_place", n_place)?;
+    let n_swing = nonneg("n_swing", n_swing)?;
+    let threads = nonneg("threads", threads)?;
     if !tracking_noise.is_finite() || tracking_noise < 0.0 {
         return Err(Error::Config(format!(
             "tracking_noise must be >= 0, got {tracking_noise}"

@@ -8,7 +8,7 @@ use pyo3::exceptions::PyKeyboardInterrupt;
 use pyo3::prelude::*;
 use pyo3::types::{IntoPyDict, PyDict};
 
-use super::convert::{array_f32, array_f64, dict, f64_array};
+use super::convert::{array_f32, array_f64, dict, f64_array, nonneg, nonneg_u64};
 use super::errors::{to_py, IntoPy};
 use crate::checkpoint::{self, libpvrnn};
 use crate::config::NetworkConfig;
@@ -122,6 +122,17 @@ pub struct PyNetwork {
     pub inner: Network,
 }
 
+/// A progress bar over `total` epochs: tqdm's when it is installed, else
+/// `tglean_rs._extras.TextProgress` (a line on stderr every few seconds).
+fn progress_bar(py: Python<'_>, total: u64) -> PyResult<Py<PyAny>> {
+    let class = match py.import("tqdm") {
+        Ok(m) => m.getattr("tqdm")?,
+        Err(_) => py.import("tglean_rs._extras")?.getattr("TextProgress")?,
+    };
+    let kw = [("total", total)].into_py_dict(py)?;
+    Ok(class.call((), Some(&kw))?.unbind())
+}
+
 /// Calls the Python side of a training run every so often, with the GIL taken only then.
 struct TrainObserver {
     callback: Option<Py<PyAny>>,
@@ -129,12 +140,35 @@ struct TrainObserver {
     bar: Option<Py<PyAny>>,
     last_poll: Instant,
     pending: u64,
+    /// The last epoch's rec_err, for the bar's last update.
+    last_rec_err: f64,
     interrupted: Option<PyErr>,
 }
 
 impl TrainObserver {
+    /// Hands the epochs since the last update and the last rec_err to the bar.
+    fn update_bar(&mut self, py: Python<'_>) {
+        if let Some(bar) = &self.bar {
+            let _ = bar.call_method1(py, "update", (self.pending,));
+            let postfix = format!("rec_err={:.3e}", self.last_rec_err);
+            let _ = bar.call_method1(py, "set_postfix_str", (postfix,));
+            self.pending = 0;
+        }
+    }
+
+    /// The bar's last update (the epochs since the last poll) and its close.
+    fn close_bar(&mut self, py: Python<'_>) {
+        if self.pending > 0 {
+            self.update_bar(py);
+        }
+        if let Some(bar) = &self.bar {
+            let _ = bar.call_method0(py, "close");
+        }
+    }
+
     fn observe(&mut self, log: &EpochLog) -> Control {
         self.pending += 1;
+        self.last_rec_err = log.rec_err;
         let due_callback = self.callback.is_some() && log.epoch.is_multiple_of(self.callback_every);
         let due_poll = self.last_poll.elapsed() >= Duration::from_millis(100);
         if !due_callback && !due_poll {
@@ -146,15 +180,7 @@ impl TrainObserver {
                 self.interrupted = Some(e);
                 return Control::Stop;
             }
-            if let Some(bar) = &self.bar {
-                let _ = bar.call_method1(py, "update", (self.pending,));
-                let _ = bar.call_method1(
-                    py,
-                    "set_postfix_str",
-                    (format!("rec_err={:.3e}", log.rec_err),),
-                );
-                self.pending = 0;
-            }
+            self.update_bar(py);
             if due_callback {
                 if let Some(cb) = &self.callback {
                     match cb.call1(py, (log.epoch, log.rec_err, log.kld.clone())) {
@@ -206,7 +232,8 @@ impl PyNetwork {
     /// A freshly initialised network (Glorot-normal weights, zero biases).
     #[new]
     #[pyo3(signature = (config, seed = 0))]
-    fn new(config: &PyNetworkConfig, seed: u64) -> PyResult<Self> {
+    fn new(config: &PyNetworkConfig, seed: i64) -> PyResult<Self> {
+        let seed = nonneg_u64("seed", seed)?;
         Ok(Self {
             inner: Network::new(config.inner.clone(), seed).py_err()?,
         })
@@ -244,7 +271,8 @@ impl PyNetwork {
     ///
     /// Returns the learning curve {"epoch", "rec_err", "kld" (epochs x layers)}. The GIL is
     /// released; `callback(epoch, rec_err, kld)` runs every `callback_every` epochs and may
-    /// return False to stop; `progress=True` shows a tqdm bar when tqdm is installed. Ctrl-C
+    /// return False to stop; `progress=True` shows a tqdm bar (without tqdm, a line on stderr every
+    /// few seconds). Ctrl-C
     /// stops after the current epoch with the trained state kept (and saved, with `checkpoint`),
     /// then raises KeyboardInterrupt. With `checkpoint`, saves every `save_every` epochs and at
     /// the end.
@@ -254,13 +282,16 @@ impl PyNetwork {
         &mut self,
         py: Python<'py>,
         data: &Bound<'py, PyAny>,
-        epochs: Option<u64>,
+        epochs: Option<i64>,
         callback: Option<Py<PyAny>>,
-        callback_every: u64,
+        callback_every: i64,
         progress: bool,
         checkpoint: Option<PathBuf>,
-        save_every: u64,
+        save_every: i64,
     ) -> PyResult<Bound<'py, PyDict>> {
+        let epochs = epochs.map(|v| nonneg_u64("epochs", v)).transpose()?;
+        let callback_every = nonneg_u64("callback_every", callback_every)?;
+        let save_every = nonneg_u64("save_every", save_every)?;
         let (raw, shape) = f64_array(data, "data", Some(3))?;
         let dataset =
             Dataset::new(raw, [shape[0], shape[1], shape[2]], &self.inner.coding).py_err()?;
@@ -270,17 +301,9 @@ impl PyNetwork {
                 "callback_every must be >= 1".into(),
             )));
         }
-        let bar = if progress {
-            match py.import("tqdm") {
-                Ok(m) => Some(
-                    m.getattr("tqdm")?
-                        .call((), Some(&[("total", epochs)].into_py_dict(py)?))?
-                        .unbind(),
-                ),
-                Err(_) => None,
-            }
-        } else {
-            None
+        let bar = match progress {
+            true => Some(progress_bar(py, epochs)?),
+            false => None,
         };
         let mut obs = TrainObserver {
             callback,
@@ -288,6 +311,7 @@ impl PyNetwork {
             bar,
             last_poll: Instant::now(),
             pending: 0,
+            last_rec_err: f64::NAN,
             interrupted: None,
         };
         let net = &mut self.inner;
@@ -298,9 +322,7 @@ impl PyNetwork {
                 .map(|path| Checkpointing { path, every });
             train(net, &dataset, epochs, ck, &mut |log| obs.observe(log))
         });
-        if let Some(bar) = &obs.bar {
-            let _ = bar.call_method0(py, "close");
-        }
+        obs.close_bar(py);
         let curve = result.py_err()?;
         if let Some(err) = obs.interrupted.take() {
             if err.is_instance_of::<PyKeyboardInterrupt>(py) {
@@ -338,8 +360,9 @@ impl PyNetwork {
         &self,
         py: Python<'py>,
         eps_scale: f64,
-        seed: u64,
+        seed: i64,
     ) -> PyResult<Bound<'py, PyDict>> {
+        let seed = nonneg_u64("seed", seed)?;
         let net = &self.inner;
         let g = py
             .detach(|| generate::posterior(net, eps_scale, seed))
@@ -353,11 +376,14 @@ impl PyNetwork {
     fn prior<'py>(
         &self,
         py: Python<'py>,
-        steps: usize,
+        steps: i64,
         eps_scale: f64,
-        seed: u64,
-        samples: usize,
+        seed: i64,
+        samples: i64,
     ) -> PyResult<Bound<'py, PyDict>> {
+        let steps = nonneg("steps", steps)?;
+        let seed = nonneg_u64("seed", seed)?;
+        let samples = nonneg("samples", samples)?;
         let net = &self.inner;
         let g = py
             .detach(|| generate::prior(net, steps, samples, eps_scale, seed))

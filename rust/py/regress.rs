@@ -4,7 +4,7 @@
 use numpy::PyArrayDyn;
 use pyo3::prelude::*;
 
-use super::convert::{array_f64, f64_array};
+use super::convert::{array_f64, f64_array, nonneg, nonneg_u64};
 use super::errors::{to_py, IntoPy};
 use super::network::PyNetwork;
 use crate::error::Error;
@@ -249,12 +249,12 @@ impl PyPlanner {
     #[allow(clippy::too_many_arguments)]
     fn new(
         network: &PyNetwork,
-        window: usize,
-        iterations: usize,
+        window: i64,
+        iterations: i64,
         lr: f64,
-        samples: usize,
+        samples: i64,
         ttm: f64,
-        seed: u64,
+        seed: i64,
         kappa: Option<f64>,
         distal_threshold: f64,
         sensory_dims: Option<Vec<usize>>,
@@ -265,9 +265,14 @@ impl PyPlanner {
         calibrated_decode: bool,
         dim_weights: Option<Vec<f64>>,
         prior_init: bool,
-        threads: usize,
+        threads: i64,
         commit: bool,
     ) -> PyResult<Self> {
+        let window = nonneg("window", window)?;
+        let iterations = nonneg("iterations", iterations)?;
+        let samples = nonneg("samples", samples)?;
+        let seed = nonneg_u64("seed", seed)?;
+        let threads = nonneg("threads", threads)?;
         let roles = roles_for(network, sensory_dims, goal_dims, marker_dim, None)?;
         let cfg = make_config(
             window,
@@ -302,9 +307,10 @@ impl PyPlanner {
         py: Python<'_>,
         observation: &Bound<'_, PyAny>,
         goal: &Bound<'_, PyAny>,
-        iterations: Option<usize>,
+        iterations: Option<i64>,
         time_budget: Option<f64>,
     ) -> PyResult<PyStepResult> {
+        let iterations = iterations.map(|v| nonneg("iterations", v)).transpose()?;
         let (obs, _) = f64_array(observation, "observation", Some(1))?;
         let (g, _) = f64_array(goal, "goal", Some(1))?;
         let budget = Budget {
@@ -373,11 +379,11 @@ impl PyGoalInferencer {
     #[allow(clippy::too_many_arguments)]
     fn new(
         network: &PyNetwork,
-        window: usize,
-        iterations: usize,
+        window: i64,
+        iterations: i64,
         lr: f64,
-        samples: usize,
-        seed: u64,
+        samples: i64,
+        seed: i64,
         kappa: Option<f64>,
         distal_threshold: f64,
         observed_dims: Option<Vec<usize>>,
@@ -386,9 +392,15 @@ impl PyGoalInferencer {
         time_budget: Option<f64>,
         calibrated_decode: bool,
         dim_weights: Option<Vec<f64>>,
-        restarts: usize,
-        threads: usize,
+        restarts: i64,
+        threads: i64,
     ) -> PyResult<Self> {
+        let window = nonneg("window", window)?;
+        let iterations = nonneg("iterations", iterations)?;
+        let samples = nonneg("samples", samples)?;
+        let seed = nonneg_u64("seed", seed)?;
+        let restarts = nonneg("restarts", restarts)?;
+        let threads = nonneg("threads", threads)?;
         let roles = roles_for(
             network,
             observed_dims.clone(),
@@ -424,9 +436,10 @@ impl PyGoalInferencer {
         &mut self,
         py: Python<'_>,
         observation: &Bound<'_, PyAny>,
-        iterations: Option<usize>,
+        iterations: Option<i64>,
         time_budget: Option<f64>,
     ) -> PyResult<PyStepResult> {
+        let iterations = iterations.map(|v| nonneg("iterations", v)).transpose()?;
         let (obs, _) = f64_array(observation, "observation", Some(1))?;
         let budget = Budget {
             iterations,

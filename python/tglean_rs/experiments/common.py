@@ -21,17 +21,12 @@ from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence
 import numpy as np
 
 import tglean_rs
-from tglean_rs import Network, NetworkConfig, Planner, run_episode
+from tglean_rs import Network, NetworkConfig, Planner, run_episode, shipped
 from tglean_rs.worlds import Mobile2D
 from tglean_rs.worlds import mobile2d
 
-#: Where the shipped checkpoints live.
-DATA_DIR = Path(__file__).resolve().parent.parent / "data"
-#: The shipped checkpoints (trained by this project, see docs/results-exp1.md).
-SHIPPED = {
-    "exp1b": DATA_DIR / "exp1b_a.tgl",
-    "exp1a": DATA_DIR / "exp1a_lr4.tgl",
-}
+#: Where the shipped checkpoints live, and which they are.
+DATA_DIR, SHIPPED = shipped.DATA_DIR, shipped.SHIPPED
 #: Goal line and its range (the NRMSD normaliser of reaching).
 GOAL_Y = 0.9
 GOAL_RANGE = 0.6
@@ -184,11 +179,8 @@ def load_network(path) -> Network:
     return Network.from_libpvrnn(path) if path.is_dir() else Network.load(path)
 
 
-def load_shipped(which: str = "exp1b") -> Network:
-    path = SHIPPED[which]
-    if not path.exists():
-        raise FileNotFoundError(f"the shipped checkpoint {path} is missing")
-    return Network.load(path)
+#: A shipped network by name (:func:`tglean_rs.shipped.shipped_network`).
+load_shipped = shipped.shipped_network
 
 
 def train_one(dataset: str, seed: int, epochs: int, path: Optional[Path] = None,

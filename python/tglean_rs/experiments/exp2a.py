@@ -283,17 +283,19 @@ def realtime_run(network=None, out_dir: str = "results/exp2a", goal=0.3, object_
 def main(argv=None):
     import argparse
 
+    from tglean_rs.cli import nonnegative_int, positive_int
+
     ap = argparse.ArgumentParser(prog="tglean exp2a", description="Experiment 2A on the simulated humanoid")
     ap.add_argument("--network", default=None, help="checkpoint (default: the shipped network)")
     ap.add_argument("--scaling", default=None,
                     help="the network's scaling.json (default: the one beside the checkpoint, the "
                          "shipped one for the shipped network, else the teaching data's)")
     ap.add_argument("--out", default="results/exp2a")
-    ap.add_argument("--n-place", type=int, default=10)
-    ap.add_argument("--n-swing", type=int, default=3)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--iterations", type=int, default=100)
-    ap.add_argument("--steps", type=int, default=99)
+    ap.add_argument("--n-place", type=positive_int, default=10)
+    ap.add_argument("--n-swing", type=positive_int, default=3)
+    ap.add_argument("--seed", type=nonnegative_int, default=0)
+    ap.add_argument("--iterations", type=positive_int, default=100)
+    ap.add_argument("--steps", type=positive_int, default=99)
     ap.add_argument("--no-offset", action="store_true")
     ap.add_argument("--hold-gain", type=float, default=0.0,
                     help="extra squeeze while grasped: this many times the squeeze offset")

@@ -166,16 +166,18 @@ def run(network=None, out_dir: str = "results/exp2b", n_each: int = 5, data_seed
 def main(argv=None):
     import argparse
 
+    from tglean_rs.cli import nonnegative_int, positive_int
+
     ap = argparse.ArgumentParser(prog="tglean exp2b", description="Experiment 2B on the simulated humanoid")
     ap.add_argument("--network", default=None)
     ap.add_argument("--out", default="results/exp2b")
     ap.add_argument("--scaling", default=None,
                     help="the network's scaling.json (default: the one beside the checkpoint, else "
                          "the shipped one)")
-    ap.add_argument("--n-each", type=int, default=5)
-    ap.add_argument("--data-seed", type=int, default=1)
+    ap.add_argument("--n-each", type=positive_int, default=5)
+    ap.add_argument("--data-seed", type=nonnegative_int, default=1)
     ap.add_argument("--source", default="both", choices=["teacher", "still", "both"])
-    ap.add_argument("--iterations", type=int, default=100)
+    ap.add_argument("--iterations", type=positive_int, default=100)
     ap.add_argument("--quick", action="store_true", help="1 demonstration each, 20 iterations")
     a = ap.parse_args(argv)
     if a.quick:

@@ -252,9 +252,10 @@ def calibrate_iterations(network, world_factory: Callable[[], "hw.Humanoid"], lo
 
 # ---------------------------------------------------------------- shared by exp2a / exp2b
 
-DATA_DIR = __import__("os").path.join(__import__("os").path.dirname(__file__), "..", "data")
-SHIPPED_NET = __import__("os").path.join(DATA_DIR, "exp2_net.tgl")
-SHIPPED_SCALING = __import__("os").path.join(DATA_DIR, "exp2_scaling.json")
+from tglean_rs.shipped import DATA_DIR, SHIPPED  # noqa: E402 (kept beside their users)
+
+SHIPPED_NET = str(SHIPPED["exp2"])
+SHIPPED_SCALING = str(DATA_DIR / "exp2_scaling.json")
 
 
 def load_network(network=None):
