@@ -157,6 +157,20 @@ def test_killed_save_leaves_previous_checkpoint(tmp_path):
         assert back.seed in (0, 1)
 
 
+def _interrupted(script: str, after: float):
+    """Runs ``script`` in a child Python, sends it SIGINT ``after`` seconds after it prints
+    "ready"; returns (exit code, stdout, stderr)."""
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        assert proc.stdout.readline().strip() == b"ready"
+        time.sleep(after)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()  # never leave a 1e9-epoch run behind
+    return proc.returncode, out, err
+
+
 def test_ctrl_c_stops_cleanly_and_keeps_state(tmp_path):
     path = tmp_path / "ck.tgl"
     # A background job (nohup, `&`) inherits SIGINT ignored and Python then installs no
@@ -172,23 +186,50 @@ def test_ctrl_c_stops_cleanly_and_keeps_state(tmp_path):
         print("ready", flush=True)
         try:
             net.train(data, epochs=10**9, checkpoint={str(path)!r})
-        except KeyboardInterrupt:
-            print("stopped", net.epoch, flush=True)
+        except KeyboardInterrupt as stop:
+            print("stopped", net.epoch, len(stop.curve["epoch"]), stop.curve["epoch"][-1], flush=True)
         """
     )
-    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    try:
-        assert proc.stdout.readline().strip() == b"ready"
-        time.sleep(1.5)
-        proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=30)
-    finally:
-        proc.kill()  # never leave a 1e9-epoch run behind
+    _, out, err = _interrupted(script, after=1.5)
     words = out.decode().split()
     assert words[0] == "stopped", (out, err)
     epoch = int(words[1])
     assert epoch > 0
     assert Network.load(path).epoch == epoch
+    # the exception carries the learning curve of the epochs that ran
+    assert int(words[2]) == epoch and int(words[3]) == epoch
+
+
+def test_tglean_train_ctrl_c_writes_its_outputs(tmp_path):
+    """``tglean train`` interrupted: one line (no traceback), exit 130, the checkpoint and the
+    learning curve written, into an output directory it made before training."""
+    out, curve = tmp_path / "new" / "n.tgl", tmp_path / "new" / "curve.csv"
+    script = textwrap.dedent(
+        f"""
+        import signal, sys
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        from tglean_rs.cli import main
+        print("ready", flush=True)
+        sys.exit(main(["train", "--data", "lr8", "--epochs", "1000000000", "--quiet", "--out", {str(out)!r},
+                       "--curve", {str(curve)!r}]))
+        """
+    )
+    code, stdout, err = _interrupted(script, after=2.0)
+    assert code == 130, (stdout, err)
+    assert b"Traceback" not in err, err
+    assert b"interrupted (Ctrl-C) after" in stdout, stdout
+    epoch = Network.load(out).epoch
+    rows = np.loadtxt(curve, delimiter=",", skiprows=1)
+    assert epoch > 0 and int(rows[-1, 0]) == epoch
+
+
+def test_a_checkpoint_in_a_missing_directory_fails_before_training(tmp_path):
+    net = Network(small_config(), seed=0)
+    with pytest.raises(FileNotFoundError, match="nowhere"):
+        net.train(toy_data(), epochs=10**9, checkpoint=tmp_path / "nowhere" / "n.tgl")
+    assert net.epoch == 0
+    with pytest.raises(FileNotFoundError, match="nowhere"):
+        net.save(tmp_path / "nowhere" / "n.tgl")
 
 
 def test_callback_can_stop_training():

@@ -71,26 +71,36 @@ def _load_data(spec: str):
 
 
 def _train(args: argparse.Namespace) -> int:
-    import json
     import time
+    from pathlib import Path
 
     from tglean_rs import Network, NetworkConfig
 
+    if args.resume and (args.config or args.seed is not None):
+        print("tglean: error: --config and --seed do not apply with --resume (the checkpoint holds its "
+              "network, settings and seed)", file=sys.stderr)
+        return 2
     cfg = NetworkConfig.from_toml(args.config) if args.config else NetworkConfig.experiment1()
     data = _load_data(args.data)
-    if args.resume:
-        net = Network.load(args.resume)
-    else:
-        net = Network(cfg, seed=args.seed)
+    net = Network.load(args.resume) if args.resume else Network(cfg, seed=args.seed or 0)
+    for f in (args.out, args.curve):  # made before the epochs, not found missing after them
+        if f:
+            Path(f).parent.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    curve = net.train(data, epochs=args.epochs, progress=not args.quiet, checkpoint=args.out,
-                      save_every=args.save_every)
+    interrupted = False
+    try:
+        curve = net.train(data, epochs=args.epochs, progress=not args.quiet, checkpoint=args.out,
+                          save_every=args.save_every)
+    except KeyboardInterrupt as stop:
+        curve, interrupted = stop.curve, True
     dt = time.perf_counter() - t0
-    net.save(args.out)
+    if not interrupted:
+        net.save(args.out)
     n = len(curve["rec_err"])
     final = f"final rec_err {curve['rec_err'][-1]:.3e}" if n else "no epochs run"
-    print(f"trained {n} epochs on {args.data} {tuple(data.shape)} in {dt:.1f} s "
-          f"({1e3 * dt / max(n, 1):.2f} ms/epoch); {final}; wrote {args.out}")
+    what = "interrupted (Ctrl-C) after" if interrupted else "trained"
+    print(f"{what} {n} epochs on {args.data} {tuple(data.shape)} in {dt:.1f} s "
+          f"({1e3 * dt / max(n, 1):.2f} ms/epoch; now at epoch {net.epoch}); {final}; wrote {args.out}")
     if args.curve:
         import numpy as np
 
@@ -98,7 +108,7 @@ def _train(args: argparse.Namespace) -> int:
                    header="epoch,rec_err," + ",".join(f"kld_layer{i + 1}" for i in range(curve["kld"].shape[1])),
                    comments="", fmt="%.6e")
         print(f"wrote {args.curve}")
-    return 0
+    return 130 if interrupted else 0
 
 
 def add_train(subparsers: argparse._SubParsersAction) -> None:
@@ -107,9 +117,11 @@ def add_train(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--data", required=True, help="dataset name (a, ar, lr, lr2, lr4, lr8) or a .npy file")
     p.add_argument("--config", default=None, help="network config TOML (default: NetworkConfig.experiment1())")
     p.add_argument("--epochs", type=positive_int, default=None, help="epochs (default: the config's)")
-    p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the initial weights and the noise")
+    p.add_argument("--seed", type=nonnegative_int, default=None,
+                   help="seed of the initial weights and the noise (default 0; not with --resume)")
     p.add_argument("--out", required=True, help="checkpoint to write")
-    p.add_argument("--resume", default=None, help="continue training this checkpoint")
+    p.add_argument("--resume", default=None,
+                   help="continue training this checkpoint (its network, settings and seed; --out may be the same file)")
     p.add_argument("--save-every", type=nonnegative_int, default=1000, help="periodic checkpoint every N epochs (0: off)")
     p.add_argument("--curve", default=None, help="write the learning curve CSV here")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

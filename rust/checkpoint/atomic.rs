@@ -8,12 +8,36 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
 
-/// Writes `bytes` to `path` atomically.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = match path.parent() {
+/// The directory a file `path` goes into ("." for a bare name).
+fn dir_of(path: &Path) -> PathBuf {
+    match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
-    };
+    }
+}
+
+/// Checks that `path` names a file in an existing directory, so that a long run can find out
+/// before it starts that its checkpoint could not be written (a FileNotFoundError naming the
+/// directory).
+pub fn check_target(path: &Path) -> Result<()> {
+    if path.file_name().is_none() || path.is_dir() {
+        return Err(Error::InvalidArgument(format!(
+            "{} is not a file path",
+            path.display()
+        )));
+    }
+    let dir = dir_of(path);
+    if !dir.is_dir() {
+        let e = std::io::Error::new(std::io::ErrorKind::NotFound, "no such directory");
+        return Err(Error::io(dir, e));
+    }
+    Ok(())
+}
+
+/// Writes `bytes` to `path` atomically.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    check_target(path)?;
+    let dir = dir_of(path);
     let name = path
         .file_name()
         .ok_or_else(|| Error::InvalidArgument(format!("{} is not a file path", path.display())))?;
@@ -42,6 +66,22 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_missing_directory_is_named() {
+        let missing = std::env::temp_dir()
+            .join("tglean-no-such-dir")
+            .join("ck.tgl");
+        let err = write_atomic(&missing, b"x").unwrap_err().to_string();
+        assert!(
+            err.contains("tglean-no-such-dir") && !err.contains(".tmp-"),
+            "{err}"
+        );
+        assert!(
+            check_target(&std::env::temp_dir()).is_err(),
+            "a directory is no file path"
+        );
+    }
 
     #[test]
     fn failed_write_keeps_the_previous_file() {

@@ -208,6 +208,10 @@ pub fn train(
     checkpointing: Option<Checkpointing>,
     observer: &mut dyn FnMut(&EpochLog) -> Control,
 ) -> Result<Vec<EpochLog>> {
+    if let Some(c) = checkpointing {
+        // before the epochs, not after them
+        crate::checkpoint::atomic::check_target(c.path)?;
+    }
     let mut trainer = Trainer::new(net, data)?;
     let mut curve = Vec::with_capacity(epochs.min(1 << 16) as usize);
     for _ in 0..epochs {

@@ -122,6 +122,22 @@ pub struct PyNetwork {
     pub inner: Network,
 }
 
+/// The learning curve {"epoch", "rec_err", "kld" (epochs x layers)} of `Network.train`.
+fn curve_dict<'py>(
+    py: Python<'py>,
+    curve: &[EpochLog],
+    layers: usize,
+) -> PyResult<Bound<'py, PyDict>> {
+    let n = curve.len();
+    let out = dict(py);
+    out.set_item("epoch", curve.iter().map(|l| l.epoch).collect::<Vec<_>>())?;
+    let rec = curve.iter().map(|l| l.rec_err).collect();
+    out.set_item("rec_err", array_f64(py, rec, &[n])?)?;
+    let kld = curve.iter().flat_map(|l| l.kld.clone()).collect();
+    out.set_item("kld", array_f64(py, kld, &[n, layers])?)?;
+    Ok(out)
+}
+
 /// A progress bar over `total` epochs: tqdm's when it is installed, else
 /// `tglean_rs._extras.TextProgress` (a line on stderr every few seconds).
 fn progress_bar(py: Python<'_>, total: u64) -> PyResult<Py<PyAny>> {
@@ -271,11 +287,11 @@ impl PyNetwork {
     ///
     /// Returns the learning curve {"epoch", "rec_err", "kld" (epochs x layers)}. The GIL is
     /// released; `callback(epoch, rec_err, kld)` runs every `callback_every` epochs and may
-    /// return False to stop; `progress=True` shows a tqdm bar (without tqdm, a line on stderr every
-    /// few seconds). Ctrl-C
-    /// stops after the current epoch with the trained state kept (and saved, with `checkpoint`),
-    /// then raises KeyboardInterrupt. With `checkpoint`, saves every `save_every` epochs and at
-    /// the end.
+    /// return False to stop; `progress=True` shows a tqdm bar (without tqdm, a line on stderr
+    /// every few seconds). Ctrl-C stops after the current epoch with the trained state kept (and
+    /// saved, with `checkpoint`), then raises KeyboardInterrupt, whose `curve` holds the epochs
+    /// that ran. With `checkpoint` (its directory must exist: checked before the first epoch),
+    /// saves every `save_every` epochs and at the end.
     #[pyo3(signature = (data, epochs = None, callback = None, callback_every = 100, progress = false, checkpoint = None, save_every = 0))]
     #[allow(clippy::too_many_arguments)]
     fn train<'py>(
@@ -324,6 +340,7 @@ impl PyNetwork {
         });
         obs.close_bar(py);
         let curve = result.py_err()?;
+        let out = curve_dict(py, &curve, self.inner.arch.n_layers())?;
         if let Some(err) = obs.interrupted.take() {
             if err.is_instance_of::<PyKeyboardInterrupt>(py) {
                 eprintln!(
@@ -331,24 +348,10 @@ impl PyNetwork {
                     self.inner.epoch
                 );
             }
+            // the epochs that did run: the exception's `curve`
+            err.value(py).setattr("curve", &out)?;
             return Err(err);
         }
-        let n = curve.len();
-        let layers = self.inner.arch.n_layers();
-        let out = dict(py);
-        out.set_item("epoch", curve.iter().map(|l| l.epoch).collect::<Vec<_>>())?;
-        out.set_item(
-            "rec_err",
-            array_f64(py, curve.iter().map(|l| l.rec_err).collect(), &[n])?,
-        )?;
-        out.set_item(
-            "kld",
-            array_f64(
-                py,
-                curve.iter().flat_map(|l| l.kld.clone()).collect(),
-                &[n, layers],
-            )?,
-        )?;
         Ok(out)
     }
 
