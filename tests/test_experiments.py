@@ -204,6 +204,8 @@ def test_cli_refuses_bad_numbers_in_one_line(tmp_path, capsys):
         assert says in capsys.readouterr().err, cmd
     assert main(["infer", "--index", "99"] + out) == 2
     assert "--index 99: the set has 2 trajectories (0-1)" in capsys.readouterr().err
+    assert main(["train", "--data", "a", "--resume", "x.tgl", "--seed", "3", "--out", "y.tgl"]) == 2
+    assert "--config and --seed do not apply with --resume" in capsys.readouterr().err
 
 
 def test_route_classification():

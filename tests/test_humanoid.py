@@ -26,6 +26,11 @@ def test_bad_input_raises_python_exceptions():
     h = humanoid.Humanoid()
     with pytest.raises(ShapeError):
         h.step([0.0] * 13)
+    with pytest.raises(ShapeError, match="1-D array of 14"):
+        h.step(np.zeros((2, 7)))  # 14 values, but not a row of targets
+    from tglean_rs.worlds import Humanoid
+
+    assert Humanoid is humanoid.Humanoid
     t = [0.0] * 14
     t[2] = float("nan")
     with pytest.raises(NonFiniteError):

@@ -136,6 +136,11 @@ def test_bad_planner_inputs():
             Planner(net, **{kw: -1})
     with pytest.raises(ValueError, match="restarts = -2 must be >= 0"):
         GoalInferencer(net, restarts=-2)
+    for t in (2.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="distal_threshold = .* must be a probability"):
+            Planner(net, distal_threshold=t)
+    with pytest.raises(ValueError, match="must not be empty"):
+        GoalInferencer(net, observed_dims=[])
     with pytest.raises(ValueError, match="iterations = -3 must be >= 0"):
         p.step([0.1, 0.2], [0.4, 1.0], iterations=-3)
     gi = GoalInferencer(net, iterations=2)

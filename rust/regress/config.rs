@@ -156,6 +156,12 @@ impl RegressConfig {
                 return bad(format!("dim_weights[{k}] = {v} must be finite and >= 0"));
             }
         }
+        if !(0.0..=1.0).contains(&self.distal_threshold) {
+            return bad(format!(
+                "distal_threshold = {} must be a probability in [0, 1]",
+                self.distal_threshold
+            ));
+        }
         if self.threads == 0 {
             return bad("threads must be >= 1".into());
         }

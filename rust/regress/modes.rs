@@ -54,6 +54,11 @@ impl Roles {
                 "sensory, goal and marker dims overlap".into(),
             ));
         }
+        if self.sensory.is_empty() || self.inferred_from.is_empty() {
+            return Err(Error::InvalidArgument(
+                "sensory dims and the dims goal inference observes must not be empty".into(),
+            ));
+        }
         if let Some(&d) = self
             .inferred_from
             .iter()

@@ -114,7 +114,7 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
         seed: int = 0, iterations: int = 100, steps: int = 99, offset: bool = True,
         hold_gain: float = 0.0, head_weight: float = 1.0,
         gif: bool = True, data: Optional[dict] = None, scaling: Optional[dict] = None,
-        verbose: bool = True) -> dict:
+        verbose: bool = True, quick: bool = False) -> dict:
     t_start = time.time()
     net, net_path = hl.load_network(network)
     data = data if data is not None else hl.teaching_data()
@@ -208,7 +208,7 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
     plan = np.array([t["plan_mean_s"] for t in timings]) if timings else np.array([np.nan])
     phys = np.array([t["physics_mean_s"] for t in timings]) if timings else np.array([np.nan])
     summary = {
-        "network": net_path, "network_epoch": None, "seed": seed, "iterations": iterations,
+        "network": net_path, "network_epoch": int(net.epoch), "quick": quick, "seed": seed, "iterations": iterations,
         "scaling": {"lo": lo.tolist(), "hi": hi.tolist()},
         "window": 100, "lr": 0.1, "steps": steps, "hold_gain": hold_gain, "head_weight": head_weight, "squeeze_offset": off.tolist() if off is not None else None,
         "place_nrmsd": float(np.sqrt(np.mean(np.square(place_err))) / goal_range_m) if place_err else None,
@@ -312,7 +312,7 @@ def main(argv=None):
         realtime_run(a.network, a.out, seed=a.seed)
     run(a.network, a.out, n_place=a.n_place, n_swing=a.n_swing, seed=a.seed, iterations=a.iterations,
         steps=a.steps, offset=not a.no_offset, scaling=hl.scaling_for(a.network, a.scaling), hold_gain=a.hold_gain, head_weight=a.head_weight,
-        gif=not a.no_gif)
+        gif=not a.no_gif, quick=a.quick)
 
 
 if __name__ == "__main__":

@@ -88,7 +88,7 @@ def _plot(rows, traces, path, source):
 def run(network=None, out_dir: str = "results/exp2b", n_each: int = 5, data_seed: int = 1,
         source: str = "teacher", iterations: int = 100, seed: int = 0, steps: int = 100,
         alpha_tol: float = 0.25, min_stable: int = 5, demos: Optional[dict] = None,
-        scaling: Optional[dict] = None, verbose: bool = True) -> dict:
+        scaling: Optional[dict] = None, verbose: bool = True, quick: bool = False) -> dict:
     import tglean_rs
 
     t_start = time.time()
@@ -145,7 +145,8 @@ def run(network=None, out_dir: str = "results/exp2b", n_each: int = 5, data_seed
         traces[f"observed_{i}"] = obs
     np_ = sum(r["correct"] for r in rows if r["kind"] == "place")
     ns = sum(r["correct"] for r in rows if r["kind"] == "swing")
-    summary = {"network": net_path, "scaling": {"lo": lo.tolist(), "hi": hi.tolist()},
+    summary = {"network": net_path, "network_epoch": int(net.epoch), "quick": quick,
+               "scaling": {"lo": lo.tolist(), "hi": hi.tolist()},
                "source": source, "data_seed": data_seed, "seed": seed,
                "iterations": iterations, "window": 100, "lr": 0.1, "alpha_tol": alpha_tol,
                "min_stable": min_stable, "place_correct": int(np_), "swing_correct": int(ns),
@@ -185,7 +186,7 @@ def main(argv=None):
     demos = hw.dataset(seed=a.data_seed, n_place=a.n_each, n_swing=a.n_each)
     for s in (["teacher", "still"] if a.source == "both" else [a.source]):
         run(a.network, a.out, a.n_each, a.data_seed, s, a.iterations, demos=demos,
-            scaling=hl.scaling_for(a.network, a.scaling))
+            scaling=hl.scaling_for(a.network, a.scaling), quick=a.quick)
 
 
 if __name__ == "__main__":

@@ -62,17 +62,24 @@ class Humanoid:
         self.reset(object_xy, goal)
 
     def reset(self, object_xy: Sequence[float], goal: Goal) -> dict:
+        """A fresh scene: the object at ``object_xy``, the task ``goal``; returns the observation."""
         xy = [float(v) for v in object_xy]
         self._world = _core.HumanoidWorld(xy, _goal_arg(goal), self.tracking_noise, self.noise_seed)
         self.goal = goal
         return self.observe()
 
     def step(self, targets: Sequence[float]) -> dict:
-        t = np.asarray(targets, dtype=np.float64).reshape(-1)
+        """One 0.1 s control step toward the 14 joint targets (radians, clamped to the joint
+        limits); returns :meth:`observe`'s dict."""
+        t = np.asarray(targets, dtype=np.float64)
+        if t.ndim != 1:
+            raise _core.ShapeError(f"targets: expected a 1-D array of {N_JOINTS} joint targets, got shape {t.shape}")
         self._world.step(t.tolist())
         return self.observe()
 
     def observe(self) -> dict:
+        """``joints`` (14), ``head`` (pan, tilt), ``object_position`` (3), ``object_quaternion``
+        (4, xyzw), ``object_speed``, ``grasped``."""
         return self._world.observe()
 
     def link_poses(self) -> np.ndarray:
@@ -80,13 +87,16 @@ class Humanoid:
         return self._world.link_poses()
 
     def joint_angles(self) -> np.ndarray:
+        """The 14 joint angles now (radians)."""
         return self._world.joint_angles()
 
     @property
     def steps(self) -> int:
+        """Control steps since the last reset."""
         return self._world.steps
 
     def grasp_events(self):
+        """(control step, grasped) at each change of the grasp."""
         return self._world.grasp_events()
 
     def diagnostics(self):
