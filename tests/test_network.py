@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import tglean_rs
+from conftest import run_interrupted
 from tglean_rs import Network, NetworkConfig
 
 
@@ -157,20 +158,6 @@ def test_killed_save_leaves_previous_checkpoint(tmp_path):
         assert back.seed in (0, 1)
 
 
-def _interrupted(script: str, after: float):
-    """Runs ``script`` in a child Python, sends it SIGINT ``after`` seconds after it prints
-    "ready"; returns (exit code, stdout, stderr)."""
-    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    try:
-        assert proc.stdout.readline().strip() == b"ready"
-        time.sleep(after)
-        proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=30)
-    finally:
-        proc.kill()  # never leave a 1e9-epoch run behind
-    return proc.returncode, out, err
-
-
 def test_ctrl_c_stops_cleanly_and_keeps_state(tmp_path):
     path = tmp_path / "ck.tgl"
     # A background job (nohup, `&`) inherits SIGINT ignored and Python then installs no
@@ -190,7 +177,7 @@ def test_ctrl_c_stops_cleanly_and_keeps_state(tmp_path):
             print("stopped", net.epoch, len(stop.curve["epoch"]), stop.curve["epoch"][-1], flush=True)
         """
     )
-    _, out, err = _interrupted(script, after=1.5)
+    _, out, err = run_interrupted(script, after=1.5)
     words = out.decode().split()
     assert words[0] == "stopped", (out, err)
     epoch = int(words[1])
@@ -214,7 +201,7 @@ def test_tglean_train_ctrl_c_writes_its_outputs(tmp_path):
                        "--curve", {str(curve)!r}]))
         """
     )
-    code, stdout, err = _interrupted(script, after=2.0)
+    code, stdout, err = run_interrupted(script, after=2.0)
     assert code == 130, (stdout, err)
     assert b"Traceback" not in err, err
     assert b"interrupted (Ctrl-C) after" in stdout, stdout

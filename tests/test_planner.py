@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import tglean_rs
+from conftest import run_interrupted
 from tglean_rs import GoalInferencer, Network, NetworkConfig, Planner, run_episode
 from tglean_rs.worlds import Mobile2D, mobile2d
 
@@ -295,3 +296,38 @@ def test_restarts_let_goal_inference_leave_the_reaching_basin(our_net):
         assert cats[-10:] == ["cw"] * 10, (seed, cats)
     with pytest.raises(ValueError, match="restarts"):
         GoalInferencer(our_net, samples=2, restarts=2)
+
+
+def test_ctrl_c_ends_a_long_planning_call():
+    """A call of 10^7 iterations (about 15 minutes) ends within a fraction of a second of
+    SIGINT with KeyboardInterrupt; the planner then works on. The same for goal inference."""
+    import textwrap
+
+    script = textwrap.dedent(
+        """
+        import signal, time
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        import tglean_rs
+        net = tglean_rs.shipped_network("exp1b")
+        p = tglean_rs.Planner(net, iterations=10**7, samples=20, threads=2)
+        g = tglean_rs.GoalInferencer(net, iterations=10**7)
+        print("ready", flush=True)
+        for what, call in (("plan", lambda: p.step([-0.6747, 0.6403], [0.35, 1.0])),
+                           ("infer", lambda: g.run([[-0.6747, 0.6403]] * 3))):
+            t0 = time.perf_counter()
+            try:
+                call()
+            except KeyboardInterrupt:
+                print(what, "stopped after", round(time.perf_counter() - t0, 2), flush=True)
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+            if what == "plan":
+                print("again", p.step([-0.6747, 0.6403], [0.35, 1.0], iterations=2).iterations, flush=True)
+                print("ready", flush=True)
+        """
+    )
+    code, out, err = run_interrupted(script, after=1.0, again=1.0)
+    lines = out.decode().splitlines()
+    assert code == 0 and lines[0].startswith("plan stopped after"), (out, err)
+    assert float(lines[0].split()[-1]) < 3.0, lines
+    assert lines[1] == "again 2" and lines[2] == "ready", lines
+    assert lines[3].startswith("infer stopped after") and float(lines[3].split()[-1]) < 3.0, lines

@@ -1,6 +1,8 @@
 //! Python classes of the error-regression engine: `Planner`, `GoalInferencer` and the result of
 //! one call, `StepResult`.
 
+use std::sync::{Arc, Mutex};
+
 use numpy::PyArrayDyn;
 use pyo3::prelude::*;
 
@@ -10,7 +12,35 @@ use super::network::PyNetwork;
 use crate::error::Error;
 use crate::pvrnn::adam::AdamConfig;
 use crate::regress::modes::{classify, GoalInferencer, ModeStep, Planner, Roles};
-use crate::regress::{Budget, RegressConfig};
+use crate::regress::{Budget, RegressConfig, Regressor};
+
+/// Where a call's Ctrl-C lands: the KeyboardInterrupt that ended it early, raised after it.
+type Interrupted = Arc<Mutex<Option<PyErr>>>;
+
+/// Makes `engine`'s calls poll for Ctrl-C (about every 0.1 s, on the calling thread): one then
+/// ends after its current iteration, its error kept in the returned slot ([`raise_if_set`]).
+fn poll_signals(engine: &mut Regressor) -> Interrupted {
+    let slot: Interrupted = Arc::default();
+    let set = slot.clone();
+    engine.set_poll(Some(Box::new(move || {
+        Python::attach(|py| match py.check_signals() {
+            Ok(()) => false,
+            Err(e) => {
+                *set.lock().expect("not poisoned") = Some(e);
+                true
+            }
+        })
+    })));
+    slot
+}
+
+/// Raises the KeyboardInterrupt (or other signal handler's error) that ended the last call.
+fn raise_if_set(slot: &Interrupted) -> PyResult<()> {
+    match slot.lock().expect("not poisoned").take() {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}
 
 /// One planning or inference call's outcome (arrays are numpy; those of sample `best` unless
 /// plural: `plans`, `free_energies`).
@@ -240,6 +270,7 @@ fn roles_for(
 #[pyclass(name = "Planner", module = "tglean_rs._core")]
 pub struct PyPlanner {
     inner: Planner,
+    interrupted: Interrupted,
 }
 
 #[pymethods]
@@ -290,17 +321,18 @@ impl PyPlanner {
             prior_init,
             threads,
         );
-        Ok(Self {
-            inner: Planner::new(&network.inner, cfg, roles)
-                .py_err()?
-                .with_smoothing(smooth)
-                .with_commitment(commit),
-        })
+        let mut inner = Planner::new(&network.inner, cfg, roles)
+            .py_err()?
+            .with_smoothing(smooth)
+            .with_commitment(commit);
+        let interrupted = poll_signals(&mut inner.engine);
+        Ok(Self { inner, interrupted })
     }
 
     /// Appends `observation` (the sensory dims) and plans toward `goal` (the goal dims, e.g.
     /// (goal x, category) in Experiment 1). `iterations` / `time_budget` (seconds) override the
-    /// planner's for this call. Releases the GIL while it optimises.
+    /// planner's for this call. Releases the GIL while it optimises; Ctrl-C ends the call after
+    /// its current iteration (within about 0.1 s) with KeyboardInterrupt, the observation kept.
     #[pyo3(signature = (observation, goal, iterations = None, time_budget = None))]
     fn step(
         &mut self,
@@ -319,6 +351,7 @@ impl PyPlanner {
         };
         let inner = &mut self.inner;
         let s = py.detach(|| inner.step_with(&obs, &g, budget)).py_err()?;
+        raise_if_set(&self.interrupted)?;
         result_to_py(py, s, &self.inner.roles)
     }
 
@@ -370,6 +403,7 @@ impl PyPlanner {
 #[pyclass(name = "GoalInferencer", module = "tglean_rs._core")]
 pub struct PyGoalInferencer {
     inner: GoalInferencer,
+    interrupted: Interrupted,
 }
 
 #[pymethods]
@@ -424,13 +458,14 @@ impl PyGoalInferencer {
             false,
             threads,
         );
-        Ok(Self {
-            inner: GoalInferencer::new(&network.inner, cfg, roles).py_err()?,
-        })
+        let mut inner = GoalInferencer::new(&network.inner, cfg, roles).py_err()?;
+        let interrupted = poll_signals(&mut inner.engine);
+        Ok(Self { inner, interrupted })
     }
 
     /// Appends `observation` (the observed dims) and infers the goal; `iterations` /
-    /// `time_budget` (seconds) override the inferencer's for this call.
+    /// `time_budget` (seconds) override the inferencer's for this call. Ctrl-C ends the call
+    /// after its current iteration with KeyboardInterrupt.
     #[pyo3(signature = (observation, iterations = None, time_budget = None))]
     fn step(
         &mut self,
@@ -447,11 +482,12 @@ impl PyGoalInferencer {
         };
         let inner = &mut self.inner;
         let s = py.detach(|| inner.step_with(&obs, budget)).py_err()?;
+        raise_if_set(&self.interrupted)?;
         result_to_py(py, s, &self.inner.roles)
     }
 
     /// Runs over a recorded trajectory (steps, observed dims) from a fresh episode; returns the
-    /// per-step results. Checks for Ctrl-C between steps.
+    /// per-step results. Ctrl-C ends it within about 0.1 s (KeyboardInterrupt).
     fn run(
         &mut self,
         py: Python<'_>,
@@ -472,6 +508,7 @@ impl PyGoalInferencer {
             py.check_signals()?;
             let inner = &mut self.inner;
             let s = py.detach(|| inner.step(row)).py_err()?;
+            raise_if_set(&self.interrupted)?;
             out.push(result_to_py(py, s, &self.inner.roles)?);
         }
         Ok(out)

@@ -5,6 +5,7 @@
 //! [`PART_SAMPLES`] independent samples (own noise, same targets) run together as the batch of
 //! one forward pass; [`Regressor`](super::regressor::Regressor) runs larger batches as parts.
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use rand::SeedableRng;
@@ -59,6 +60,42 @@ fn noise_rng(seed: u64, stream: u64) -> ChaCha8Rng {
         rng.set_stream(stream);
     }
     rng
+}
+
+/// How often the calling thread runs a call's [`Interrupt`] poll.
+pub const POLL_PERIOD: Duration = Duration::from_millis(100);
+
+/// A request to end a call early (Ctrl-C, from Python): a flag every part's loop reads each
+/// iteration, and, on the calling thread, a poll run about every [`POLL_PERIOD`] that sets it.
+/// The call then ends as at a spent time budget: the current iteration is its scored last.
+#[derive(Default)]
+pub struct Interrupt<'a> {
+    pub flag: Option<&'a AtomicBool>,
+    pub poll: Option<&'a mut (dyn FnMut() -> bool + Send)>,
+    pub last_poll: Option<Instant>,
+}
+
+impl Interrupt<'_> {
+    /// Whether the call should end now.
+    fn requested(&mut self) -> bool {
+        let Some(flag) = self.flag else {
+            return false;
+        };
+        if flag.load(Ordering::Relaxed) {
+            return true;
+        }
+        if let Some(poll) = self.poll.as_mut() {
+            let now = Instant::now();
+            if self.last_poll.is_none_or(|t| now - t >= POLL_PERIOD) {
+                self.last_poll = Some(now);
+                if poll() {
+                    flag.store(true, Ordering::Relaxed);
+                    return true;
+                }
+            }
+        }
+        false
+    }
 }
 
 /// What an engine holds of its network: the layout, the coding, the weights (and transposed).
@@ -215,6 +252,17 @@ impl WindowEngine {
         goal: &[Option<f64>],
         budget: Budget,
     ) -> Result<StepResult> {
+        self.step_until(observed, goal, budget, &mut Interrupt::default())
+    }
+
+    /// [`WindowEngine::step_with`] that also ends early when `interrupt` asks.
+    pub fn step_until(
+        &mut self,
+        observed: &[Option<f64>],
+        goal: &[Option<f64>],
+        budget: Budget,
+        interrupt: &mut Interrupt<'_>,
+    ) -> Result<StepResult> {
         budget.validate()?;
         self.check_rows(observed, goal)?;
         self.history.push(observed.to_vec());
@@ -241,7 +289,9 @@ impl WindowEngine {
             .map(|t| Instant::now() + Duration::from_secs_f64(t));
         let mut result = None;
         for it in 0..n_iter {
-            let last = it + 1 == n_iter || deadline.is_some_and(|d| Instant::now() >= d);
+            let last = it + 1 == n_iter
+                || deadline.is_some_and(|d| Instant::now() >= d)
+                || interrupt.requested();
             // the scored (last) iteration decodes every output and needs the log-sum-exps; the
             // others compute only what the gradient of F_plan reads
             self.tape.partial = !last;

@@ -4,9 +4,10 @@
 //! call's work (its samples never interact with another part's), so the parts need no
 //! synchronisation within a call; the restarts are chosen over the whole batch.
 
+use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
-use super::engine::{Budget, RegressConfig, StepResult, WindowEngine, PART_SAMPLES};
+use super::engine::{Budget, Interrupt, RegressConfig, StepResult, WindowEngine, PART_SAMPLES};
 use crate::error::Result;
 use crate::pvrnn::Network;
 
@@ -21,7 +22,13 @@ pub struct Regressor {
     /// While narrowed to one sample ([`Regressor::narrow_to`]): the whole batch's settings and
     /// parts, back at [`Regressor::reset`].
     parked: Option<(RegressConfig, Vec<WindowEngine>)>,
+    /// Run on the calling thread about every [`POLL_PERIOD`](super::engine::POLL_PERIOD) during
+    /// a call; true ends the call after the current iteration ([`Regressor::set_poll`]).
+    poll: Option<Poll>,
 }
+
+/// A [`Regressor`]'s poll: true asks the running call to end.
+pub type Poll = Box<dyn FnMut() -> bool + Send + Sync>;
 
 /// The noise stream of the one-sample engine a batch narrows to: past every part's (0, 1, ..),
 /// one per sample of the batch.
@@ -47,6 +54,7 @@ impl Regressor {
             parts,
             last_fe: Vec::new(),
             parked: None,
+            poll: None,
         })
     }
 
@@ -116,6 +124,12 @@ impl Regressor {
         panic!("sample {b} of {first}")
     }
 
+    /// Sets the poll every call runs (None: none). Python's bindings poll for Ctrl-C: a long
+    /// call then ends after the current iteration, as at a spent time budget, and raises.
+    pub fn set_poll(&mut self, poll: Option<Poll>) {
+        self.poll = poll;
+    }
+
     /// Whether [`Regressor::narrow_to`] has set the batch aside (until the next reset).
     pub fn narrowed(&self) -> bool {
         self.parked.is_some()
@@ -140,17 +154,33 @@ impl Regressor {
         self.restart_worst();
         let time = budget.time.or(self.cfg.time_budget);
         let threads = self.cfg.threads.min(self.parts.len()).max(1);
+        let flag = AtomicBool::new(false);
+        let mut own = Interrupt {
+            flag: Some(&flag),
+            poll: self.poll.as_deref_mut().map(|p| p as _),
+            last_poll: None,
+        };
         let results = if threads == 1 {
-            run_parts(&mut self.parts, observed, goal, budget, time)
+            run_parts(&mut self.parts, observed, goal, budget, time, &mut own)
         } else {
+            // The calling thread runs the first chunk of parts (and the poll), the others theirs.
             let per = self.parts.len().div_ceil(threads);
+            let mut chunks = self.parts.chunks_mut(per);
+            let first = chunks.next().expect("at least one part");
             std::thread::scope(|s| {
-                let handles: Vec<_> = self
-                    .parts
-                    .chunks_mut(per)
-                    .map(|chunk| s.spawn(move || run_parts(chunk, observed, goal, budget, time)))
+                let flag = &flag;
+                let handles: Vec<_> = chunks
+                    .map(|chunk| {
+                        s.spawn(move || {
+                            let mut theirs = Interrupt {
+                                flag: Some(flag),
+                                ..Interrupt::default()
+                            };
+                            run_parts(chunk, observed, goal, budget, time, &mut theirs)
+                        })
+                    })
                     .collect();
-                let mut all = Vec::new();
+                let mut all = run_parts(first, observed, goal, budget, time, &mut own)?;
                 for h in handles {
                     all.extend(h.join().expect("a regression part panicked")?);
                 }
@@ -207,6 +237,7 @@ fn run_parts(
     goal: &[Option<f64>],
     budget: Budget,
     time: Option<f64>,
+    interrupt: &mut Interrupt<'_>,
 ) -> Result<Vec<StepResult>> {
     let start = Instant::now();
     let n = parts.len();
@@ -220,7 +251,7 @@ fn run_parts(
             iterations: budget.iterations,
             time: share,
         };
-        out.push(part.step_with(observed, goal, b)?);
+        out.push(part.step_until(observed, goal, b, interrupt)?);
     }
     Ok(out)
 }
@@ -305,6 +336,36 @@ mod tests {
             r.step(&OBS, &GOAL).unwrap();
         }
         assert!(r.parts[0].latent_of(0).iter().any(|&v| v != 0.0));
+    }
+
+    #[test]
+    fn a_poll_that_asks_ends_every_part_early() {
+        let net = net();
+        for threads in [1, 2] {
+            let cfg = RegressConfig {
+                iterations: 1_000_000,
+                ..config(PART_SAMPLES + 4, threads)
+            };
+            let mut r = Regressor::new(&net, cfg).unwrap();
+            let polls = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+            let seen = polls.clone();
+            r.set_poll(Some(Box::new(move || {
+                seen.fetch_add(1, std::sync::atomic::Ordering::Relaxed) >= 1 // asks at its 2nd poll
+            })));
+            let t0 = Instant::now();
+            let res = r.step(&OBS, &GOAL).unwrap();
+            assert!(t0.elapsed().as_secs_f64() < 5.0, "threads {threads}");
+            assert!(res.iterations < 1_000_000 && res.samples == PART_SAMPLES + 4);
+            assert!(res.free_energy.iter().all(|f| f.is_finite()));
+            assert_eq!(polls.load(std::sync::atomic::Ordering::Relaxed), 2);
+            // without a poll the call runs its iterations
+            r.set_poll(None);
+            let short = Budget {
+                iterations: Some(7),
+                time: None,
+            };
+            assert_eq!(r.step_with(&OBS, &GOAL, short).unwrap().iterations, 7);
+        }
     }
 
     #[test]
