@@ -246,6 +246,13 @@ def test_bad_inputs_raise_named_errors(tmp_path):
         net.train([["a"]], epochs=1)
     with pytest.raises(FileNotFoundError):
         Network.load(tmp_path / "missing.tgl")
+    good = tmp_path / "good.tgl"
+    net.save(good)
+    raw = bytearray(good.read_bytes())
+    raw[-3] ^= 0x10  # one bit of the last tensor's data
+    (tmp_path / "flipped.tgl").write_bytes(bytes(raw))
+    with pytest.raises(tglean_rs.CheckpointError, match="damaged"):
+        Network.load(tmp_path / "flipped.tgl")
     (tmp_path / "junk.tgl").write_bytes(b"\x10\x00\x00\x00\x00\x00\x00\x00{not json}" + bytes(40))
     with pytest.raises(tglean_rs.CheckpointError):
         Network.load(tmp_path / "junk.tgl")

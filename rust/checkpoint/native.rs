@@ -1,6 +1,7 @@
 //! The project's own checkpoint: one safetensors file holding the weights (named per tensor),
 //! the trained posterior A per layer as (sequences, steps, z), the Adam state, and metadata
-//! (format version, package version, config as TOML, seed, epoch). Written atomically.
+//! (format version, package version, config as TOML, seed, epoch, and a CRC-32 of all of it:
+//! a damaged file is an error, not a network with other weights). Written atomically.
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -70,6 +71,13 @@ pub fn to_bytes_with(net: &Network, optimizer: bool) -> Result<Vec<u8>> {
             owned.push((name.to_string(), vec![v.len()], bytes(v)));
         }
     }
+    let crc = checksum(
+        &meta,
+        owned
+            .iter()
+            .map(|(n, sh, b)| (n.as_str(), sh.as_slice(), b.as_slice())),
+    );
+    meta.insert(CRC_KEY.to_string(), crc);
     let views: Vec<(String, TensorView)> = owned
         .iter()
         .map(|(n, s, b)| {
@@ -80,6 +88,36 @@ pub fn to_bytes_with(net: &Network, optimizer: bool) -> Result<Vec<u8>> {
         })
         .collect::<Result<_>>()?;
     safetensors::serialize(views, Some(meta)).map_err(st_err)
+}
+
+/// The metadata key of the checksum.
+const CRC_KEY: &str = "crc32";
+
+/// CRC-32 over the metadata (but the checksum) and every tensor's name, shape and bytes, each
+/// in name order, so that it does not depend on how the file lays them out.
+fn checksum<'a>(
+    meta: &HashMap<String, String>,
+    tensors: impl Iterator<Item = (&'a str, &'a [usize], &'a [u8])>,
+) -> String {
+    let mut h = crc32fast::Hasher::new();
+    let mut keys: Vec<_> = meta.keys().filter(|k| *k != CRC_KEY).collect();
+    keys.sort();
+    for k in keys {
+        h.update(k.as_bytes());
+        h.update(&[0]);
+        h.update(meta[k].as_bytes());
+        h.update(&[0]);
+    }
+    let mut ts: Vec<_> = tensors.collect();
+    ts.sort_by_key(|t| t.0);
+    for (name, shape, data) in ts {
+        h.update(name.as_bytes());
+        for d in shape {
+            h.update(&(*d as u64).to_le_bytes());
+        }
+        h.update(data);
+    }
+    format!("{:08x}", h.finalize())
 }
 
 fn st_err(e: safetensors::SafeTensorError) -> Error {
@@ -132,8 +170,22 @@ pub fn from_bytes(data: &[u8]) -> Result<Network> {
             .parse()
             .map_err(|_| bad(format!("metadata {k} is not a number")))
     };
-    let config = NetworkConfig::from_toml_str(get("config")?)?;
     let st = SafeTensors::deserialize(data).map_err(|e| bad(e.to_string()))?;
+    if let Some(want) = meta.get(CRC_KEY) {
+        let tensors = st.tensors();
+        let got = checksum(
+            &meta,
+            tensors
+                .iter()
+                .map(|(n, t)| (n.as_str(), t.shape(), t.data())),
+        );
+        if &got != want {
+            return Err(bad(format!(
+                "damaged: its checksum is {got}, the file records {want}"
+            )));
+        }
+    }
+    let config = NetworkConfig::from_toml_str(get("config")?)?;
     let tensor = |name: &str, shape: &[usize]| -> Result<Vec<f32>> {
         let t = st
             .tensor(name)
@@ -188,4 +240,70 @@ pub fn from_bytes(data: &[u8]) -> Result<Network> {
         });
     }
     Ok(net)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::NetworkConfig;
+
+    fn bytes_of_a_net() -> (Network, Vec<u8>) {
+        let net = Network::new(NetworkConfig::two_layers([6, 4], [2, 2], 0.01), 3).unwrap();
+        let b = to_bytes(&net).unwrap();
+        (net, b)
+    }
+
+    #[test]
+    fn a_damaged_byte_anywhere_is_an_error() {
+        let (net, good) = bytes_of_a_net();
+        assert_eq!(from_bytes(&good).unwrap().weights, net.weights);
+        // the last byte (tensor data) and a digit of the seed in the header's metadata
+        let mut tail = good.clone();
+        *tail.last_mut().unwrap() ^= 0x01;
+        let err = from_bytes(&tail).unwrap_err().to_string();
+        assert!(err.contains("damaged: its checksum is"), "{err}");
+        let header_len = u64::from_le_bytes(good[..8].try_into().unwrap()) as usize;
+        let header = std::str::from_utf8(&good[8..8 + header_len]).unwrap();
+        let at = 8 + header.find("\"seed\":\"3\"").unwrap() + "\"seed\":\"".len();
+        let mut seed = good.clone();
+        seed[at] = b'4';
+        assert!(from_bytes(&seed)
+            .unwrap_err()
+            .to_string()
+            .contains("damaged"));
+    }
+
+    #[test]
+    fn a_checkpoint_without_a_checksum_still_loads() {
+        // as written before checksums: the same layout, no crc32 key
+        let (net, _) = bytes_of_a_net();
+        let mut meta = HashMap::new();
+        for (k, v) in [
+            ("format", FORMAT.to_string()),
+            ("format_version", FORMAT_VERSION.to_string()),
+            ("package_version", crate::VERSION.to_string()),
+            ("config", net.config.to_toml()),
+            ("seed", net.seed.to_string()),
+            ("epoch", net.epoch.to_string()),
+        ] {
+            meta.insert(k.to_string(), v);
+        }
+        let owned: Vec<_> = net
+            .arch
+            .tensors()
+            .into_iter()
+            .map(|(n, r, s)| (n, s, bytes(&net.weights[r])))
+            .collect();
+        let views: Vec<_> = owned
+            .iter()
+            .map(|(n, s, b)| {
+                (
+                    n.clone(),
+                    TensorView::new(Dtype::F32, s.clone(), b).unwrap(),
+                )
+            })
+            .collect();
+        let old = safetensors::serialize(views, Some(meta)).unwrap();
+        assert_eq!(from_bytes(&old).unwrap().weights, net.weights);
+    }
 }
