@@ -168,6 +168,12 @@ class Planner:
     def observed(self) -> int: ...
 
 class GoalInferencer:
+    """Online goal inference from observed sensory dims only: ``step(observation)`` appends one
+    observation and returns the inferred goal; ``run(observations)`` does a whole recorded
+    trajectory from a fresh episode; ``reset()`` starts a new episode (A = 0, the seed's
+    noise). ``samples`` posterior samples, the lowest-free-energy one reported; ``restarts``
+    of them (the previous step's worst) re-initialised at each step."""
+
     def __init__(
         self,
         network: Network,

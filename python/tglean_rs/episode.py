@@ -22,34 +22,42 @@ class Episode:
 
     @property
     def goal_x(self) -> np.ndarray:
+        """Each call's expected goal x at its current row."""
         return np.array([r.goal_x for r in self.results])
 
     @property
     def categories(self) -> List[Optional[str]]:
+        """Each call's expected category ("reach", "cw", "ccw")."""
         return [r.category for r in self.results]
 
     @property
     def distal_steps(self) -> np.ndarray:
+        """Each call's accepted distal step (1-based global step; NaN: none yet)."""
         return np.array([np.nan if r.distal_step is None else r.distal_step for r in self.results])
 
     @property
     def evidence_fe(self) -> np.ndarray:
+        """Each call's evidence free energy (past rows) of the executed sample."""
         return np.array([r.evidence_fe for r in self.results])
 
     @property
     def expected_fe(self) -> np.ndarray:
+        """Each call's expected free energy (future rows) of the executed sample."""
         return np.array([r.expected_fe for r in self.results])
 
     @property
     def free_energy(self) -> np.ndarray:
+        """Each call's F_plan of the executed sample."""
         return np.array([r.free_energy for r in self.results])
 
     @property
     def plans(self) -> np.ndarray:
+        """Each call's decoded window of the executed sample: (calls, W, dims)."""
         return np.stack([r.plan for r in self.results])
 
     @property
     def final_position(self) -> np.ndarray:
+        """Where the agent ended, (x, y)."""
         return self.positions[-1]
 
 

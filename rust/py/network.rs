@@ -64,34 +64,42 @@ impl PyNetworkConfig {
         self.inner.to_toml()
     }
 
+    /// Deterministic units per layer, bottom first.
     #[getter]
     fn d(&self) -> Vec<usize> {
         self.inner.layers.d.clone()
     }
+    /// Stochastic (z) units per layer, bottom first.
     #[getter]
     fn z(&self) -> Vec<usize> {
         self.inner.layers.z.clone()
     }
+    /// Time constants per layer, bottom first.
     #[getter]
     fn tau(&self) -> Vec<f64> {
         self.inner.layers.tau.clone()
     }
+    /// Meta-priors per layer (the KL weights from t = 2), bottom first.
     #[getter]
     fn w(&self) -> Vec<f64> {
         self.inner.layers.w.clone()
     }
+    /// The meta-prior at the first step.
     #[getter]
     fn w1(&self) -> f64 {
         self.inner.layers.w1
     }
+    /// Raw output dims.
     #[getter]
     fn dims(&self) -> usize {
         self.inner.output.dims
     }
+    /// Softmax bins per raw dim.
     #[getter]
     fn bins(&self) -> usize {
         self.inner.output.bins
     }
+    /// (raw_min, raw_max): the range the softmax coding covers.
     #[getter]
     fn raw_range(&self) -> (f64, f64) {
         (self.inner.output.raw_min, self.inner.output.raw_max)
@@ -418,20 +426,24 @@ impl PyNetwork {
             .collect()
     }
 
+    /// The network's configuration.
     #[getter]
     fn config(&self) -> PyNetworkConfig {
         PyNetworkConfig {
             inner: self.inner.config.clone(),
         }
     }
+    /// Training epochs run so far (over every `train` call and resume).
     #[getter]
     fn epoch(&self) -> u64 {
         self.inner.epoch
     }
+    /// The seed of its initial weights and training noise.
     #[getter]
     fn seed(&self) -> u64 {
         self.inner.seed
     }
+    /// Weights and biases.
     #[getter]
     fn n_params(&self) -> usize {
         self.inner.arch.n_params

@@ -54,44 +54,55 @@ pub struct PyStepResult {
     /// Index of the sample whose plan is returned: the lowest free energy (a committed
     /// planner's first call chooses its sample so; later calls hold only that one, index 0).
     best: usize,
-    /// F_plan of sample `best` and of every sample.
+    /// F_plan of sample `best` (eq. 12: evidence + expected FE).
     free_energy: f64,
+    /// F_plan of every sample (samples,).
     free_energies: Py<PyArrayDyn<f64>>,
-    /// Evidence FE (past rows) and expected FE (future rows) of sample `best`, their
-    /// reconstruction parts and per-layer complexity (layers,).
+    /// Evidence FE of sample `best`: the past (observed) rows' reconstruction + complexity.
     evidence_fe: f64,
+    /// Expected FE of sample `best`: the future rows' goal reconstruction + complexity.
     expected_fe: f64,
+    /// The reconstruction part of `evidence_fe`.
     evidence_rec: f64,
+    /// The reconstruction part of `expected_fe`.
     expected_rec: f64,
+    /// The per-layer complexity part of `evidence_fe` (layers,).
     evidence_kl: Py<PyArrayDyn<f64>>,
+    /// The per-layer complexity part of `expected_fe` (layers,).
     expected_kl: Py<PyArrayDyn<f64>>,
     /// KL[q || N(0, 1)] per layer and window row (layers, W).
     z_info: Py<PyArrayDyn<f64>>,
-    /// Distal probability per window row (W,), the accepted distal step (1-based global step or
-    /// None) and whether the stop rule fires.
+    /// Distal probability per window row (W,), None without a marker dim.
     distal_p: Option<Py<PyArrayDyn<f64>>>,
+    /// The accepted distal-step estimate (1-based global step), or None.
     distal_step: Option<f64>,
+    /// Whether the stop rule fires: the current step has reached the distal step.
     stop: bool,
     /// TTM gamma of sample `best`.
     gamma: f64,
     /// Expected goal per window row (W, goal dims).
     expected_goal: Py<PyArrayDyn<f64>>,
-    /// The expected goal at the current row: goal x, category ("reach", "cw", "ccw") and its
-    /// confidence (soft assignment to the three category values), Experiment 1's goal layout.
+    /// The expected goal x at the current row (Experiment 1's goal layout).
     goal_x: f64,
+    /// The expected category at the current row: "reach", "cw" or "ccw".
     category: Option<String>,
+    /// The soft assignment of the expected category value to `category` (0-1).
     category_confidence: f64,
+    /// The soft assignment to (reach, cw, ccw).
     category_probs: Option<Py<PyArrayDyn<f64>>>,
     /// The sensory prediction of the next step (the motor target; from the smoothed rows when
     /// plan smoothing is on), or None at the window's end.
     next_sensory: Option<Py<PyArrayDyn<f64>>>,
     /// With plan smoothing on: the blended next rows (up to 5, dims), else None.
     smoothed: Option<Py<PyArrayDyn<f64>>>,
-    /// Optimisation iterations this call ran (fewer than asked when the time budget ran out).
+    /// Optimisation iterations this call ran (fewer than asked when the time budget ran out
+    /// or Ctrl-C ended it).
     iterations: usize,
-    /// Window bookkeeping: first row's global index, observed rows, current 1-based step.
+    /// Global index (0-based) of the window's first row.
     window_start: usize,
+    /// Observed rows at the front of the window.
     past: usize,
+    /// Observations so far: the current row's 1-based global step.
     current: usize,
 }
 
@@ -360,18 +371,22 @@ impl PyPlanner {
         self.inner.reset()
     }
 
+    /// The raw dims an observation gives, in its order.
     #[getter]
     fn sensory_dims(&self) -> Vec<usize> {
         self.inner.roles.sensory.clone()
     }
+    /// The raw dims a goal gives, in its order.
     #[getter]
     fn goal_dims(&self) -> Vec<usize> {
         self.inner.roles.goal.clone()
     }
+    /// Window length W.
     #[getter]
     fn window(&self) -> usize {
         self.inner.engine.cfg().window
     }
+    /// Whether results carry the smoothed plan (`smoothed`).
     #[getter]
     fn smooth(&self) -> bool {
         self.inner.smoother.is_some()
@@ -381,6 +396,7 @@ impl PyPlanner {
     fn commit(&self) -> bool {
         self.inner.commitment.is_some()
     }
+    /// Whether plans and goals are decoded through the inverse of the expectation's bias.
     #[getter]
     fn calibrated_decode(&self) -> bool {
         self.inner.engine.cfg().calibrated_decode
@@ -391,6 +407,7 @@ impl PyPlanner {
     fn dim_weights(&self) -> Option<Vec<f64>> {
         self.inner.engine.cfg().dim_weights.clone()
     }
+    /// Observations taken in this episode.
     #[getter]
     fn observed(&self) -> usize {
         self.inner.engine.observed()
@@ -514,14 +531,17 @@ impl PyGoalInferencer {
         Ok(out)
     }
 
+    /// Starts a new episode (empty window, A = 0, the seed's noise).
     fn reset(&mut self) {
         self.inner.reset()
     }
 
+    /// The raw dims an observation gives, in its order.
     #[getter]
     fn observed_dims(&self) -> Vec<usize> {
         self.inner.roles.inferred_from.clone()
     }
+    /// Whether plans and goals are decoded through the inverse of the expectation's bias.
     #[getter]
     fn calibrated_decode(&self) -> bool {
         self.inner.engine.cfg().calibrated_decode
