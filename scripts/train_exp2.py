@@ -31,32 +31,13 @@ import numpy as np
 
 
 def strip_checkpoint(src: str, dst: str) -> dict:
-    """Writes a copy of checkpoint ``src`` (a safetensors file) without the per-sequence posterior
-    A and the Adam state: the weights and config only, enough for planning and inference (the
-    file to ship). Returns {"bytes_in", "bytes_out", "tensors"}."""
-    import struct
+    """Writes a copy of checkpoint ``src`` without the per-sequence posterior A and the Adam
+    state: the weights and config only, enough for planning and inference (the file to ship).
+    Returns {"bytes_in", "bytes_out"}."""
+    import tglean_rs
 
-    with open(src, "rb") as f:
-        blob = f.read()
-    (n,) = struct.unpack("<Q", blob[:8])
-    header = json.loads(blob[8:8 + n])
-    data = blob[8 + n:]
-    meta = {k: v for k, v in header.pop("__metadata__", {}).items()
-            if not (k.startswith("posterior_") or k.startswith("adam_"))}
-    keep = [k for k in header if not (".A_" in k or k.startswith("adam."))]
-    out_header, chunks, off = {"__metadata__": meta}, [], 0
-    for k in sorted(keep, key=lambda k: header[k]["data_offsets"][0]):
-        a, b = header[k]["data_offsets"]
-        chunks.append(data[a:b])
-        out_header[k] = {"dtype": header[k]["dtype"], "shape": header[k]["shape"], "data_offsets": [off, off + b - a]}
-        off += b - a
-    hb = json.dumps(out_header, separators=(",", ":")).encode()
-    hb += b" " * (-len(hb) % 8)
-    tmp = dst + ".tmp"
-    with open(tmp, "wb") as f:
-        f.write(struct.pack("<Q", len(hb)) + hb + b"".join(chunks))
-    os.replace(tmp, dst)
-    return {"bytes_in": len(blob), "bytes_out": 8 + len(hb) + off, "tensors": len(keep)}
+    tglean_rs.Network.load(src).save(dst, optimizer=False, posterior=False)
+    return {"bytes_in": os.path.getsize(src), "bytes_out": os.path.getsize(dst)}
 
 
 def main(argv=None) -> int:

@@ -208,6 +208,44 @@ def test_cli_refuses_bad_numbers_in_one_line(tmp_path, capsys):
     assert "--config and --seed do not apply with --resume" in capsys.readouterr().err
 
 
+def test_ctrl_c_ends_parallel_jobs_on_worker_threads():
+    """Worker threads get no signals: common.parallel asks their calls to stop. Three jobs of
+    10^9 epochs (training) and of 10^7 iterations (planning) on 2 workers end within seconds."""
+    import textwrap
+
+    from conftest import run_interrupted
+
+    script = textwrap.dedent(
+        """
+        import signal, time
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        import numpy as np, tglean_rs
+        from tglean_rs.experiments import common
+        net = tglean_rs.shipped_network("exp1b")
+        def train(seed):
+            n = tglean_rs.Network(tglean_rs.NetworkConfig.experiment1(), seed=seed)
+            n.train(np.zeros((4, 30, 5)), epochs=10**9)
+        def plan(seed):
+            tglean_rs.Planner(net, iterations=10**7, seed=seed).step([-0.6747, 0.6403], [0.35, 1.0])
+        print("ready", flush=True)
+        for what, fn in (("train", train), ("plan", plan)):
+            t0 = time.perf_counter()
+            try:
+                common.parallel(fn, [(s,) for s in range(3)], n=2)
+            except KeyboardInterrupt:
+                print(what, "stopped after", round(time.perf_counter() - t0, 2), flush=True)
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+            if what == "train":
+                print("ready", flush=True)
+        """
+    )
+    code, out, err = run_interrupted(script, after=1.0, again=1.0)
+    lines = out.decode().splitlines()
+    assert code == 0 and len(lines) == 3, (out, err)
+    for line, what in ((lines[0], "train"), (lines[2], "plan")):
+        assert line.startswith(f"{what} stopped after") and float(line.split()[-1]) < 5.0, lines
+
+
 def test_route_classification():
     from tglean_rs.worlds import mobile2d
 

@@ -109,6 +109,31 @@ def test_checkpoint_round_trip_is_bit_exact(tmp_path):
     assert np.array_equal(g1["x"], g2["x"])
 
 
+def test_slimmer_checkpoints_load_and_keep_what_they_say(tmp_path):
+    """save(optimizer=False) keeps the weights and A, save(posterior=False) the weights only;
+    both are checksummed like a full one; the shipping scripts' strippers go through them."""
+    from tglean_rs.experiments.common import strip_optimizer
+
+    net = Network(small_config(), seed=4)
+    net.train(toy_data(), epochs=5)
+    full, no_adam, bare = tmp_path / "full.tgl", tmp_path / "no_adam.tgl", tmp_path / "bare.tgl"
+    net.save(full)
+    assert strip_optimizer(full, no_adam) < full.stat().st_size
+    net.save(bare, optimizer=False, posterior=False)
+    for f in (no_adam, bare):
+        back = Network.load(f)
+        assert back.epoch == 5 and all(np.array_equal(v, back.parameters()[k]) for k, v in net.parameters().items())
+        raw = bytearray(f.read_bytes())
+        raw[-1] ^= 0x01
+        f.write_bytes(bytes(raw))
+        with pytest.raises(tglean_rs.CheckpointError, match="damaged"):
+            Network.load(f)
+    assert np.array_equal(Network.load(full).latent()[0][0], net.latent()[0][0])
+    net.save(bare, optimizer=False, posterior=False)
+    with pytest.raises(ValueError, match="no trained posterior"):
+        Network.load(bare).latent()
+
+
 def test_resume_equals_uninterrupted(tmp_path):
     data = toy_data()
     straight = Network(small_config(), seed=11)

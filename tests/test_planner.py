@@ -132,6 +132,11 @@ def test_bad_planner_inputs():
         Planner(net, threads=0)
     with pytest.raises(ValueError, match="window 1000000000 x 16 samples needs"):
         Planner(net, window=10**9, samples=16)
+    with pytest.raises(ValueError, match="window 70 x 10000000 samples needs"):
+        Planner(net, samples=10**7)  # parts of 16 each fit; all of them do not
+    Planner(net, seed=2**64 - 1)  # every u64 seed
+    with pytest.raises(ValueError, match="seed = 18446744073709551616 must be at most"):
+        Planner(net, seed=2**64)
     for kw in ("iterations", "samples", "seed", "threads", "window"):
         with pytest.raises(ValueError, match=f"{kw} = -1 must be >= 0"):
             Planner(net, **{kw: -1})

@@ -19,7 +19,7 @@ def stub_tree():
 
 def test_stub_names_match_module():
     classes, funcs = stub_tree()
-    exported = {n for n in dir(_core) if not n.startswith("_")}
+    exported = {n for n in dir(_core) if not n.startswith("__")}  # private helpers (_request_stop) too
     stubbed = set(classes) | funcs
     assert exported - stubbed == set(), f"missing from _core.pyi: {exported - stubbed}"
     assert stubbed - exported == set(), f"in _core.pyi but not exported: {stubbed - exported}"

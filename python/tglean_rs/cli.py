@@ -74,6 +74,8 @@ def _train(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
 
+    import numpy as np
+
     from tglean_rs import Network, NetworkConfig
 
     if args.resume and (args.config or args.seed is not None):
@@ -92,7 +94,9 @@ def _train(args: argparse.Namespace) -> int:
         curve = net.train(data, epochs=args.epochs, progress=not args.quiet, checkpoint=args.out,
                           save_every=args.save_every)
     except KeyboardInterrupt as stop:
-        curve, interrupted = stop.curve, True
+        # the core's interrupt carries the epochs that ran; one raised before it started has none
+        curve = getattr(stop, "curve", None) or {"epoch": [], "rec_err": [], "kld": np.zeros((0, 1))}
+        interrupted = True
     dt = time.perf_counter() - t0
     if not interrupted:
         net.save(args.out)
@@ -102,8 +106,6 @@ def _train(args: argparse.Namespace) -> int:
     print(f"{what} {n} epochs on {args.data} {tuple(data.shape)} in {dt:.1f} s "
           f"({1e3 * dt / max(n, 1):.2f} ms/epoch; now at epoch {net.epoch}); {final}; wrote {args.out}")
     if args.curve:
-        import numpy as np
-
         np.savetxt(args.curve, np.column_stack([curve["epoch"], curve["rec_err"], curve["kld"]]), delimiter=",",
                    header="epoch,rec_err," + ",".join(f"kld_layer{i + 1}" for i in range(curve["kld"].shape[1])),
                    comments="", fmt="%.6e")
@@ -474,13 +476,13 @@ def main(argv: Optional[List[str]] = None) -> int:
         mod = importlib.import_module(f"tglean_rs.experiments.{argv[0]}")
         try:
             return int(mod.main(argv[1:]) or 0)
-        except (ValueError, ModuleNotFoundError, FileNotFoundError) as err:
+        except (ValueError, ModuleNotFoundError, OSError) as err:
             print(f"tglean: error: {err}", file=sys.stderr)
             return 2
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ValueError, ModuleNotFoundError, FileNotFoundError) as err:  # the core's errors; a missing extra or file
+    except (ValueError, ModuleNotFoundError, OSError) as err:  # the core's errors; a missing extra; files
         print(f"tglean: error: {err}", file=sys.stderr)
         return 2
 

@@ -32,12 +32,13 @@ fn floats(b: &[u8]) -> Vec<f32> {
 
 /// Serialises a network to checkpoint bytes (with its optimiser state when it has one).
 pub fn to_bytes(net: &Network) -> Result<Vec<u8>> {
-    to_bytes_with(net, true)
+    to_bytes_with(net, true, true)
 }
 
 /// Serialises a network; `optimizer = false` leaves the Adam state out (a smaller file for
-/// shipping or planning; training resumes from it with fresh moments).
-pub fn to_bytes_with(net: &Network, optimizer: bool) -> Result<Vec<u8>> {
+/// shipping or planning; training resumes from it with fresh moments), `posterior = false`
+/// the trained A too (weights and config only: enough to plan and infer, not to resume).
+pub fn to_bytes_with(net: &Network, optimizer: bool, posterior: bool) -> Result<Vec<u8>> {
     let mut owned: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::new();
     for (name, range, shape) in net.arch.tensors() {
         owned.push((name, shape, bytes(&net.weights[range])));
@@ -49,7 +50,7 @@ pub fn to_bytes_with(net: &Network, optimizer: bool) -> Result<Vec<u8>> {
     meta.insert("config".to_string(), net.config.to_toml());
     meta.insert("seed".to_string(), net.seed.to_string());
     meta.insert("epoch".to_string(), net.epoch.to_string());
-    if let Some(p) = &net.posterior {
+    if let Some(p) = net.posterior.as_ref().filter(|_| posterior) {
         meta.insert("posterior_sequences".to_string(), p.n_seq.to_string());
         meta.insert("posterior_steps".to_string(), p.steps.to_string());
         for l in 0..net.arch.n_layers() {
@@ -59,7 +60,8 @@ pub fn to_bytes_with(net: &Network, optimizer: bool) -> Result<Vec<u8>> {
             owned.push((format!("layer{}.A_sigma", l + 1), shape, bytes(&sg)));
         }
     }
-    if let Some(ts) = net.train_state.as_ref().filter(|_| optimizer) {
+    // Adam's latent moments belong to the A they train: without A, no optimiser state.
+    if let Some(ts) = net.train_state.as_ref().filter(|_| optimizer && posterior) {
         meta.insert("adam_weights_t".to_string(), ts.adam_w.t.to_string());
         meta.insert("adam_latent_t".to_string(), ts.adam_a.t.to_string());
         for (name, v) in [
@@ -129,9 +131,9 @@ pub fn save(net: &Network, path: &Path) -> Result<()> {
     write_atomic(path, &to_bytes(net)?)
 }
 
-/// [`save`] with or without the optimiser state.
-pub fn save_with(net: &Network, path: &Path, optimizer: bool) -> Result<()> {
-    write_atomic(path, &to_bytes_with(net, optimizer)?)
+/// [`save`] with or without the optimiser state and the trained A ([`to_bytes_with`]).
+pub fn save_with(net: &Network, path: &Path, optimizer: bool, posterior: bool) -> Result<()> {
+    write_atomic(path, &to_bytes_with(net, optimizer, posterior)?)
 }
 
 /// Reads a checkpoint written by [`save`].

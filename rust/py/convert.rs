@@ -60,15 +60,23 @@ pub fn dict(py: Python<'_>) -> Bound<'_, PyDict> {
     PyDict::new(py)
 }
 
-/// A count or seed from Python (an int >= 0). The bindings take these as i64: a negative one is
-/// then a ValueError naming `name`, where PyO3's conversion to an unsigned type raises an
-/// OverflowError that names nothing.
-pub fn nonneg(name: &str, v: i64) -> PyResult<usize> {
-    usize::try_from(v)
-        .map_err(|_| to_py(Error::InvalidArgument(format!("{name} = {v} must be >= 0"))))
+/// A count or seed from Python (an int >= 0). The bindings take these as i128: a negative or
+/// too large one is then a ValueError naming `name`, where PyO3's conversion to an unsigned
+/// type raises an OverflowError that names nothing.
+pub fn nonneg(name: &str, v: i128) -> PyResult<usize> {
+    usize::try_from(v).map_err(|_| out_of_range(name, v, usize::MAX as u128))
 }
 
-/// [`nonneg`] as u64 (seeds, epochs).
-pub fn nonneg_u64(name: &str, v: i64) -> PyResult<u64> {
-    nonneg(name, v).map(|v| v as u64)
+/// [`nonneg`] as u64 (seeds, epochs: up to 2^64 - 1).
+pub fn nonneg_u64(name: &str, v: i128) -> PyResult<u64> {
+    u64::try_from(v).map_err(|_| out_of_range(name, v, u64::MAX as u128))
+}
+
+fn out_of_range(name: &str, v: i128, max: u128) -> PyErr {
+    let why = if v < 0 {
+        "must be >= 0".to_string()
+    } else {
+        format!("must be at most {max}")
+    };
+    to_py(Error::InvalidArgument(format!("{name} = {v} {why}")))
 }

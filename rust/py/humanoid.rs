@@ -42,7 +42,7 @@ impl PyHumanoidWorld {
         object_xy: Vec<f64>,
         goal: Option<f64>,
         tracking_noise: f64,
-        noise_seed: i64,
+        noise_seed: i128,
     ) -> PyResult<Self> {
         let noise_seed = nonneg_u64("noise_seed", noise_seed)?;
         if !tracking_noise.is_finite() || tracking_noise < 0.0 {
@@ -177,10 +177,10 @@ fn humanoid_teach<'py>(
 #[pyo3(signature = (seed=0, n_place=120, n_swing=80, threads=2, tracking_noise=0.0))]
 fn humanoid_dataset<'py>(
     py: Python<'py>,
-    seed: i64,
-    n_place: i64,
-    n_swing: i64,
-    threads: i64,
+    seed: i128,
+    n_place: i128,
+    n_swing: i128,
+    threads: i128,
     tracking_noise: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
     let seed = nonneg_u64("seed", seed)?;

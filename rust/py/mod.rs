@@ -6,6 +6,7 @@ use pyo3::prelude::*;
 mod convert;
 mod errors;
 mod humanoid;
+mod interrupt;
 mod network;
 mod regress;
 mod world2d;
@@ -14,6 +15,8 @@ mod world2d;
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", crate::VERSION)?;
+    interrupt::init();
+    interrupt::register(m)?;
     errors::register(m)?;
     network::register(m)?;
     regress::register(m)?;

@@ -10,6 +10,7 @@ use pyo3::types::{IntoPyDict, PyDict};
 
 use super::convert::{array_f32, array_f64, dict, f64_array, nonneg, nonneg_u64};
 use super::errors::{to_py, IntoPy};
+use super::interrupt;
 use crate::checkpoint::{self, libpvrnn};
 use crate::config::NetworkConfig;
 use crate::error::Error;
@@ -199,11 +200,11 @@ impl TrainObserver {
             return Control::Continue;
         }
         self.last_poll = Instant::now();
+        if let Some(e) = interrupt::pending() {
+            self.interrupted = Some(e);
+            return Control::Stop;
+        }
         Python::attach(|py| {
-            if let Err(e) = py.check_signals() {
-                self.interrupted = Some(e);
-                return Control::Stop;
-            }
             self.update_bar(py);
             if due_callback {
                 if let Some(cb) = &self.callback {
@@ -256,7 +257,7 @@ impl PyNetwork {
     /// A freshly initialised network (Glorot-normal weights, zero biases).
     #[new]
     #[pyo3(signature = (config, seed = 0))]
-    fn new(config: &PyNetworkConfig, seed: i64) -> PyResult<Self> {
+    fn new(config: &PyNetworkConfig, seed: i128) -> PyResult<Self> {
         let seed = nonneg_u64("seed", seed)?;
         Ok(Self {
             inner: Network::new(config.inner.clone(), seed).py_err()?,
@@ -274,13 +275,21 @@ impl PyNetwork {
         })
     }
 
-    /// Writes the checkpoint (config, weights, A, optimiser state, epoch, seed, version)
-    /// atomically: a crash mid-save leaves the previous file intact. `optimizer=False` leaves
-    /// the Adam state out (a third of the size; further training restarts its moments).
-    #[pyo3(signature = (path, optimizer = true))]
-    fn save(&self, py: Python<'_>, path: PathBuf, optimizer: bool) -> PyResult<()> {
+    /// Writes the checkpoint (config, weights, A, optimiser state, epoch, seed, version, and a
+    /// CRC-32 of it all) atomically: a crash mid-save leaves the previous file intact.
+    /// `optimizer=False` leaves the Adam state out (a third of the size; further training
+    /// restarts its moments); `posterior=False` the trained A as well (weights and config only:
+    /// enough to plan and infer, the file to ship).
+    #[pyo3(signature = (path, optimizer = true, posterior = true))]
+    fn save(
+        &self,
+        py: Python<'_>,
+        path: PathBuf,
+        optimizer: bool,
+        posterior: bool,
+    ) -> PyResult<()> {
         let net = &self.inner;
-        py.detach(|| checkpoint::native::save_with(net, &path, optimizer))
+        py.detach(|| checkpoint::native::save_with(net, &path, optimizer, posterior))
             .py_err()
     }
 
@@ -306,12 +315,12 @@ impl PyNetwork {
         &mut self,
         py: Python<'py>,
         data: &Bound<'py, PyAny>,
-        epochs: Option<i64>,
+        epochs: Option<i128>,
         callback: Option<Py<PyAny>>,
-        callback_every: i64,
+        callback_every: i128,
         progress: bool,
         checkpoint: Option<PathBuf>,
-        save_every: i64,
+        save_every: i128,
     ) -> PyResult<Bound<'py, PyDict>> {
         let epochs = epochs.map(|v| nonneg_u64("epochs", v)).transpose()?;
         let callback_every = nonneg_u64("callback_every", callback_every)?;
@@ -371,7 +380,7 @@ impl PyNetwork {
         &self,
         py: Python<'py>,
         eps_scale: f64,
-        seed: i64,
+        seed: i128,
     ) -> PyResult<Bound<'py, PyDict>> {
         let seed = nonneg_u64("seed", seed)?;
         let net = &self.inner;
@@ -387,10 +396,10 @@ impl PyNetwork {
     fn prior<'py>(
         &self,
         py: Python<'py>,
-        steps: i64,
+        steps: i128,
         eps_scale: f64,
-        seed: i64,
-        samples: i64,
+        seed: i128,
+        samples: i128,
     ) -> PyResult<Bound<'py, PyDict>> {
         let steps = nonneg("steps", steps)?;
         let seed = nonneg_u64("seed", seed)?;

@@ -8,6 +8,7 @@ use pyo3::prelude::*;
 
 use super::convert::{array_f64, f64_array, nonneg, nonneg_u64};
 use super::errors::{to_py, IntoPy};
+use super::interrupt;
 use super::network::PyNetwork;
 use crate::error::Error;
 use crate::pvrnn::adam::AdamConfig;
@@ -17,19 +18,18 @@ use crate::regress::{Budget, RegressConfig, Regressor};
 /// Where a call's Ctrl-C lands: the KeyboardInterrupt that ended it early, raised after it.
 type Interrupted = Arc<Mutex<Option<PyErr>>>;
 
-/// Makes `engine`'s calls poll for Ctrl-C (about every 0.1 s, on the calling thread): one then
-/// ends after its current iteration, its error kept in the returned slot ([`raise_if_set`]).
+/// Makes `engine`'s calls poll for Ctrl-C (about every 0.1 s, on the calling thread; see
+/// [`interrupt::pending`]): one then ends after its current iteration, its error kept in the
+/// returned slot ([`raise_if_set`]).
 fn poll_signals(engine: &mut Regressor) -> Interrupted {
     let slot: Interrupted = Arc::default();
     let set = slot.clone();
-    engine.set_poll(Some(Box::new(move || {
-        Python::attach(|py| match py.check_signals() {
-            Ok(()) => false,
-            Err(e) => {
-                *set.lock().expect("not poisoned") = Some(e);
-                true
-            }
-        })
+    engine.set_poll(Some(Box::new(move || match interrupt::pending() {
+        None => false,
+        Some(e) => {
+            *set.lock().expect("not poisoned") = Some(e);
+            true
+        }
     })));
     slot
 }
@@ -95,8 +95,7 @@ pub struct PyStepResult {
     next_sensory: Option<Py<PyArrayDyn<f64>>>,
     /// With plan smoothing on: the blended next rows (up to 5, dims), else None.
     smoothed: Option<Py<PyArrayDyn<f64>>>,
-    /// Optimisation iterations this call ran (fewer than asked when the time budget ran out
-    /// or Ctrl-C ended it).
+    /// Optimisation iterations this call ran (fewer than asked when the time budget ran out).
     iterations: usize,
     /// Global index (0-based) of the window's first row.
     window_start: usize,
@@ -291,12 +290,12 @@ impl PyPlanner {
     #[allow(clippy::too_many_arguments)]
     fn new(
         network: &PyNetwork,
-        window: i64,
-        iterations: i64,
+        window: i128,
+        iterations: i128,
         lr: f64,
-        samples: i64,
+        samples: i128,
         ttm: f64,
-        seed: i64,
+        seed: i128,
         kappa: Option<f64>,
         distal_threshold: f64,
         sensory_dims: Option<Vec<usize>>,
@@ -307,7 +306,7 @@ impl PyPlanner {
         calibrated_decode: bool,
         dim_weights: Option<Vec<f64>>,
         prior_init: bool,
-        threads: i64,
+        threads: i128,
         commit: bool,
     ) -> PyResult<Self> {
         let window = nonneg("window", window)?;
@@ -342,15 +341,17 @@ impl PyPlanner {
 
     /// Appends `observation` (the sensory dims) and plans toward `goal` (the goal dims, e.g.
     /// (goal x, category) in Experiment 1). `iterations` / `time_budget` (seconds) override the
-    /// planner's for this call. Releases the GIL while it optimises; Ctrl-C ends the call after
-    /// its current iteration (within about 0.1 s) with KeyboardInterrupt, the observation kept.
+    /// planner's for this call. Releases the GIL while it optimises; Ctrl-C (on the main thread)
+    /// ends the call after its current iteration (within about 0.1 s) with KeyboardInterrupt.
+    /// The planner has then taken the observation and kept the partly optimised window (a
+    /// committed planner its choice among the samples so far): `reset()` to start over.
     #[pyo3(signature = (observation, goal, iterations = None, time_budget = None))]
     fn step(
         &mut self,
         py: Python<'_>,
         observation: &Bound<'_, PyAny>,
         goal: &Bound<'_, PyAny>,
-        iterations: Option<i64>,
+        iterations: Option<i128>,
         time_budget: Option<f64>,
     ) -> PyResult<PyStepResult> {
         let iterations = iterations.map(|v| nonneg("iterations", v)).transpose()?;
@@ -430,11 +431,11 @@ impl PyGoalInferencer {
     #[allow(clippy::too_many_arguments)]
     fn new(
         network: &PyNetwork,
-        window: i64,
-        iterations: i64,
+        window: i128,
+        iterations: i128,
         lr: f64,
-        samples: i64,
-        seed: i64,
+        samples: i128,
+        seed: i128,
         kappa: Option<f64>,
         distal_threshold: f64,
         observed_dims: Option<Vec<usize>>,
@@ -443,8 +444,8 @@ impl PyGoalInferencer {
         time_budget: Option<f64>,
         calibrated_decode: bool,
         dim_weights: Option<Vec<f64>>,
-        restarts: i64,
-        threads: i64,
+        restarts: i128,
+        threads: i128,
     ) -> PyResult<Self> {
         let window = nonneg("window", window)?;
         let iterations = nonneg("iterations", iterations)?;
@@ -488,7 +489,7 @@ impl PyGoalInferencer {
         &mut self,
         py: Python<'_>,
         observation: &Bound<'_, PyAny>,
-        iterations: Option<i64>,
+        iterations: Option<i128>,
         time_budget: Option<f64>,
     ) -> PyResult<PyStepResult> {
         let iterations = iterations.map(|v| nonneg("iterations", v)).transpose()?;

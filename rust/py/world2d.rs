@@ -145,7 +145,7 @@ impl PyMobile2D {
 fn mobile2d_dataset<'py>(
     py: Python<'py>,
     name: &str,
-    seed: i64,
+    seed: i128,
 ) -> PyResult<Bound<'py, PyArray3<f64>>> {
     let seed = nonneg_u64("seed", seed)?;
     let d = dataset(name, seed).py_err()?;

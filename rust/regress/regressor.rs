@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use super::engine::{Budget, Interrupt, RegressConfig, StepResult, WindowEngine, PART_SAMPLES};
 use crate::error::Result;
-use crate::pvrnn::Network;
+use crate::pvrnn::{Network, Tape};
 
 /// A regression engine over a trained network (weights frozen), for `cfg.samples` samples.
 pub struct Regressor {
@@ -37,6 +37,9 @@ const NARROWED_STREAM: u64 = 1 << 32;
 impl Regressor {
     pub fn new(net: &Network, cfg: RegressConfig) -> Result<Self> {
         cfg.validate(net.arch.dims)?;
+        // the parts' tapes together, before any is made (each part checks only its own)
+        let what = format!("window {} x {} samples", cfg.window, cfg.samples);
+        Tape::<f32>::check_size(&net.arch, cfg.window, cfg.samples, &what)?;
         let parts = part_sizes(cfg.samples)
             .into_iter()
             .enumerate()
@@ -155,10 +158,11 @@ impl Regressor {
         let time = budget.time.or(self.cfg.time_budget);
         let threads = self.cfg.threads.min(self.parts.len()).max(1);
         let flag = AtomicBool::new(false);
+        // The first poll comes a period in (the caller has just looked for signals itself).
         let mut own = Interrupt {
             flag: Some(&flag),
             poll: self.poll.as_deref_mut().map(|p| p as _),
-            last_poll: None,
+            last_poll: Some(Instant::now()),
         };
         let results = if threads == 1 {
             run_parts(&mut self.parts, observed, goal, budget, time, &mut own)

@@ -243,7 +243,8 @@ impl Mobile2D {
         let [x, y] = self.state.position;
         let (dx, dy) = (target[0] - x, target[1] - y);
         let dist = dx.hypot(dy);
-        let speed = dist.min(max_step);
+        // a move longer than the workspace ends at a wall anyway
+        let speed = dist.min(max_step).min(WORKSPACE);
         let heading = if dist > 0.0 {
             dx.atan2(dy)
         } else {
@@ -450,6 +451,10 @@ mod tests {
         assert!(w.step_heading(0.0, -0.01).is_err());
         assert!(w.step_toward([f64::NAN, 0.5], 0.025).is_err());
         assert!(w.step_toward([0.5, 0.5], f64::INFINITY).is_err());
+        assert!(
+            w.step_toward([3.0, 3.0], 5.0).is_ok(),
+            "a long step ends at the walls"
+        );
         assert!(w.reset([0.5, 0.5], 0.0).is_err());
         assert!(w.reset([-0.1, 0.5], 0.0).is_err());
         assert!(w.reset([0.5, f64::INFINITY], 0.0).is_err());

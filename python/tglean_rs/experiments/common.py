@@ -21,7 +21,7 @@ from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence
 import numpy as np
 
 import tglean_rs
-from tglean_rs import Network, NetworkConfig, Planner, run_episode, shipped
+from tglean_rs import Network, NetworkConfig, Planner, _core, run_episode, shipped
 from tglean_rs.worlds import Mobile2D
 from tglean_rs.worlds import mobile2d
 
@@ -203,14 +203,24 @@ def train_one(dataset: str, seed: int, epochs: int, path: Optional[Path] = None,
 
 def parallel(fn: Callable[..., Any], jobs: Iterable[tuple], n: Optional[int] = None) -> List[Any]:
     """Runs ``fn(*job)`` for every job over ``n`` threads (the core releases the GIL in
-    training and planning, so threads use the cores); results in job order."""
+    training and planning, so threads use the cores); results in job order. Ctrl-C ends the
+    running jobs' training or planning calls within about 0.1 s and raises KeyboardInterrupt."""
     jobs = list(jobs)
     n = n or workers()
     if n <= 1 or len(jobs) <= 1:
         return [fn(*j) for j in jobs]
     with ThreadPoolExecutor(max_workers=n) as ex:
         futs = [ex.submit(fn, *j) for j in jobs]
-        return [f.result() for f in futs]
+        try:
+            return [f.result() for f in futs]
+        except KeyboardInterrupt:
+            # Worker threads get no signals: ask their running calls to end, drop the queued.
+            _core._request_stop(True)
+            try:
+                ex.shutdown(wait=True, cancel_futures=True)
+            finally:
+                _core._request_stop(False)
+            raise
 
 
 def get_network(dataset: str, seed: int, epochs: int, cache: Optional[Path],
@@ -272,32 +282,7 @@ def log_to_stdout(quiet: bool = False) -> Callable[[str], None]:
 
 def strip_optimizer(src: Path, dst: Path) -> int:
     """Copies a checkpoint without its Adam state (the shipped files need only the weights and
-    the trained posterior A; training can continue from them with a fresh optimiser). The
-    checkpoint is a safetensors file: an 8-byte little-endian header length, a JSON header
-    (tensor name -> dtype/shape/offsets, and ``__metadata__``), then the tensor bytes. Returns
+    the trained posterior A; training can continue from them with a fresh optimiser). Returns
     the new size in bytes."""
-    import struct
-
-    raw = Path(src).read_bytes()
-    n = struct.unpack("<Q", raw[:8])[0]
-    header = json.loads(raw[8:8 + n])
-    body = raw[8 + n:]
-    meta = header.pop("__metadata__", {})
-    meta = {k: v for k, v in meta.items() if not k.startswith("adam_")}
-    keep = sorted(((k, v) for k, v in header.items() if not k.startswith("adam.")),
-                  key=lambda kv: kv[1]["data_offsets"][0])
-    out_header: Dict[str, Any] = {"__metadata__": meta}
-    chunks, off = [], 0
-    for k, v in keep:
-        a, b = v["data_offsets"]
-        chunks.append(body[a:b])
-        out_header[k] = {"dtype": v["dtype"], "shape": v["shape"], "data_offsets": [off, off + (b - a)]}
-        off += b - a
-    hb = json.dumps(out_header, separators=(",", ":")).encode()
-    hb += b" " * ((8 - len(hb) % 8) % 8)
-    data = struct.pack("<Q", len(hb)) + hb + b"".join(chunks)
-    tmp = Path(str(dst) + ".tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, dst)
-    Network.load(Path(dst))  # it must load
-    return len(data)
+    Network.load(Path(src)).save(Path(dst), optimizer=False)
+    return Path(dst).stat().st_size
