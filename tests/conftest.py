@@ -30,21 +30,22 @@ def data_dir() -> Path:
     return DATA
 
 
-def run_interrupted(script: str, after: float, again: Optional[float] = None):
+def run_interrupted(script: str, after: float, again: Optional[float] = None,
+                    third: Optional[float] = None):
     """Runs ``script`` in a child Python and sends it SIGINT ``after`` seconds after it prints
-    "ready"; with ``again``, once more that many seconds after it prints "ready" a second
-    time. Returns (exit code, stdout, stderr)."""
+    "ready"; with ``again`` (and ``third``), once more that many seconds after each further
+    "ready". Returns (exit code, stdout, stderr)."""
     proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     seen = b""
     try:
         assert proc.stdout.readline().strip() == b"ready"
         time.sleep(after)
         proc.send_signal(signal.SIGINT)
-        if again is not None:
+        for wait in (w for w in (again, third) if w is not None):
             while (line := proc.stdout.readline()) and line.strip() != b"ready":
                 seen += line
             seen += line
-            time.sleep(again)
+            time.sleep(wait)
             proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=30)
     finally:

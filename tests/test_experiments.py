@@ -227,22 +227,26 @@ def test_ctrl_c_ends_parallel_jobs_on_worker_threads():
             n.train(np.zeros((4, 30, 5)), epochs=10**9)
         def plan(seed):
             tglean_rs.Planner(net, iterations=10**7, seed=seed).step([-0.6747, 0.6403], [0.35, 1.0])
+        def episode(seed):  # many short calls, as an experiment's episode makes
+            p = tglean_rs.Planner(net, iterations=20, seed=seed)
+            for _ in range(10**6):
+                p.reset() if p.observed > 30 else p.step([-0.6747, 0.6403], [0.35, 1.0])
         print("ready", flush=True)
-        for what, fn in (("train", train), ("plan", plan)):
+        for what, fn in (("train", train), ("plan", plan), ("episode", episode)):
             t0 = time.perf_counter()
             try:
                 common.parallel(fn, [(s,) for s in range(3)], n=2)
             except KeyboardInterrupt:
                 print(what, "stopped after", round(time.perf_counter() - t0, 2), flush=True)
             signal.signal(signal.SIGINT, signal.default_int_handler)
-            if what == "train":
+            if what != "episode":
                 print("ready", flush=True)
         """
     )
-    code, out, err = run_interrupted(script, after=1.0, again=1.0)
+    code, out, err = run_interrupted(script, after=1.0, again=1.0, third=1.0)
     lines = out.decode().splitlines()
-    assert code == 0 and len(lines) == 3, (out, err)
-    for line, what in ((lines[0], "train"), (lines[2], "plan")):
+    assert code == 0 and len(lines) == 5, (out, err)
+    for line, what in ((lines[0], "train"), (lines[2], "plan"), (lines[4], "episode")):
         assert line.startswith(f"{what} stopped after") and float(line.split()[-1]) < 5.0, lines
 
 

@@ -120,6 +120,7 @@ def test_slimmer_checkpoints_load_and_keep_what_they_say(tmp_path):
     net.save(full)
     assert strip_optimizer(full, no_adam) < full.stat().st_size
     net.save(bare, optimizer=False, posterior=False)
+    assert np.array_equal(Network.load(no_adam).latent()[0][0], net.latent()[0][0]), "A kept"
     for f in (no_adam, bare):
         back = Network.load(f)
         assert back.epoch == 5 and all(np.array_equal(v, back.parameters()[k]) for k, v in net.parameters().items())

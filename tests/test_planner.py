@@ -310,8 +310,10 @@ def test_ctrl_c_ends_a_long_planning_call():
 
     script = textwrap.dedent(
         """
-        import signal, time
+        import signal, threading, time
         signal.signal(signal.SIGINT, signal.default_int_handler)
+        # imported first off the main thread: signals must still be looked for on the main one
+        t = threading.Thread(target=lambda: __import__("tglean_rs")); t.start(); t.join()
         import tglean_rs
         net = tglean_rs.shipped_network("exp1b")
         p = tglean_rs.Planner(net, iterations=10**7, samples=20, threads=2)
@@ -336,3 +338,22 @@ def test_ctrl_c_ends_a_long_planning_call():
     assert float(lines[0].split()[-1]) < 3.0, lines
     assert lines[1] == "again 2" and lines[2] == "ready", lines
     assert lines[3].startswith("infer stopped after") and float(lines[3].split()[-1]) < 3.0, lines
+
+
+def test_a_stop_request_ends_calls_before_they_change_anything():
+    """``_core._request_stop(True)``: every training, planning and inference call raises
+    KeyboardInterrupt at once, the planner not having taken the observation."""
+    from tglean_rs import _core
+
+    net = small_net()
+    p, g = Planner(net, iterations=2), GoalInferencer(net, iterations=2)
+    _core._request_stop(True)
+    try:
+        for call in (lambda: p.step([-0.6, 0.6], [0.4, 1.0]), lambda: g.step([-0.6, 0.6]),
+                     lambda: g.run(np.zeros((3, 2))), lambda: net.train(mobile2d.dataset("lr8"), epochs=1)):
+            with pytest.raises(KeyboardInterrupt, match="stop requested"):
+                call()
+        assert p.observed == 0
+    finally:
+        _core._request_stop(False)
+    assert p.step([-0.6, 0.6], [0.4, 1.0]).iterations == 2 and p.observed == 1

@@ -271,4 +271,5 @@ def humanoid_constants() -> Dict[str, Any]: ...
 
 def _request_stop(on: bool) -> None:
     """Asks every running training, planning and inference call (on any thread) to end after its
-    current epoch or iteration with KeyboardInterrupt (True), or clears the request (False)."""
+    current epoch or iteration with KeyboardInterrupt, and every call that starts while it is
+    set to raise at once (True); or clears the request (False)."""

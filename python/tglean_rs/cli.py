@@ -103,8 +103,9 @@ def _train(args: argparse.Namespace) -> int:
     n = len(curve["rec_err"])
     final = f"final rec_err {curve['rec_err'][-1]:.3e}" if n else "no epochs run"
     what = "interrupted (Ctrl-C) after" if interrupted else "trained"
+    wrote = f"; wrote {args.out}" if not interrupted or n else ""  # the core saved what it ran
     print(f"{what} {n} epochs on {args.data} {tuple(data.shape)} in {dt:.1f} s "
-          f"({1e3 * dt / max(n, 1):.2f} ms/epoch; now at epoch {net.epoch}); {final}; wrote {args.out}")
+          f"({1e3 * dt / max(n, 1):.2f} ms/epoch; now at epoch {net.epoch}); {final}{wrote}")
     if args.curve:
         np.savetxt(args.curve, np.column_stack([curve["epoch"], curve["rec_err"], curve["kld"]]), delimiter=",",
                    header="epoch,rec_err," + ",".join(f"kld_layer{i + 1}" for i in range(curve["kld"].shape[1])),

@@ -3,38 +3,54 @@
 //! threads, where Python delivers no signals (`tglean_rs.experiments.common.parallel` sets it
 //! when the main thread is interrupted).
 
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::OnceLock;
-use std::thread::ThreadId;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use pyo3::exceptions::PyKeyboardInterrupt;
 use pyo3::prelude::*;
 
 /// Set while every running call should end (see [`request_stop`]).
 static STOP: AtomicBool = AtomicBool::new(false);
-/// The thread that imported the module: Python runs signal handlers there only.
-static MAIN: OnceLock<ThreadId> = OnceLock::new();
+/// Python's ident of its main thread (`threading.main_thread().ident`), where alone it runs
+/// signal handlers; 0 until [`init`].
+static MAIN: AtomicU64 = AtomicU64::new(0);
 
-/// Records the importing thread as the one whose signals count.
-pub fn init() {
-    let _ = MAIN.set(std::thread::current().id());
+/// Records Python's main thread (whichever thread imports the module).
+pub fn init(py: Python<'_>) -> PyResult<()> {
+    let main = py.import("threading")?.call_method0("main_thread")?;
+    MAIN.store(main.getattr("ident")?.extract()?, Ordering::Relaxed);
+    Ok(())
+}
+
+/// Python's ident of the calling thread.
+fn this_thread() -> u64 {
+    // SAFETY: PyThread_get_thread_ident needs no GIL and no arguments (stable ABI).
+    unsafe { pyo3::ffi::PyThread_get_thread_ident() as u64 }
+}
+
+/// A KeyboardInterrupt when [`request_stop`] asked every call to end (one atomic load, no GIL):
+/// the bindings check it at the start of each call, so that a loop of short calls stops at its
+/// next one.
+pub fn stop_requested() -> Option<PyErr> {
+    STOP.load(Ordering::Relaxed)
+        .then(|| PyKeyboardInterrupt::new_err("stop requested"))
 }
 
 /// The error that should end a running call now, if any: a KeyboardInterrupt when a stop was
 /// requested, else on the main thread whatever the signal handlers raise (the GIL is taken
 /// only there: elsewhere it would be taken for nothing).
 pub fn pending() -> Option<PyErr> {
-    if STOP.load(Ordering::Relaxed) {
-        return Some(PyKeyboardInterrupt::new_err("stop requested"));
+    if let Some(e) = stop_requested() {
+        return Some(e);
     }
-    if MAIN.get() != Some(&std::thread::current().id()) {
+    if MAIN.load(Ordering::Relaxed) != this_thread() {
         return None;
     }
     Python::attach(|py| py.check_signals().err())
 }
 
 /// `_request_stop(on)`: asks every running training, planning and inference call to end after
-/// its current epoch or iteration with KeyboardInterrupt (on = True), or clears the request.
+/// its current epoch or iteration with KeyboardInterrupt, and every call that starts while it
+/// is set to raise at once (on = True); or clears the request.
 #[pyfunction]
 #[pyo3(name = "_request_stop")]
 fn request_stop(on: bool) {

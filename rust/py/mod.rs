@@ -15,7 +15,7 @@ mod world2d;
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", crate::VERSION)?;
-    interrupt::init();
+    interrupt::init(m.py())?;
     interrupt::register(m)?;
     errors::register(m)?;
     network::register(m)?;

@@ -278,8 +278,9 @@ impl PyNetwork {
     /// Writes the checkpoint (config, weights, A, optimiser state, epoch, seed, version, and a
     /// CRC-32 of it all) atomically: a crash mid-save leaves the previous file intact.
     /// `optimizer=False` leaves the Adam state out (a third of the size; further training
-    /// restarts its moments); `posterior=False` the trained A as well (weights and config only:
-    /// enough to plan and infer, the file to ship).
+    /// restarts its moments); `posterior=False` the trained A and with it the Adam state
+    /// (weights and config only: enough to plan and infer, the file to ship; `train` on a
+    /// network loaded from it starts new A and moments, on any data, from its epoch count).
     #[pyo3(signature = (path, optimizer = true, posterior = true))]
     fn save(
         &self,
@@ -325,6 +326,9 @@ impl PyNetwork {
         let epochs = epochs.map(|v| nonneg_u64("epochs", v)).transpose()?;
         let callback_every = nonneg_u64("callback_every", callback_every)?;
         let save_every = nonneg_u64("save_every", save_every)?;
+        if let Some(e) = interrupt::stop_requested() {
+            return Err(e);
+        }
         let (raw, shape) = f64_array(data, "data", Some(3))?;
         let dataset =
             Dataset::new(raw, [shape[0], shape[1], shape[2]], &self.inner.coding).py_err()?;

@@ -341,8 +341,9 @@ impl PyPlanner {
 
     /// Appends `observation` (the sensory dims) and plans toward `goal` (the goal dims, e.g.
     /// (goal x, category) in Experiment 1). `iterations` / `time_budget` (seconds) override the
-    /// planner's for this call. Releases the GIL while it optimises; Ctrl-C (on the main thread)
-    /// ends the call after its current iteration (within about 0.1 s) with KeyboardInterrupt.
+    /// planner's for this call. Releases the GIL while it optimises; Ctrl-C (on the main thread;
+    /// elsewhere `_core._request_stop`) ends the call after its current iteration (within about
+    /// 0.1 s) with KeyboardInterrupt.
     /// The planner has then taken the observation and kept the partly optimised window (a
     /// committed planner its choice among the samples so far): `reset()` to start over.
     #[pyo3(signature = (observation, goal, iterations = None, time_budget = None))]
@@ -355,6 +356,9 @@ impl PyPlanner {
         time_budget: Option<f64>,
     ) -> PyResult<PyStepResult> {
         let iterations = iterations.map(|v| nonneg("iterations", v)).transpose()?;
+        if let Some(e) = interrupt::stop_requested() {
+            return Err(e); // before the observation is taken
+        }
         let (obs, _) = f64_array(observation, "observation", Some(1))?;
         let (g, _) = f64_array(goal, "goal", Some(1))?;
         let budget = Budget {
@@ -493,6 +497,9 @@ impl PyGoalInferencer {
         time_budget: Option<f64>,
     ) -> PyResult<PyStepResult> {
         let iterations = iterations.map(|v| nonneg("iterations", v)).transpose()?;
+        if let Some(e) = interrupt::stop_requested() {
+            return Err(e); // before the observation is taken
+        }
         let (obs, _) = f64_array(observation, "observation", Some(1))?;
         let budget = Budget {
             iterations,
@@ -523,7 +530,9 @@ impl PyGoalInferencer {
         self.inner.reset();
         let mut out = Vec::with_capacity(shape[0]);
         for row in obs.chunks_exact(n) {
-            py.check_signals()?;
+            if let Some(e) = interrupt::pending() {
+                return Err(e); // Ctrl-C, or a stop request on a worker thread
+            }
             let inner = &mut self.inner;
             let s = py.detach(|| inner.step(row)).py_err()?;
             raise_if_set(&self.interrupted)?;

@@ -211,13 +211,15 @@ impl Mobile2D {
     pub fn step_heading(&mut self, heading: f64, speed: f64) -> Result<()> {
         crate::error::check_finite("heading", &[heading])?;
         crate::error::check_finite("speed", &[speed])?;
-        if !(0.0..=WORKSPACE).contains(&speed) {
+        // up to the workspace's diagonal: no longer move fits in it
+        let max = WORKSPACE * std::f64::consts::SQRT_2;
+        if !(0.0..=max).contains(&speed) {
             return Err(Error::OutOfRange {
                 name: "speed".into(),
                 value: speed,
                 index: 0,
                 min: 0.0,
-                max: WORKSPACE,
+                max,
             });
         }
         self.apply_motion(heading, speed);
@@ -243,8 +245,8 @@ impl Mobile2D {
         let [x, y] = self.state.position;
         let (dx, dy) = (target[0] - x, target[1] - y);
         let dist = dx.hypot(dy);
-        // a move longer than the workspace ends at a wall anyway
-        let speed = dist.min(max_step).min(WORKSPACE);
+        // a move longer than the workspace's diagonal ends at a wall anyway
+        let speed = dist.min(max_step).min(WORKSPACE * std::f64::consts::SQRT_2);
         let heading = if dist > 0.0 {
             dx.atan2(dy)
         } else {
@@ -454,6 +456,14 @@ mod tests {
         assert!(
             w.step_toward([3.0, 3.0], 5.0).is_ok(),
             "a long step ends at the walls"
+        );
+        // the longest move inside the workspace is made in one step (below the obstacle: 1.009)
+        w.reset([0.01, 0.01], 0.0).unwrap();
+        w.step_toward([0.99, 0.25], 5.0).unwrap();
+        let [x, y] = w.position();
+        assert!(
+            (x - 0.99).abs() < 1e-6 && (y - 0.25).abs() < 1e-6,
+            "({x}, {y})"
         );
         assert!(w.reset([0.5, 0.5], 0.0).is_err());
         assert!(w.reset([-0.1, 0.5], 0.0).is_err());

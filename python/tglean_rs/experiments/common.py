@@ -204,23 +204,32 @@ def train_one(dataset: str, seed: int, epochs: int, path: Optional[Path] = None,
 def parallel(fn: Callable[..., Any], jobs: Iterable[tuple], n: Optional[int] = None) -> List[Any]:
     """Runs ``fn(*job)`` for every job over ``n`` threads (the core releases the GIL in
     training and planning, so threads use the cores); results in job order. Ctrl-C ends the
-    running jobs' training or planning calls within about 0.1 s and raises KeyboardInterrupt."""
+    running jobs' training, planning and inference calls within about 0.1 s (and makes their
+    next calls raise), drops the queued jobs, and raises KeyboardInterrupt once no job runs."""
     jobs = list(jobs)
     n = n or workers()
     if n <= 1 or len(jobs) <= 1:
         return [fn(*j) for j in jobs]
-    with ThreadPoolExecutor(max_workers=n) as ex:
+    ex = ThreadPoolExecutor(max_workers=n)
+    asked = False
+    try:
         futs = [ex.submit(fn, *j) for j in jobs]
-        try:
-            return [f.result() for f in futs]
-        except KeyboardInterrupt:
-            # Worker threads get no signals: ask their running calls to end, drop the queued.
-            _core._request_stop(True)
+        return [f.result() for f in futs]
+    except KeyboardInterrupt:
+        # Worker threads get no signals: ask their running calls to end, drop the queued ones.
+        asked = True
+        _core._request_stop(True)
+        raise
+    finally:
+        while True:  # a second Ctrl-C while the workers finish must not cut the wait short
             try:
-                ex.shutdown(wait=True, cancel_futures=True)
-            finally:
-                _core._request_stop(False)
-            raise
+                ex.shutdown(wait=True, cancel_futures=asked)
+                break
+            except KeyboardInterrupt:
+                asked = True
+                _core._request_stop(True)
+        if asked:
+            _core._request_stop(False)  # only once no job of ours runs
 
 
 def get_network(dataset: str, seed: int, epochs: int, cache: Optional[Path],
