@@ -28,18 +28,20 @@ fn this_thread() -> u64 {
 }
 
 /// A KeyboardInterrupt when [`request_stop`] asked every call to end (one atomic load, no GIL):
-/// the bindings check it at the start of each call, so that a loop of short calls stops at its
-/// next one.
-pub fn stop_requested() -> Option<PyErr> {
-    STOP.load(Ordering::Relaxed)
-        .then(|| PyKeyboardInterrupt::new_err("stop requested"))
+/// the bindings check it at the start of each call (`interrupt::check_stop()?`), so that a loop
+/// of short calls stops at its next one.
+pub fn check_stop() -> PyResult<()> {
+    match STOP.load(Ordering::Relaxed) {
+        true => Err(PyKeyboardInterrupt::new_err("stop requested")),
+        false => Ok(()),
+    }
 }
 
 /// The error that should end a running call now, if any: a KeyboardInterrupt when a stop was
 /// requested, else on the main thread whatever the signal handlers raise (the GIL is taken
 /// only there: elsewhere it would be taken for nothing).
 pub fn pending() -> Option<PyErr> {
-    if let Some(e) = stop_requested() {
+    if let Err(e) = check_stop() {
         return Some(e);
     }
     if MAIN.load(Ordering::Relaxed) != this_thread() {

@@ -326,9 +326,7 @@ impl PyNetwork {
         let epochs = epochs.map(|v| nonneg_u64("epochs", v)).transpose()?;
         let callback_every = nonneg_u64("callback_every", callback_every)?;
         let save_every = nonneg_u64("save_every", save_every)?;
-        if let Some(e) = interrupt::stop_requested() {
-            return Err(e);
-        }
+        interrupt::check_stop()?;
         let (raw, shape) = f64_array(data, "data", Some(3))?;
         let dataset =
             Dataset::new(raw, [shape[0], shape[1], shape[2]], &self.inner.coding).py_err()?;

@@ -356,9 +356,7 @@ impl PyPlanner {
         time_budget: Option<f64>,
     ) -> PyResult<PyStepResult> {
         let iterations = iterations.map(|v| nonneg("iterations", v)).transpose()?;
-        if let Some(e) = interrupt::stop_requested() {
-            return Err(e); // before the observation is taken
-        }
+        interrupt::check_stop()?; // before the observation is taken
         let (obs, _) = f64_array(observation, "observation", Some(1))?;
         let (g, _) = f64_array(goal, "goal", Some(1))?;
         let budget = Budget {
@@ -497,9 +495,7 @@ impl PyGoalInferencer {
         time_budget: Option<f64>,
     ) -> PyResult<PyStepResult> {
         let iterations = iterations.map(|v| nonneg("iterations", v)).transpose()?;
-        if let Some(e) = interrupt::stop_requested() {
-            return Err(e); // before the observation is taken
-        }
+        interrupt::check_stop()?; // before the observation is taken
         let (obs, _) = f64_array(observation, "observation", Some(1))?;
         let budget = Budget {
             iterations,

@@ -317,9 +317,13 @@ mod tests {
     use super::*;
     use crate::config::NetworkConfig;
 
+    fn net() -> Network {
+        Network::new(NetworkConfig::two_layers([6, 4], [2, 2], 0.01), 0).unwrap()
+    }
+
     #[test]
     fn a_planner_refuses_restarts() {
-        let net = Network::new(NetworkConfig::two_layers([6, 4], [2, 2], 0.01), 0).unwrap();
+        let net = net();
         let cfg = RegressConfig {
             samples: 4,
             restarts: 1,
@@ -335,7 +339,7 @@ mod tests {
 
     #[test]
     fn a_committed_planner_narrows_to_its_first_calls_best() {
-        let net = Network::new(NetworkConfig::two_layers([6, 4], [2, 2], 0.01), 0).unwrap();
+        let net = net();
         let cfg = RegressConfig {
             window: 8,
             samples: 5,

@@ -96,17 +96,8 @@ impl Regressor {
         if self.cfg.samples == 1 {
             return;
         }
-        let mut first = 0;
-        let part = self
-            .parts
-            .iter()
-            .find(|p| {
-                first += p.cfg.samples;
-                b < first
-            })
-            .expect("b is in some part");
-        let local = b - (first - part.cfg.samples);
-        let one = part.narrowed(local, NARROWED_STREAM + b as u64);
+        let (k, local) = self.locate(b);
+        let one = self.parts[k].narrowed(local, NARROWED_STREAM + b as u64);
         let cfg = one.cfg.clone();
         let batch_cfg = std::mem::replace(&mut self.cfg, cfg);
         let batch = std::mem::replace(&mut self.parts, vec![one]);
@@ -114,17 +105,23 @@ impl Regressor {
         self.last_fe.clear();
     }
 
-    /// A of sample `b` (numbered over the batch), every layer and row.
-    #[cfg(test)]
-    pub(crate) fn latent_of(&self, b: usize) -> Vec<f32> {
+    /// (part, sample within it) of sample `b`, numbered over the batch.
+    fn locate(&self, b: usize) -> (usize, usize) {
         let mut first = 0;
-        for p in &self.parts {
+        for (k, p) in self.parts.iter().enumerate() {
             if b < first + p.cfg.samples {
-                return p.latent_of(b - first);
+                return (k, b - first);
             }
             first += p.cfg.samples;
         }
         panic!("sample {b} of {first}")
+    }
+
+    /// A of sample `b` (numbered over the batch), every layer and row.
+    #[cfg(test)]
+    pub(crate) fn latent_of(&self, b: usize) -> Vec<f32> {
+        let (k, local) = self.locate(b);
+        self.parts[k].latent_of(local)
     }
 
     /// Sets the poll every call runs (None: none). Python's bindings poll for Ctrl-C: a long
@@ -336,10 +333,10 @@ mod tests {
         r.step(&OBS, &GOAL).unwrap();
         r.narrow_to(1);
         assert_eq!(r.cfg().restarts, 0);
-        for _ in 0..3 {
-            r.step(&OBS, &GOAL).unwrap();
-        }
-        assert!(r.parts[0].latent_of(0).iter().any(|&v| v != 0.0));
+        r.step(&OBS, &GOAL).unwrap();
+        let kept = r.latent_of(0);
+        r.restart_worst(); // what the next call does first: must leave the one sample alone
+        assert_eq!(r.latent_of(0), kept);
     }
 
     #[test]
