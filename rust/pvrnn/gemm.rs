@@ -377,13 +377,19 @@ mod avx2 {
     /// One row of Y, in chunks of up to 64 columns held in up to 8 ymm accumulators (the last
     /// one masked). A batch-1 matrix-vector product (`split`: m == 1) is latency-bound on the FMA
     /// chains, so it splits k over two accumulator sets (even and odd k, summed at the end), in
-    /// chunks of up to 32 columns: the same rounding as the AVX-512 kernel's lone row, so
-    /// batch-1 planning gives the same bits with either kernel.
+    /// chunks of up to 40 columns: the same rounding as the AVX-512 kernel's lone row, so
+    /// batch-1 planning gives the same bits with either kernel (the chunking changes no bits).
     #[inline(always)]
     unsafe fn row_wide(r0: usize, t: &Chunk, split: bool, y: &mut [f32]) {
-        // A lone row takes at most 32 columns at a time: their 2 x 4 accumulators fit the 16
-        // ymm registers beside the x broadcast.
-        let chunk = if split { 32 } else { 64 };
+        // A lone row takes at most 40 columns at a time: their 2 x 5 accumulators fit the 16
+        // ymm registers beside the two x broadcasts. A row of 40 (the middle layer) runs as one
+        // chunk, since a chunk of 8 columns alone would wait on its 2 chains' latency; wider rows
+        // run as chunks of 32 (60 = 32 + 28, two chunks of 8 accumulators).
+        let chunk = match (split, t.n) {
+            (true, n) if n <= 40 => 40,
+            (true, _) => 32,
+            _ => 64,
+        };
         let mut c0 = 0;
         while c0 < t.n {
             let cols = (t.n - c0).min(chunk);
@@ -393,6 +399,7 @@ mod avx2 {
                 (2, true) => wide_loads::<2, 2>(t, a, y),
                 (3, true) => wide_loads::<3, 2>(t, a, y),
                 (4, true) => wide_loads::<4, 2>(t, a, y),
+                (5, true) => wide_loads::<5, 2>(t, a, y),
                 (1, false) => wide_loads::<1, 1>(t, a, y),
                 (2, false) => wide_loads::<2, 1>(t, a, y),
                 (3, false) => wide_loads::<3, 1>(t, a, y),
