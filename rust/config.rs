@@ -184,7 +184,6 @@ impl NetworkConfig {
         self.output.dims * self.output.bins
     }
 
-    /// Checks every value, naming the offending key.
     /// The weights and biases these sizes make (in f64, so that no size overflows).
     fn params_estimate(&self) -> f64 {
         let (d, z) = (&self.layers.d, &self.layers.z);
@@ -197,6 +196,7 @@ impl NetworkConfig {
         (0..d.len()).map(layer).sum::<f64>() + units * (d[0] as f64 + 1.0)
     }
 
+    /// Checks every value, naming the offending key.
     pub fn validate(&self) -> Result<()> {
         let l = &self.layers;
         let n = l.d.len();

@@ -2,45 +2,46 @@
 //! over the target, then sync the directory. A crash at any point leaves either the old file or
 //! the new one, never a torn one.
 
+use std::ffi::OsStr;
 use std::fs::{self, File};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
 
-/// The directory a file `path` goes into ("." for a bare name).
-fn dir_of(path: &Path) -> PathBuf {
-    match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    }
-}
-
 /// Checks that `path` names a file in an existing directory, so that a long run can find out
 /// before it starts that its checkpoint could not be written (a FileNotFoundError naming the
 /// directory).
 pub fn check_target(path: &Path) -> Result<()> {
-    if path.file_name().is_none() || path.is_dir() {
-        return Err(Error::InvalidArgument(format!(
-            "{} is not a file path",
-            path.display()
-        )));
-    }
-    let dir = dir_of(path);
+    target(path).map(|_| ())
+}
+
+/// The directory (".", for a bare name) and file name of `path`, once [`check_target`]'s
+/// checks pass.
+fn target(path: &Path) -> Result<(PathBuf, &OsStr)> {
+    let name = match path.file_name() {
+        Some(name) if !path.is_dir() => name,
+        _ => {
+            return Err(Error::InvalidArgument(format!(
+                "{} is not a file path",
+                path.display()
+            )))
+        }
+    };
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
     if !dir.is_dir() {
         let e = std::io::Error::new(std::io::ErrorKind::NotFound, "no such directory");
         return Err(Error::io(dir, e));
     }
-    Ok(())
+    Ok((dir, name))
 }
 
 /// Writes `bytes` to `path` atomically.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    check_target(path)?;
-    let dir = dir_of(path);
-    let name = path
-        .file_name()
-        .ok_or_else(|| Error::InvalidArgument(format!("{} is not a file path", path.display())))?;
+    let (dir, name) = target(path)?;
     let tmp = dir.join(format!(
         ".{}.tmp-{}",
         name.to_string_lossy(),
