@@ -489,7 +489,30 @@ mod avx2 {
         } else {
             _mm256_fmadd_ps(bv, _mm256_maskload_ps(yl, mask), sum[NV - 1])
         };
-        _mm256_maskstore_ps(yl, mask, out);
+        store_lanes(yl, lanes as usize, out);
+    }
+
+    /// Stores the first `lanes` (1..=8) lanes of `v` at `p`: one plain store when all 8 are
+    /// wanted, else a 128-bit store and scalars (a masked store costs more on AMD cores).
+    #[inline(always)]
+    unsafe fn store_lanes(p: *mut f32, lanes: usize, v: __m256) {
+        if lanes == 8 {
+            _mm256_storeu_ps(p, v);
+            return;
+        }
+        let lo = _mm256_castps256_ps128(v);
+        let (mut half, mut q, mut left) = (lo, p, lanes);
+        if lanes >= 4 {
+            _mm_storeu_ps(p, lo);
+            half = _mm256_extractf128_ps::<1>(v);
+            q = p.add(4);
+            left -= 4;
+        }
+        let mut buf = [0.0f32; 4];
+        _mm_storeu_ps(buf.as_mut_ptr(), half);
+        for (i, &b) in buf.iter().enumerate().take(left) {
+            *q.add(i) = b;
+        }
     }
 
     /// Whether W (k rows `ldw` apart) reaches a whole ymm register past its last row's n-th
@@ -762,6 +785,8 @@ mod tests {
             (9, 17, 50),
             (6, 600, 2),
             (4, 0, 3),
+            (1, 5, 7),
+            (2, 3, 19),
         ] {
             let x: Vec<f32> = (0..m * k)
                 .map(|i| ((i * 7 % 13) as f32 - 6.0) * 0.1)
