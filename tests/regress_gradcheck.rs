@@ -1,14 +1,42 @@
 //! Finite-difference check (f64, fixed noise) of the plan objective's gradient with respect to A:
 //! masked targets per raw dim, kappa-scaled complexity, the travel-time cost (eq. 14), initial
-//! and slid windows, two samples in one batch.
+//! and slid windows, two samples in one batch. And the planner's partial passes (each run of
+//! rows computes only its span of output units, forwards and backwards) give the full pass's
+//! gradient to the bit, in f64 here and in f32 on the SIMD kernels this machine runs: batch 1
+//! (the lone-row products) and batch 3 (the tiled ones), spans starting at even and odd units.
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use tglean_rs::config::NetworkConfig;
 use tglean_rs::pvrnn::objective::neg_entropy;
 use tglean_rs::pvrnn::softmax::Coding;
-use tglean_rs::pvrnn::{forward_posterior, Arch, Objective, Tape};
+use tglean_rs::pvrnn::{forward_posterior, Arch, Objective, Real, Tape};
 use tglean_rs::regress::objective::{plan_grad, plan_loss, PlanObjective, Ttm};
+
+/// The plan objective over `targets` and `mask`: rec_scale 1, kappa 1/steps, and the
+/// travel-time cost on the last dim when k > 0.
+fn plan_objective<'a, F: Real>(
+    arch: &Arch,
+    targets: &'a [F],
+    mask: &'a [F],
+    ylogy: &'a [F],
+    steps: usize,
+    k: f64,
+) -> PlanObjective<'a, F> {
+    PlanObjective {
+        obj: Objective {
+            targets,
+            mask,
+            ylogy,
+            rec_scale: F::one(),
+            kl_scale: F::c(1.0 / steps as f64),
+        },
+        ttm: (k > 0.0).then_some(Ttm {
+            k,
+            marker_dim: arch.dims - 1,
+        }),
+    }
+}
 
 fn run(cfg: &NetworkConfig, steps: usize, batch: usize, initial: bool, k: f64, seed: u64) -> f64 {
     let arch = Arch::new(cfg);
@@ -56,19 +84,7 @@ fn run(cfg: &NetworkConfig, steps: usize, batch: usize, initial: bool, k: f64, s
         })
         .collect();
     let ylogy = neg_entropy(arch.bins, &targets);
-    let po = PlanObjective {
-        obj: Objective {
-            targets: &targets,
-            mask: &mask,
-            ylogy: &ylogy,
-            rec_scale: 1.0,
-            kl_scale: 1.0 / steps as f64,
-        },
-        ttm: (k > 0.0).then_some(Ttm {
-            k,
-            marker_dim: marker,
-        }),
-    };
+    let po = plan_objective(&arch, &targets, &mask, &ylogy, steps, k);
     let f = |lat: &[f64], tape: &mut Tape<f64>| {
         forward_posterior(&arch, &wt, lat, tape);
         plan_loss(&arch, &coding, tape, &po)
@@ -86,8 +102,8 @@ fn run(cfg: &NetworkConfig, steps: usize, batch: usize, initial: bool, k: f64, s
     let gmax = g.iter().fold(0.0f64, |a, b| a.max(b.abs()));
     assert!(gmax > 0.0);
     // The planner's partial passes (each row's masked blocks, and the marker's under TTM) give
-    // the same gradient to the bit; also with dim 0 unobserved everywhere (the union of the
-    // spans then starts past unit 0). The partial tape starts with NaN outputs and errors, so a
+    // the same gradient to the bit; also with dim 0 unobserved everywhere (every span then
+    // starts past unit 0). The partial tape starts with NaN logits, outputs and errors, so a
     // read of a value it did not compute shows.
     let mut mask0 = mask.clone();
     mask0.iter_mut().step_by(arch.dims).for_each(|m| *m = 0.0);
@@ -102,6 +118,7 @@ fn run(cfg: &NetworkConfig, steps: usize, batch: usize, initial: bool, k: f64, s
             t.partial = partial;
             if partial {
                 assert!(t.out_span.iter().any(|s| s.len() < arch.units()));
+                t.logits.fill(f64::NAN);
                 t.x.fill(f64::NAN);
                 t.go.fill(f64::NAN);
             }
@@ -161,4 +178,96 @@ fn plan_objective_gradient_without_ttm_experiment1_sizes() {
     let e = run(&NetworkConfig::experiment1(), 6, 1, true, 0.0, 3);
     eprintln!("max rel err {e:.2e}");
     assert!(e <= 1e-6, "{e}");
+}
+
+/// dF/dA of one pass, full or partial, over a window of `steps` rows whose first half observes
+/// dims `past` and the rest `future`.
+fn gradients(cfg: &NetworkConfig, batch: usize, past: &[usize], future: &[usize], k: f64) {
+    let arch = Arch::new(cfg);
+    let coding = Coding::new(&cfg.output);
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let mut w: Vec<f32> = arch.init_weights(3);
+    w.iter_mut()
+        .for_each(|v| *v += 0.2 * (rng.random::<f32>() - 0.5));
+    let mut wt = vec![0.0; w.len()];
+    arch.transpose_weights(&w, &mut wt);
+    let steps = 12;
+    let rows = steps * batch;
+    let latent: Vec<f32> = (0..arch.latent_len(rows))
+        .map(|_| rng.random::<f32>() - 0.5)
+        .collect();
+    let mut tape = Tape::<f32>::new(&arch, steps, batch);
+    tape.use_padded_weights(&arch, &w, &wt);
+    tape.fill_noise(&mut rng, 1.0);
+    let mut targets = vec![0.0f32; rows * arch.units()];
+    let mut block = vec![0.0f64; arch.bins];
+    for blk in targets.chunks_exact_mut(arch.bins) {
+        coding.encode_value(2.0 * rng.random::<f64>() - 1.0, &mut block);
+        blk.iter_mut().zip(&block).for_each(|(t, &v)| *t = v as f32);
+    }
+    let mask: Vec<f32> = (0..rows * arch.dims)
+        .map(|i| {
+            let (t, d) = (i / arch.dims / batch, i % arch.dims);
+            let dims = if t < steps / 2 { past } else { future };
+            if dims.contains(&d) {
+                1.0
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let marker = arch.dims - 1;
+    let ylogy = neg_entropy(arch.bins, &targets);
+    let po = plan_objective(&arch, &targets, &mask, &ylogy, steps, k);
+    let (mut gx, mut p, mut m) = (
+        vec![0.0; rows * arch.units()],
+        vec![0.0; steps],
+        vec![0.0; steps],
+    );
+    let mut grad = |partial: bool| {
+        let mut t = tape.clone();
+        t.set_out_spans(&arch, &mask, (k > 0.0).then_some(marker));
+        t.partial = partial;
+        if partial {
+            assert!(t.out_groups.len() >= 2, "{:?}", t.out_groups);
+            t.logits.fill(f32::NAN);
+            t.x.fill(f32::NAN);
+            t.go.fill(f32::NAN);
+        }
+        forward_posterior(&arch, &wt, &latent, &mut t);
+        let mut g = vec![0.0; latent.len()];
+        plan_grad(
+            &arch, &coding, &w, &mut t, &po, &mut g, &mut gx, &mut p, &mut m,
+        );
+        g
+    };
+    let full = grad(false);
+    let part = grad(true);
+    assert!(full.iter().any(|&g| g != 0.0));
+    for (i, (a, b)) in full.iter().zip(&part).enumerate() {
+        assert_eq!(a.to_bits(), b.to_bits(), "A[{i}]: partial {b} != full {a}");
+    }
+}
+
+#[test]
+fn partial_passes_match_full_ones_at_experiment1_sizes() {
+    let cfg = NetworkConfig::experiment1();
+    for batch in [1, 3] {
+        for k in [0.0, 0.1] {
+            // past: observations and goal; future: the goal (spans from unit 20, even)
+            gradients(&cfg, batch, &[0, 1, 2, 3], &[2, 3], k);
+        }
+    }
+}
+
+#[test]
+fn partial_passes_match_full_ones_with_spans_at_odd_units() {
+    let mut cfg = NetworkConfig::experiment1();
+    cfg.output.bins = 5;
+    for batch in [1, 3] {
+        for k in [0.0, 0.1] {
+            // spans from unit 5 and 10: odd and even starts
+            gradients(&cfg, batch, &[1, 2, 3], &[2, 3], k);
+        }
+    }
 }

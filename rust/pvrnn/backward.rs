@@ -32,6 +32,7 @@ pub fn backward<F: Real>(
     extra_gx: Option<&[F]>,
 ) {
     if let Some(g) = g_w.as_deref_mut() {
+        assert!(!tape.partial, "weight gradients need a full pass");
         g.fill(F::zero());
     }
     output_error(arch, tape, obj, extra_gx);
@@ -78,51 +79,55 @@ pub fn backward<F: Real>(
 }
 
 /// dF/dd of the bottom layer from the output error: go W_out (eq. 6), from zero. With
-/// [`Tape::partial`] over the union of the rows' spans only (the units outside it have zero
-/// error, and [`output_error`] zeroes the rest of the union outside each row's span: skipping
-/// multiply-adds of zero leaves every sum as it was, and the product keeps its shape).
+/// [`Tape::partial`] one product per run of rows ([`Tape::out_groups`]) over its
+/// [`reduction`] only: the units outside it have zero error, and skipping multiply-adds of
+/// zero leaves every sum as it was.
 fn output_to_d<F: Real>(arch: &Arch, w: &[F], tape: &mut Tape<F>) {
     let (rows, units, n0) = (tape.rows(), arch.units(), arch.layers[0].d);
-    let u = output_union(tape, units);
-    let go = Strided {
-        data: &tape.go[(u.start).min(tape.go.len())..],
-        rs: units,
-        cs: 1,
-    };
     let padded = tape.padded.as_ref().map(|p| &p.w_out);
     let (w_out, ldw) = or_plain(padded, &w[arch.w_out.clone()], n0);
-    F::gemm_ld(
-        rows,
-        u.len(),
-        n0,
-        go,
-        &w_out[(u.start * ldw).min(w_out.len())..],
-        ldw,
-        F::zero(),
-        &mut tape.layers[0].gd,
-    );
+    let full = [(0..rows, 0..units)];
+    let groups = if tape.partial {
+        &tape.out_groups[..]
+    } else {
+        &full[..]
+    };
+    for (rr, span) in groups {
+        let k = reduction(span);
+        let go = Strided {
+            data: &tape.go[(rr.start * units + k.start).min(tape.go.len())..],
+            rs: units,
+            cs: 1,
+        };
+        F::gemm_ld(
+            rr.len(),
+            k.len(),
+            n0,
+            go,
+            &w_out[(k.start * ldw).min(w_out.len())..],
+            ldw,
+            F::zero(),
+            &mut tape.layers[0].gd[rr.start * n0..rr.end * n0],
+        );
+    }
 }
 
-/// The output units the backward pass multiplies: all, or with [`Tape::partial`] the smallest
-/// range holding every row's span, its start rounded down to a multiple of the GEMM's
-/// reduction chunk ([`KC`]: a long product is summed chunk by chunk, so the chunks must start
-/// where the full product's do for the same bits).
-fn output_union<F>(tape: &Tape<F>, units: usize) -> Range<usize> {
-    if !tape.partial {
-        return 0..units;
-    }
-    let spans = tape.out_span.iter().filter(|s| !s.is_empty());
-    match (
-        spans.clone().map(|s| s.start).min(),
-        spans.map(|s| s.end).max(),
-    ) {
-        (Some(a), Some(b)) => a - a % KC..b,
-        _ => 0..0,
+/// The output units a row's backward product sums over, given its span: the span, or when it
+/// crosses a boundary of the GEMM's reduction chunks ([`KC`]: a long product is summed chunk
+/// by chunk) from the start of its first chunk, so the chunks start where the full product's
+/// do and the bits are the same. Within a chunk the kernels' FMA chains take k by parity from
+/// the chunk's start, and the sum of the two chains commutes, so any start gives the same bits.
+fn reduction(span: &Range<usize>) -> Range<usize> {
+    if span.is_empty() || span.start / KC == (span.end - 1) / KC {
+        span.clone()
+    } else {
+        span.start - span.start % KC..span.end
     }
 }
 
 /// dF/dlogits: rec_scale * m / units * (x - y) per block, plus the softmax Jacobian of `extra_gx`
-/// (with [`Tape::partial`], the blocks of each row's span only).
+/// (with [`Tape::partial`], the blocks of each row's span only, and zeros over the rest of
+/// its [`reduction`]).
 fn output_error<F: Real>(
     arch: &Arch,
     tape: &mut Tape<F>,
@@ -131,15 +136,17 @@ fn output_error<F: Real>(
 ) {
     let (units, bins, dims) = (arch.units(), arch.bins, arch.dims);
     let scale = obj.rec_scale / F::c(units as f64);
-    let union = output_union(tape, units);
     for r in 0..tape.rows() {
-        for k in union.start / bins..union.end / bins {
-            let base = r * units + k * bins;
-            if tape.partial && !tape.out_span[r].contains(&(k * bins)) {
-                tape.go[base..base + bins].fill(F::zero());
-                continue;
-            }
-            let m = obj.mask[r * dims + k] * scale;
+        let span = if tape.partial {
+            tape.out_span[r].clone()
+        } else {
+            0..units
+        };
+        let k = reduction(&span);
+        tape.go[r * units + k.start..r * units + span.start].fill(F::zero());
+        for blk in span.start / bins..span.end / bins {
+            let base = r * units + blk * bins;
+            let m = obj.mask[r * dims + blk] * scale;
             let x = &tape.x[base..base + bins];
             let go = &mut tape.go[base..base + bins];
             for j in 0..bins {

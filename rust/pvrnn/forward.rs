@@ -288,39 +288,52 @@ fn prior_step<F: Real>(
     step_state(la.tau, t, nd, lt);
 }
 
-/// Output logits o = W_out d^1 + b_out for all rows and the softmax per block (eqs. 6-7).
+/// Output logits o = W_out d^1 + b_out and the softmax per block (eqs. 6-7): for all rows and
+/// units, or with [`Tape::partial`] each group of rows ([`Tape::out_groups`]) over its span
+/// only (a column subset of the same product: the same bits in the columns it computes).
 fn output<F: Real>(arch: &Arch, w: &[F], tape: &mut Tape<F>) {
-    let rows = tape.rows();
+    let (rows, batch) = (tape.rows(), tape.batch);
     let n0 = arch.layers[0].d;
     let units = arch.units();
-    let d1 = &tape.layers[0].d[tape.batch * n0..];
-    set_bias(units, &w[arch.b_out.clone()], &mut tape.logits);
+    let d1 = &tape.layers[0].d[batch * n0..];
+    let b_out = &w[arch.b_out.clone()];
     let padded = tape.padded.as_ref().map(|p| &p.w_out_t);
     let (w_out_t, ldw) = or_plain(padded, &w[arch.w_out.clone()], units);
-    xw_ld(
-        rows,
-        n0,
-        units,
-        d1,
-        w_out_t,
-        ldw,
-        F::one(),
-        &mut tape.logits,
-    );
+    if tape.partial {
+        for (rr, span) in tape.out_groups.iter().filter(|(_, s)| !s.is_empty()) {
+            let (m, nc) = (rr.len(), span.len());
+            let part = &mut tape.out_tmp[..m * nc];
+            set_bias(nc, &b_out[span.clone()], part);
+            let x = &d1[rr.start * n0..];
+            xw_ld(m, n0, nc, x, &w_out_t[span.start..], ldw, F::one(), part);
+            for (r, row) in rr.clone().zip(part.chunks_exact(nc)) {
+                tape.logits[r * units + span.start..][..nc].copy_from_slice(row);
+            }
+        }
+    } else {
+        set_bias(units, b_out, &mut tape.logits);
+        xw_ld(
+            rows,
+            n0,
+            units,
+            d1,
+            w_out_t,
+            ldw,
+            F::one(),
+            &mut tape.logits,
+        );
+    }
     let lse = (!tape.partial).then_some(&mut tape.lse[..]);
     let spans = tape.partial.then_some(&tape.out_span[..]);
     softmax_blocks(arch.bins, units, &tape.logits, &mut tape.x, lse, spans);
 }
 
 /// Softmax over each block of `bins` logits of every row of `units`; writes probabilities and,
-/// when `lse` is given, each block's log-sum-exp (eq. 7). With `spans`, only the blocks inside
-/// each row's span are normalised (the rest of `x` holds unnormalised exponentials: nothing
-/// reads them). The shift before exp is the row's maximum over all its logits (one vectorised
-/// pass per row instead of a scalar pass per block; with spans too, so the values do not
-/// depend on them), and the exponentials of all rows are one vectorised pass (per-row passes
-/// over the spans cost more in calls than the units they skip); a block whose exponentials all
-/// underflow under that shift (its logits some 87 below the row's largest) is redone with its
-/// own maximum.
+/// when `lse` is given, each block's log-sum-exp (eq. 7). Each block is shifted by its own
+/// maximum before exp, so a block's values depend on its logits alone (the same bits whether
+/// its neighbours are computed or not) and its sum is at least 1. With `spans`, only the
+/// blocks inside each row's span are read and written (one exp pass per row over the span;
+/// without, one pass over all rows).
 pub fn softmax_blocks<F: Real>(
     bins: usize,
     units: usize,
@@ -330,67 +343,49 @@ pub fn softmax_blocks<F: Real>(
     spans: Option<&[Range<usize>]>,
 ) {
     let blocks = units / bins;
+    let span_of = |r: usize| spans.map_or(0..units, |s| s[r].clone());
     for (r, (o, p)) in logits
         .chunks_exact(units)
         .zip(x.chunks_exact_mut(units))
         .enumerate()
     {
-        let m = row_max(o);
-        for (pi, &oi) in p.iter_mut().zip(o) {
-            *pi = oi - m;
-        }
-        if let Some(l) = lse.as_deref_mut() {
-            l[r * blocks..(r + 1) * blocks].fill(m);
-        }
-    }
-    F::exp_slice(x);
-    for (b, (p, o)) in x
-        .chunks_exact_mut(bins)
-        .zip(logits.chunks_exact(bins))
-        .enumerate()
-    {
-        if spans.is_some_and(|s| !s[b / blocks].contains(&((b % blocks) * bins))) {
-            continue;
-        }
-        let mut sum: F = p.iter().copied().sum();
-        let mut shift = None;
-        if sum.is_nan() || sum <= F::c(1e-30) {
-            let mb = o.iter().fold(F::neg_infinity(), |a, &b| a.max(b));
-            for (pi, &oi) in p.iter_mut().zip(o) {
-                *pi = (oi - mb).exp();
+        let span = span_of(r);
+        let first = r * blocks + span.start / bins;
+        let (o, p) = (&o[span.clone()], &mut p[span]);
+        for (b, (ob, pb)) in o
+            .chunks_exact(bins)
+            .zip(p.chunks_exact_mut(bins))
+            .enumerate()
+        {
+            let m = ob.iter().fold(F::neg_infinity(), |a, &v| a.max(v));
+            for (pi, &oi) in pb.iter_mut().zip(ob) {
+                *pi = oi - m;
             }
-            sum = p.iter().copied().sum();
-            shift = Some(mb);
-        }
-        let inv = F::one() / sum;
-        for pi in p.iter_mut() {
-            *pi *= inv;
-        }
-        if let Some(l) = lse.as_deref_mut() {
-            if let Some(mb) = shift {
-                l[b] = mb;
+            if let Some(l) = lse.as_deref_mut() {
+                l[first + b] = m;
             }
-            l[b] += sum.ln();
+        }
+        if spans.is_some() {
+            F::exp_slice(p);
         }
     }
-}
-
-/// The largest of `o` (NaNs ignored, as `f32::max` does), in 8 independent lanes so the
-/// compiler vectorises it; the maximum is exact in any order.
-#[inline]
-fn row_max<F: Real>(o: &[F]) -> F {
-    let mut lanes = [F::neg_infinity(); 8];
-    let mut chunks = o.chunks_exact(8);
-    for c in &mut chunks {
-        for (a, &v) in lanes.iter_mut().zip(c) {
-            *a = if v > *a { v } else { *a };
+    if spans.is_none() {
+        F::exp_slice(x);
+    }
+    for (r, p) in x.chunks_exact_mut(units).enumerate() {
+        let span = span_of(r);
+        let first = r * blocks + span.start / bins;
+        for (b, pb) in p[span].chunks_exact_mut(bins).enumerate() {
+            let sum: F = pb.iter().copied().sum();
+            let inv = F::one() / sum;
+            for pi in pb.iter_mut() {
+                *pi *= inv;
+            }
+            if let Some(l) = lse.as_deref_mut() {
+                l[first + b] += sum.ln();
+            }
         }
     }
-    let m = chunks
-        .remainder()
-        .iter()
-        .fold(F::neg_infinity(), |a, &b| a.max(b));
-    lanes.iter().fold(m, |a, &b| a.max(b))
 }
 
 #[cfg(test)]
@@ -412,8 +407,8 @@ mod tests {
     #[test]
     fn blocks_match_the_direct_softmax_even_far_below_the_row_maximum() {
         let (bins, units) = (4, 12);
-        // Row 0: ordinary logits; row 1: its last block 200 below the first (underflows under
-        // the row's shift and takes the fallback).
+        // Row 0: ordinary logits; row 1: its last block 200 below the first (it would underflow
+        // under a shift by the row's maximum).
         let mut logits: Vec<f64> = (0..units).map(|i| (i as f64 * 0.7).sin() * 3.0).collect();
         logits.extend((0..units).map(|i| if i < 8 { i as f64 } else { -200.0 + i as f64 }));
         let (mut x, mut lse) = (vec![0.0; 2 * units], vec![0.0; 6]);

@@ -70,12 +70,15 @@ pub struct Tape<F> {
     /// Whether the passes compute only what the objective's gradient reads: each row's
     /// [`Tape::out_span`] of the output (the softmax forwards, the output error backwards) and
     /// no `lse` (the reconstruction error's value needs it, its gradient does not). Outside the
-    /// spans `x` and `go` are stale. The planning engine turns it on for every iteration but a
+    /// spans `logits`, `x` and `go` are stale; weight gradients need a full pass. The planning engine turns it on for every iteration but a
     /// call's scored last one.
     pub partial: bool,
     /// Per row, the output units the objective reads (default all): the planner's rows need
     /// only their masked blocks (and the TTM's marker block).
     pub out_span: Vec<Range<usize>>,
+    /// The rows in runs of equal [`Tape::out_span`]: (rows, span) per run, in order (the
+    /// partial passes' output products, one per run).
+    pub out_groups: Vec<(Range<usize>, Range<usize>)>,
     pub layers: Vec<LayerTape<F>>,
     /// Output logits and softmax probabilities, steps x batch x units (eqs. 6-7).
     pub logits: Vec<F>,
@@ -84,6 +87,8 @@ pub struct Tape<F> {
     pub lse: Vec<F>,
     /// Backward: dF/dlogits.
     pub go: Vec<F>,
+    /// Scratch of a partial pass's output product for one run of rows (rows x units at most).
+    pub out_tmp: Vec<F>,
     /// Padded copies of the weights for the W_dd and output products
     /// ([`Tape::use_padded_weights`]; `None`: the passes use the weights they are given).
     pub padded: Option<PaddedWeights<F>>,
@@ -106,7 +111,7 @@ fn tape_values(arch: &Arch, steps: usize, batch: usize) -> f64 {
             2.0 * (steps + 1.0) * batch * d + rows * (5.0 * d + 15.0 * z + 1.0) + 3.0 * batch * d
         })
         .sum();
-    per_layer + rows * (3.0 * arch.units() as f64 + arch.dims as f64)
+    per_layer + rows * (4.0 * arch.units() as f64 + arch.dims as f64)
 }
 
 impl<F: Real> Tape<F> {
@@ -172,11 +177,13 @@ impl<F: Real> Tape<F> {
             initial: true,
             partial: false,
             out_span: vec![0..arch.units(); rows],
+            out_groups: vec![(0..rows, 0..arch.units())],
             layers,
             logits: z(rows * arch.units()),
             x: z(rows * arch.units()),
             lse: z(rows * arch.dims),
             go: z(rows * arch.units()),
+            out_tmp: z(rows * arch.units()),
             padded: None,
         }
     }
@@ -218,6 +225,13 @@ impl<F: Real> Tape<F> {
                 _ => 0..0,
             };
         }
+        self.out_groups.clear();
+        for (r, span) in self.out_span.iter().enumerate() {
+            match self.out_groups.last_mut() {
+                Some((rows, s)) if s == span => rows.end = r + 1,
+                _ => self.out_groups.push((r..r + 1, span.clone())),
+            }
+        }
     }
 
     /// Sets every layer's start state (slot 0 of d and h) to zero.
@@ -239,7 +253,7 @@ mod tests {
     fn the_size_estimate_counts_every_buffer() {
         let arch = Arch::new(&NetworkConfig::two_layers([6, 4], [2, 3], 0.01));
         let t = Tape::<f32>::new(&arch, 5, 3);
-        let mut held = t.logits.len() + t.x.len() + t.lse.len() + t.go.len();
+        let mut held = t.logits.len() + t.x.len() + t.lse.len() + t.go.len() + t.out_tmp.len();
         for lt in &t.layers {
             held += [
                 &lt.d,
