@@ -9,8 +9,6 @@
 //! each product is one FMA chain over k in order starting from zero, the step's input sums as
 //! ((W_dd d + W_zd z) + W_top d^{l+1}) + b_h, and h_t = fma(1 - 1/tau, h_{t-1}, input / tau).
 
-use std::ops::Range;
-
 use super::elementwise::{kl_terms, leaky_step, posterior_z as posterior_units, Inputs};
 use super::kernels::{exp_into, set_bias, tanh_inplace, xw, xw_ld};
 use super::padded::{or_plain, PaddedLayer};
@@ -289,28 +287,19 @@ fn prior_step<F: Real>(
 }
 
 /// Output logits o = W_out d^1 + b_out and the softmax per block (eqs. 6-7): for all rows and
-/// units, or with [`Tape::partial`] each group of rows ([`Tape::out_groups`]) over its span
-/// only (a column subset of the same product: the same bits in the columns it computes).
+/// units, or with [`Tape::partial`] each run of rows ([`Tape::out_groups`]) over its span only,
+/// in compact scratch (a column subset of the same product, and blocks that depend on their
+/// own logits alone: the same bits in the blocks it computes), its probabilities then copied
+/// into `x`.
 fn output<F: Real>(arch: &Arch, w: &[F], tape: &mut Tape<F>) {
-    let (rows, batch) = (tape.rows(), tape.batch);
+    let (rows, batch, bins) = (tape.rows(), tape.batch, arch.bins);
     let n0 = arch.layers[0].d;
     let units = arch.units();
     let d1 = &tape.layers[0].d[batch * n0..];
     let b_out = &w[arch.b_out.clone()];
     let padded = tape.padded.as_ref().map(|p| &p.w_out_t);
     let (w_out_t, ldw) = or_plain(padded, &w[arch.w_out.clone()], units);
-    if tape.partial {
-        for (rr, span) in tape.out_groups.iter().filter(|(_, s)| !s.is_empty()) {
-            let (m, nc) = (rr.len(), span.len());
-            let part = &mut tape.out_tmp[..m * nc];
-            set_bias(nc, &b_out[span.clone()], part);
-            let x = &d1[rr.start * n0..];
-            xw_ld(m, n0, nc, x, &w_out_t[span.start..], ldw, F::one(), part);
-            for (r, row) in rr.clone().zip(part.chunks_exact(nc)) {
-                tape.logits[r * units + span.start..][..nc].copy_from_slice(row);
-            }
-        }
-    } else {
+    if !tape.partial {
         set_bias(units, b_out, &mut tape.logits);
         xw_ld(
             rows,
@@ -322,68 +311,57 @@ fn output<F: Real>(arch: &Arch, w: &[F], tape: &mut Tape<F>) {
             F::one(),
             &mut tape.logits,
         );
+        softmax_blocks(bins, units, &tape.logits, &mut tape.x, Some(&mut tape.lse));
+        return;
     }
-    let lse = (!tape.partial).then_some(&mut tape.lse[..]);
-    let spans = tape.partial.then_some(&tape.out_span[..]);
-    softmax_blocks(arch.bins, units, &tape.logits, &mut tape.x, lse, spans);
+    for (rr, span) in tape.out_groups.iter().filter(|(_, s)| !s.is_empty()) {
+        let (m, nc) = (rr.len(), span.len());
+        let logits = &mut tape.out_tmp[..m * nc];
+        let probs = &mut tape.out_x[..m * nc];
+        set_bias(nc, &b_out[span.clone()], logits);
+        let x = &d1[rr.start * n0..];
+        xw_ld(m, n0, nc, x, &w_out_t[span.start..], ldw, F::one(), logits);
+        softmax_blocks(bins, nc, logits, probs, None);
+        for (r, row) in rr.clone().zip(probs.chunks_exact(nc)) {
+            tape.x[r * units + span.start..][..nc].copy_from_slice(row);
+        }
+    }
 }
 
 /// Softmax over each block of `bins` logits of every row of `units`; writes probabilities and,
 /// when `lse` is given, each block's log-sum-exp (eq. 7). Each block is shifted by its own
-/// maximum before exp, so a block's values depend on its logits alone (the same bits whether
-/// its neighbours are computed or not) and its sum is at least 1. With `spans`, only the
-/// blocks inside each row's span are read and written (one exp pass per row over the span;
-/// without, one pass over all rows).
+/// maximum before exp, so a block's values depend on its logits alone and its sum is at
+/// least 1; the exponentials of all rows are one vectorised pass.
 pub fn softmax_blocks<F: Real>(
     bins: usize,
     units: usize,
     logits: &[F],
     x: &mut [F],
     mut lse: Option<&mut [F]>,
-    spans: Option<&[Range<usize>]>,
 ) {
-    let blocks = units / bins;
-    let span_of = |r: usize| spans.map_or(0..units, |s| s[r].clone());
-    for (r, (o, p)) in logits
-        .chunks_exact(units)
-        .zip(x.chunks_exact_mut(units))
+    let n = logits.len() / units * units;
+    for (b, (ob, pb)) in logits[..n]
+        .chunks_exact(bins)
+        .zip(x.chunks_exact_mut(bins))
         .enumerate()
     {
-        let span = span_of(r);
-        let first = r * blocks + span.start / bins;
-        let (o, p) = (&o[span.clone()], &mut p[span]);
-        for (b, (ob, pb)) in o
-            .chunks_exact(bins)
-            .zip(p.chunks_exact_mut(bins))
-            .enumerate()
-        {
-            let m = ob.iter().fold(F::neg_infinity(), |a, &v| a.max(v));
-            for (pi, &oi) in pb.iter_mut().zip(ob) {
-                *pi = oi - m;
-            }
-            if let Some(l) = lse.as_deref_mut() {
-                l[first + b] = m;
-            }
+        let m = ob.iter().fold(F::neg_infinity(), |a, &v| a.max(v));
+        for (pi, &oi) in pb.iter_mut().zip(ob) {
+            *pi = oi - m;
         }
-        if spans.is_some() {
-            F::exp_slice(p);
+        if let Some(l) = lse.as_deref_mut() {
+            l[b] = m;
         }
     }
-    if spans.is_none() {
-        F::exp_slice(x);
-    }
-    for (r, p) in x.chunks_exact_mut(units).enumerate() {
-        let span = span_of(r);
-        let first = r * blocks + span.start / bins;
-        for (b, pb) in p[span].chunks_exact_mut(bins).enumerate() {
-            let sum: F = pb.iter().copied().sum();
-            let inv = F::one() / sum;
-            for pi in pb.iter_mut() {
-                *pi *= inv;
-            }
-            if let Some(l) = lse.as_deref_mut() {
-                l[first + b] += sum.ln();
-            }
+    F::exp_slice(&mut x[..n]);
+    for (b, pb) in x[..n].chunks_exact_mut(bins).enumerate() {
+        let sum: F = pb.iter().copied().sum();
+        let inv = F::one() / sum;
+        for pi in pb.iter_mut() {
+            *pi *= inv;
+        }
+        if let Some(l) = lse.as_deref_mut() {
+            l[b] += sum.ln();
         }
     }
 }
@@ -412,14 +390,14 @@ mod tests {
         let mut logits: Vec<f64> = (0..units).map(|i| (i as f64 * 0.7).sin() * 3.0).collect();
         logits.extend((0..units).map(|i| if i < 8 { i as f64 } else { -200.0 + i as f64 }));
         let (mut x, mut lse) = (vec![0.0; 2 * units], vec![0.0; 6]);
-        softmax_blocks(bins, units, &logits, &mut x, Some(&mut lse), None);
+        softmax_blocks(bins, units, &logits, &mut x, Some(&mut lse));
         let (rx, rl) = reference(bins, &logits);
         for (a, b) in x.iter().zip(&rx).chain(lse.iter().zip(&rl)) {
             assert!((a - b).abs() < 1e-12, "{a} vs {b}");
         }
         let (mut xf, mut lf) = (vec![0.0f32; 2 * units], vec![0.0f32; 6]);
         let l32: Vec<f32> = logits.iter().map(|&v| v as f32).collect();
-        softmax_blocks(bins, units, &l32, &mut xf, Some(&mut lf), None);
+        softmax_blocks(bins, units, &l32, &mut xf, Some(&mut lf));
         for (a, b) in xf.iter().zip(&rx) {
             assert!((*a as f64 - b).abs() < 1e-6, "{a} vs {b}");
         }

@@ -69,8 +69,9 @@ pub struct Tape<F> {
     pub initial: bool,
     /// Whether the passes compute only what the objective's gradient reads: each row's
     /// [`Tape::out_span`] of the output (the softmax forwards, the output error backwards) and
-    /// no `lse` (the reconstruction error's value needs it, its gradient does not). Outside the
-    /// spans `logits`, `x` and `go` are stale; weight gradients need a full pass. The planning engine turns it on for every iteration but a
+    /// no `lse` (the reconstruction error's value needs it, its gradient does not). A partial
+    /// pass writes neither `logits` nor `lse`, and outside the spans `x` and `go` are stale;
+    /// weight gradients need a full pass. The planning engine turns it on for every iteration but a
     /// call's scored last one.
     pub partial: bool,
     /// Per row, the output units the objective reads (default all): the planner's rows need
@@ -87,8 +88,10 @@ pub struct Tape<F> {
     pub lse: Vec<F>,
     /// Backward: dF/dlogits.
     pub go: Vec<F>,
-    /// Scratch of a partial pass's output product for one run of rows (rows x units at most).
+    /// Scratch of a partial pass's output for one run of rows, compact over its span: the
+    /// logits and their softmax (rows x units at most each).
     pub out_tmp: Vec<F>,
+    pub out_x: Vec<F>,
     /// Padded copies of the weights for the W_dd and output products
     /// ([`Tape::use_padded_weights`]; `None`: the passes use the weights they are given).
     pub padded: Option<PaddedWeights<F>>,
@@ -111,7 +114,7 @@ fn tape_values(arch: &Arch, steps: usize, batch: usize) -> f64 {
             2.0 * (steps + 1.0) * batch * d + rows * (5.0 * d + 15.0 * z + 1.0) + 3.0 * batch * d
         })
         .sum();
-    per_layer + rows * (4.0 * arch.units() as f64 + arch.dims as f64)
+    per_layer + rows * (5.0 * arch.units() as f64 + arch.dims as f64)
 }
 
 impl<F: Real> Tape<F> {
@@ -184,6 +187,7 @@ impl<F: Real> Tape<F> {
             lse: z(rows * arch.dims),
             go: z(rows * arch.units()),
             out_tmp: z(rows * arch.units()),
+            out_x: z(rows * arch.units()),
             padded: None,
         }
     }
@@ -253,7 +257,8 @@ mod tests {
     fn the_size_estimate_counts_every_buffer() {
         let arch = Arch::new(&NetworkConfig::two_layers([6, 4], [2, 3], 0.01));
         let t = Tape::<f32>::new(&arch, 5, 3);
-        let mut held = t.logits.len() + t.x.len() + t.lse.len() + t.go.len() + t.out_tmp.len();
+        let mut held =
+            t.logits.len() + t.x.len() + t.lse.len() + t.go.len() + t.out_tmp.len() + t.out_x.len();
         for lt in &t.layers {
             held += [
                 &lt.d,
