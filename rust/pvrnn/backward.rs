@@ -9,6 +9,7 @@
 use super::elementwise::{kl_grads as kl_unit_grads, latent_grads, leaky_step_back};
 use std::ops::Range;
 
+use super::fused::Recursion;
 use super::gemm::{Strided, KC};
 use super::kernels::{atb_acc, col_sum_acc, xw_ld};
 use super::objective::{kl_coeff, Objective};
@@ -273,6 +274,18 @@ fn recursion_back<F: Real>(
     let keep = F::one() - inv;
     let (w_dd, ldw) = or_plain(pl.map(|p| &p.w_dd), &w[s.w_dd.clone()], la.d);
     lt.dh_next.fill(F::zero());
+    let r = Recursion {
+        n,
+        w: w_dd,
+        ldw,
+        steps,
+        keep,
+        inv,
+    };
+    let inputs = (&lt.gd[..], &lt.d[..]);
+    if batch == 1 && F::fused_recursion_back(&r, inputs, &mut lt.dh_next, &mut lt.du) {
+        return;
+    }
     for t in (0..steps).rev() {
         if t + 1 < steps {
             let next = &lt.du[(t + 1) * n..(t + 2) * n];

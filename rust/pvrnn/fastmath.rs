@@ -94,6 +94,28 @@ pub(crate) fn tanh32(x: f32) -> f32 {
     }
 }
 
+/// [`tanh32`] on the 8 lanes of a register in AVX2+FMA intrinsics: the same operations in the
+/// same order, so the same bits for every finite input (the fused recursions of `fused.rs`
+/// keep their values in registers).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+pub(crate) unsafe fn tanh8(x: std::arch::x86_64::__m256) -> std::arch::x86_64::__m256 {
+    use std::arch::x86_64::*;
+    let set = _mm256_set1_ps;
+    let c = _mm256_min_ps(set(TANH_CLAMP), _mm256_max_ps(set(-TANH_CLAMP), x));
+    let x2 = _mm256_mul_ps(c, c);
+    let mut p = _mm256_fmadd_ps(x2, set(TANH_P[6]), set(TANH_P[5]));
+    for &a in TANH_P[..5].iter().rev() {
+        p = _mm256_fmadd_ps(x2, p, set(a));
+    }
+    let mut q = _mm256_fmadd_ps(x2, set(TANH_Q[3]), set(TANH_Q[2]));
+    q = _mm256_fmadd_ps(x2, q, set(TANH_Q[1]));
+    q = _mm256_fmadd_ps(x2, q, set(TANH_Q[0]));
+    let r = _mm256_div_ps(_mm256_mul_ps(c, p), q);
+    let ax = _mm256_andnot_ps(set(-0.0), x);
+    _mm256_blendv_ps(r, x, _mm256_cmp_ps::<_CMP_LT_OQ>(ax, set(TANH_TINY)))
+}
+
 /// Applies `$f` to every value, in chunks of `$n` (8, or 16 in the AVX-512 builds); the tail
 /// goes through a padded copy, so every value takes the vectorised path (the slices here are
 /// often 20-60 long). A macro rather than a function taking a closure: the closure's call was
@@ -199,6 +221,35 @@ mod tests {
 
     fn ulps(a: f32, b: f32) -> i64 {
         (a.to_bits() as i64 - b.to_bits() as i64).abs()
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn tanh8_gives_the_slice_tanh_bits() {
+        if !has_avx2_fma() {
+            return;
+        }
+        let xs: Vec<f32> = (-100_000..100_000)
+            .map(|i| i as f32 * 1.1e-4)
+            .chain((0..4000).map(|i| f32::from_bits(0x3000_0000 + i * 0x3f80)))
+            .chain([0.0, -0.0, 3.9e-4, -3.9e-4, 4e-4, 7.99, 8.0, -8.0, 1e4, -1e4])
+            .collect();
+        let mut want = xs.clone();
+        tanh_f32(&mut want);
+        #[target_feature(enable = "avx2,fma")]
+        unsafe fn lanes(x: &[f32], out: &mut [f32]) {
+            use std::arch::x86_64::*;
+            for (c, o) in x.chunks_exact(8).zip(out.chunks_exact_mut(8)) {
+                _mm256_storeu_ps(o.as_mut_ptr(), tanh8(_mm256_loadu_ps(c.as_ptr())));
+            }
+        }
+        let mut got = vec![0.0f32; xs.len()];
+        // SAFETY: the CPU supports AVX2 and FMA (checked above).
+        unsafe { lanes(&xs, &mut got) };
+        let n = xs.len() / 8 * 8;
+        for i in 0..n {
+            assert_eq!(got[i].to_bits(), want[i].to_bits(), "tanh({})", xs[i]);
+        }
     }
 
     #[test]

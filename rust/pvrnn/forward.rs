@@ -10,6 +10,7 @@
 //! ((W_dd d + W_zd z) + W_top d^{l+1}) + b_h, and h_t = fma(1 - 1/tau, h_{t-1}, input / tau).
 
 use super::elementwise::{kl_terms, leaky_step, posterior_z as posterior_units, Inputs};
+use super::fused::Recursion;
 use super::kernels::{exp_into, set_bias, tanh_inplace, xw, xw_ld};
 use super::padded::{or_plain, PaddedLayer};
 use super::params::Arch;
@@ -126,6 +127,19 @@ fn recursion<F: Real>(
     let (la, s) = (&arch.layers[l], &arch.slots[l]);
     let n = batch * la.d;
     let (w_dd_t, ldw) = or_plain(pl.map(|p| &p.w_dd_t), &w[s.w_dd.clone()], la.d);
+    let inv = F::c(1.0 / la.tau);
+    let r = Recursion {
+        n,
+        w: w_dd_t,
+        ldw,
+        steps,
+        keep: F::one() - inv,
+        inv,
+    };
+    let inputs = (&lt.pre[..], &lt.pre_top[..], &lt.bias_rows[..]);
+    if batch == 1 && F::fused_recursion(&r, inputs, &mut lt.h, &mut lt.d) {
+        return;
+    }
     for t in 0..steps {
         xw_ld(
             batch,

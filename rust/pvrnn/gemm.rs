@@ -150,6 +150,7 @@ fn tile<F: Real, const RB: usize, const CB: usize>(
 /// One k chunk of a product for the SIMD kernels: X's and W's pointers already offset to the
 /// chunk, W's rows `ldw` apart, beta for this chunk.
 #[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
 struct Chunk {
     m: usize,
     k: usize,
@@ -207,7 +208,7 @@ impl Chunk {
 /// rows enter through [`avx2::lone_row`], a small function of their own: batch-1 planning
 /// 1.03x (same measurement).
 #[cfg(target_arch = "x86_64")]
-mod avx2 {
+pub(crate) mod avx2 {
     use super::{Chunk, Strided};
     use std::arch::x86_64::*;
 
@@ -381,6 +382,20 @@ mod avx2 {
     /// batch-1 planning gives the same bits with either kernel (the chunking changes no bits).
     #[inline(always)]
     unsafe fn row_wide(r0: usize, t: &Chunk, split: bool, y: &mut [f32]) {
+        let mut fin = StoreY {
+            y: y.as_mut_ptr().add(r0 * t.n),
+            beta: t.beta,
+        };
+        let row = Chunk {
+            xp: t.xp.add(r0 * t.rs),
+            ..*t
+        };
+        row_wide_with(&row, split, &mut fin)
+    }
+
+    /// [`row_wide`] with each chunk's sums handed to `fin` (row `t.xp` of X).
+    #[inline(always)]
+    unsafe fn row_wide_with<Fin: Finish>(t: &Chunk, split: bool, fin: &mut Fin) {
         // A lone row takes at most 40 columns at a time: their 2 x 5 accumulators fit the 16
         // ymm registers beside the two x broadcasts. A row of 40 (the middle layer) runs as one
         // chunk, since a chunk of 8 columns alone would wait on its 2 chains' latency; wider rows
@@ -393,57 +408,151 @@ mod avx2 {
         let mut c0 = 0;
         while c0 < t.n {
             let cols = (t.n - c0).min(chunk);
-            let a = (r0, c0, cols);
+            let a = (c0, cols);
             match (cols.div_ceil(8), split) {
-                (1, true) => wide_loads::<1, 2>(t, a, y),
-                (2, true) => wide_loads::<2, 2>(t, a, y),
-                (3, true) => wide_loads::<3, 2>(t, a, y),
-                (4, true) => wide_loads::<4, 2>(t, a, y),
-                (5, true) => wide_loads::<5, 2>(t, a, y),
-                (1, false) => wide_loads::<1, 1>(t, a, y),
-                (2, false) => wide_loads::<2, 1>(t, a, y),
-                (3, false) => wide_loads::<3, 1>(t, a, y),
-                (4, false) => wide_loads::<4, 1>(t, a, y),
-                (5, _) => wide_loads::<5, 1>(t, a, y),
-                (6, _) => wide_loads::<6, 1>(t, a, y),
-                (7, _) => wide_loads::<7, 1>(t, a, y),
-                _ => wide_loads::<8, 1>(t, a, y),
+                (1, true) => wide_loads::<1, 2, Fin>(t, a, fin),
+                (2, true) => wide_loads::<2, 2, Fin>(t, a, fin),
+                (3, true) => wide_loads::<3, 2, Fin>(t, a, fin),
+                (4, true) => wide_loads::<4, 2, Fin>(t, a, fin),
+                (5, true) => wide_loads::<5, 2, Fin>(t, a, fin),
+                (1, false) => wide_loads::<1, 1, Fin>(t, a, fin),
+                (2, false) => wide_loads::<2, 1, Fin>(t, a, fin),
+                (3, false) => wide_loads::<3, 1, Fin>(t, a, fin),
+                (4, false) => wide_loads::<4, 1, Fin>(t, a, fin),
+                (5, _) => wide_loads::<5, 1, Fin>(t, a, fin),
+                (6, _) => wide_loads::<6, 1, Fin>(t, a, fin),
+                (7, _) => wide_loads::<7, 1, Fin>(t, a, fin),
+                _ => wide_loads::<8, 1, Fin>(t, a, fin),
             }
             c0 += cols;
         }
     }
 
-    /// [`wide`] with its last register loaded unmasked when W is padded.
-    #[inline(always)]
-    unsafe fn wide_loads<const NV: usize, const KS: usize>(
-        t: &Chunk,
-        a: (usize, usize, usize),
-        y: &mut [f32],
-    ) {
-        if t.padded {
-            wide::<NV, KS, false>(t, a, y)
-        } else {
-            wide::<NV, KS, true>(t, a, y)
+    /// The columns of a single row's chunk: NV registers from column c0, the last one with
+    /// `lanes` wanted lanes (`mask`).
+    #[derive(Clone, Copy)]
+    pub(crate) struct Cols {
+        pub c0: usize,
+        pub lanes: usize,
+        pub mask: __m256i,
+    }
+
+    impl Cols {
+        /// Whether register v of nv is whole.
+        #[inline(always)]
+        fn whole(&self, v: usize, nv: usize) -> bool {
+            v + 1 < nv || self.lanes == 8
+        }
+
+        /// Register v of nv from a row at `p` (its column 0): the wanted lanes only for the
+        /// last one, so no read passes the row's end.
+        #[inline(always)]
+        pub unsafe fn load(&self, p: *const f32, v: usize, nv: usize) -> __m256 {
+            let q = p.add(self.c0 + 8 * v);
+            if self.whole(v, nv) {
+                _mm256_loadu_ps(q)
+            } else {
+                _mm256_maskload_ps(q, self.mask)
+            }
+        }
+
+        /// Stores register v of nv into a row at `p` (its wanted lanes).
+        #[inline(always)]
+        pub unsafe fn store(&self, p: *mut f32, v: usize, nv: usize, x: __m256) {
+            let q = p.add(self.c0 + 8 * v);
+            if self.whole(v, nv) {
+                _mm256_storeu_ps(q, x)
+            } else {
+                store_lanes(q, self.lanes, x)
+            }
         }
     }
 
-    /// Columns c0 .. c0 + cols (8 (NV - 1) < cols <= 8 NV) of row r0 (`a`: r0, c0, cols), with
-    /// k split KS ways; the last register loaded masked when MASK_LOADS.
+    /// What a single row's chunk does with its sums (the NV registers of `cols`).
+    pub(crate) trait Finish {
+        unsafe fn finish<const NV: usize>(&mut self, cols: Cols, sum: &[__m256; NV]);
+    }
+
+    /// The plain product's finish: Y = sum + beta Y on a row of Y.
+    struct StoreY {
+        y: *mut f32,
+        beta: f32,
+    }
+
+    impl Finish for StoreY {
+        #[inline(always)]
+        unsafe fn finish<const NV: usize>(&mut self, cols: Cols, sum: &[__m256; NV]) {
+            let bv = _mm256_set1_ps(self.beta);
+            for (v, &sv) in sum.iter().enumerate() {
+                let out = if self.beta == 0.0 {
+                    sv
+                } else {
+                    _mm256_fmadd_ps(bv, cols.load(self.y, v, NV), sv)
+                };
+                cols.store(self.y, v, NV, out);
+            }
+        }
+    }
+
+    /// x W for the single row at `x` (k <= [`super::KC`], one chunk) with each chunk of its
+    /// columns handed to `fin`: the lone-row product's sums, the same bits as [`lone_row`]'s,
+    /// finished by the caller (the batch-1 recursions of `fused.rs`).
     #[inline(always)]
-    unsafe fn wide<const NV: usize, const KS: usize, const MASK_LOADS: bool>(
-        t: &Chunk,
-        a: (usize, usize, usize),
-        y: &mut [f32],
+    pub(crate) unsafe fn lone_row_with<Fin: Finish>(
+        k: usize,
+        n: usize,
+        x: *const f32,
+        w: &[f32],
+        ldw: usize,
+        fin: &mut Fin,
     ) {
-        let (r0, c0, cols) = a;
-        let (k, n, ldw, xp, rs, cs, wp, beta) = (t.k, t.n, t.ldw, t.xp, t.rs, t.cs, t.wp, t.beta);
-        let lanes = (cols - 8 * (NV - 1)) as i32;
+        debug_assert!(k <= super::KC && ldw >= n);
+        let t = Chunk {
+            m: 1,
+            k,
+            n,
+            ldw,
+            xp: x,
+            rs: 0,
+            cs: 1,
+            wp: w.as_ptr(),
+            beta: 0.0,
+            padded: reaches_padding(k, n, ldw, w),
+        };
+        row_wide_with(&t, true, fin)
+    }
+
+    /// [`wide`] with its last register loaded unmasked when W is padded.
+    #[inline(always)]
+    unsafe fn wide_loads<const NV: usize, const KS: usize, Fin: Finish>(
+        t: &Chunk,
+        a: (usize, usize),
+        fin: &mut Fin,
+    ) {
+        if t.padded {
+            wide::<NV, KS, false, Fin>(t, a, fin)
+        } else {
+            wide::<NV, KS, true, Fin>(t, a, fin)
+        }
+    }
+
+    /// Columns c0 .. c0 + cols (8 (NV - 1) < cols <= 8 NV) of the row at `t.xp` (`a`: c0,
+    /// cols), with k split KS ways; the last register loaded masked when MASK_LOADS. The sums
+    /// go to `fin`.
+    #[inline(always)]
+    unsafe fn wide<const NV: usize, const KS: usize, const MASK_LOADS: bool, Fin: Finish>(
+        t: &Chunk,
+        a: (usize, usize),
+        fin: &mut Fin,
+    ) {
+        let (c0, cols) = a;
+        let (k, ldw, xr, cs, wp) = (t.k, t.ldw, t.xp, t.cs, t.wp);
+        let lanes = cols - 8 * (NV - 1);
         let mask = _mm256_cmpgt_epi32(
-            _mm256_set1_epi32(lanes),
+            _mm256_set1_epi32(lanes as i32),
             _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
         );
         let mut acc = [[_mm256_setzero_ps(); NV]; KS];
-        let xr = xp.add(r0 * rs);
         let mut j = 0;
         while j + KS <= k {
             for (s, accs) in acc.iter_mut().enumerate() {
@@ -473,23 +582,7 @@ mod avx2 {
                 *s = _mm256_add_ps(*s, av);
             }
         }
-        let bv = _mm256_set1_ps(beta);
-        let yp = y.as_mut_ptr().add(r0 * n + c0);
-        for (v, &sv) in sum.iter().enumerate().take(NV - 1) {
-            let out = if beta == 0.0 {
-                sv
-            } else {
-                _mm256_fmadd_ps(bv, _mm256_loadu_ps(yp.add(8 * v)), sv)
-            };
-            _mm256_storeu_ps(yp.add(8 * v), out);
-        }
-        let yl = yp.add(8 * (NV - 1));
-        let out = if beta == 0.0 {
-            sum[NV - 1]
-        } else {
-            _mm256_fmadd_ps(bv, _mm256_maskload_ps(yl, mask), sum[NV - 1])
-        };
-        store_lanes(yl, lanes as usize, out);
+        fin.finish::<NV>(Cols { c0, lanes, mask }, &sum);
     }
 
     /// Stores the first `lanes` (1..=8) lanes of `v` at `p`: one plain store when all 8 are

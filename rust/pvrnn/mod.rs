@@ -4,6 +4,7 @@ pub mod adam;
 pub mod backward;
 pub mod elementwise;
 pub mod forward;
+pub mod fused;
 pub mod gemm;
 pub mod kernels;
 pub mod objective;

@@ -5,6 +5,7 @@ use std::fmt::Debug;
 use std::iter::Sum;
 use std::ops::{AddAssign, MulAssign, SubAssign};
 
+use super::fused::Recursion;
 use super::gemm::Strided;
 
 /// A float the engine runs on. Implemented for `f32` and `f64`.
@@ -52,6 +53,26 @@ pub trait Real:
         y: &mut [Self],
     ) {
         super::gemm::gemm_body(m, k, n, x, w, ldw, beta, y)
+    }
+    /// The batch-1 forward recursion of eq. 3 with the leaky step fused into each step's
+    /// product ([`super::fused::recursion`]; `inputs`: zd, top, b); false, doing nothing,
+    /// where that does not apply (f64, or no AVX2 lone rows), leaving it to the unfused path.
+    fn fused_recursion(
+        _r: &Recursion<Self>,
+        _inputs: (&[Self], &[Self], &[Self]),
+        _h: &mut [Self],
+        _d: &mut [Self],
+    ) -> bool {
+        false
+    }
+    /// Its backward twin ([`super::fused::recursion_back`]; `inputs`: g, d).
+    fn fused_recursion_back(
+        _r: &Recursion<Self>,
+        _inputs: (&[Self], &[Self]),
+        _dh_next: &mut [Self],
+        _du: &mut [Self],
+    ) -> bool {
+        false
     }
     /// The same product through a packing GEMM (matrixmultiply), better for tall-and-narrow Y.
     fn gemm_packed(
@@ -140,6 +161,22 @@ impl Real for f32 {
         y: &mut [Self],
     ) {
         super::gemm::gemm_f32_ld(m, k, n, x, w, ldw, beta, y)
+    }
+    fn fused_recursion(
+        r: &Recursion<Self>,
+        inputs: (&[Self], &[Self], &[Self]),
+        h: &mut [Self],
+        d: &mut [Self],
+    ) -> bool {
+        super::fused::recursion(r, inputs, h, d)
+    }
+    fn fused_recursion_back(
+        r: &Recursion<Self>,
+        inputs: (&[Self], &[Self]),
+        dh_next: &mut [Self],
+        du: &mut [Self],
+    ) -> bool {
+        super::fused::recursion_back(r, inputs, dh_next, du)
     }
     packed_gemm!(sgemm);
 }
