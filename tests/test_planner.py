@@ -292,13 +292,17 @@ def test_dim_weights_scale_each_dims_reconstruction_error(our_net):
 
 def test_restarts_let_goal_inference_leave_the_reaching_basin(our_net):
     # The teaching cw row observed: warm-started samples stay in the default (reaching) basin
-    # while the loop is observed (4 samples x 200 iterations: "reach" at the end for 6 of 6
-    # seeds without restarts, session 9); one fresh sample per step finds the cycle.
+    # while the loop is observed; one fresh sample per step finds the cycle. 4 samples x 200
+    # iterations, "cw" over the last 10 steps: 76 of 96 seeds with one restart (session 16),
+    # 0 of 8 without. Seeds 1 and 3 are among the 76, and fail without restarts.
     cw = np.ascontiguousarray(mobile2d.dataset("a")[26, :, :2])
-    for seed in (0, 3):
-        gi = GoalInferencer(our_net, iterations=200, samples=4, restarts=1, seed=seed)
-        cats = [r.category for r in gi.run(cw)]
-        assert cats[-10:] == ["cw"] * 10, (seed, cats)
+    for seed in (1, 3):
+        last = {}
+        for restarts in (0, 1):
+            gi = GoalInferencer(our_net, iterations=200, samples=4, restarts=restarts, seed=seed)
+            last[restarts] = [r.category for r in gi.run(cw)][-10:]
+        assert last[1] == ["cw"] * 10, (seed, last)
+        assert last[0] != ["cw"] * 10, (seed, last)
     with pytest.raises(ValueError, match="restarts"):
         GoalInferencer(our_net, samples=2, restarts=2)
 

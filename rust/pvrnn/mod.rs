@@ -7,6 +7,7 @@ pub mod forward;
 pub mod fused;
 pub mod gemm;
 pub mod kernels;
+pub mod noise;
 pub mod objective;
 pub mod padded;
 pub mod params;

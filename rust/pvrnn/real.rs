@@ -5,6 +5,9 @@ use std::fmt::Debug;
 use std::iter::Sum;
 use std::ops::{AddAssign, MulAssign, SubAssign};
 
+use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
+
 use super::fused::Recursion;
 use super::gemm::Strided;
 
@@ -53,6 +56,20 @@ pub trait Real:
         y: &mut [Self],
     ) {
         super::gemm::gemm_body(m, k, n, x, w, ldw, beta, y)
+    }
+    /// Fills `out` with `scale` times N(0, 1) draws from `rng`: the ziggurat of `rand_distr`
+    /// (one 64-bit draw per value) for f64; for f32 the vectorised Box-Muller of
+    /// [`super::noise`] (32 bits per value, drawn in bulk into `bits`).
+    fn fill_normals<R: Rng + ?Sized>(
+        rng: &mut R,
+        scale: f64,
+        out: &mut [Self],
+        _bits: &mut Vec<u32>,
+    ) {
+        for e in out {
+            let v: f64 = StandardNormal.sample(rng);
+            *e = Self::c(v * scale);
+        }
     }
     /// The batch-1 forward recursion of eq. 3 with the leaky step fused into each step's
     /// product ([`super::fused::recursion`]; `inputs`: zd, top, b); false, doing nothing,
@@ -161,6 +178,14 @@ impl Real for f32 {
         y: &mut [Self],
     ) {
         super::gemm::gemm_f32_ld(m, k, n, x, w, ldw, beta, y)
+    }
+    fn fill_normals<R: Rng + ?Sized>(
+        rng: &mut R,
+        scale: f64,
+        out: &mut [Self],
+        bits: &mut Vec<u32>,
+    ) {
+        super::noise::fill_normals(rng, scale as f32, out, bits)
     }
     fn fused_recursion(
         r: &Recursion<Self>,

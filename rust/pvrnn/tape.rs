@@ -9,7 +9,6 @@
 use std::ops::Range;
 
 use rand::Rng;
-use rand_distr::{Distribution, StandardNormal};
 
 use super::padded::PaddedWeights;
 use super::params::Arch;
@@ -92,6 +91,8 @@ pub struct Tape<F> {
     /// logits and their softmax (rows x units at most each).
     pub out_tmp: Vec<F>,
     pub out_x: Vec<F>,
+    /// Scratch of the noise's uniform draws ([`Real::fill_normals`]).
+    pub noise_bits: Vec<u32>,
     /// Padded copies of the weights for the W_dd and output products
     /// ([`Tape::use_padded_weights`]; `None`: the passes use the weights they are given).
     pub padded: Option<PaddedWeights<F>>,
@@ -188,6 +189,7 @@ impl<F: Real> Tape<F> {
             go: z(rows * arch.units()),
             out_tmp: z(rows * arch.units()),
             out_x: z(rows * arch.units()),
+            noise_bits: Vec::new(),
             padded: None,
         }
     }
@@ -205,13 +207,11 @@ impl<F: Real> Tape<F> {
         self.steps * self.batch
     }
 
-    /// Draws fresh N(0, 1) noise times `scale` for every unit, step and batch row.
+    /// Draws fresh N(0, 1) noise times `scale` for every unit, step and batch row, layer by
+    /// layer ([`Real::fill_normals`]).
     pub fn fill_noise<R: Rng + ?Sized>(&mut self, rng: &mut R, scale: f64) {
         for lt in &mut self.layers {
-            for e in &mut lt.eps {
-                let v: f64 = StandardNormal.sample(rng);
-                *e = F::c(v * scale);
-            }
+            F::fill_normals(rng, scale, &mut lt.eps, &mut self.noise_bits);
         }
     }
 
