@@ -206,15 +206,38 @@ fn prior_rows<F: Real>(
     exp_into(&lt.s_p, &mut lt.sigma_p);
 }
 
-/// Splits rows of [mu | log sigma] pre-activations (2z each) into `mu` and `s` (z each).
+/// Splits rows of [mu | log sigma] pre-activations (2z each) into `mu` and `s` (z each). For
+/// z <= 8 the rows are fixed-size arrays, so each copy is a few register moves rather than a
+/// call to memcpy (of 8-48 bytes, 2 per row and layer: 420 calls a planning iteration).
 fn split_prior<F: Real>(z: usize, pre: &[F], mu: &mut [F], s: &mut [F]) {
-    for ((p, m), v) in pre
-        .chunks_exact(2 * z)
-        .zip(mu.chunks_exact_mut(z))
-        .zip(s.chunks_exact_mut(z))
-    {
-        m.copy_from_slice(&p[..z]);
-        v.copy_from_slice(&p[z..]);
+    match z {
+        1 => split_rows::<F, 1>(pre, mu, s),
+        2 => split_rows::<F, 2>(pre, mu, s),
+        3 => split_rows::<F, 3>(pre, mu, s),
+        4 => split_rows::<F, 4>(pre, mu, s),
+        5 => split_rows::<F, 5>(pre, mu, s),
+        6 => split_rows::<F, 6>(pre, mu, s),
+        7 => split_rows::<F, 7>(pre, mu, s),
+        8 => split_rows::<F, 8>(pre, mu, s),
+        _ => {
+            let rows = pre.chunks_exact(2 * z);
+            for ((p, m), v) in rows.zip(mu.chunks_exact_mut(z)).zip(s.chunks_exact_mut(z)) {
+                m.copy_from_slice(&p[..z]);
+                v.copy_from_slice(&p[z..]);
+            }
+        }
+    }
+}
+
+/// [`split_prior`] at a fixed z.
+#[inline(always)]
+fn split_rows<F: Real, const Z: usize>(pre: &[F], mu: &mut [F], s: &mut [F]) {
+    let (mu, _) = mu.as_chunks_mut::<Z>();
+    let (s, _) = s.as_chunks_mut::<Z>();
+    for ((p, m), v) in pre.chunks_exact(2 * Z).zip(mu).zip(s) {
+        let (pm, ps) = p.split_at(Z);
+        *m = pm.try_into().expect("Z");
+        *v = ps.try_into().expect("Z");
     }
 }
 
