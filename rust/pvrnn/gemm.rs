@@ -367,7 +367,7 @@ pub(crate) mod avx2 {
                     _mm256_fmadd_ps(bv, _mm256_loadu_ps(p), av)
                 };
                 if masked {
-                    _mm256_maskstore_ps(p, mask, out);
+                    store_lanes(p, lanes as usize, out);
                 } else {
                     _mm256_storeu_ps(p, out);
                 }
@@ -586,25 +586,28 @@ pub(crate) mod avx2 {
     }
 
     /// Stores the first `lanes` (1..=8) lanes of `v` at `p`: one plain store when all 8 are
-    /// wanted, else a 128-bit store and scalars (a masked store costs more on AMD cores).
+    /// wanted, else plain stores of 4, 2 and 1 lanes (a masked store costs more on AMD cores).
     #[inline(always)]
     unsafe fn store_lanes(p: *mut f32, lanes: usize, v: __m256) {
         if lanes == 8 {
             _mm256_storeu_ps(p, v);
             return;
         }
-        let lo = _mm256_castps256_ps128(v);
-        let (mut half, mut q, mut left) = (lo, p, lanes);
-        if lanes >= 4 {
-            _mm_storeu_ps(p, lo);
-            half = _mm256_extractf128_ps::<1>(v);
-            q = p.add(4);
+        let (mut x, mut q, mut left) = (_mm256_castps256_ps128(v), p, lanes);
+        if left >= 4 {
+            _mm_storeu_ps(q, x);
+            x = _mm256_extractf128_ps::<1>(v);
+            q = q.add(4);
             left -= 4;
         }
-        let mut buf = [0.0f32; 4];
-        _mm_storeu_ps(buf.as_mut_ptr(), half);
-        for (i, &b) in buf.iter().enumerate().take(left) {
-            *q.add(i) = b;
+        if left >= 2 {
+            _mm_storel_epi64(q.cast(), _mm_castps_si128(x));
+            x = _mm_movehl_ps(x, x);
+            q = q.add(2);
+            left -= 2;
+        }
+        if left == 1 {
+            _mm_store_ss(q, x);
         }
     }
 
