@@ -117,7 +117,7 @@ fn run(cfg: &NetworkConfig, steps: usize, batch: usize, initial: bool, k: f64, s
             t.set_out_spans(&arch, mk, (k > 0.0).then_some(marker));
             t.partial = partial;
             if partial {
-                assert!(t.out_span.iter().any(|s| s.len() < arch.units()));
+                assert!(t.out_spans().iter().any(|s| s.len() < arch.units()));
                 t.logits.fill(f64::NAN);
                 t.x.fill(f64::NAN);
                 t.go.fill(f64::NAN);
@@ -180,9 +180,15 @@ fn plan_objective_gradient_without_ttm_experiment1_sizes() {
     assert!(e <= 1e-6, "{e}");
 }
 
-/// dF/dA of one pass, full or partial, over a window of `steps` rows whose first half observes
+/// dF/dA of one pass, full or partial, over a window of 12 steps whose first `n_past` observe
 /// dims `past` and the rest `future`.
-fn gradients(cfg: &NetworkConfig, batch: usize, past: &[usize], future: &[usize], k: f64) {
+fn gradients(
+    cfg: &NetworkConfig,
+    (batch, n_past): (usize, usize),
+    past: &[usize],
+    future: &[usize],
+    k: f64,
+) {
     let arch = Arch::new(cfg);
     let coding = Coding::new(&cfg.output);
     let mut rng = ChaCha8Rng::seed_from_u64(7);
@@ -208,7 +214,7 @@ fn gradients(cfg: &NetworkConfig, batch: usize, past: &[usize], future: &[usize]
     let mask: Vec<f32> = (0..rows * arch.dims)
         .map(|i| {
             let (t, d) = (i / arch.dims / batch, i % arch.dims);
-            let dims = if t < steps / 2 { past } else { future };
+            let dims = if t < n_past { past } else { future };
             if dims.contains(&d) {
                 1.0
             } else {
@@ -229,7 +235,9 @@ fn gradients(cfg: &NetworkConfig, batch: usize, past: &[usize], future: &[usize]
         t.set_out_spans(&arch, &mask, (k > 0.0).then_some(marker));
         t.partial = partial;
         if partial {
-            assert!(t.out_groups.len() >= 2, "{:?}", t.out_groups);
+            let groups = t.out_groups();
+            assert!(groups.iter().all(|(r, _)| r.len() >= 2), "{groups:?}");
+            assert!(groups.len() >= 2 || n_past != 6, "{groups:?}");
             t.logits.fill(f32::NAN);
             t.x.fill(f32::NAN);
             t.go.fill(f32::NAN);
@@ -255,7 +263,11 @@ fn partial_passes_match_full_ones_at_experiment1_sizes() {
     for batch in [1, 3] {
         for k in [0.0, 0.1] {
             // past: observations and goal; future: the goal (spans from unit 20, even)
-            gradients(&cfg, batch, &[0, 1, 2, 3], &[2, 3], k);
+            // a first call (1 past row), a slid window (6) and 1 future row: single rows run
+            // with a neighbour's product (a product of one row rounds differently)
+            for n_past in [1, 6, 11] {
+                gradients(&cfg, (batch, n_past), &[0, 1, 2, 3], &[2, 3], k);
+            }
         }
     }
 }
@@ -267,7 +279,9 @@ fn partial_passes_match_full_ones_with_spans_at_odd_units() {
     for batch in [1, 3] {
         for k in [0.0, 0.1] {
             // spans from unit 5 and 10: odd and even starts
-            gradients(&cfg, batch, &[1, 2, 3], &[2, 3], k);
+            for n_past in [1, 6, 11] {
+                gradients(&cfg, (batch, n_past), &[1, 2, 3], &[2, 3], k);
+            }
         }
     }
 }

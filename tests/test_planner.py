@@ -294,7 +294,8 @@ def test_restarts_let_goal_inference_leave_the_reaching_basin(our_net):
     # The teaching cw row observed: warm-started samples stay in the default (reaching) basin
     # while the loop is observed; one fresh sample per step finds the cycle. 4 samples x 200
     # iterations, "cw" over the last 10 steps: 76 of 96 seeds with one restart (session 16),
-    # 0 of 8 without. Seeds 1 and 3 are among the 76, and fail without restarts.
+    # 0 of 8 without. Seeds 1 and 3 are among the 76, and fail without restarts. The seeds are
+    # picked for the noise stream of session 16: a change to the stream needs them re-picked.
     cw = np.ascontiguousarray(mobile2d.dataset("a")[26, :, :2])
     for seed in (1, 3):
         last = {}

@@ -113,11 +113,14 @@ fn output_to_d<F: Real>(arch: &Arch, w: &[F], tape: &mut Tape<F>) {
     }
 }
 
-/// The output units a row's backward product sums over, given its span: the span, or when it
-/// crosses a boundary of the GEMM's reduction chunks ([`KC`]: a long product is summed chunk
-/// by chunk) from the start of its first chunk, so the chunks start where the full product's
-/// do and the bits are the same. Within a chunk the kernels' FMA chains take k by parity from
-/// the chunk's start, and the sum of the two chains commutes, so any start gives the same bits.
+/// The output units a run's backward product sums over, given the units it computes: those,
+/// or when they cross a boundary of the GEMM's reduction chunks ([`KC`]: a long product is
+/// summed chunk by chunk) from the start of their first chunk, so the chunks start where the
+/// full product's do. Within a chunk, the leading units the full product sums are zero terms:
+/// in a product of two rows or more every element is one FMA chain from +0, and
+/// fma(0, w, +0) = +0 for finite w, so skipping them leaves each chain as it was. (A product
+/// of one row splits k into two chains by parity, which a start at an odd unit would swap;
+/// the full pass then has one row too, and the sum of the chains commutes.)
 fn reduction(span: &Range<usize>) -> Range<usize> {
     if span.is_empty() || span.start / KC == (span.end - 1) / KC {
         span.clone()
@@ -128,36 +131,54 @@ fn reduction(span: &Range<usize>) -> Range<usize> {
 
 /// dF/dlogits: rec_scale * m / units * (x - y) per block, plus the softmax Jacobian of `extra_gx`
 /// (with [`Tape::partial`], the blocks of each row's span only, and zeros over the rest of
-/// its [`reduction`]).
+/// its run's [`reduction`]).
 fn output_error<F: Real>(
     arch: &Arch,
     tape: &mut Tape<F>,
     obj: &Objective<F>,
     extra_gx: Option<&[F]>,
 ) {
-    let (units, bins, dims) = (arch.units(), arch.bins, arch.dims);
+    let (rows, units, bins, dims) = (tape.rows(), arch.units(), arch.bins, arch.dims);
     let scale = obj.rec_scale / F::c(units as f64);
-    for r in 0..tape.rows() {
-        let span = if tape.partial {
-            tape.out_span[r].clone()
+    let n_groups = if tape.partial {
+        tape.out_groups.len()
+    } else {
+        1
+    };
+    for g in 0..n_groups {
+        let (rr, group_units) = if tape.partial {
+            tape.out_groups[g].clone()
         } else {
-            0..units
+            (0..rows, 0..units)
         };
-        let k = reduction(&span);
-        tape.go[r * units + k.start..r * units + span.start].fill(F::zero());
-        for blk in span.start / bins..span.end / bins {
-            let base = r * units + blk * bins;
-            let m = obj.mask[r * dims + blk] * scale;
-            let x = &tape.x[base..base + bins];
-            let go = &mut tape.go[base..base + bins];
-            for j in 0..bins {
-                go[j] = m * (x[j] - obj.targets[base + j]);
+        let k = reduction(&group_units);
+        for r in rr {
+            let span = if tape.partial {
+                tape.out_span[r].clone()
+            } else {
+                0..units
+            };
+            let row = &mut tape.go[r * units..(r + 1) * units];
+            if span.is_empty() {
+                row[k.clone()].fill(F::zero());
+                continue;
             }
-            if let Some(gx) = extra_gx {
-                let g = &gx[base..base + bins];
-                let dot: F = x.iter().zip(g).map(|(&a, &b)| a * b).sum();
+            row[k.start..span.start].fill(F::zero());
+            row[span.end..k.end.max(span.end)].fill(F::zero());
+            for blk in span.start / bins..span.end / bins {
+                let base = r * units + blk * bins;
+                let m = obj.mask[r * dims + blk] * scale;
+                let x = &tape.x[base..base + bins];
+                let go = &mut tape.go[base..base + bins];
                 for j in 0..bins {
-                    go[j] += x[j] * (g[j] - dot);
+                    go[j] = m * (x[j] - obj.targets[base + j]);
+                }
+                if let Some(gx) = extra_gx {
+                    let g = &gx[base..base + bins];
+                    let dot: F = x.iter().zip(g).map(|(&a, &b)| a * b).sum();
+                    for j in 0..bins {
+                        go[j] += x[j] * (g[j] - dot);
+                    }
                 }
             }
         }
@@ -274,17 +295,19 @@ fn recursion_back<F: Real>(
     let keep = F::one() - inv;
     let (w_dd, ldw) = or_plain(pl.map(|p| &p.w_dd), &w[s.w_dd.clone()], la.d);
     lt.dh_next.fill(F::zero());
-    let r = Recursion {
-        n,
-        w: w_dd,
-        ldw,
-        steps,
-        keep,
-        inv,
-    };
-    let inputs = (&lt.gd[..], &lt.d[..]);
-    if batch == 1 && F::fused_recursion_back(&r, inputs, &mut lt.dh_next, &mut lt.du) {
-        return;
+    if batch == 1 {
+        let r = Recursion {
+            n: la.d,
+            w: w_dd,
+            ldw,
+            steps,
+            keep,
+            inv,
+        };
+        let inputs = (&lt.gd[..], &lt.d[..]);
+        if F::fused_recursion_back(&r, inputs, &mut lt.dh_next, &mut lt.du) {
+            return;
+        }
     }
     for t in (0..steps).rev() {
         if t + 1 < steps {

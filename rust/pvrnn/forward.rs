@@ -127,18 +127,20 @@ fn recursion<F: Real>(
     let (la, s) = (&arch.layers[l], &arch.slots[l]);
     let n = batch * la.d;
     let (w_dd_t, ldw) = or_plain(pl.map(|p| &p.w_dd_t), &w[s.w_dd.clone()], la.d);
-    let inv = F::c(1.0 / la.tau);
-    let r = Recursion {
-        n,
-        w: w_dd_t,
-        ldw,
-        steps,
-        keep: F::one() - inv,
-        inv,
-    };
-    let inputs = (&lt.pre[..], &lt.pre_top[..], &lt.bias_rows[..]);
-    if batch == 1 && F::fused_recursion(&r, inputs, &mut lt.h, &mut lt.d) {
-        return;
+    if batch == 1 {
+        let inv = F::c(1.0 / la.tau);
+        let r = Recursion {
+            n: la.d,
+            w: w_dd_t,
+            ldw,
+            steps,
+            keep: F::one() - inv,
+            inv,
+        };
+        let inputs = (&lt.pre[..], &lt.pre_top[..], &lt.bias_rows[..]);
+        if F::fused_recursion(&r, inputs, &mut lt.h, &mut lt.d) {
+            return;
+        }
     }
     for t in 0..steps {
         xw_ld(

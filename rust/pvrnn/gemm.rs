@@ -198,7 +198,7 @@ impl Chunk {
 }
 
 /// The f32 kernel in AVX2+FMA intrinsics: tiles of 6 rows x 16 columns (12 ymm accumulators:
-/// two FMA pipes of latency 4 need 8 chains in flight), the last columns masked, or 12 x 8
+/// two FMA pipes of latency 4 need 8 chains in flight), the last columns partial, or 12 x 8
 /// when Y is at most 8 wide; 4 or 5 rows left take the same tiles 4 rows high; fewer, single
 /// rows. Measured on a Zen 3 core against 4-row tiles alone, alternating in one
 /// process: 1.14-1.29x on the planner's 70-row and training's 1890-row products, 1.08-1.12x on
@@ -294,7 +294,8 @@ pub(crate) mod avx2 {
         }
     }
 
-    /// [`tile_m`] with its last register stored masked, and loaded masked unless W is padded.
+    /// [`tile_m`] with its last register partial: stored lane by lane ([`store_lanes`]), and
+    /// loaded masked unless W is padded.
     #[inline(always)]
     unsafe fn masked_tile<const RB: usize, const NV: usize>(
         t: &Chunk,
@@ -310,8 +311,8 @@ pub(crate) mod avx2 {
         }
     }
 
-    /// RB rows x `cols` columns (8 (NV - 1) < cols <= 8 NV; the last register stored masked
-    /// when MASKED, and loaded masked when also MASK_LOADS: a register of mask would push RB = 6,
+    /// RB rows x `cols` columns (8 (NV - 1) < cols <= 8 NV; the last register partial when
+    /// MASKED, stored by [`store_lanes`], and loaded masked when also MASK_LOADS: a register of mask would push RB = 6,
     /// NV = 2 past the 16 ymm registers, spilling an accumulator) of Y in registers across the
     /// k loop.
     #[inline(always)]
@@ -376,7 +377,7 @@ pub(crate) mod avx2 {
     }
 
     /// One row of Y, in chunks of up to 64 columns held in up to 8 ymm accumulators (the last
-    /// one masked). A batch-1 matrix-vector product (`split`: m == 1) is latency-bound on the FMA
+    /// one partial). A batch-1 matrix-vector product (`split`: m == 1) is latency-bound on the FMA
     /// chains, so it splits k over two accumulator sets (even and odd k, summed at the end), in
     /// chunks of up to 40 columns: the same rounding as the AVX-512 kernel's lone row, so
     /// batch-1 planning gives the same bits with either kernel (the chunking changes no bits).

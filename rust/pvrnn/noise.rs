@@ -7,7 +7,8 @@
 //! at Experiment 1's sizes). The ziggurat of `rand_distr` takes one 64-bit draw and a table walk
 //! per value (about 4.4 ns here); this takes one 32-bit draw per value from the same generator,
 //! filled in bulk, and a vectorised transform. With u1 in (0, 1] on a 2^-24 grid the radius
-//! sqrt(-2 ln u1) stops at 5.9, so |eps| <= 5.9 (a tail of probability 4e-9 is cut).
+//! sqrt(-2 ln u1) stops at sqrt(48 ln 2) = 5.77, so |eps| <= 5.77 (a tail of probability 8e-9
+//! is cut).
 
 use rand::{Rng, RngExt};
 
@@ -17,7 +18,7 @@ const FRAC_PI_2: f32 = std::f32::consts::FRAC_PI_2;
 
 /// ln x for x in (0, 1] (normal floats): x = m 2^e with m in [sqrt(1/2), sqrt(2)), then
 /// ln m = 2 atanh(s), s = (m - 1)/(m + 1), |s| <= 0.172, by its series to s^9 (truncation
-/// below 4e-9 relative).
+/// below 4e-9 relative; the f32 rounding, about 6e-8, dominates).
 #[inline(always)]
 fn ln_unit(x: f32) -> f32 {
     let bits = x.to_bits();
@@ -35,7 +36,8 @@ fn ln_unit(x: f32) -> f32 {
 }
 
 /// (cos, sin) of 2 pi u for u in [0, 1): reduced to r in [-pi/4, pi/4] and a quadrant k, with
-/// the Taylor series of sin r to r^9 and cos r to r^10 (errors below 4e-9 and 3e-8).
+/// the Taylor series of sin r to r^9 and cos r to r^10 (truncation errors below 2e-9 and
+/// 1.2e-10; the f32 rounding, about 6e-8, dominates).
 #[inline(always)]
 fn cos_sin_turn(u: f32) -> (f32, f32) {
     let q = 4.0 * u;

@@ -74,11 +74,11 @@ pub struct Tape<F> {
     /// call's scored last one.
     pub partial: bool,
     /// Per row, the output units the objective reads (default all): the planner's rows need
-    /// only their masked blocks (and the TTM's marker block).
-    pub out_span: Vec<Range<usize>>,
-    /// The rows in runs of equal [`Tape::out_span`]: (rows, span) per run, in order (the
-    /// partial passes' output products, one per run).
-    pub out_groups: Vec<(Range<usize>, Range<usize>)>,
+    /// only their masked blocks (and the TTM's marker block). Set by [`Tape::set_out_spans`].
+    pub(crate) out_span: Vec<Range<usize>>,
+    /// The runs of rows the partial passes' output products take, one product each: (rows,
+    /// units), in order (see [`Tape::set_out_spans`]).
+    pub(crate) out_groups: Vec<(Range<usize>, Range<usize>)>,
     pub layers: Vec<LayerTape<F>>,
     /// Output logits and softmax probabilities, steps x batch x units (eqs. 6-7).
     pub logits: Vec<F>,
@@ -216,7 +216,11 @@ impl<F: Real> Tape<F> {
     }
 
     /// Sets [`Tape::out_span`] of every row from a (rows x dims) mask: from the row's first to
-    /// its last block with a nonzero mask or index `also` (empty when there is none).
+    /// its last block with a nonzero mask or index `also` (empty when there is none); and the
+    /// runs of [`Tape::out_groups`]: consecutive rows of equal spans, each run of one row
+    /// merged into a neighbour with the union of their spans (a product of one row rounds
+    /// differently from one of many, whose elements are each one FMA chain: see `gemm.rs`),
+    /// unless the tape has only one row.
     pub fn set_out_spans(&mut self, arch: &Arch, mask: &[F], also: Option<usize>) {
         let (dims, bins) = (arch.dims, arch.bins);
         for (r, span) in self.out_span.iter_mut().enumerate() {
@@ -229,13 +233,37 @@ impl<F: Real> Tape<F> {
                 _ => 0..0,
             };
         }
-        self.out_groups.clear();
+        let groups = &mut self.out_groups;
+        groups.clear();
         for (r, span) in self.out_span.iter().enumerate() {
-            match self.out_groups.last_mut() {
+            match groups.last_mut() {
                 Some((rows, s)) if s == span => rows.end = r + 1,
-                _ => self.out_groups.push((r..r + 1, span.clone())),
+                _ => groups.push((r..r + 1, span.clone())),
             }
         }
+        let mut i = 0;
+        while groups.len() > 1 && i < groups.len() {
+            if groups[i].0.len() > 1 {
+                i += 1;
+                continue;
+            }
+            let j = if i > 0 { i - 1 } else { i + 1 };
+            let (a, b) = (groups[i.min(j)].clone(), groups[i.max(j)].clone());
+            groups[i.min(j)] = (a.0.start..b.0.end, union(&a.1, &b.1));
+            groups.remove(i.max(j));
+            i = i.min(j);
+        }
+    }
+
+    /// The output units each row's objective reads ([`Tape::set_out_spans`]).
+    pub fn out_spans(&self) -> &[Range<usize>] {
+        &self.out_span
+    }
+
+    /// The runs of rows of the partial passes' output products, with the units each computes
+    /// (a superset of its rows' spans; [`Tape::set_out_spans`]).
+    pub fn out_groups(&self) -> &[(Range<usize>, Range<usize>)] {
+        &self.out_groups
     }
 
     /// Sets every layer's start state (slot 0 of d and h) to zero.
@@ -248,10 +276,47 @@ impl<F: Real> Tape<F> {
     }
 }
 
+/// The smallest range holding both (an empty one holds nothing).
+fn union(a: &Range<usize>, b: &Range<usize>) -> Range<usize> {
+    match (a.is_empty(), b.is_empty()) {
+        (true, _) => b.clone(),
+        (_, true) => a.clone(),
+        _ => a.start.min(b.start)..a.end.max(b.end),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::config::NetworkConfig;
+
+    #[test]
+    fn output_runs_have_two_rows_or_more() {
+        let arch = Arch::new(&NetworkConfig::experiment1());
+        let (dims, units) = (arch.dims, arch.units());
+        // rows 0: all dims; 1-4: dims 2-3; 5: none; 6-7: dims 2-3; 8: dim 0
+        let dims_of = |r: usize| -> Vec<usize> {
+            match r {
+                0 => (0..dims).collect(),
+                5 => vec![],
+                8 => vec![0],
+                _ => vec![2, 3],
+            }
+        };
+        let mask: Vec<f32> = (0..9 * dims)
+            .map(|i| f32::from(u8::from(dims_of(i / dims).contains(&(i % dims)))))
+            .collect();
+        let mut t = Tape::<f32>::new(&arch, 9, 1);
+        t.set_out_spans(&arch, &mask, None);
+        assert_eq!(t.out_spans()[0], 0..units);
+        assert_eq!(t.out_spans()[5], 0..0);
+        // runs 0 | 1-4 | 5 | 6-7 | 8: the lone rows 0 and 5 join the run before (row 0 the
+        // one after), row 8 the one before, with the union of the spans
+        assert_eq!(t.out_groups(), &[(0..6, 0..units), (6..9, 0..40)][..]);
+        let mut one = Tape::<f32>::new(&arch, 1, 1);
+        one.set_out_spans(&arch, &mask[dims..2 * dims], None);
+        assert_eq!(one.out_groups(), &[(0..1, 20..40)][..]);
+    }
 
     #[test]
     fn the_size_estimate_counts_every_buffer() {
