@@ -354,25 +354,17 @@ pub(crate) mod avx2 {
             wrow = wrow.add(t.ldw);
             xo = xo.add(t.cs);
         }
-        let bv = _mm256_set1_ps(t.beta);
+        let cols = Cols {
+            c0,
+            lanes: lanes as usize,
+            mask,
+        };
         for (r, accr) in acc.iter().enumerate() {
-            let yp = y.as_mut_ptr().add((r0 + r) * t.n + c0);
-            for (v, &av) in accr.iter().enumerate() {
-                let masked = MASKED && v + 1 == NV;
-                let p = yp.add(8 * v);
-                let out = if t.beta == 0.0 {
-                    av
-                } else if masked {
-                    _mm256_fmadd_ps(bv, _mm256_maskload_ps(p, mask), av)
-                } else {
-                    _mm256_fmadd_ps(bv, _mm256_loadu_ps(p), av)
-                };
-                if masked {
-                    store_lanes(p, lanes as usize, out);
-                } else {
-                    _mm256_storeu_ps(p, out);
-                }
-            }
+            let mut fin = StoreY {
+                y: y.as_mut_ptr().add((r0 + r) * t.n),
+                beta: t.beta,
+            };
+            fin.finish::<NV>(cols, accr);
         }
     }
 

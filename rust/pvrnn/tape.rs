@@ -217,10 +217,10 @@ impl<F: Real> Tape<F> {
 
     /// Sets [`Tape::out_span`] of every row from a (rows x dims) mask: from the row's first to
     /// its last block with a nonzero mask or index `also` (empty when there is none); and the
-    /// runs of [`Tape::out_groups`]: consecutive rows of equal spans, each run of one row
-    /// merged into a neighbour with the union of their spans (a product of one row rounds
-    /// differently from one of many, whose elements are each one FMA chain: see `gemm.rs`),
-    /// unless the tape has only one row.
+    /// runs of [`Tape::out_groups`]: consecutive rows of equal spans, no run of one row unless
+    /// the tape has one row (a run that would have one row takes a neighbour in, with the
+    /// union of their spans: a product of one row rounds differently from one of many, whose
+    /// elements are each one FMA chain; see `gemm.rs`).
     pub fn set_out_spans(&mut self, arch: &Arch, mask: &[F], also: Option<usize>) {
         let (dims, bins) = (arch.dims, arch.bins);
         for (r, span) in self.out_span.iter_mut().enumerate() {
@@ -233,25 +233,24 @@ impl<F: Real> Tape<F> {
                 _ => 0..0,
             };
         }
+        // a run of one row takes the next row in, whatever its span; a last run of one row
+        // joins the run before
         let groups = &mut self.out_groups;
         groups.clear();
         for (r, span) in self.out_span.iter().enumerate() {
             match groups.last_mut() {
-                Some((rows, s)) if s == span => rows.end = r + 1,
+                Some((rows, s)) if *s == *span || rows.len() == 1 => {
+                    rows.end = r + 1;
+                    *s = union(s, span);
+                }
                 _ => groups.push((r..r + 1, span.clone())),
             }
         }
-        let mut i = 0;
-        while groups.len() > 1 && i < groups.len() {
-            if groups[i].0.len() > 1 {
-                i += 1;
-                continue;
-            }
-            let j = if i > 0 { i - 1 } else { i + 1 };
-            let (a, b) = (groups[i.min(j)].clone(), groups[i.max(j)].clone());
-            groups[i.min(j)] = (a.0.start..b.0.end, union(&a.1, &b.1));
-            groups.remove(i.max(j));
-            i = i.min(j);
+        if groups.len() > 1 && groups[groups.len() - 1].0.len() == 1 {
+            let (rows, span) = groups.pop().expect("two runs");
+            let (prev_rows, prev_span) = groups.last_mut().expect("two runs");
+            prev_rows.end = rows.end;
+            *prev_span = union(prev_span, &span);
         }
     }
 
@@ -310,9 +309,10 @@ mod tests {
         t.set_out_spans(&arch, &mask, None);
         assert_eq!(t.out_spans()[0], 0..units);
         assert_eq!(t.out_spans()[5], 0..0);
-        // runs 0 | 1-4 | 5 | 6-7 | 8: the lone rows 0 and 5 join the run before (row 0 the
-        // one after), row 8 the one before, with the union of the spans
-        assert_eq!(t.out_groups(), &[(0..6, 0..units), (6..9, 0..40)][..]);
+        // spans 0 | 1-4 | 5 | 6-7 | 8: rows 0 and 5 take the next row in, row 8 joins the run
+        // before, with the union of the spans
+        let want = [(0..2, 0..units), (2..5, 20..40), (5..9, 0..40)];
+        assert_eq!(t.out_groups(), &want[..]);
         let mut one = Tape::<f32>::new(&arch, 1, 1);
         one.set_out_spans(&arch, &mask[dims..2 * dims], None);
         assert_eq!(one.out_groups(), &[(0..1, 20..40)][..]);
