@@ -353,6 +353,11 @@ fn output<F: Real>(arch: &Arch, w: &[F], tape: &mut Tape<F>) {
         softmax_blocks(bins, units, &tape.logits, &mut tape.x, Some(&mut tape.lse));
         return;
     }
+    if tape.out_tmp.len() < rows * units {
+        // the first partial pass over this tape: its scratch, once
+        tape.out_tmp.resize(rows * units, F::zero());
+        tape.out_x.resize(rows * units, F::zero());
+    }
     for (rr, span) in tape.out_groups.iter().filter(|(_, s)| !s.is_empty()) {
         let (m, nc) = (rr.len(), span.len());
         let logits = &mut tape.out_tmp[..m * nc];

@@ -88,7 +88,8 @@ pub struct Tape<F> {
     /// Backward: dF/dlogits.
     pub go: Vec<F>,
     /// Scratch of a partial pass's output for one run of rows, compact over its span: the
-    /// logits and their softmax (rows x units at most each).
+    /// logits and their softmax (rows x units at most each). Allocated by the
+    /// first partial pass (training tapes, which make none, never hold them).
     pub out_tmp: Vec<F>,
     pub out_x: Vec<F>,
     /// Scratch of the noise's uniform draws ([`Real::fill_normals`]).
@@ -187,8 +188,8 @@ impl<F: Real> Tape<F> {
             x: z(rows * arch.units()),
             lse: z(rows * arch.dims),
             go: z(rows * arch.units()),
-            out_tmp: z(rows * arch.units()),
-            out_x: z(rows * arch.units()),
+            out_tmp: Vec::new(),
+            out_x: Vec::new(),
             noise_bits: Vec::new(),
             padded: None,
         }
@@ -322,8 +323,10 @@ mod tests {
     fn the_size_estimate_counts_every_buffer() {
         let arch = Arch::new(&NetworkConfig::two_layers([6, 4], [2, 3], 0.01));
         let t = Tape::<f32>::new(&arch, 5, 3);
+        // and the partial passes' scratch, allocated by the first of them
+        assert!(t.out_tmp.is_empty() && t.out_x.is_empty());
         let mut held =
-            t.logits.len() + t.x.len() + t.lse.len() + t.go.len() + t.out_tmp.len() + t.out_x.len();
+            t.logits.len() + t.x.len() + t.lse.len() + t.go.len() + 2 * t.rows() * arch.units();
         for lt in &t.layers {
             held += [
                 &lt.d,
