@@ -215,7 +215,7 @@ fn generation_is_deterministic() {
         assert!(bytes(&a) == bytes(&b), "{name}: not deterministic");
         assert!(a.data.iter().all(|v| v.is_finite()), "{name}");
     }
-    for name in ["gi_reach", "gi_cycle", "gi_composite"] {
+    for name in ["gi_reach", "gi_cycle", "gi_composite", "gi_composite_long"] {
         let (a, b) = (dataset(name, 1).unwrap(), dataset(name, 2).unwrap());
         assert!(bytes(&a) != bytes(&b), "{name}: the seed must matter");
     }
@@ -254,4 +254,17 @@ fn goal_inference_sets_look_right() {
         arrival(&comp, 0).is_some(),
         "the composite ends with a reach"
     );
+    // the long composite: the same first legs (but the marker, a Gaussian about the arrival),
+    // a ccw leg longer by a lap, the same reach goal
+    let long = dataset("gi_composite_long", 0).unwrap();
+    let leg = |d: &Dataset, c: f64| (0..d.steps).filter(|&t| d.row(0, t)[3] == c).count();
+    for t in 0..ccw.unwrap() + leg(&comp, -1.0) {
+        assert_eq!(long.row(0, t)[..4], comp.row(0, t)[..4], "step {t}");
+    }
+    assert!(leg(&long, -1.0) >= leg(&comp, -1.0) + 40);
+    assert_eq!(
+        long.row(0, long.steps - 1)[2],
+        comp.row(0, comp.steps - 1)[2]
+    );
+    assert!(arrival(&long, 0).is_some());
 }

@@ -258,7 +258,7 @@ def add_infer(subparsers: argparse._SubParsersAction) -> None:
     """``tglean infer [--network net.tgl] --set gi_reach --index 0``: online goal inference."""
     p = subparsers.add_parser("infer", help="infer the goal of an observed trajectory")
     p.add_argument("--network", default=None, help="checkpoint, LibPvrnn directory, or 1b (shipped, default)")
-    p.add_argument("--set", default="gi_reach", choices=["gi_reach", "gi_cycle", "gi_composite"])
+    p.add_argument("--set", default="gi_reach", choices=["gi_reach", "gi_cycle", "gi_composite", "gi_composite_long"])
     p.add_argument("--index", type=nonnegative_int, default=0, help="which trajectory of the set")
     p.add_argument("--data-seed", type=nonnegative_int, default=0, help="seed of the generated set")
     p.add_argument("--data", default=None, help="a .npy (steps, >=2) or (n, steps, >=2) instead of --set")

@@ -18,6 +18,9 @@
 //!   jittered uniformly by up to +-0.01 in x and y.
 //! - `gi_composite`: 1 x 190 steps: one clockwise lap, a switch loop west of the left waypoint,
 //!   one counter-clockwise lap, then reaching a left goal (gx in [0.2, 0.45]), with the goal dims labelling the leg active at each step.
+//! - `gi_composite_long`: 1 x 240 steps: `gi_composite` with two counter-clockwise laps (the
+//!   same first 134 steps; the ccw leg 116 steps instead of 64), so that the ccw leg outlasts
+//!   the steps the observations need to tell it from reaching (not in the paper).
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -36,8 +39,11 @@ pub const N_GOALS: usize = 25;
 pub const MARKER_SD: f64 = 0.5;
 /// Waypoints of the clockwise -> counter-clockwise switch of `gi_composite`.
 const COMPOSITE_SWITCH: [[f64; 2]; 2] = [[0.15, 0.6], [0.12, 0.42]];
+/// Waypoint between the left and the bottom one on a later counter-clockwise lap of
+/// `gi_composite_long`: the way down clear of the obstacle's corner.
+const COMPOSITE_RELAP: [f64; 2] = [0.22, 0.43];
 /// Names of every dataset [`dataset`] knows.
-pub const DATASET_NAMES: [&str; 9] = [
+pub const DATASET_NAMES: [&str; 10] = [
     "a",
     "ar",
     "lr",
@@ -47,6 +53,7 @@ pub const DATASET_NAMES: [&str; 9] = [
     "gi_reach",
     "gi_cycle",
     "gi_composite",
+    "gi_composite_long",
 ];
 
 /// A dataset: `data` is row-major `(sequences, steps, DIMS)`.
@@ -161,7 +168,8 @@ pub fn dataset(name: &str, seed: u64) -> Result<Dataset> {
         "lr8" => set_lr(8)?,
         "gi_reach" => gi_reach(seed)?,
         "gi_cycle" => gi_cycle(seed)?,
-        "gi_composite" => gi_composite(seed)?,
+        "gi_composite" => gi_composite(seed, 1, 190)?,
+        "gi_composite_long" => gi_composite(seed, 2, 240)?,
         _ => {
             return Err(Error::InvalidArgument(format!(
                 "unknown dataset {name:?}; known: {}",
@@ -240,7 +248,9 @@ fn gi_cycle(seed: u64) -> Result<Vec<Vec<[f64; DIMS]>>> {
     Ok(seqs)
 }
 
-fn gi_composite(seed: u64) -> Result<Vec<Vec<[f64; DIMS]>>> {
+/// One clockwise lap, the switch loop, `ccw_laps` counter-clockwise laps and a left reach,
+/// driven for `steps` steps.
+fn gi_composite(seed: u64, ccw_laps: usize, steps: usize) -> Result<Vec<Vec<[f64; DIMS]>>> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let gx = untrained_goal(&mut rng, 0.2, 0.45);
     let mut route = Route::default();
@@ -249,18 +259,23 @@ fn gi_composite(seed: u64) -> Result<Vec<Vec<[f64; DIMS]>>> {
     route.push_laps(Category::Clockwise, 1, 0);
     route.push(cycle_waypoint(Category::Clockwise, 0), Category::Clockwise);
     // Switch: a small loop west of the left waypoint (turning left, away from the obstacle),
-    // then one counter-clockwise lap: bottom, right, top, left.
+    // then counter-clockwise laps: bottom, right, top, left.
     for p in COMPOSITE_SWITCH {
         route.push(p, Category::CounterClockwise);
     }
-    for k in [3usize, 2, 1, 0] {
-        route.push(
-            cycle_waypoint(Category::Clockwise, k),
-            Category::CounterClockwise,
-        );
+    for lap in 0..ccw_laps {
+        if lap > 0 {
+            route.push(COMPOSITE_RELAP, Category::CounterClockwise);
+        }
+        for k in [3usize, 2, 1, 0] {
+            route.push(
+                cycle_waypoint(Category::Clockwise, k),
+                Category::CounterClockwise,
+            );
+        }
     }
     route.finish([gx, super::mobile2d_teacher::GOAL_Y], Category::Reach);
-    Ok(vec![encode(&drive_clear(&route, 190)?, gx)])
+    Ok(vec![encode(&drive_clear(&route, steps)?, gx)])
 }
 
 #[cfg(test)]
@@ -287,6 +302,7 @@ mod tests {
             ("gi_reach", 2, 40),
             ("gi_cycle", 2, 91),
             ("gi_composite", 1, 190),
+            ("gi_composite_long", 1, 240),
         ];
         for (name, n, t) in expect {
             let d = dataset(name, 0).unwrap();

@@ -5,7 +5,7 @@
   commanded next position (plan following); ``step(heading=h, speed=v)`` moves with a heading
   (0 = +y) and a speed; ``step_goto`` is the teacher's PI controller.
 - :func:`dataset`: a named dataset (``a``, ``ar``, ``lr``, ``lr2``, ``lr4``, ``lr8``, ``gi_reach``,
-  ``gi_cycle``, ``gi_composite``) as a float64 array (sequences, steps, 5) with dims
+  ``gi_cycle``, ``gi_composite``, ``gi_composite_long``) as a float64 array (sequences, steps, 5) with dims
   (bearing, distance, goal x, goal category, distal marker).
 - :func:`to_polar` / :func:`from_polar`: positions <-> exteroception (bearing, distance) relative
   to the reference point (0, 0.5).
