@@ -138,6 +138,7 @@ def test_exp1c_quick(tmp_path):
     # after 12 observed steps of a reach the shipped network's guess is a reach
     assert s["reach_left"]["final_category"] == "reach"
     assert "segments" in s["composite"]
+    assert all(0 <= seg["share_right"] <= 1 for seg in s["composite"]["segments"])
     _png(tmp_path / "fig14_composite.png")
     _png(tmp_path / "exp1c_timeline_cw.png")
     _gif(tmp_path / "exp1c_inference.gif", 3)
