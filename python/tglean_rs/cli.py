@@ -266,7 +266,7 @@ def add_infer(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--samples", type=positive_int, default=1,
                    help="posterior samples per step, the lowest-free-energy one reported (exp1c: 8)")
     p.add_argument("--restarts", type=nonnegative_int, default=0,
-                   help="samples restarted from A = 0 at each step, the previous step's worst (exp1c: 1)")
+                   help="samples restarted from A = 0 at each step, the previous step's worst (exp1c: 2)")
     p.add_argument("--seed", type=nonnegative_int, default=0)
     p.add_argument("--every", type=positive_int, default=5, help="print every N-th step")
     p.add_argument("--out", default="tglean_infer")
