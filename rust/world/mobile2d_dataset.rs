@@ -19,8 +19,9 @@
 //! - `gi_composite`: 1 x 190 steps: one clockwise lap, a switch loop west of the left waypoint,
 //!   one counter-clockwise lap, then reaching a left goal (gx in [0.2, 0.45]), with the goal dims labelling the leg active at each step.
 //! - `gi_composite_long`: 1 x 240 steps: `gi_composite` with two counter-clockwise laps (the
-//!   same first 134 steps; the ccw leg 116 steps instead of 64), so that the ccw leg outlasts
-//!   the steps the observations need to tell it from reaching (not in the paper).
+//!   same first 134 steps; the ccw leg 116 steps instead of 64). The short leg's path first
+//!   fits a ccw teaching segment 14 steps before it ends, about the network's recognition
+//!   delay; the long one lasts a lap past that (docs/results-exp1.md, 1C; not in the paper).
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
