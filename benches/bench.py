@@ -53,8 +53,10 @@ def main() -> None:
         report(name, timeit(lambda: net.train(d, epochs=epochs), r), epochs, "ms")
     net = Network(NetworkConfig.experiment1(), seed=0)
     net.train(toy_data(27, 70), epochs=5)
-    for window, samples, iters, threads in ((70, 1, 100, 1), (35, 1, 100, 1), (140, 1, 100, 1), (70, 32, 10, 1),
-                                            (70, 32, 10, 2)):
+    # 32 samples: 30-iteration calls (about 80 ms each), so that a call's own cost (appending the
+    # observation, decoding 32 windows) weighs about as little per iteration as at batch 1
+    for window, samples, iters, threads in ((70, 1, 100, 1), (35, 1, 100, 1), (140, 1, 100, 1), (70, 32, 30, 1),
+                                            (70, 32, 30, 2)):
         # commit=False: a committed planner optimises only its chosen sample after the first call
         p = Planner(net, window=window, iterations=iters, samples=samples, threads=threads, commit=False)
         p.step([-0.6747, 0.6403], [0.35, 1.0])
