@@ -140,19 +140,16 @@ fn output_error<F: Real>(
 ) {
     let (rows, units, bins, dims) = (tape.rows(), arch.units(), arch.bins, arch.dims);
     let scale = obj.rec_scale / F::c(units as f64);
-    let n_groups = if tape.partial {
-        tape.out_groups.len()
+    // the runs of rows, as output_to_d takes them
+    let full = [(0..rows, 0..units)];
+    let groups = if tape.partial {
+        &tape.out_groups[..]
     } else {
-        1
+        &full[..]
     };
-    for g in 0..n_groups {
-        let (rr, group_units) = if tape.partial {
-            tape.out_groups[g].clone()
-        } else {
-            (0..rows, 0..units)
-        };
-        let k = reduction(&group_units);
-        for r in rr {
+    for (rr, group_units) in groups {
+        let k = reduction(group_units);
+        for r in rr.clone() {
             let span = if tape.partial {
                 tape.out_span[r].clone()
             } else {

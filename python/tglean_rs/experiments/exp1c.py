@@ -81,11 +81,10 @@ def trajectories(seed: int, quick: bool) -> List[Dict[str, Any]]:
     for seq in cyc:
         sets.append({"name": CAT_OF[float(seq[0, 3])], "seq": seq})
     sets.append({"name": "composite", "seq": comp[0]})
-    if not quick:
-        sets.append({"name": "composite_long", "seq": mobile2d.dataset("gi_composite_long", seed)[0]})
     if quick:  # shorter: the first 12 steps of a reach and a cycle, the composite's first 40
-        sets = [dict(sets[0], seq=sets[0]["seq"][:12]), dict(sets[2], seq=sets[2]["seq"][:12]),
+        return [dict(sets[0], seq=sets[0]["seq"][:12]), dict(sets[2], seq=sets[2]["seq"][:12]),
                 dict(sets[4], seq=sets[4]["seq"][:40])]
+    sets.append({"name": "composite_long", "seq": mobile2d.dataset("gi_composite_long", seed)[0]})
     return sets
 
 
