@@ -1,8 +1,10 @@
 """tglean_rs: T-GLean goal-directed planning and goal inference on PV-RNN, with a Rust core.
 
 Main entry points: :class:`NetworkConfig`, :class:`Network` (train, generate, save/load, import
-of the authors' LibPvrnn checkpoints), :func:`shipped_network` (the checkpoints in the package)
-and :mod:`tglean_rs.worlds` (the physics worlds).
+of the authors' LibPvrnn checkpoints), :class:`Planner` and :class:`GoalInferencer` (online error
+regression), :func:`regress_sequence` (offline regression of a recorded sequence),
+:func:`shipped_network` (the checkpoints in the package) and :mod:`tglean_rs.worlds` (the physics
+worlds).
 """
 
 from tglean_rs._core import (
@@ -17,6 +19,7 @@ from tglean_rs._core import (
     RangeError,
     ShapeError,
     StepResult,
+    regress_sequence,
 )
 from tglean_rs.episode import Episode, run_episode
 from tglean_rs.shipped import shipped_network
@@ -34,6 +37,7 @@ __all__ = [
     "RangeError",
     "ShapeError",
     "StepResult",
+    "regress_sequence",
     "run_episode",
     "shipped_network",
 ]

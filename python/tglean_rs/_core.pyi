@@ -208,6 +208,32 @@ class GoalInferencer:
     @property
     def dim_weights(self) -> Optional[List[float]]: ...
 
+def regress_sequence(
+    network: Network,
+    sequence: _npt.ArrayLike,
+    observed_dims: Optional[Sequence[int]] = None,
+    goal_dims: Optional[Sequence[int]] = None,
+    marker_dim: Optional[int] = None,
+    iterations: int = 500,
+    lr: float = 0.04,
+    samples: int = 1,
+    seed: int = 0,
+    kappa: Optional[float] = None,
+    distal_threshold: float = 0.5,
+    time_budget: Optional[float] = None,
+    calibrated_decode: bool = False,
+    dim_weights: Optional[Sequence[float]] = None,
+    prior_init: bool = False,
+    threads: int = 1,
+) -> StepResult:
+    """Offline posterior inference of a recorded ``sequence`` (steps, len(observed_dims)): one
+    window covering it, every row observed in ``observed_dims`` (default: every dim), no goal
+    (the spec's whole-sequence regression; evidence free energy of eq. 13). The result's window
+    is the sequence (``past`` = steps, ``expected_fe`` 0): ``plan`` its reconstruction,
+    ``expected_goal`` the goal per row, ``goal_x`` / ``category`` at the last row. Ctrl-C ends it
+    with KeyboardInterrupt."""
+    ...
+
 # --- 2D mobile agent world (rust/py/world2d.rs) ---
 import numpy as np
 import numpy.typing as npt

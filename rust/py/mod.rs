@@ -8,6 +8,7 @@ mod errors;
 mod humanoid;
 mod interrupt;
 mod network;
+mod offline;
 mod regress;
 mod world2d;
 
@@ -20,6 +21,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     errors::register(m)?;
     network::register(m)?;
     regress::register(m)?;
+    offline::register(m)?;
     world2d::register(m)?;
     humanoid::register(m)?;
     Ok(())

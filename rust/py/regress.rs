@@ -13,29 +13,37 @@ use super::network::PyNetwork;
 use crate::error::Error;
 use crate::pvrnn::adam::AdamConfig;
 use crate::regress::modes::{classify, GoalInferencer, ModeStep, Planner, Roles};
+use crate::regress::regressor::Poll;
 use crate::regress::{Budget, RegressConfig, Regressor};
 
 /// Where a call's Ctrl-C lands: the KeyboardInterrupt that ended it early, raised after it.
-type Interrupted = Arc<Mutex<Option<PyErr>>>;
+pub(super) type Interrupted = Arc<Mutex<Option<PyErr>>>;
 
 /// Makes `engine`'s calls poll for Ctrl-C (about every 0.1 s, on the calling thread; see
 /// [`interrupt::pending`]): one then ends after its current iteration, its error kept in the
 /// returned slot ([`raise_if_set`]).
 fn poll_signals(engine: &mut Regressor) -> Interrupted {
+    let (poll, slot) = signal_poll();
+    engine.set_poll(Some(poll));
+    slot
+}
+
+/// A poll for Ctrl-C (see [`poll_signals`]) and the slot it keeps the error in.
+pub(super) fn signal_poll() -> (Poll, Interrupted) {
     let slot: Interrupted = Arc::default();
     let set = slot.clone();
-    engine.set_poll(Some(Box::new(move || match interrupt::pending() {
+    let poll: Poll = Box::new(move || match interrupt::pending() {
         None => false,
         Some(e) => {
             *set.lock().expect("not poisoned") = Some(e);
             true
         }
-    })));
-    slot
+    });
+    (poll, slot)
 }
 
 /// Raises the KeyboardInterrupt (or other signal handler's error) that ended the last call.
-fn raise_if_set(slot: &Interrupted) -> PyResult<()> {
+pub(super) fn raise_if_set(slot: &Interrupted) -> PyResult<()> {
     match slot.lock().expect("not poisoned").take() {
         Some(e) => Err(e),
         None => Ok(()),
@@ -54,7 +62,7 @@ pub struct PyStepResult {
     /// Index of the sample whose plan is returned: the lowest free energy (a committed
     /// planner's first call chooses its sample so; later calls hold only that one, index 0).
     best: usize,
-    /// F_plan of sample `best` (eq. 12: evidence + expected FE).
+    /// F_plan of sample `best` (eq. 12: evidence + expected FE; with TTM + k gamma, eq. 14).
     free_energy: f64,
     /// F_plan of every sample (samples,).
     free_energies: Py<PyArrayDyn<f64>>,
@@ -78,7 +86,7 @@ pub struct PyStepResult {
     distal_step: Option<f64>,
     /// Whether the stop rule fires: the current step has reached the distal step.
     stop: bool,
-    /// TTM gamma of sample `best`.
+    /// TTM gamma of sample `best` (0 with TTM off).
     gamma: f64,
     /// Expected goal per window row (W, goal dims).
     expected_goal: Py<PyArrayDyn<f64>>,
@@ -108,14 +116,21 @@ pub struct PyStepResult {
 #[pymethods]
 impl PyStepResult {
     fn __repr__(&self) -> String {
+        let category = self
+            .category
+            .as_deref()
+            .map_or("None".into(), |c| format!("'{c}'"));
+        let distal = self
+            .distal_step
+            .map_or("None".into(), |d| format!("{d:.2}"));
         format!(
-            "StepResult(current={}, category={:?}, goal_x={:.4}, distal_step={:?}, free_energy={:.4e})",
-            self.current, self.category, self.goal_x, self.distal_step, self.free_energy
+            "StepResult(current={}, category={category}, goal_x={:.4}, distal_step={distal}, free_energy={:.4e})",
+            self.current, self.goal_x, self.free_energy
         )
     }
 }
 
-fn result_to_py(py: Python<'_>, s: ModeStep, roles: &Roles) -> PyResult<PyStepResult> {
+pub(super) fn result_to_py(py: Python<'_>, s: ModeStep, roles: &Roles) -> PyResult<PyStepResult> {
     let r = &s.result;
     let (w, dims, nl, b) = (r.window, r.dims, r.layers, r.best);
     let plan: Vec<f64> = r.plan[b * w * dims..(b + 1) * w * dims].to_vec();
@@ -205,7 +220,7 @@ fn result_to_py(py: Python<'_>, s: ModeStep, roles: &Roles) -> PyResult<PyStepRe
 }
 
 #[allow(clippy::too_many_arguments)]
-fn make_config(
+pub(super) fn make_config(
     window: usize,
     iterations: usize,
     lr: f64,
@@ -223,6 +238,7 @@ fn make_config(
 ) -> RegressConfig {
     RegressConfig {
         window,
+        past: None,
         iterations,
         adam: AdamConfig {
             lr,

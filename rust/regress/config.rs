@@ -9,6 +9,10 @@ use crate::pvrnn::adam::AdamConfig;
 pub struct RegressConfig {
     /// Window length W (the training sequence length).
     pub window: usize,
+    /// Observed rows the window holds before it slides (None: W / 2, the spec's online window;
+    /// W: every row observed, the spec's offline whole-sequence regression,
+    /// [`regress_sequence`](super::offline::regress_sequence)).
+    pub past: Option<usize>,
     /// Optimisation iterations per call.
     pub iterations: usize,
     pub adam: AdamConfig,
@@ -85,6 +89,7 @@ impl RegressConfig {
     pub fn experiment1() -> Self {
         RegressConfig {
             window: 70,
+            past: None,
             iterations: 500,
             adam: AdamConfig {
                 lr: 0.04,
@@ -105,10 +110,23 @@ impl RegressConfig {
         }
     }
 
+    /// The most observed rows the window holds before it slides (`past`, W / 2 by default).
+    pub fn max_past(&self) -> usize {
+        self.past.unwrap_or(self.window / 2)
+    }
+
     pub(crate) fn validate(&self, dims: usize) -> Result<()> {
         let bad = |m: String| Err(Error::InvalidArgument(m));
         if self.window < 2 {
             return bad(format!("window = {} must be >= 2", self.window));
+        }
+        if let Some(p) = self.past {
+            if p == 0 || p > self.window {
+                return bad(format!(
+                    "past = {p} must be between 1 and the window ({})",
+                    self.window
+                ));
+            }
         }
         if self.iterations == 0 {
             return bad("iterations must be >= 1".into());

@@ -49,6 +49,8 @@ pub struct WindowEngine {
     scratch_m: Vec<f64>,
     /// Observed raw rows so far (per dim: Some(value) or not observed).
     history: Vec<Vec<Option<f64>>>,
+    /// Whether the episode has had a call that optimised (`prior_init` acts at its first).
+    started: bool,
     rng: ChaCha8Rng,
     stream: u64,
 }
@@ -157,8 +159,9 @@ impl WindowEngine {
             scratch_m: vec![0.0; steps],
             coding,
             calibration,
-            pos: WindowPos::new(steps),
+            pos: WindowPos::with_past(steps, cfg.max_past()),
             history: Vec::new(),
+            started: false,
             rng: noise_rng(cfg.seed, stream),
             stream,
             arch,
@@ -192,6 +195,7 @@ impl WindowEngine {
         let mut one = Self::assemble(net_side, cfg, stream);
         one.pos = self.pos;
         one.history.clone_from(&self.history);
+        one.started = self.started;
         one.latent = self
             .sample_ranges(b)
             .flat_map(|r| self.latent[r].iter().copied())
@@ -221,8 +225,9 @@ impl WindowEngine {
 
     /// Forgets the episode: empty history, window at t = 1, A = 0.
     pub fn reset(&mut self) {
-        self.pos = WindowPos::new(self.cfg.window);
+        self.pos = WindowPos::with_past(self.cfg.window, self.cfg.max_past());
         self.history.clear();
+        self.started = false;
         self.latent.fill(0.0);
         self.tape.clear_start(&self.arch);
         self.rng = noise_rng(self.cfg.seed, self.stream);
@@ -241,6 +246,23 @@ impl WindowEngine {
     pub(crate) fn check_rows(&self, observed: &[Option<f64>], goal: &[Option<f64>]) -> Result<()> {
         self.check_row("observation", observed)?;
         self.check_row("goal", goal)
+    }
+
+    /// Appends an observed row (per raw dim, None = not observed) without optimising: the rows
+    /// before the last of an offline regression ([`super::offline`]). Only while the window
+    /// keeps room for the next call's row: a slide needs the state of a forward pass.
+    pub fn preload(&mut self, observed: &[Option<f64>]) -> Result<()> {
+        self.check_row("observation", observed)?;
+        if self.pos.past + 1 >= self.pos.max_past() {
+            return Err(Error::InvalidArgument(format!(
+                "a window of {} observed rows takes at most {} preloaded rows (the next call's row must not slide it)",
+                self.pos.max_past(),
+                self.pos.max_past() - 1
+            )));
+        }
+        self.history.push(observed.to_vec());
+        self.pos.advance();
+        Ok(())
     }
 
     /// One sensorimotor step: append `observed` (per raw dim, None = not observed) and optimise
@@ -272,9 +294,10 @@ impl WindowEngine {
             self.pos.advance();
         }
         self.build_targets(goal);
-        if self.cfg.prior_init && self.pos.observed() == 1 {
+        if self.cfg.prior_init && !self.started {
             self.init_from_prior();
         }
+        self.started = true;
         self.tape.initial = self.pos.initial();
         self.adam.reset();
         let kappa = self.cfg.kappa.unwrap_or(1.0 / self.cfg.window as f64) as f32;

@@ -113,7 +113,7 @@ pub struct ModeStep {
     pub smoothed: Option<Vec<f64>>,
 }
 
-fn finish(
+pub(crate) fn finish(
     engine: &Regressor,
     tracker: &mut DistalTracker,
     threshold: f64,

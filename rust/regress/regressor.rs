@@ -135,6 +135,12 @@ impl Regressor {
         self.parked.is_some()
     }
 
+    /// Appends an observed row to every part without optimising (see
+    /// [`WindowEngine::preload`]).
+    pub fn preload(&mut self, observed: &[Option<f64>]) -> Result<()> {
+        self.parts.iter_mut().try_for_each(|p| p.preload(observed))
+    }
+
     /// One sensorimotor step (see [`WindowEngine::step_with`]).
     pub fn step(&mut self, observed: &[Option<f64>], goal: &[Option<f64>]) -> Result<StepResult> {
         self.step_with(observed, goal, Budget::default())

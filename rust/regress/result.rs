@@ -25,8 +25,9 @@ pub struct StepResult {
     pub expected_kl: Vec<f64>,
     /// KL[q || N(0, 1)] per layer and row (samples, layers, W): the "Z information".
     pub z_info: Vec<f64>,
-    /// Distal probability per row (samples, W) and TTM gamma per sample (empty without a marker).
+    /// Distal probability per row (samples, W); empty without a marker dim.
     pub distal_p: Vec<f64>,
+    /// TTM gamma per sample (samples,): its expected arrival ramp, 0 with TTM off.
     pub gamma: Vec<f64>,
     /// The sample with the lowest F_plan.
     pub best: usize,

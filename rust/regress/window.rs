@@ -1,6 +1,7 @@
 //! The regression window's bookkeeping (spec/planning.md "The window"): a fixed length W, the past
-//! part growing by one row per sensorimotor step up to W/2 rows, then the whole window sliding
-//! one step per call. Sliding keeps the state after the dropped row as the start state and shifts
+//! part growing by one row per sensorimotor step up to W/2 rows (or up to W: the offline
+//! whole-sequence regression, every row observed), then the whole window sliding one step per
+//! call. Sliding keeps the state after the dropped row as the start state and shifts
 //! A by one row, the new last row starting as a copy of the previous last row.
 
 use crate::pvrnn::{Arch, Real, Tape};
@@ -14,20 +15,38 @@ pub struct WindowPos {
     pub start: usize,
     /// Observed rows at the front of the window.
     pub past: usize,
+    /// The most past rows the window holds before it slides.
+    max_past: usize,
 }
 
 impl WindowPos {
+    /// The spec's online window: the past part grows to W/2 rows.
     pub fn new(length: usize) -> Self {
+        Self::with_past(length, length / 2)
+    }
+
+    /// A window whose past part grows to `max_past` rows (1..=W; W: every row observed).
+    pub fn with_past(length: usize, max_past: usize) -> Self {
+        assert!(
+            (1..=length).contains(&max_past),
+            "past {max_past} of {length}"
+        );
         WindowPos {
             length,
             start: 0,
             past: 0,
+            max_past,
         }
     }
 
-    /// The most past rows the window holds (W/2).
+    /// The most past rows the window holds (W/2 online).
     pub fn max_past(&self) -> usize {
-        self.length / 2
+        self.max_past
+    }
+
+    /// Whether the next observed row makes the window slide.
+    pub fn full(&self) -> bool {
+        self.past == self.max_past
     }
 
     /// Whether the window still starts at t = 1 (row 0's prior is N(0, 1), KL weight w1).
@@ -87,6 +106,16 @@ mod tests {
         }
         assert!(w.initial() && w.past == 35);
         assert!(w.advance() && w.start == 1 && w.past == 35);
+    }
+
+    #[test]
+    fn a_whole_sequence_window_fills_before_it_slides() {
+        let mut w = WindowPos::with_past(5, 5);
+        let slid: Vec<bool> = (0..5).map(|_| w.advance()).collect();
+        assert_eq!(slid, [false; 5]);
+        assert!(w.full() && w.initial() && w.past == 5 && w.observed() == 5);
+        assert!(w.advance() && (w.start, w.past) == (1, 5));
+        assert!(!WindowPos::new(6).full());
     }
 
     #[test]

@@ -1,0 +1,123 @@
+//! Python's `regress_sequence`: the offline regression of a recorded sequence
+//! ([`crate::regress::offline`]).
+
+use pyo3::prelude::*;
+
+use super::convert::{f64_array, nonneg, nonneg_u64};
+use super::errors::{to_py, IntoPy};
+use super::interrupt;
+use super::network::PyNetwork;
+use super::regress::{make_config, raise_if_set, result_to_py, signal_poll, PyStepResult};
+use crate::error::Error;
+use crate::regress::modes::Roles;
+use crate::regress::offline;
+
+/// Infers the posterior of a recorded `sequence` (steps, observed dims) in one window covering
+/// it, every row observed in `observed_dims` (default: every dim) and no goal: the spec's
+/// offline whole-sequence regression (the evidence free energy of eq. 13 over the sequence).
+/// Returns one result whose window is the sequence (`past` = steps, so `expected_fe` is 0):
+/// `plan` its reconstruction, `expected_goal` the goal read off each row, `goal_x` and
+/// `category` at the last row. `goal_dims` / `marker_dim` default to Experiment 1's for a
+/// 5-dim network (else none). Releases the GIL; Ctrl-C ends it after the current iteration
+/// with KeyboardInterrupt.
+#[pyfunction]
+#[pyo3(signature = (network, sequence, observed_dims = None, goal_dims = None, marker_dim = None, iterations = 500, lr = 0.04, samples = 1, seed = 0, kappa = None, distal_threshold = 0.5, time_budget = None, calibrated_decode = false, dim_weights = None, prior_init = false, threads = 1))]
+#[allow(clippy::too_many_arguments)]
+fn regress_sequence(
+    py: Python<'_>,
+    network: &PyNetwork,
+    sequence: &Bound<'_, PyAny>,
+    observed_dims: Option<Vec<usize>>,
+    goal_dims: Option<Vec<usize>>,
+    marker_dim: Option<usize>,
+    iterations: i128,
+    lr: f64,
+    samples: i128,
+    seed: i128,
+    kappa: Option<f64>,
+    distal_threshold: f64,
+    time_budget: Option<f64>,
+    calibrated_decode: bool,
+    dim_weights: Option<Vec<f64>>,
+    prior_init: bool,
+    threads: i128,
+) -> PyResult<PyStepResult> {
+    let net = &network.inner;
+    let dims = net.arch.dims;
+    let observed = observed_dims.unwrap_or_else(|| (0..dims).collect());
+    check_dims("observed_dims", &observed, dims, false)?;
+    let exp1 = dims == 5;
+    let goal = goal_dims.unwrap_or_else(|| if exp1 { vec![2, 3] } else { vec![] });
+    check_dims("goal_dims", &goal, dims, true)?;
+    let marker = marker_dim.or(exp1.then_some(4));
+    let (seq, shape) = f64_array(sequence, "sequence", Some(2))?;
+    if shape[1] != observed.len() {
+        let want = format!("(steps, {})", observed.len());
+        return Err(to_py(Error::shape("sequence", want, &shape)));
+    }
+    let rows: Vec<Vec<Option<f64>>> = seq
+        .chunks_exact(observed.len())
+        .map(|vals| {
+            let mut row = vec![None; dims];
+            observed
+                .iter()
+                .zip(vals)
+                .for_each(|(&d, &v)| row[d] = Some(v));
+            row
+        })
+        .collect();
+    let mut cfg = make_config(
+        shape[0],
+        nonneg("iterations", iterations)?,
+        lr,
+        nonneg("samples", samples)?,
+        0.0,
+        nonneg_u64("seed", seed)?,
+        kappa,
+        distal_threshold,
+        time_budget,
+        calibrated_decode,
+        dim_weights,
+        0,
+        prior_init,
+        nonneg("threads", threads)?,
+    );
+    cfg.marker_dim = marker;
+    interrupt::check_stop()?;
+    let (poll, slot) = signal_poll();
+    let s = py
+        .detach(|| offline::regress_sequence(net, cfg, &rows, Some(poll)))
+        .py_err()?;
+    raise_if_set(&slot)?;
+    let roles = Roles {
+        sensory: observed.clone(),
+        goal,
+        marker,
+        inferred_from: observed,
+    };
+    result_to_py(py, s, &roles)
+}
+
+/// Checks a list of raw dims: each below `dims`, none twice, and (unless `may_be_empty`) some.
+fn check_dims(name: &str, list: &[usize], dims: usize, may_be_empty: bool) -> PyResult<()> {
+    let bad = |m: String| Err(to_py(Error::InvalidArgument(m)));
+    if list.is_empty() && !may_be_empty {
+        return bad(format!("{name} is empty"));
+    }
+    if let Some(d) = list.iter().find(|&&d| d >= dims) {
+        return bad(format!(
+            "{name}: dim {d} out of range (the network has {dims} dims)"
+        ));
+    }
+    let mut sorted = list.to_vec();
+    sorted.sort_unstable();
+    sorted.dedup();
+    if sorted.len() != list.len() {
+        return bad(format!("{name} names a dim twice: {list:?}"));
+    }
+    Ok(())
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(regress_sequence, m)?)
+}
