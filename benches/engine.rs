@@ -30,7 +30,7 @@ fn train_epoch(c: &mut Criterion) {
         g.bench_with_input(
             BenchmarkId::new("exp1", format!("{n_seq}x{steps}")),
             &(),
-            |b, _| b.iter(|| trainer.epoch(&mut net)),
+            |b, _| b.iter(|| trainer.epoch(&mut net).unwrap()),
         );
     }
     g.finish();
@@ -41,7 +41,7 @@ fn planner(window: usize, samples: usize, iterations: usize, threads: usize) -> 
     let d = data(27, 70, &net);
     let mut t = Trainer::new(&mut net, &d).unwrap();
     for _ in 0..5 {
-        t.epoch(&mut net);
+        t.epoch(&mut net).unwrap();
     }
     let cfg = RegressConfig {
         window,

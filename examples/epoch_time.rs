@@ -24,7 +24,7 @@ fn main() {
     for _ in 0..repeats {
         let t0 = Instant::now();
         for _ in 0..epochs {
-            t.epoch(&mut net);
+            t.epoch(&mut net).unwrap();
         }
         times.push(t0.elapsed().as_secs_f64() / epochs as f64 * 1e3);
     }

@@ -263,10 +263,14 @@ impl NetworkConfig {
                 o.raw_min, o.raw_max
             )));
         }
-        if !(o.sigma > 0.0 && o.sigma.is_finite()) {
+        // A value halfway between two bins is (0.5 / (bins - 1))^2 / sigma from the nearer in
+        // the encoding's exponent: near 700 both bins underflow and the block is 0 / 0 (at 617
+        // training's first loss was already NaN, at 441 not; 500 is the bound).
+        let sigma_min = (0.5 / (o.bins - 1) as f64).powi(2) / 500.0;
+        if !(o.sigma > sigma_min && o.sigma.is_finite()) {
             return Err(Error::Config(format!(
-                "output.sigma = {} must be > 0",
-                o.sigma
+                "output.sigma = {} must be finite and above {sigma_min:.3e} for {} bins (a value between two bins would encode as 0 / 0)",
+                o.sigma, o.bins
             )));
         }
         let t = &self.train;

@@ -43,6 +43,10 @@ pub enum Error {
     /// A file exists but its content is not what it should be.
     #[error("malformed file {path}: {reason}")]
     Format { path: PathBuf, reason: String },
+    /// Training met a non-finite loss or gradient at `epoch` (1-based) and stopped before
+    /// applying it: the network keeps its state after epoch `epoch - 1`.
+    #[error("training diverged at epoch {epoch}: its {what} is not finite; the network keeps its state after epoch {} (a lower train.lr may help)", .epoch - 1)]
+    Diverged { epoch: u64, what: &'static str },
     /// A long computation was stopped by its observer (e.g. Ctrl-C); the state is consistent.
     #[error("interrupted")]
     Interrupted,

@@ -1,9 +1,10 @@
 """Shared fixtures: where the authors' data and checkpoint live (../shared from the project); a
-child Python interrupted by SIGINT (:func:`run_interrupted`)."""
+child Python interrupted by SIGINT (:func:`run_interrupted`, :func:`assert_call_interrupted`)."""
 
 import signal
 import subprocess
 import sys
+import textwrap
 import time
 from pathlib import Path
 from typing import Optional
@@ -51,3 +52,24 @@ def run_interrupted(script: str, after: float, again: Optional[float] = None,
     finally:
         proc.kill()  # never leave a 1e9-epoch run behind
     return proc.returncode, seen + out, err
+
+
+def assert_call_interrupted(setup: str, call: str, after: float = 1.0, within: float = 3.0) -> None:
+    """Runs ``setup`` then the long ``call`` (Python source) in a child Python, sends SIGINT
+    ``after`` seconds into the call, and asserts that the call ended with KeyboardInterrupt
+    within ``within`` seconds of its start and the child exited cleanly."""
+    script = textwrap.dedent(setup) + textwrap.dedent(
+        f"""
+        print("ready", flush=True)
+        t0 = time.perf_counter()
+        try:
+            {call}
+        except KeyboardInterrupt:
+            print("stopped after", round(time.perf_counter() - t0, 2), flush=True)
+        """
+    )
+    prelude = "import signal, time\nsignal.signal(signal.SIGINT, signal.default_int_handler)\n"
+    code, out, err = run_interrupted(prelude + script, after=after)
+    lines = out.decode().splitlines()
+    assert code == 0 and lines and lines[0].startswith("stopped after"), (out, err)
+    assert float(lines[0].split()[-1]) < within, lines

@@ -45,6 +45,19 @@ def test_bad_input_raises_python_exceptions():
         h.reset((0.3, 0.0), "dance")
     with pytest.raises(ValueError):
         humanoid.dataset(n_place=0, n_swing=0)
+    # refused before anything is allocated (it used to abort the process)
+    with pytest.raises(ValueError, match="at most 65536 trajectories"):
+        humanoid.dataset(n_place=10**12, n_swing=0)
+
+
+def test_ctrl_c_ends_dataset_generation_even_as_the_first_call():
+    """SIGINT during the first call of a fresh process: KeyboardInterrupt within a fraction
+    of a second (it used to run to the end, then fail loading numpy's C API with a
+    PanicException)."""
+    from conftest import assert_call_interrupted
+
+    setup = "from tglean_rs.worlds import humanoid\n"
+    assert_call_interrupted(setup, "humanoid.dataset(n_place=40, n_swing=40, threads=2)")
 
 
 def test_dataset_layout_determinism_and_replay():

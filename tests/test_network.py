@@ -245,6 +245,24 @@ def test_a_checkpoint_in_a_missing_directory_fails_before_training(tmp_path):
         net.save(tmp_path / "nowhere" / "n.tgl")
 
 
+def test_divergence_stops_training_and_keeps_the_last_finite_state(tmp_path):
+    """lr = 10 makes the Experiment 1 network's loss NaN at its second epoch: training stops
+    before applying it with NonFiniteError, the network and its checkpoint keep epoch 1."""
+    from tglean_rs.worlds import mobile2d
+
+    toml = NetworkConfig.experiment1().to_toml().replace("lr = 0.001", "lr = 10.0")
+    assert "lr = 10.0" in toml
+    net = Network(NetworkConfig.from_toml_str(toml), seed=0)
+    path = tmp_path / "div.tgl"
+    with pytest.raises(tglean_rs.NonFiniteError, match="diverged at epoch 2.*after epoch 1"):
+        net.train(mobile2d.dataset("a"), epochs=40, checkpoint=path, save_every=5)
+    assert net.epoch == 1
+    assert all(np.isfinite(v).all() for v in net.parameters().values())
+    assert Network.load(path).epoch == 1
+    net.save(tmp_path / "again.tgl")  # still finite: saves
+    assert Network.load(tmp_path / "again.tgl").epoch == 1
+
+
 def test_callback_can_stop_training():
     net = Network(small_config(), seed=0)
     c = net.train(toy_data(), epochs=100, callback=lambda e, r, k: e < 10, callback_every=1)
@@ -256,6 +274,11 @@ def test_callback_can_stop_training():
 
 def test_bad_inputs_raise_named_errors(tmp_path):
     net = Network(small_config(), seed=0)
+    with pytest.raises(ValueError, match="save_every = 5 needs a checkpoint"):
+        net.train(toy_data(), epochs=1, save_every=5)
+    tiny = NetworkConfig.experiment1().to_toml().replace("sigma = 0.05", "sigma = 1e-6")
+    with pytest.raises(tglean_rs.ConfigError, match="output.sigma .* 0 / 0"):
+        NetworkConfig.from_toml_str(tiny)
     with pytest.raises(tglean_rs.ShapeError, match="data"):
         net.train(np.zeros((15, 3)), epochs=1)
     with pytest.raises(tglean_rs.ShapeError, match="data"):

@@ -1,13 +1,11 @@
 """Offline regression of a recorded sequence (spec/planning.md "Plan sampling and execution":
 one window covering the sequence, every row observed), through the Python API."""
 
-import textwrap
-
 import numpy as np
 import pytest
 
 import tglean_rs
-from conftest import run_interrupted
+from conftest import assert_call_interrupted
 from tglean_rs import regress_sequence
 from tglean_rs.worlds import mobile2d
 
@@ -84,23 +82,10 @@ def test_bad_sequences_raise(net):
 
 
 def test_ctrl_c_ends_an_offline_regression():
-    script = textwrap.dedent(
-        """
-        import signal, time
-        signal.signal(signal.SIGINT, signal.default_int_handler)
+    setup = """
         import tglean_rs
         from tglean_rs.worlds import mobile2d
         net = tglean_rs.shipped_network("exp1b")
         seq = mobile2d.dataset("a")[0]
-        print("ready", flush=True)
-        t0 = time.perf_counter()
-        try:
-            tglean_rs.regress_sequence(net, seq, iterations=10**7)
-        except KeyboardInterrupt:
-            print("stopped after", round(time.perf_counter() - t0, 2), flush=True)
         """
-    )
-    code, out, err = run_interrupted(script, after=1.0)
-    lines = out.decode().splitlines()
-    assert code == 0 and lines and lines[0].startswith("stopped after"), (out, err)
-    assert float(lines[0].split()[-1]) < 3.0, lines
+    assert_call_interrupted(setup, "tglean_rs.regress_sequence(net, seq, iterations=10**7)")

@@ -39,6 +39,8 @@ pub fn to_bytes(net: &Network) -> Result<Vec<u8>> {
 /// shipping or planning; training resumes from it with fresh moments), `posterior = false`
 /// the trained A too (weights and config only: enough to plan and infer, not to resume).
 pub fn to_bytes_with(net: &Network, optimizer: bool, posterior: bool) -> Result<Vec<u8>> {
+    // what load would refuse is never written
+    crate::error::check_finite("the weights to save", &net.weights)?;
     let mut owned: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::new();
     for (name, range, shape) in net.arch.tensors() {
         owned.push((name, shape, bytes(&net.weights[range])));

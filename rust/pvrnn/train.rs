@@ -133,7 +133,9 @@ impl Trainer {
     }
 
     /// One epoch: forward with fresh noise, BPTT, one Adam step on weights and A.
-    pub fn epoch(&mut self, net: &mut Network) -> EpochLog {
+    /// One epoch: forward, loss, BPTT, one Adam step on the weights and A. A non-finite loss
+    /// or gradient ends it before the step ([`Error::Diverged`]): the network stays as it was.
+    pub fn epoch(&mut self, net: &mut Network) -> Result<EpochLog> {
         let Trainer {
             tape,
             targets,
@@ -165,19 +167,32 @@ impl Trainer {
             kl_scale: 1.0 / n,
         };
         let (rec_err, kld) = logged_figures(&net.arch, tape, &obj, rec);
+        let epoch = net.epoch + 1;
+        if !(rec_err.is_finite() && kld.iter().all(|k| k.is_finite())) {
+            return Err(Error::Diverged {
+                epoch,
+                what: "loss",
+            });
+        }
         backward(&net.arch, &net.weights, tape, &obj, g_a, Some(g_w), None);
+        if !(all_finite(g_w) && all_finite(g_a)) {
+            return Err(Error::Diverged {
+                epoch,
+                what: "gradient",
+            });
+        }
         let ts = net
             .train_state
             .as_mut()
             .expect("Trainer::new set the optimiser");
         ts.adam_w.step(&cfg, &mut net.weights, g_w);
         ts.adam_a.step(&cfg, &mut post.a, g_a);
-        net.epoch += 1;
-        EpochLog {
-            epoch: net.epoch,
+        net.epoch = epoch;
+        Ok(EpochLog {
+            epoch,
             rec_err,
             kld,
-        }
+        })
     }
 }
 
@@ -199,8 +214,24 @@ fn logged_figures(
     (rec.iter().sum::<f64>() / cells, kld)
 }
 
+/// Whether every value is finite: one pass with eight sums (a lone chain of adds would cost
+/// more than the check is worth), each adding 0 per finite value and NaN for NaN or inf.
+fn all_finite(v: &[f32]) -> bool {
+    let mut acc = [0.0f32; 8];
+    let chunks = v.chunks_exact(8);
+    let tail = chunks.remainder();
+    for c in chunks {
+        for (a, &x) in acc.iter_mut().zip(c) {
+            *a += x * 0.0;
+        }
+    }
+    acc.iter().chain(tail).all(|x| x.is_finite())
+}
+
 /// Trains `net` on `data` for `epochs` more epochs, calling `observer` after each one (it may
 /// stop the run; the state stays consistent). Returns the learning curve of the epochs run.
+/// On divergence ([`Error::Diverged`]) the network keeps its last finite state, which a
+/// checkpointed run also writes before it returns the error.
 pub fn train(
     net: &mut Network,
     data: &Dataset,
@@ -215,7 +246,15 @@ pub fn train(
     let mut trainer = Trainer::new(net, data)?;
     let mut curve = Vec::with_capacity(epochs.min(1 << 16) as usize);
     for _ in 0..epochs {
-        let log = trainer.epoch(net);
+        let log = match trainer.epoch(net) {
+            Ok(log) => log,
+            Err(e) => {
+                if let Some(c) = checkpointing {
+                    crate::checkpoint::save(net, c.path)?;
+                }
+                return Err(e);
+            }
+        };
         if let Some(c) = checkpointing {
             if c.every > 0 && net.epoch.is_multiple_of(c.every) {
                 crate::checkpoint::save(net, c.path)?;
@@ -238,6 +277,18 @@ mod tests {
     use super::*;
     use crate::config::NetworkConfig;
 
+    #[test]
+    fn all_finite_finds_any_nan_or_inf() {
+        let mut v = vec![1.0e30f32; 21];
+        assert!(all_finite(&v) && all_finite(&[]));
+        for (i, bad) in [(0, f32::NAN), (7, f32::INFINITY), (20, f32::NEG_INFINITY)] {
+            let keep = v[i];
+            v[i] = bad;
+            assert!(!all_finite(&v), "{i}");
+            v[i] = keep;
+        }
+    }
+
     /// Training on the padded weight copies (the default) gives the same bits as on the
     /// weights as stored: weights, A and every logged figure, over epochs of updates.
     #[test]
@@ -253,7 +304,7 @@ mod tests {
         let mut ta = Trainer::new(&mut a, &d).unwrap();
         let mut tb = Trainer::new(&mut b, &d).unwrap().without_padded_weights();
         for _ in 0..15 {
-            let (la, lb) = (ta.epoch(&mut a), tb.epoch(&mut b));
+            let (la, lb) = (ta.epoch(&mut a).unwrap(), tb.epoch(&mut b).unwrap());
             assert_eq!(la.rec_err.to_bits(), lb.rec_err.to_bits());
             assert_eq!(la.kld, lb.kld);
         }

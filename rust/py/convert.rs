@@ -37,6 +37,14 @@ pub fn f64_array(
     Ok((arr.as_array().iter().copied().collect(), shape))
 }
 
+/// Loads numpy's C API at import. rust-numpy loads it at the first array made, importing
+/// numpy modules; a Ctrl-C pending then (a long first call interrupted) failed that import
+/// and rust-numpy panicked. Made here, the first array meets no pending signal.
+pub fn init(py: Python<'_>) -> PyResult<()> {
+    PyArray1::<f64>::zeros(py, 1, false);
+    Ok(())
+}
+
 /// A flat f32 vector as a numpy array of `shape`.
 pub fn array_f32<'py>(
     py: Python<'py>,

@@ -7,8 +7,9 @@ use pyo3::types::PyDict;
 
 use super::convert::{nonneg, nonneg_u64};
 use super::errors::IntoPy;
+use super::interrupt;
 use crate::error::Error;
-use crate::world::humanoid::dataset::{generate, teach, GenConfig, Trajectory, N_DIMS};
+use crate::world::humanoid::dataset::{generate_until, teach, GenConfig, Trajectory, N_DIMS};
 use crate::world::humanoid::robot::{JOINTS, N_CMD, N_JOINTS};
 use crate::world::humanoid::scene;
 use crate::world::humanoid::teacher::SEQ_LEN;
@@ -207,7 +208,17 @@ fn humanoid_dataset<'py>(
             ..Default::default()
         },
     };
-    let ds = py.detach(|| generate(&cfg)).py_err()?;
+    // Ctrl-C ends it within about 50 ms and a trajectory (the error the handler raised kept)
+    let mut signal = None;
+    let mut stop = || {
+        signal = interrupt::pending();
+        signal.is_some()
+    };
+    let ds = py.detach(|| generate_until(&cfg, &mut stop));
+    if let Some(e) = signal {
+        return Err(e);
+    }
+    let ds = ds.py_err()?;
     let n = ds.trajectories.len();
     let d = PyDict::new(py);
     d.set_item(

@@ -309,7 +309,9 @@ impl PyNetwork {
     /// every few seconds). Ctrl-C stops after the current epoch with the trained state kept (and
     /// saved, with `checkpoint`), then raises KeyboardInterrupt, whose `curve` holds the epochs
     /// that ran. With `checkpoint` (its directory must exist: checked before the first epoch),
-    /// saves every `save_every` epochs and at the end.
+    /// saves every `save_every` epochs and at the end. A non-finite loss or gradient stops it
+    /// with NonFiniteError before that epoch's update: the network (and the checkpoint) keeps
+    /// the last finite state.
     #[pyo3(signature = (data, epochs = None, callback = None, callback_every = 100, progress = false, checkpoint = None, save_every = 0))]
     #[allow(clippy::too_many_arguments)]
     fn train<'py>(
@@ -335,6 +337,11 @@ impl PyNetwork {
             return Err(to_py(Error::InvalidArgument(
                 "callback_every must be >= 1".into(),
             )));
+        }
+        if save_every > 0 && checkpoint.is_none() {
+            return Err(to_py(Error::InvalidArgument(format!(
+                "save_every = {save_every} needs a checkpoint path to save to"
+            ))));
         }
         let bar = match progress {
             true => Some(progress_bar(py, epochs)?),

@@ -20,6 +20,8 @@
 //! to turn a predicted row back into joint targets. Dims 16-19 are already in range and are
 //! kept raw (`lo = -1, hi = 1`, identity).
 
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -266,7 +268,6 @@ pub fn evaluate(index: usize, ep: Episode) -> Trajectory {
     }
 }
 
-/// Generates the dataset (deterministic from `cfg.seed`; independent of `cfg.threads`).
 /// One teaching trajectory: the teacher's episode for the object at `xy` and `goal` in a fresh
 /// world, evaluated (`index` is its index in a dataset).
 pub fn teach(world: &WorldConfig, xy: [f64; 2], goal: Goal, index: usize) -> Result<Trajectory> {
@@ -274,20 +275,37 @@ pub fn teach(world: &WorldConfig, xy: [f64; 2], goal: Goal, index: usize) -> Res
     Ok(evaluate(index, run_episode(&mut w)?))
 }
 
+/// The most trajectories one dataset may hold (16 KB of raw rows each: 1 GiB in all).
+pub const MAX_TRAJECTORIES: usize = 1 << 16;
+
+/// Generates the dataset (deterministic from `cfg.seed`; independent of `cfg.threads`).
 pub fn generate(cfg: &GenConfig) -> Result<Dataset> {
+    generate_until(cfg, &mut || false)
+}
+
+/// [`generate`] that ends early with [`Error::Interrupted`] once `stop` (called on the calling
+/// thread about every 50 ms) returns true; the workers finish the trajectory they are on.
+pub fn generate_until(cfg: &GenConfig, stop: &mut dyn FnMut() -> bool) -> Result<Dataset> {
     if cfg.threads == 0 {
         return Err(Error::Config("threads must be >= 1".into()));
     }
+    let n = cfg.n_place.saturating_add(cfg.n_swing);
+    if n > MAX_TRAJECTORIES {
+        return Err(Error::Config(format!(
+            "n_place + n_swing = {n}: a dataset holds at most {MAX_TRAJECTORIES} trajectories"
+        )));
+    }
     let tasks = draw_tasks(cfg.seed, cfg.n_place, cfg.n_swing);
-    let n = tasks.len();
     let mut slots: Vec<Option<Result<Trajectory>>> = (0..n).map(|_| None).collect();
-    let next = std::sync::atomic::AtomicUsize::new(0);
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let halt = AtomicBool::new(false);
     let results = std::sync::Mutex::new(&mut slots);
     std::thread::scope(|s| {
         for _ in 0..cfg.threads.min(n.max(1)) {
             s.spawn(|| loop {
-                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                if i >= n {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                if i >= n || halt.load(Ordering::Relaxed) {
                     break;
                 }
                 let (xy, goal) = tasks[i];
@@ -295,9 +313,19 @@ pub fn generate(cfg: &GenConfig) -> Result<Dataset> {
                 if let Ok(mut g) = results.lock() {
                     g[i] = Some(r);
                 }
+                done.fetch_add(1, Ordering::Release);
             });
         }
+        while done.load(Ordering::Acquire) < n && !halt.load(Ordering::Relaxed) {
+            std::thread::sleep(std::time::Duration::from_millis(50));
+            if stop() {
+                halt.store(true, Ordering::Relaxed);
+            }
+        }
     });
+    if halt.load(Ordering::Relaxed) {
+        return Err(Error::Interrupted);
+    }
     let mut trajectories = Vec::with_capacity(n);
     for s in slots {
         trajectories.push(s.ok_or_else(|| Error::InvalidArgument("worker failed".into()))??);
