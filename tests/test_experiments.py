@@ -279,6 +279,62 @@ def test_demo_runs(tmp_path):
     assert doc["summary"]["reach_steps"] >= 5
 
 
+def test_cli_results_record_config_seed_and_version(tmp_path):
+    """plan, infer and train --curve write a JSON beside their results with the config, the
+    seed and the package version."""
+    import json
+
+    from tglean_rs.cli import main
+
+    assert main(["plan", "--iterations", "10", "--steps", "3", "--seed", "4", "--out", str(tmp_path)]) == 0
+    assert main(["infer", "--iterations", "5", "--seed", "5", "--data", str(_short_reach(tmp_path)),
+                 "--out", str(tmp_path)]) == 0
+    curve = tmp_path / "curve.csv"
+    assert main(["train", "--data", "lr8", "--epochs", "3", "--seed", "6", "--quiet", "--curve", str(curve),
+                 "--out", str(tmp_path / "n.tgl")]) == 0
+    for name, seed, rows in (("plan_reach", 4, 3), ("infer", 5, 6), ("curve", 6, 3)):
+        doc = json.loads((tmp_path / f"{name}.json").read_text())
+        assert doc["package_version"] == __version__, name
+        assert (doc.get("config") or doc)["seed"] == seed, name
+        assert len((tmp_path / f"{name}.csv").read_text().splitlines()) == rows + 1, name
+
+
+def test_cli_infer_refuses_empty_or_flat_data(tmp_path, capsys):
+    from tglean_rs.cli import main
+
+    for shape in ((0, 2), (5,), (4, 1)):
+        np.save(tmp_path / "d.npy", np.zeros(shape))
+        assert main(["infer", "--data", str(tmp_path / "d.npy"), "--out", str(tmp_path)]) == 2, shape
+        assert f"shape {shape}" in capsys.readouterr().err, shape
+
+
+def test_cli_exp1_hands_each_option_to_its_experiment(monkeypatch, tmp_path):
+    """`tglean exp1 --samples 7` sets 1D's plan samples, not 1C's posterior samples too."""
+    import importlib
+
+    from tglean_rs.cli import main
+
+    got = {}
+    for n in ("exp1a", "exp1b", "exp1c", "exp1d"):
+        monkeypatch.setattr(importlib.import_module(f"tglean_rs.experiments.{n}"), "run",
+                            lambda out, quick=False, _n=n, **kw: got.setdefault(_n, kw))
+    assert main(["exp1", "--quick", "--samples", "7", "--iterations", "9", "--seeds", "2",
+                 "--out", str(tmp_path)]) == 0
+    assert got["exp1d"]["samples"] == 7 and "samples" not in got["exp1c"]
+    assert got["exp1a"]["seeds"] == 2 and "seeds" not in got["exp1d"]
+    assert all(kw["iterations"] == 9 for kw in got.values())
+
+
+def test_cli_ctrl_c_exits_130_with_a_line():
+    from conftest import run_interrupted
+
+    script = ("import sys\nfrom tglean_rs import cli\nprint('ready', flush=True)\n"
+              "sys.exit(cli.main(['plan', '--iterations', '1000000', '--out', '/tmp/tglean_never']))\n")
+    code, out, err = run_interrupted(script, after=1.5)
+    assert code == 130, (code, err)
+    assert b"tglean: interrupted (Ctrl-C)" in err and b"Traceback" not in err, err
+
+
 def test_cli_parses_every_command():
     from tglean_rs.cli import build_parser
 

@@ -122,8 +122,10 @@ def test_bad_planner_inputs():
         p.step([0.1, 0.2], [0.4, 2.0])
     with pytest.raises(ValueError, match="iterations"):
         Planner(net, iterations=0)
-    with pytest.raises(ValueError, match="samples"):
+    with pytest.raises(ValueError, match="samples = 0 must be >= 1"):
         Planner(net, samples=0)
+    with pytest.raises(ValueError, match="samples = -1 must be >= 1"):
+        Planner(net, samples=-1)
     with pytest.raises(ValueError, match="window"):
         Planner(net, window=1)
     with pytest.raises(ValueError, match="lr"):
@@ -137,8 +139,8 @@ def test_bad_planner_inputs():
     Planner(net, seed=2**64 - 1)  # every u64 seed
     with pytest.raises(ValueError, match="seed = 18446744073709551616 must be at most"):
         Planner(net, seed=2**64)
-    for kw in ("iterations", "samples", "seed", "threads", "window"):
-        with pytest.raises(ValueError, match=f"{kw} = -1 must be >= 0"):
+    for kw, least in (("iterations", 1), ("samples", 1), ("seed", 0), ("threads", 1), ("window", 0)):
+        with pytest.raises(ValueError, match=f"{kw} = -1 must be >= {least}"):
             Planner(net, **{kw: -1})
     with pytest.raises(ValueError, match="restarts = -2 must be >= 0"):
         GoalInferencer(net, restarts=-2)
@@ -147,7 +149,7 @@ def test_bad_planner_inputs():
             Planner(net, distal_threshold=t)
     with pytest.raises(ValueError, match="must not be empty"):
         GoalInferencer(net, observed_dims=[])
-    with pytest.raises(ValueError, match="iterations = -3 must be >= 0"):
+    with pytest.raises(ValueError, match="iterations = -3 must be >= 1"):
         p.step([0.1, 0.2], [0.4, 1.0], iterations=-3)
     gi = GoalInferencer(net, iterations=2)
     with pytest.raises(tglean_rs.ShapeError, match="observations"):
@@ -306,6 +308,17 @@ def test_restarts_let_goal_inference_leave_the_reaching_basin(our_net):
         assert last[0] != ["cw"] * 10, (seed, last)
     with pytest.raises(ValueError, match="restarts"):
         GoalInferencer(our_net, samples=2, restarts=2)
+
+
+def test_goal_inference_run_reports_each_step_and_can_stop_early(our_net):
+    obs = mobile2d.dataset("gi_reach", seed=0)[0, :12, :2]
+    seen = []
+    full = GoalInferencer(our_net, iterations=5).run(obs, callback=seen.append)
+    assert [r.current for r in seen] == list(range(1, 13)) and len(full) == 12
+    assert all(a is b for a, b in zip(seen, full))  # the very results returned
+    part = GoalInferencer(our_net, iterations=5).run(obs, callback=lambda r: r.current < 4)
+    assert [r.current for r in part] == [1, 2, 3, 4]
+    assert part[3].goal_x == full[3].goal_x  # the same steps, only fewer
 
 
 def test_ctrl_c_ends_a_long_planning_call():

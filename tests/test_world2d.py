@@ -111,6 +111,11 @@ def test_cli_generate_writes_npy(tmp_path):
     out = tmp_path / "lr8.npy"
     assert cli.main(["generate", "lr8", "--out", str(out)]) == 0
     np.testing.assert_array_equal(np.load(out), mobile2d.dataset("lr8"))
+    bare = tmp_path / "lr8_bare"  # written under the name given (np.save alone appends .npy)
+    assert cli.main(["generate", "lr8", "--out", str(bare)]) == 0
+    assert bare.exists() and not (tmp_path / "lr8_bare.npy").exists()
+    np.testing.assert_array_equal(np.load(bare), mobile2d.dataset("lr8"))
+    assert cli.main(["generate", "lr8", "--out", str(tmp_path)]) == 2  # a directory
     r = subprocess.run(
         [sys.executable, "-m", "tglean_rs.cli", "generate", "nope"], capture_output=True, text=True
     )

@@ -4,6 +4,7 @@ writing ``add_<name>(subparsers)`` that sets ``func`` on its parser."""
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from typing import Callable, List, Optional
 
@@ -37,9 +38,13 @@ def _generate(args: argparse.Namespace) -> int:
 
     from tglean_rs.worlds import mobile2d
 
-    data = mobile2d.dataset(args.set, seed=args.seed)
     out = args.out or f"2dagent_{args.set}.npy"
-    np.save(out, data)
+    if os.path.isdir(out):
+        print(f"tglean: error: --out {out} is a directory (give the file to write)", file=sys.stderr)
+        return 2
+    data = mobile2d.dataset(args.set, seed=args.seed)
+    with open(out, "wb") as fh:  # the name as given (np.save on a name would append ".npy")
+        np.save(fh, data)
     print(f"wrote {out}: {data.shape} {data.dtype}")
     return 0
 
@@ -58,6 +63,24 @@ def add_generate(subparsers: argparse._SubParsersAction) -> None:
 
 
 # ------------------------------------------------------------------------------------ train
+
+def _sidecar(path: str, record: dict) -> str:
+    """Writes ``record`` with the package version as JSON beside the results file ``path``
+    (``<stem>.json``, or ``<name>.meta.json`` when the file is itself .json)."""
+    import json
+    import platform
+    from pathlib import Path
+
+    import tglean_rs
+
+    p = Path(path)
+    side = p.with_suffix(".json")
+    if side == p:
+        side = p.with_name(p.name + ".meta.json")
+    doc = {"package_version": tglean_rs.__version__, "python": platform.python_version(), **record}
+    side.write_text(json.dumps(doc, indent=2, default=str))
+    return str(side)
+
 
 def _load_data(spec: str):
     import numpy as np
@@ -86,6 +109,9 @@ def _train(args: argparse.Namespace) -> int:
     data = _load_data(args.data)
     net = Network.load(args.resume) if args.resume else Network(cfg, seed=args.seed or 0)
     for f in (args.out, args.curve):  # made before the epochs, not found missing after them
+        if f and Path(f).is_dir():
+            print(f"tglean: error: {f} is a directory (give the file to write)", file=sys.stderr)
+            return 2
         if f:
             Path(f).parent.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -110,7 +136,11 @@ def _train(args: argparse.Namespace) -> int:
         np.savetxt(args.curve, np.column_stack([curve["epoch"], curve["rec_err"], curve["kld"]]), delimiter=",",
                    header="epoch,rec_err," + ",".join(f"kld_layer{i + 1}" for i in range(curve["kld"].shape[1])),
                    comments="", fmt="%.6e")
-        print(f"wrote {args.curve}")
+        side = _sidecar(args.curve, {"command": "train", "data": args.data, "checkpoint": args.out,
+                                     "resume": args.resume, "seed": net.seed, "epochs_run": n,
+                                     "network_config": net.config.to_toml(), "seconds": round(dt, 3),
+                                     "interrupted": interrupted})
+        print(f"wrote {args.curve} and {side}")
     return 130 if interrupted else 0
 
 
@@ -153,9 +183,10 @@ def _plan(args: argparse.Namespace) -> int:
     import numpy as np
 
     from tglean_rs import Planner, run_episode
-    from tglean_rs.experiments import figures
+    from tglean_rs.experiments import common, figures
     from tglean_rs.worlds import Mobile2D
 
+    Path(args.out).mkdir(parents=True, exist_ok=True)  # before the episode, not found unwritable after it
     net = _network(args.network)
     cat = CATEGORIES[args.category]
     gx = args.goal_x if cat == 1.0 else 0.0
@@ -167,22 +198,32 @@ def _plan(args: argparse.Namespace) -> int:
     dt = time.perf_counter() - t0
     fp = ep.final_position
     msg = f"{args.category}: {len(ep.results)} steps in {dt:.1f} s, final position ({fp[0]:.4f}, {fp[1]:.4f})"
+    err = float("nan")
     if cat == 1.0:
         err = float(np.hypot(fp[0] - gx, fp[1] - 0.9))
         msg += f", error to ({gx:.4f}, 0.9) {err:.4f} (NRMSD {err / 0.6:.5f}), stopped={ep.stopped}"
     print(msg)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    png = out / f"plan_{args.category}.png"
+    res = common.Results(Path(args.out), f"plan_{args.category}", {
+        "command": "plan", "network": args.network or "exp1b (shipped)", "category": args.category, "goal_x": gx,
+        "iterations": args.iterations, "samples": args.samples, "commit": args.commit, "ttm": args.ttm,
+        "smooth": args.smooth, "calibrated_decode": args.calibrated, "max_steps": steps, "seed": args.seed})
+    for i, ((x, y), r) in enumerate(zip(ep.positions, ep.results)):
+        res.add(step=i + 1, x=x, y=y, goal_x=r.goal_x, category=r.category, distal_step=r.distal_step,
+                free_energy=r.free_energy)
+    res.summary = {"calls": len(ep.results), "final_position": fp, "stopped": ep.stopped}
+    if cat == 1.0:
+        res.summary.update(error=err, nrmsd=err / 0.6)
+    res.time("episode_seconds", dt)
+    png = res.file(res.out / f"plan_{args.category}.png")
     figures.episode_frame(ep.positions, ep.results, len(ep.results) - 1, (gx, cat), path=str(png))
-    np.savetxt(out / f"plan_{args.category}_positions.csv", ep.positions, delimiter=",", header="x,y", comments="")
-    print(f"wrote {png} and plan_{args.category}_positions.csv")
     if args.gif:
         from tglean_rs.experiments import animate
 
         files = animate.write_gif(animate.episode_frames(ep.positions, ep.results, (gx, cat), every=2),
-                                  out / f"plan_{args.category}.gif")
-        print("wrote " + ", ".join(map(str, files)))
+                                  res.out / f"plan_{args.category}.gif")
+        for f in files:
+            res.file(f)
+    print(f"wrote {png}, {res.name}.csv (per call) and {res.write()} (config, seed, version)")
     return 0
 
 
@@ -221,11 +262,16 @@ def _infer(args: argparse.Namespace) -> int:
     import numpy as np
 
     from tglean_rs import GoalInferencer
-    from tglean_rs.experiments import figures
+    from tglean_rs.experiments import common, figures
     from tglean_rs.worlds import mobile2d
 
+    Path(args.out).mkdir(parents=True, exist_ok=True)  # before the inference, not found unwritable after it
     net = _network(args.network)
     data = np.load(args.data) if args.data else mobile2d.dataset(args.set, args.data_seed)
+    if data.ndim not in (2, 3) or data.shape[-2] == 0 or data.shape[-1] < 2:
+        print(f"tglean: error: --data {args.data}: shape {data.shape}, want (steps, >=2) or (n, steps, >=2) "
+              "with at least one step", file=sys.stderr)
+        return 2
     if data.ndim == 3 and not args.index < len(data):
         print(f"tglean: error: --index {args.index}: the set has {len(data)} trajectories (0-{len(data) - 1})",
               file=sys.stderr)
@@ -234,23 +280,35 @@ def _infer(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     inferencer = GoalInferencer(net, iterations=args.iterations, seed=args.seed, samples=args.samples,
                                 restarts=args.restarts)
-    results = inferencer.run(np.ascontiguousarray(seq[:, :2]))
+
+    def show(r):  # as the steps come (progress)
+        if (r.current - 1) % args.every == 0:
+            print(f"  step {r.current:3d}: {r.category:5s} ({r.category_confidence:.2f}) goal x {r.goal_x:.4f}  "
+                  f"F {r.free_energy:.4f}", flush=True)
+
+    results = inferencer.run(np.ascontiguousarray(seq[:, :2]), callback=show)
     dt = time.perf_counter() - t0
-    for r in results[:: args.every]:
-        print(f"  step {r.current:3d}: {r.category:5s} ({r.category_confidence:.2f}) goal x {r.goal_x:.4f}  F {r.free_energy:.4f}")
     last = results[-1]
     truth = ""
     if seq.shape[1] >= 4:
         truth = f" (observed goal: category {seq[-1, 3]:+.0f}, x {seq[-1, 2]:.4f})"
     print(f"inferred after {len(results)} steps in {dt:.1f} s: {last.category} (confidence "
           f"{last.category_confidence:.2f}), goal x {last.goal_x:.4f}{truth}")
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    figures.inference_timeline(results, str(out / "infer_timeline.png"),
-                               truth_x=seq[:, 2] if seq.shape[1] >= 3 else None)
+    res = common.Results(Path(args.out), "infer", {
+        "command": "infer", "network": args.network or "exp1b (shipped)",
+        "data": args.data or f"{args.set} (seed {args.data_seed})", "index": args.index,
+        "iterations": args.iterations, "samples": args.samples, "restarts": args.restarts, "seed": args.seed})
+    for r in results:
+        res.add(step=r.current, category=r.category, category_confidence=r.category_confidence, goal_x=r.goal_x,
+                free_energy=r.free_energy, evidence_fe=r.evidence_fe, expected_fe=r.expected_fe)
+    res.summary = {"steps": len(results), "category": last.category, "goal_x": last.goal_x}
+    res.time("inference_seconds", dt)
+    timeline, frame = res.file(res.out / "infer_timeline.png"), res.file(res.out / "infer_last.png")
+    figures.inference_timeline(results, str(timeline), truth_x=seq[:, 2] if seq.shape[1] >= 3 else None)
     figures.episode_frame(mobile2d.from_polar(seq[:, :2]), results, len(results) - 1, None, observed_only=True,
-                          path=str(out / "infer_last.png"))
-    print(f"wrote {out}/infer_timeline.png and infer_last.png")
+                          path=str(frame))
+    print(f"wrote {res.out}/infer_timeline.png, infer_last.png, infer.csv (per step) and {res.write()} "
+          "(config, seed, version)")
     return 0
 
 
@@ -275,6 +333,11 @@ def add_infer(subparsers: argparse._SubParsersAction) -> None:
 
 # ------------------------------------------------------------------------------ experiments
 
+#: Options of ``tglean exp1`` that belong to one experiment although others take the same key.
+OWNER = {"samples": "exp1d", "networks": "exp1d", "prior_init": "exp1d", "seeds": "exp1a", "cycles": "exp1b",
+         "plan_samples": "exp1b", "commit": "exp1b"}
+
+
 def _experiment(name: str):
     def run(args: argparse.Namespace) -> int:
         import importlib
@@ -290,6 +353,8 @@ def _experiment(name: str):
             for k in ("epochs", "iterations", "seeds", "goals", "samples", "networks", "cycles", "smooth", "calibrated",
                       "restarts", "seed_base", "prior_init", "plan_samples", "commit"):
                 v = getattr(args, k, None)
+                if name == "exp1" and OWNER.get(k, n) != n:
+                    continue  # `tglean exp1 --samples` is 1D's, not 1C's too
                 if v is not None and k in (mod.FULL if hasattr(mod, "FULL") else {}):
                     kw[k] = v
             if getattr(args, "network", None) and n in ("exp1b", "exp1c", "exp1d"):
@@ -311,7 +376,9 @@ def _add_experiment(subparsers: argparse._SubParsersAction, name: str, help_: st
     p = subparsers.add_parser(name, help=help_)
     p.add_argument("--quick", action="store_true", help="reduced size (seconds; for tests)")
     p.add_argument("--out", default=f"results/{name}", help="output directory")
-    p.add_argument("--epochs", type=nonnegative_int, default=None, help="training epochs per network (full default 100000, the paper's)")
+    if name != "exp1c":  # 1C trains nothing (the shipped 1B network, or --network)
+        p.add_argument("--epochs", type=nonnegative_int, default=None,
+                       help="training epochs per network (full default 100000, the paper's)")
     p.add_argument("--iterations", type=positive_int, default=None, help="planning iterations per step (full default 500)")
     if name in ("exp1a", "exp1"):
         p.add_argument("--seeds", type=positive_int, default=None, help="networks per dataset (1A)")
@@ -333,8 +400,8 @@ def _add_experiment(subparsers: argparse._SubParsersAction, name: str, help_: st
         p.add_argument("--samples", type=positive_int, default=None,
                        help="posterior samples per step, the best by free energy reported (1C, full default 8)")
         p.add_argument("--restarts", type=nonnegative_int, default=None,
-                       help="samples restarted from A = 0 at each step, the previous step's worst (default 1; "
-                            "0 = all warm-started)")
+                       help="samples restarted from A = 0 at each step, the previous step's worst (full default 2, "
+                            "quick 1; 0 = all warm-started)")
         p.add_argument("--seed-base", dest="seed_base", type=nonnegative_int, default=None,
                        help="the inferencer of trajectory k is seeded SEED_BASE + k (default 0)")
     if name in ("exp1a", "exp1b", "exp1"):
@@ -475,17 +542,22 @@ def main(argv: Optional[List[str]] = None) -> int:
         import importlib
 
         mod = importlib.import_module(f"tglean_rs.experiments.{argv[0]}")
-        try:
-            return int(mod.main(argv[1:]) or 0)
-        except (ValueError, ModuleNotFoundError, OSError) as err:
-            print(f"tglean: error: {err}", file=sys.stderr)
-            return 2
+        return _run(lambda: int(mod.main(argv[1:]) or 0))
     args = build_parser().parse_args(argv)
+    return _run(lambda: args.func(args))
+
+
+def _run(job: Callable[[], int]) -> int:
+    """Runs a subcommand: the core's errors, a missing extra and file errors end it with a line
+    and exit code 2; Ctrl-C with a line and 130 (the shell's code for SIGINT)."""
     try:
-        return args.func(args)
-    except (ValueError, ModuleNotFoundError, OSError) as err:  # the core's errors; a missing extra; files
+        return job()
+    except (ValueError, ModuleNotFoundError, OSError) as err:
         print(f"tglean: error: {err}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("tglean: interrupted (Ctrl-C); results already written are kept", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

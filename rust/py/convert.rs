@@ -75,6 +75,17 @@ pub fn nonneg(name: &str, v: i128) -> PyResult<usize> {
     usize::try_from(v).map_err(|_| out_of_range(name, v, usize::MAX as u128))
 }
 
+/// A count that must be at least 1 (iterations, samples, threads): as [`nonneg`], with a message
+/// that says so for 0 and negative values.
+pub fn positive(name: &str, v: i128) -> PyResult<usize> {
+    match v {
+        ..=0 => Err(to_py(Error::InvalidArgument(format!(
+            "{name} = {v} must be >= 1"
+        )))),
+        _ => nonneg(name, v),
+    }
+}
+
 /// [`nonneg`] as u64 (seeds, epochs: up to 2^64 - 1).
 pub fn nonneg_u64(name: &str, v: i128) -> PyResult<u64> {
     u64::try_from(v).map_err(|_| out_of_range(name, v, u64::MAX as u128))

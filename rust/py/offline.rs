@@ -3,7 +3,7 @@
 
 use pyo3::prelude::*;
 
-use super::convert::{f64_array, nonneg, nonneg_u64};
+use super::convert::{f64_array, nonneg_u64, positive};
 use super::errors::{to_py, IntoPy};
 use super::interrupt;
 use super::network::PyNetwork;
@@ -68,9 +68,9 @@ fn regress_sequence(
         .collect();
     let mut cfg = make_config(
         shape[0],
-        nonneg("iterations", iterations)?,
+        positive("iterations", iterations)?,
         lr,
-        nonneg("samples", samples)?,
+        positive("samples", samples)?,
         0.0,
         nonneg_u64("seed", seed)?,
         kappa,
@@ -80,7 +80,7 @@ fn regress_sequence(
         dim_weights,
         0,
         prior_init,
-        nonneg("threads", threads)?,
+        positive("threads", threads)?,
     );
     cfg.marker_dim = marker;
     interrupt::check_stop()?;

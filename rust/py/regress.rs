@@ -6,7 +6,7 @@ use std::sync::{Arc, Mutex};
 use numpy::PyArrayDyn;
 use pyo3::prelude::*;
 
-use super::convert::{array_f64, f64_array, nonneg, nonneg_u64};
+use super::convert::{array_f64, f64_array, nonneg, nonneg_u64, positive};
 use super::errors::{to_py, IntoPy};
 use super::interrupt;
 use super::network::PyNetwork;
@@ -326,10 +326,10 @@ impl PyPlanner {
         commit: bool,
     ) -> PyResult<Self> {
         let window = nonneg("window", window)?;
-        let iterations = nonneg("iterations", iterations)?;
-        let samples = nonneg("samples", samples)?;
+        let iterations = positive("iterations", iterations)?;
+        let samples = positive("samples", samples)?;
         let seed = nonneg_u64("seed", seed)?;
-        let threads = nonneg("threads", threads)?;
+        let threads = positive("threads", threads)?;
         let roles = roles_for(network, sensory_dims, goal_dims, marker_dim, None)?;
         let cfg = make_config(
             window,
@@ -371,7 +371,7 @@ impl PyPlanner {
         iterations: Option<i128>,
         time_budget: Option<f64>,
     ) -> PyResult<PyStepResult> {
-        let iterations = iterations.map(|v| nonneg("iterations", v)).transpose()?;
+        let iterations = iterations.map(|v| positive("iterations", v)).transpose()?;
         interrupt::check_stop()?; // before the observation is taken
         let (obs, _) = f64_array(observation, "observation", Some(1))?;
         let (g, _) = f64_array(goal, "goal", Some(1))?;
@@ -466,11 +466,11 @@ impl PyGoalInferencer {
         threads: i128,
     ) -> PyResult<Self> {
         let window = nonneg("window", window)?;
-        let iterations = nonneg("iterations", iterations)?;
-        let samples = nonneg("samples", samples)?;
+        let iterations = positive("iterations", iterations)?;
+        let samples = positive("samples", samples)?;
         let seed = nonneg_u64("seed", seed)?;
         let restarts = nonneg("restarts", restarts)?;
-        let threads = nonneg("threads", threads)?;
+        let threads = positive("threads", threads)?;
         let roles = roles_for(
             network,
             observed_dims.clone(),
@@ -510,7 +510,7 @@ impl PyGoalInferencer {
         iterations: Option<i128>,
         time_budget: Option<f64>,
     ) -> PyResult<PyStepResult> {
-        let iterations = iterations.map(|v| nonneg("iterations", v)).transpose()?;
+        let iterations = iterations.map(|v| positive("iterations", v)).transpose()?;
         interrupt::check_stop()?; // before the observation is taken
         let (obs, _) = f64_array(observation, "observation", Some(1))?;
         let budget = Budget {
@@ -524,12 +524,16 @@ impl PyGoalInferencer {
     }
 
     /// Runs over a recorded trajectory (steps, observed dims) from a fresh episode; returns the
-    /// per-step results. Ctrl-C ends it within about 0.1 s (KeyboardInterrupt).
+    /// per-step results. `callback(result)`, if given, runs after each step (progress); a False
+    /// from it ends the run there (the results so far are returned). Ctrl-C ends it within
+    /// about 0.1 s (KeyboardInterrupt).
+    #[pyo3(signature = (observations, callback = None))]
     fn run(
         &mut self,
         py: Python<'_>,
         observations: &Bound<'_, PyAny>,
-    ) -> PyResult<Vec<PyStepResult>> {
+        callback: Option<Py<PyAny>>,
+    ) -> PyResult<Vec<Py<PyStepResult>>> {
         let (obs, shape) = f64_array(observations, "observations", Some(2))?;
         let n = self.inner.roles.inferred_from.len();
         if shape[1] != n {
@@ -548,7 +552,13 @@ impl PyGoalInferencer {
             let inner = &mut self.inner;
             let s = py.detach(|| inner.step(row)).py_err()?;
             raise_if_set(&self.interrupted)?;
-            out.push(result_to_py(py, s, &self.inner.roles)?);
+            let r = Py::new(py, result_to_py(py, s, &self.inner.roles)?)?;
+            out.push(r.clone_ref(py));
+            if let Some(cb) = &callback {
+                if cb.call1(py, (r,))?.bind(py).eq(false)? {
+                    break;
+                }
+            }
         }
         Ok(out)
     }
