@@ -150,8 +150,8 @@ def test_exp1d_quick(tmp_path):
     rows = _csv(tmp_path / "exp1d.csv")
     assert len(rows) == 4 * 2
     for r in rows:
-        ps, pl, pn = float(r["p_short"]), float(r["p_long"]), float(r["p_none"])
-        assert 0 <= ps <= 1 and math.isclose(ps + pl + pn, 1.0)
+        ps, pl, pn, pt = (float(r[k]) for k in ("p_short", "p_long", "p_none", "p_through"))
+        assert 0 <= ps <= 1 and math.isclose(ps + pl + pn + pt, 1.0)
         assert int(r["samples"]) == 16
         for b in (1, 2, 4, 8, 16):
             assert 0 <= float(r[f"p_short_best_of_{b}"]) <= 1
@@ -251,8 +251,19 @@ def test_ctrl_c_ends_parallel_jobs_on_worker_threads():
         assert line.startswith(f"{what} stopped after") and float(line.split()[-1]) < 5.0, lines
 
 
+def test_exp1c_counts_a_leg_recognised_only_when_it_holds_five_steps():
+    # the composite's ccw leg ends at step 134
+    assert exp1c.held(130, 134) and not exp1c.held(131, 134) and not exp1c.held(None, 134)
+    assert exp1c.stable_from([False, True, True]) == 2 and exp1c.stable_from([True, False]) is None
+
+
 def test_route_classification():
     from tglean_rs.worlds import mobile2d
+
+    def polar(xy):  # positions -> (steps, 5) rows with bearing, distance as the classifier reads them
+        rows = np.zeros((len(xy), 5))
+        rows[:, :2] = mobile2d.to_polar(np.asarray(xy, dtype=np.float64))
+        return rows
 
     data = mobile2d.dataset("ar")
     cls = exp1d.classify(data, 0.3)  # every teaching row against a left goal
@@ -261,6 +272,16 @@ def test_route_classification():
     # even rows go left, odd rows right (the dataset's alternation)
     assert all(s == ("left" if i % 2 == 0 else "right") for i, s in enumerate(sides))
     assert list(cls[:2]) == ["short", "long"]
+    # a path into the obstacle passes it on no side, even when it ends on the goal's side; one
+    # that only grazes its surface or a corner's outside does pass
+    rows = np.array([[0.5, 0.1], [0.45, 0.4], [0.4, 0.6], [0.3, 0.9]])
+    assert exp1d.route_side(polar(rows)) == "through"
+    assert not exp1d.enters_box(np.array([[0.30, 0.40], [0.35, 0.475], [0.30, 0.60]]))
+    assert exp1d.enters_box(np.array([[0.36, 0.30], [0.36, 0.70]]))  # vertical, inside the x slab
+    assert not exp1d.enters_box(np.array([[0.2, 0.5], [0.34, 0.5]]))  # horizontal, short of it
+    assert exp1d.enters_box(np.array([[0.2, 0.5], [0.8, 0.5]]))  # straight across
+    left = np.array([[0.5, 0.1], [0.3, 0.4], [0.3, 0.6], [0.3, 0.9]])
+    assert list(exp1d.classify(np.stack([polar(rows), polar(left)]), 0.3)) == ["through", "short"]
 
 
 def test_demo_runs(tmp_path):

@@ -2,7 +2,7 @@
 docs/results-exp2.md), so that planning and inference work right after install:
 
 - ``"exp1b"``: Experiment 1's network on the 2D agent's set ``a`` (the demo's, 1B and 1C);
-- ``"exp1a"``: Experiment 1A's network on ``lr4`` (4 training goals);
+- ``"exp1a"``: Experiment 1A's network on ``lr4`` (7 training goals);
 - ``"exp2"``: Experiment 2's humanoid network (its input scaling beside it, ``exp2_scaling.json``).
 
     from tglean_rs.shipped import shipped_network

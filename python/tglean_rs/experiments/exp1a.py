@@ -4,10 +4,11 @@ the number of training goals.
 Datasets lr (25 goals), lr2 (13), lr4 (7), lr8 (4); ``seeds`` networks per dataset; each network
 reaches the same ``goals`` untrained goal x drawn uniformly from [0.2, 0.8] (seeded). Per dataset:
 the goal NRMSD (RMS final-position error over all trials of its networks / 0.6), its spread over
-seeds, and the mean residual plan free energy: F_plan of the call at arrival, the first call made
-within one step (0.025) of the reach's final position (the last call when the stop rule fired on
-arrival; a reach that runs on to the step limit after arriving is scored where it arrived, not
-after its window has slid further). Reaches execute the smoothed plan (as 1B; ``smooth=False``
+seeds (and the mean of the per-network NRMSDs, which the pooled RMS bounds from above), and the
+mean residual plan free energy: F_plan of the call at arrival, the first call made within one
+step (0.025) of the reach's final position. For a reach that stopped that is a call or more
+before the stopping one (the last move is at most 0.025); a reach that runs on to the step limit
+after arriving is scored where it arrived, not after its window has slid further. Reaches execute the smoothed plan (as 1B; ``smooth=False``
 / ``--no-smooth`` for the raw plan).
 
 Writes exp1a.csv (one row per trial), exp1a_table.csv (one row per dataset), exp1a.json and
@@ -91,6 +92,7 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, goal_seed:
             "networks": len(seeds),
             "trials": len(rows),
             "nrmsd": common.reach_nrmsd(fin, gx),
+            "nrmsd_mean_seeds": float(np.mean(per_seed)),
             "nrmsd_std_seeds": float(np.std(per_seed)),
             "nrmsd_worst_seed": float(np.max(per_seed)),
             "residual_fe": float(np.mean([r["residual_fe"] for r in rows])),

@@ -11,7 +11,9 @@ step, ``samples`` posterior samples at once, the best by free energy reported). 
 category, the step from which the category is right until the end ("stable step"), for reaches
 the goal-x error at the end and the step from which it stays within 0.03; for the composite the
 step at which each segment's category is recognised (stable until the segment ends) and the
-share of its steps read right.
+share of its steps read right. ``stable_before_end`` and ``switches_recognised`` (every leg)
+need the category right and stable over at least the last ``HOLD`` = 5 steps of the trajectory
+or leg (read right only at a leg's last step does not count).
 
 Writes exp1c.csv (per step), exp1c.json, fig12_reach.png, fig13_cycle.png, fig14_<name>.png,
 exp1c_timeline_<name>.png and exp1c_inference.gif.
@@ -47,6 +49,9 @@ FULL = dict(iterations=500, samples=8, restarts=2, seed_base=0, animate_every=2,
 QUICK = dict(iterations=40, samples=2, restarts=1, seed_base=0, animate_every=10, max_steps=None,
              calibrated=False)
 GX_TOL = 0.03
+#: Steps a category must hold, right and stable, up to the end of its trajectory or leg to count
+#: as recognised before the end (``stable_before_end``, ``switches_recognised``); as 2B's rule.
+HOLD = 5
 
 
 def stable_from(ok: Sequence[bool]) -> Optional[int]:
@@ -58,6 +63,12 @@ def stable_from(ok: Sequence[bool]) -> Optional[int]:
     while s > 1 and ok[s - 2]:
         s -= 1
     return s
+
+
+def held(stable_step: Optional[int], end: int) -> bool:
+    """Whether a category right and stable from ``stable_step`` (1-based, None: never) holds for
+    at least the last ``HOLD`` steps up to ``end`` (1-based, inclusive)."""
+    return stable_step is not None and end - stable_step + 1 >= HOLD
 
 
 def segments(cats: Sequence[str]) -> List[tuple]:
@@ -141,8 +152,8 @@ def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int
                            "delay": None if st is None else st - 1,
                            "share_right": round(sum(okseg) / len(okseg), 3)})
             item["segments"] = sw
-            item["switches_recognised"] = bool(all(x["recognised_step"] is not None for x in sw))
-        item["stable_before_end"] = item["category_stable_step"] is not None and item["category_stable_step"] < len(results)
+            item["switches_recognised"] = all(held(x["recognised_step"], x["end"]) for x in sw)
+        item["stable_before_end"] = held(item["category_stable_step"], len(results))
         summary[s["name"]] = item
         log(f"  {s['name']:12s}: final {inferred[-1]} (truth {truth[-1]}), stable from step "
             f"{item['category_stable_step']} of {len(results)}"

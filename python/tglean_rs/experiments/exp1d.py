@@ -6,8 +6,9 @@ untrained test goals away from the edges and the centre; for each goal ``samples
 the start (one planning call of ``iterations`` iterations, samples batched in the call, in
 ``chunks`` calls with different noise seeds), without TTM and with TTM (k = 0.1). A plan is
 "short" when its route passes the obstacle on the goal's side: the decoded position at the first
-plan row with y >= 0.5 (the obstacle's height) lies on the goal's side of x = 0.5; plans that
-never get there are "none" (counted as not short).
+plan row with y >= 0.5 (the obstacle's height) lies on the goal's side of x = 0.5. Plans whose
+path (the polyline of their decoded positions) enters the obstacle pass it on no side: they are
+"through"; plans that never get to y = 0.5 are "none". Both count as not short.
 
 Plan selection: the planner returns the best of its B samples by free energy (F_plan, F'_plan
 with TTM). ``p_short_best_of_B`` is P(short) for that selected plan, estimated from the same
@@ -46,9 +47,30 @@ FULL = dict(epochs=100000, networks=3, samples=1000, chunks=4, iterations=500, p
 QUICK = dict(epochs=300, networks=1, samples=16, chunks=2, iterations=40, prior_init=False)
 
 
+def enters_box(xy: np.ndarray, box=mobile2d.OBSTACLE) -> bool:
+    """Whether the polyline through the points ``xy`` (n, 2) enters the open box (x_min, y_min,
+    width, height): Liang-Barsky clipping of every segment (touching the surface is not
+    entering)."""
+    x0, y0, w, h = box
+    p, d = xy[:-1], np.diff(xy, axis=0)
+    t0, t1 = np.zeros(len(d)), np.ones(len(d))
+    for k, lo, hi in ((0, x0, x0 + w), (1, y0, y0 + h)):
+        pk, dk = p[:, k], d[:, k]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ta, tb = (lo - pk) / dk, (hi - pk) / dk
+        still = dk == 0  # parallel to this slab: inside it throughout or never
+        inside = (pk > lo) & (pk < hi)
+        t0 = np.maximum(t0, np.where(still, np.where(inside, -np.inf, np.inf), np.minimum(ta, tb)))
+        t1 = np.minimum(t1, np.where(still, np.where(inside, np.inf, -np.inf), np.maximum(ta, tb)))
+    return bool(np.any(t0 < t1))
+
+
 def route_side(plan: np.ndarray) -> str:
-    """'left' / 'right' of the obstacle where the plan first reaches y >= 0.5, else 'none'."""
+    """'left' / 'right' of the obstacle where the plan first reaches y >= 0.5; 'through' when its
+    path enters the obstacle; 'none' when it never gets to y = 0.5."""
     xy = mobile2d.from_polar(np.asarray(plan)[:, :2])
+    if enters_box(xy):
+        return "through"
     idx = np.nonzero(xy[:, 1] >= 0.5)[0]
     if len(idx) == 0:
         return "none"
@@ -56,12 +78,12 @@ def route_side(plan: np.ndarray) -> str:
 
 
 def classify(plans: np.ndarray, gx: float) -> np.ndarray:
-    """'short' / 'long' / 'none' per plan (samples, W, dims)."""
+    """'short' / 'long' / 'through' / 'none' per plan (samples, W, dims)."""
     goal_side = "left" if gx < 0.5 else "right"
     out = []
     for p in plans:
         s = route_side(p)
-        out.append("none" if s == "none" else ("short" if s == goal_side else "long"))
+        out.append(s if s in ("none", "through") else ("short" if s == goal_side else "long"))
     return np.array(out)
 
 
@@ -133,18 +155,19 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, quiet: boo
     PB = {b: np.zeros((2, len(seeds), len(goals))) for b in bests}
     for (ni, gi, ttm), a in sorted(agg.items()):
         cls, fe = np.concatenate(a["cls"]), np.concatenate(a["fe"])
-        ps, pl, pn = (float(np.mean(cls == k)) for k in ("short", "long", "none"))
+        ps, pl, pn, pt = (float(np.mean(cls == k)) for k in ("short", "long", "none", "through"))
         P[1 if ttm else 0, ni, gi] = ps
         best = {b: best_of_probability(cls == "short", fe, b) for b in bests}
         for b, v in best.items():
             PB[b][1 if ttm else 0, ni, gi] = v
         res.add(network_seed=seeds[ni], network=given[ni] if given else f"ar seed {seeds[ni]}", goal=gi + 1,
-                goal_x=a["g"], ttm=ttm, samples=len(cls), p_short=ps, p_long=pl, p_none=pn, mean_fe=float(np.mean(fe)),
+                goal_x=a["g"], ttm=ttm, samples=len(cls), p_short=ps, p_long=pl, p_through=pt, p_none=pn,
+                mean_fe=float(np.mean(fe)),
                 mean_fe_short=float(np.mean(fe[cls == "short"])) if np.any(cls == "short") else None,
                 mean_fe_long=float(np.mean(fe[cls == "long"])) if np.any(cls == "long") else None,
                 **{f"p_short_best_of_{b}": v for b, v in best.items()}, seconds=a["sec"])
         log(f"  net {seeds[ni]} goal {gi + 1} (x={a['g']:.4f}) ttm={ttm}: P(short) {ps:.3f} "
-            f"long {pl:.3f} none {pn:.3f}; best of B " + " ".join(f"{b}:{v:.3f}" for b, v in best.items())
+            f"long {pl:.3f} through {pt:.3f} none {pn:.3f}; best of B " + " ".join(f"{b}:{v:.3f}" for b, v in best.items())
             + f" ({a['sec']:.1f} s)")
     p_no, p_ttm = P[0].mean(axis=0), P[1].mean(axis=0)
     res.summary = {
