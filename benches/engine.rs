@@ -60,14 +60,15 @@ fn plan_iteration(c: &mut Criterion) {
     let mut g = c.benchmark_group("plan_iteration");
     g.sample_size(30);
     // Criterion reports per call: divide by the call's iterations for one iteration. As in
-    // benches/bench.py, a batch-1 call runs 100 iterations and a 32-sample one 10, so that a
-    // call's set-up and its scored last pass (which decodes every output) weigh as they do there.
+    // benches/bench.py, a batch-1 call runs 100 iterations and a 32-sample one 30, so that a
+    // call's set-up and its scored last pass (which decodes every output) weigh about as little
+    // per iteration at both sizes.
     for (window, samples, iterations, threads) in [
         (70, 1, 100, 1),
         (35, 1, 100, 1),
         (140, 1, 100, 1),
-        (70, 32, 10, 1),
-        (70, 32, 10, 2),
+        (70, 32, 30, 1),
+        (70, 32, 30, 2),
     ] {
         let mut p = planner(window, samples, iterations, threads);
         let t = if threads > 1 {

@@ -2,7 +2,8 @@
 
     python scripts/continue_training.py results/full/networks/a_seed0_e10000.tgl a 10000 40000
 
-writes <dir>/<dataset>_seed<seed>_e<epochs>.tgl at every 10,000 epochs up to the last number.
+trains in stages of the third number of epochs (10,000 here) up to the fourth, and writes
+<dir>/<dataset>_seed<seed>_e<epochs>.tgl after each stage.
 """
 
 import sys

@@ -4,7 +4,8 @@
    random untrained goal, a clockwise and a counter-clockwise
    cycle (closed loop in the 2D world);
 2. infers the goal online while observing one generated reach trajectory;
-3. writes the Fig. 10-style figures, an inference figure and one GIF of all four, and prints the
+3. writes the Fig. 10-style figures, two inference figures (the last frame and the timeline)
+   and one GIF of all four, and prints the
    NRMSD figures (a single reach/cycle each: the experiment ``tglean exp1b`` averages 10 + 10).
 """
 

@@ -15,7 +15,7 @@ share of its steps read right. ``stable_before_end`` and ``switches_recognised``
 need the category right and stable over at least the last ``HOLD`` = 5 steps of the trajectory
 or leg (read right only at a leg's last step does not count).
 
-Writes exp1c.csv (per step), exp1c.json, fig12_reach.png, fig13_cycle.png, fig14_<name>.png,
+Writes exp1c.csv (per step), exp1c.json, fig12_13_<name>.png (snapshots), fig14_<name>.png,
 exp1c_timeline_<name>.png and exp1c_inference.gif.
 """
 
