@@ -321,6 +321,16 @@ def test_goal_inference_run_reports_each_step_and_can_stop_early(our_net):
     assert part[3].goal_x == full[3].goal_x  # the same steps, only fewer
 
 
+def test_a_call_into_a_busy_inferencer_says_why(our_net):
+    """A second call into an object that is in a call (here from run's callback; the same on
+    another thread) raises a RuntimeError that says so, not PyO3's 'Already borrowed'."""
+    gi = GoalInferencer(our_net, iterations=2)
+    obs = mobile2d.dataset("gi_reach", seed=0)[0, :3, :2]
+    with pytest.raises(RuntimeError, match="this GoalInferencer is in use by another call"):
+        gi.run(obs, callback=lambda r: gi.step(obs[0]))
+    assert len(gi.run(obs)) == 3  # and it works on
+
+
 def test_ctrl_c_ends_a_long_planning_call():
     """A call of 10^7 iterations (about 15 minutes) ends within a fraction of a second of
     SIGINT with KeyboardInterrupt; the planner then works on. The same for goal inference."""

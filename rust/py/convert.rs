@@ -2,8 +2,10 @@
 
 use numpy::prelude::*;
 use numpy::{PyArray1, PyArrayDyn, PyReadonlyArrayDyn};
+use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
+use pyo3::PyClass;
 
 use super::errors::to_py;
 use crate::error::Error;
@@ -61,6 +63,21 @@ pub fn array_f64<'py>(
     shape: &[usize],
 ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
     PyArray1::from_vec(py, v).reshape(shape.to_vec())
+}
+
+/// The wrapper `slf` borrowed for a call that releases the GIL. Another thread that calls into
+/// the same object meanwhile gets a RuntimeError saying so (PyO3's own says "Already
+/// borrowed"); `what` names the class.
+pub fn exclusive<'py, T: PyClass<Frozen = pyo3::pyclass::boolean_struct::False>>(
+    slf: &Bound<'py, T>,
+    what: &str,
+) -> PyResult<PyRefMut<'py, T>> {
+    slf.try_borrow_mut().map_err(|_| {
+        PyRuntimeError::new_err(format!(
+            "this {what} is in use by another call (another thread, or a callback inside its own \
+             call): use one {what} per thread"
+        ))
+    })
 }
 
 /// A new dict.

@@ -8,7 +8,7 @@ use pyo3::exceptions::PyKeyboardInterrupt;
 use pyo3::prelude::*;
 use pyo3::types::{IntoPyDict, PyDict};
 
-use super::convert::{array_f32, array_f64, dict, f64_array, nonneg, nonneg_u64};
+use super::convert::{array_f32, array_f64, dict, exclusive, f64_array, nonneg, nonneg_u64};
 use super::errors::{to_py, IntoPy};
 use super::interrupt;
 use crate::checkpoint::{self, libpvrnn};
@@ -315,7 +315,7 @@ impl PyNetwork {
     #[pyo3(signature = (data, epochs = None, callback = None, callback_every = 100, progress = false, checkpoint = None, save_every = 0))]
     #[allow(clippy::too_many_arguments)]
     fn train<'py>(
-        &mut self,
+        slf: &Bound<'py, Self>,
         py: Python<'py>,
         data: &Bound<'py, PyAny>,
         epochs: Option<i128>,
@@ -325,14 +325,16 @@ impl PyNetwork {
         checkpoint: Option<PathBuf>,
         save_every: i128,
     ) -> PyResult<Bound<'py, PyDict>> {
+        let mut guard = exclusive(slf, "Network")?;
+        let this = &mut *guard;
         let epochs = epochs.map(|v| nonneg_u64("epochs", v)).transpose()?;
         let callback_every = nonneg_u64("callback_every", callback_every)?;
         let save_every = nonneg_u64("save_every", save_every)?;
         interrupt::check_stop()?;
         let (raw, shape) = f64_array(data, "data", Some(3))?;
         let dataset =
-            Dataset::new(raw, [shape[0], shape[1], shape[2]], &self.inner.coding).py_err()?;
-        let epochs = epochs.unwrap_or(self.inner.config.train.epochs);
+            Dataset::new(raw, [shape[0], shape[1], shape[2]], &this.inner.coding).py_err()?;
+        let epochs = epochs.unwrap_or(this.inner.config.train.epochs);
         if callback_every == 0 {
             return Err(to_py(Error::InvalidArgument(
                 "callback_every must be >= 1".into(),
@@ -356,7 +358,7 @@ impl PyNetwork {
             last_rec_err: f64::NAN,
             interrupted: None,
         };
-        let net = &mut self.inner;
+        let net = &mut this.inner;
         let every = if save_every > 0 { save_every } else { u64::MAX };
         let result = py.detach(|| {
             let ck = checkpoint
@@ -366,12 +368,12 @@ impl PyNetwork {
         });
         obs.close_bar(py);
         let curve = result.py_err()?;
-        let out = curve_dict(py, &curve, self.inner.arch.n_layers())?;
+        let out = curve_dict(py, &curve, this.inner.arch.n_layers())?;
         if let Some(err) = obs.interrupted.take() {
             if err.is_instance_of::<PyKeyboardInterrupt>(py) {
                 eprintln!(
                     "tglean_rs: training stopped at epoch {} (Ctrl-C); the trained state is kept",
-                    self.inner.epoch
+                    this.inner.epoch
                 );
             }
             // the epochs that did run: the exception's `curve`

@@ -6,7 +6,7 @@ use std::sync::{Arc, Mutex};
 use numpy::PyArrayDyn;
 use pyo3::prelude::*;
 
-use super::convert::{array_f64, f64_array, nonneg, nonneg_u64, positive};
+use super::convert::{array_f64, exclusive, f64_array, nonneg, nonneg_u64, positive};
 use super::errors::{to_py, IntoPy};
 use super::interrupt;
 use super::network::PyNetwork;
@@ -364,13 +364,15 @@ impl PyPlanner {
     /// committed planner its choice among the samples so far): `reset()` to start over.
     #[pyo3(signature = (observation, goal, iterations = None, time_budget = None))]
     fn step(
-        &mut self,
+        slf: &Bound<'_, Self>,
         py: Python<'_>,
         observation: &Bound<'_, PyAny>,
         goal: &Bound<'_, PyAny>,
         iterations: Option<i128>,
         time_budget: Option<f64>,
     ) -> PyResult<PyStepResult> {
+        let mut guard = exclusive(slf, "Planner")?;
+        let this = &mut *guard;
         let iterations = iterations.map(|v| positive("iterations", v)).transpose()?;
         interrupt::check_stop()?; // before the observation is taken
         let (obs, _) = f64_array(observation, "observation", Some(1))?;
@@ -379,10 +381,10 @@ impl PyPlanner {
             iterations,
             time: time_budget,
         };
-        let inner = &mut self.inner;
+        let inner = &mut this.inner;
         let s = py.detach(|| inner.step_with(&obs, &g, budget)).py_err()?;
-        raise_if_set(&self.interrupted)?;
-        result_to_py(py, s, &self.inner.roles)
+        raise_if_set(&this.interrupted)?;
+        result_to_py(py, s, &this.inner.roles)
     }
 
     /// Starts a new episode (empty window, A = 0, the seed's noise, every sample again).
@@ -504,12 +506,14 @@ impl PyGoalInferencer {
     /// after its current iteration with KeyboardInterrupt.
     #[pyo3(signature = (observation, iterations = None, time_budget = None))]
     fn step(
-        &mut self,
+        slf: &Bound<'_, Self>,
         py: Python<'_>,
         observation: &Bound<'_, PyAny>,
         iterations: Option<i128>,
         time_budget: Option<f64>,
     ) -> PyResult<PyStepResult> {
+        let mut guard = exclusive(slf, "GoalInferencer")?;
+        let this = &mut *guard;
         let iterations = iterations.map(|v| positive("iterations", v)).transpose()?;
         interrupt::check_stop()?; // before the observation is taken
         let (obs, _) = f64_array(observation, "observation", Some(1))?;
@@ -517,10 +521,10 @@ impl PyGoalInferencer {
             iterations,
             time: time_budget,
         };
-        let inner = &mut self.inner;
+        let inner = &mut this.inner;
         let s = py.detach(|| inner.step_with(&obs, budget)).py_err()?;
-        raise_if_set(&self.interrupted)?;
-        result_to_py(py, s, &self.inner.roles)
+        raise_if_set(&this.interrupted)?;
+        result_to_py(py, s, &this.inner.roles)
     }
 
     /// Runs over a recorded trajectory (steps, observed dims) from a fresh episode; returns the
@@ -529,13 +533,15 @@ impl PyGoalInferencer {
     /// about 0.1 s (KeyboardInterrupt).
     #[pyo3(signature = (observations, callback = None))]
     fn run(
-        &mut self,
+        slf: &Bound<'_, Self>,
         py: Python<'_>,
         observations: &Bound<'_, PyAny>,
         callback: Option<Py<PyAny>>,
     ) -> PyResult<Vec<Py<PyStepResult>>> {
+        let mut guard = exclusive(slf, "GoalInferencer")?;
+        let this = &mut *guard;
         let (obs, shape) = f64_array(observations, "observations", Some(2))?;
-        let n = self.inner.roles.inferred_from.len();
+        let n = this.inner.roles.inferred_from.len();
         if shape[1] != n {
             return Err(to_py(Error::shape(
                 "observations",
@@ -543,16 +549,16 @@ impl PyGoalInferencer {
                 &shape,
             )));
         }
-        self.inner.reset();
+        this.inner.reset();
         let mut out = Vec::with_capacity(shape[0]);
         for row in obs.chunks_exact(n) {
             if let Some(e) = interrupt::pending() {
                 return Err(e); // Ctrl-C, or a stop request on a worker thread
             }
-            let inner = &mut self.inner;
+            let inner = &mut this.inner;
             let s = py.detach(|| inner.step(row)).py_err()?;
-            raise_if_set(&self.interrupted)?;
-            let r = Py::new(py, result_to_py(py, s, &self.inner.roles)?)?;
+            raise_if_set(&this.interrupted)?;
+            let r = Py::new(py, result_to_py(py, s, &this.inner.roles)?)?;
             out.push(r.clone_ref(py));
             if let Some(cb) = &callback {
                 if cb.call1(py, (r,))?.bind(py).eq(false)? {
