@@ -75,7 +75,12 @@ def test_closed_loop_time_budget_bounds_each_planning_call(net, small_data):
 def test_calibrate_iterations_bounds_by_period(net, small_data):
     c = hl.calibrate_iterations(net, lambda: hw.Humanoid((0.3, 0.0), 0.0), small_data["lo"],
                                 small_data["hi"], max_iterations=10, probe_steps=2)
-    assert 1 <= c["iterations"] <= 10
+    assert c["iterations"] == max(1, min(10, int(c["budget_s"] // c["seconds_per_iteration"])))
+    period = hw.Humanoid((0.3, 0.0), 0.0).control_period
+    assert np.isclose(c["budget_s"], c["margin"] * period - c["physics_s"])
+    tight = hl.calibrate_iterations(net, lambda: hw.Humanoid((0.3, 0.0), 0.0), small_data["lo"],
+                                    small_data["hi"], max_iterations=10, probe_steps=2, margin=1e-6)
+    assert tight["iterations"] == 1  # a budget below one iteration still plans once
     print(f"\ncalibration: {1e3 * c['seconds_per_iteration']:.2f} ms/iteration, physics {1e3 * c['physics_s']:.1f} ms "
           f"-> {c['iterations']} iterations (cap 10)")
 

@@ -116,10 +116,14 @@ def test_exp1a_quick(tmp_path):
     table = _csv(tmp_path / "exp1a_table.csv")
     assert [r["dataset"] for r in table] == list(exp1a.DATASETS)
     assert [int(r["training_goals"]) for r in table] == [25, 13, 7, 4]
-    for r in table:
-        assert np.isfinite(float(r["nrmsd"])) and 0 <= float(r["nrmsd"]) < 2
-        assert np.isfinite(float(r["residual_fe"])) and float(r["residual_fe"]) >= 0
-    assert len(_csv(tmp_path / "exp1a.csv")) == 4
+    trials = _csv(tmp_path / "exp1a.csv")
+    assert len(trials) == 4
+    for r in table:  # the table's figures are the trials' (pooled RMS / 0.6, mean FE)
+        mine = [t for t in trials if t["dataset"] == r["dataset"]]
+        fin = np.array([[float(t["final_x"]), float(t["final_y"])] for t in mine])
+        want = common.reach_nrmsd(fin, [float(t["goal_x"]) for t in mine])
+        assert np.isclose(float(r["nrmsd"]), want, rtol=1e-9), r
+        assert np.isclose(float(r["residual_fe"]), np.mean([float(t["residual_fe"]) for t in mine]), rtol=1e-9)
     assert (tmp_path / "networks").is_dir() and len(list((tmp_path / "networks").glob("*.tgl"))) == 4
     _png(tmp_path / "fig8_generalisation.png")
     assert len(s["table"]) == 4
@@ -137,8 +141,11 @@ def test_exp1c_quick(tmp_path):
     assert set(s) == {"reach_left", "cw", "composite"}
     # after 12 observed steps of a reach the shipped network's guess is a reach
     assert s["reach_left"]["final_category"] == "reach"
-    assert "segments" in s["composite"]
-    assert all(0 <= seg["share_right"] <= 1 for seg in s["composite"]["segments"])
+    segs = s["composite"]["segments"]
+    # the quick composite is its first 40 steps: the cw lap's start, one leg
+    assert [(g["category"], g["start"], g["end"]) for g in segs] == [("cw", 1, 40)], segs
+    assert all(0 <= seg["share_right"] <= 1 for seg in segs)
+    assert s["composite"]["switches_recognised"] == all(exp1c.held(g["recognised_step"], g["end"]) for g in segs)
     _png(tmp_path / "fig14_composite.png")
     _png(tmp_path / "exp1c_timeline_cw.png")
     _gif(tmp_path / "exp1c_inference.gif", 3)
@@ -349,7 +356,9 @@ def test_cli_exp1_hands_each_option_to_its_experiment(monkeypatch, tmp_path):
 def test_cli_ctrl_c_exits_130_with_a_line():
     from conftest import run_interrupted
 
-    script = ("import sys\nfrom tglean_rs import cli\nprint('ready', flush=True)\n"
+    # a background job inherits SIGINT ignored; a terminal user's tglean has the default handler
+    script = ("import signal, sys\nsignal.signal(signal.SIGINT, signal.default_int_handler)\n"
+              "from tglean_rs import cli\nprint('ready', flush=True)\n"
               "sys.exit(cli.main(['plan', '--iterations', '1000000', '--out', '/tmp/tglean_never']))\n")
     code, out, err = run_interrupted(script, after=1.5)
     assert code == 130, (code, err)

@@ -39,11 +39,11 @@ def test_bad_input_raises_python_exceptions():
         h.reset((1.0, 0.0), 0.0)
     with pytest.raises(RangeError):
         h.reset((0.3, 0.0), 2.0)
-    with pytest.raises(ValueError):
+    with pytest.raises(ShapeError, match="object_xy"):
         h.reset((0.3,), 0.0)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="goal must be a float in .* or 'swing', got 'dance'"):
         h.reset((0.3, 0.0), "dance")
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="n_place \\+ n_swing must be >= 1"):
         humanoid.dataset(n_place=0, n_swing=0)
     # refused before anything is allocated (it used to abort the process)
     with pytest.raises(ValueError, match="at most 65536 trajectories"):

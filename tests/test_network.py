@@ -84,11 +84,30 @@ def test_training_beats_reference_curve_short(data_dir, reference_dir):
     assert np.all(np.isfinite(med))
 
 
+def test_the_seed_sets_the_initial_weights_and_the_noise():
+    a, b, a2 = (Network(small_config(), seed=s) for s in (1, 2, 1))
+    pa, pb, pa2 = a.parameters(), b.parameters(), a2.parameters()
+    assert all(np.array_equal(pa[k], pa2[k]) for k in pa)
+    assert not all(np.array_equal(pa[k], pb[k]) for k in pa)
+    ca, cb, ca2 = (n.train(toy_data(), epochs=5) for n in (a, b, a2))
+    assert np.array_equal(ca["rec_err"], ca2["rec_err"]) and not np.array_equal(ca["rec_err"], cb["rec_err"])
+
+
 def test_learning_curve_figures_are_consistent():
     net = Network(small_config(), seed=3)
     c = net.train(toy_data(), epochs=5)
     assert c["rec_err"].shape == (5,) and c["kld"].shape == (5, 2)
     assert np.all(c["kld"] >= 0) and np.all(c["rec_err"] > 0)
+    # The logged KL is w-weighted: the first epoch's forward pass does not depend on w, so
+    # doubling one layer's w doubles its figure and leaves the rest; w = 0 logs 0.
+    def first(w):
+        cfg = NetworkConfig.from_toml_str(small_config().to_toml().replace("w = [0.001, 0.001]", w))
+        return Network(cfg, seed=3).train(toy_data(), epochs=1)
+    base, doubled, off = first("w = [0.001, 0.001]"), first("w = [0.002, 0.001]"), first("w = [0.0, 0.0]")
+    assert base["rec_err"][0] == c["rec_err"][0] == doubled["rec_err"][0] == off["rec_err"][0]
+    assert np.isclose(doubled["kld"][0, 0], 2 * base["kld"][0, 0], rtol=1e-12)
+    assert doubled["kld"][0, 1] == base["kld"][0, 1] > 0
+    assert np.all(off["kld"][0] == 0)
 
 
 # ---- 4. checkpoints -------------------------------------------------------------------------
@@ -174,6 +193,13 @@ def test_killed_save_leaves_previous_checkpoint(tmp_path):
             net.save({str(path)!r})
         """
     )
+    # deterministically: a save replaces the file (a new inode renamed into place), never
+    # rewrites it in place, and leaves no temporary behind
+    before = os.stat(path).st_ino
+    net.save(path)
+    assert os.stat(path).st_ino != before
+    assert not [f for f in os.listdir(tmp_path) if ".tmp-" in f]
+    seeds = []
     for delay in (0.3, 0.45, 0.6):
         proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE)
         assert proc.stdout.readline().strip() == b"ready"
@@ -181,7 +207,8 @@ def test_killed_save_leaves_previous_checkpoint(tmp_path):
         proc.send_signal(signal.SIGKILL)
         proc.wait()
         back = Network.load(path)  # never torn: either the old or a complete new file
-        assert back.seed in (0, 1)
+        seeds.append(back.seed)
+    assert set(seeds) <= {0, 1} and 1 in seeds, seeds  # the child's saves did land
 
 
 def test_ctrl_c_stops_cleanly_and_keeps_state(tmp_path):
@@ -203,9 +230,9 @@ def test_ctrl_c_stops_cleanly_and_keeps_state(tmp_path):
             print("stopped", net.epoch, len(stop.curve["epoch"]), stop.curve["epoch"][-1], flush=True)
         """
     )
-    _, out, err = run_interrupted(script, after=1.5)
+    code, out, err = run_interrupted(script, after=1.5)
     words = out.decode().split()
-    assert words[0] == "stopped", (out, err)
+    assert code == 0 and words[0] == "stopped", (code, out, err)
     epoch = int(words[1])
     assert epoch > 0
     assert Network.load(path).epoch == epoch
@@ -257,7 +284,11 @@ def test_divergence_stops_training_and_keeps_the_last_finite_state(tmp_path):
     with pytest.raises(tglean_rs.NonFiniteError, match="diverged at epoch 2.*after epoch 1"):
         net.train(mobile2d.dataset("a"), epochs=40, checkpoint=path, save_every=5)
     assert net.epoch == 1
-    assert all(np.isfinite(v).all() for v in net.parameters().values())
+    # exactly the state of one epoch: weights and posterior A bit for bit
+    one = Network(NetworkConfig.from_toml_str(toml), seed=0)
+    one.train(mobile2d.dataset("a"), epochs=1)
+    assert all(np.array_equal(v, one.parameters()[k]) for k, v in net.parameters().items())
+    assert all(np.array_equal(a, b) for la, lb in zip(net.latent(), one.latent()) for a, b in zip(la, lb))
     assert Network.load(path).epoch == 1
     net.save(tmp_path / "again.tgl")  # still finite: saves
     assert Network.load(tmp_path / "again.tgl").epoch == 1

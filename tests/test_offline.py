@@ -38,6 +38,8 @@ def test_goals_are_read_off_whole_observed_trajectories(net):
     r = regress_sequence(net, ccw[:, :2], observed_dims=[0, 1], samples=16, threads=2)
     assert r.category == "ccw", r
     assert "category='ccw'" in repr(r), repr(r)
+    one = regress_sequence(net, ccw[:, :2], observed_dims=[0, 1], samples=16, threads=1)
+    assert np.array_equal(one.plans, r.plans)  # the thread count changes no bit
 
 
 def test_every_dim_observed_fits_teaching_rows_as_training_did(net):

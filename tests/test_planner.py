@@ -104,9 +104,17 @@ def test_window_slides_after_half():
 
 def test_ttm_adds_gamma_to_the_free_energy():
     net = small_net()
-    r = Planner(net, iterations=3, ttm=0.1).step([-0.6747, 0.6403], [0.4, 1.0])
+    obs, goal = [-0.6747, 0.6403], [0.4, 1.0]
+    r = Planner(net, iterations=3, ttm=0.1).step(obs, goal)
     parts = r.evidence_fe + r.expected_fe + 0.1 * r.gamma
-    assert np.isclose(r.free_energy, parts) and 0 <= r.gamma <= 1
+    assert np.isclose(r.free_energy, parts) and 0.05 < r.gamma <= 1
+    # One iteration from A = 0 with one seed: the same forward pass with and without TTM, so F
+    # differs by exactly k gamma; with more iterations TTM's gradient changes the plan.
+    plain, ttm = (Planner(net, iterations=1, ttm=k).step(obs, goal) for k in (0.0, 0.1))
+    assert plain.gamma == 0.0 and ttm.evidence_fe == plain.evidence_fe
+    assert np.isclose(ttm.free_energy - plain.free_energy, 0.1 * ttm.gamma, rtol=1e-9)
+    plain3 = Planner(net, iterations=3).step(obs, goal)
+    assert not np.array_equal(plain3.plan, r.plan)
 
 
 def test_bad_planner_inputs():
@@ -375,6 +383,7 @@ def test_a_stop_request_ends_calls_before_they_change_anything():
 
     net = small_net()
     p, g = Planner(net, iterations=2), GoalInferencer(net, iterations=2)
+    epoch, weights = net.epoch, net.parameters()
     _core._request_stop(True)
     try:
         for call in (lambda: p.step([-0.6, 0.6], [0.4, 1.0]), lambda: g.step([-0.6, 0.6]),
@@ -384,4 +393,8 @@ def test_a_stop_request_ends_calls_before_they_change_anything():
         assert p.observed == 0
     finally:
         _core._request_stop(False)
-    assert p.step([-0.6, 0.6], [0.4, 1.0]).iterations == 2 and p.observed == 1
+    assert net.epoch == epoch and all(np.array_equal(v, weights[k]) for k, v in net.parameters().items())
+    r = p.step([-0.6, 0.6], [0.4, 1.0])
+    assert r.iterations == 2 and p.observed == 1
+    # as if the stopped calls had never been made
+    assert np.array_equal(r.plan, Planner(net, iterations=2).step([-0.6, 0.6], [0.4, 1.0]).plan)

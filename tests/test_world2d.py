@@ -101,8 +101,10 @@ def test_bad_input_raises_clear_errors():
         w.step(heading=0.0, speed=-1.0)
     with pytest.raises(ValueError, match="unknown dataset"):
         mobile2d.dataset("nope")
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="give a target"):
         w.step()
+    with pytest.raises(ValueError, match="not both"):
+        w.step((0.5, 0.5), heading=0.0)
 
 
 def test_cli_generate_writes_npy(tmp_path):

@@ -86,24 +86,34 @@ mod tests {
 
     #[test]
     fn failed_write_keeps_the_previous_file() {
+        use std::os::unix::fs::MetadataExt;
         let dir = std::env::temp_dir().join(format!("tglean-atomic-{}", std::process::id()));
         fs::create_dir_all(&dir).unwrap();
         let target = dir.join("ck.bin");
         write_atomic(&target, b"first").unwrap();
+        let ino = fs::metadata(&target).unwrap().ino();
         write_atomic(&target, b"second").unwrap();
         assert_eq!(fs::read(&target).unwrap(), b"second");
-        // A rename onto a non-empty directory fails after the temporary was written.
-        let blocked = dir.join("blocked");
-        fs::create_dir_all(blocked.join("x")).unwrap();
-        assert!(write_atomic(&blocked, b"third").is_err());
-        assert!(blocked.join("x").is_dir());
+        // a new file renamed into place, not the old one rewritten in place
+        assert_ne!(fs::metadata(&target).unwrap().ino(), ino);
+        let tmp_files = || -> Vec<String> {
+            fs::read_dir(&dir)
+                .unwrap()
+                .filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.contains(".tmp-"))
+                .collect()
+        };
+        assert!(tmp_files().is_empty(), "temporary files left behind");
+        // The same target's write fails (its temporary's name is taken by a directory): the
+        // error names the temporary, the previous content stays.
+        let tmp = dir.join(format!(".ck.bin.tmp-{}", std::process::id()));
+        fs::create_dir_all(tmp.join("x")).unwrap();
+        let err = write_atomic(&target, b"third").unwrap_err().to_string();
+        assert!(err.contains(".ck.bin.tmp-"), "{err}");
         assert_eq!(fs::read(&target).unwrap(), b"second");
-        let leftovers: Vec<_> = fs::read_dir(&dir)
-            .unwrap()
-            .filter_map(|e| e.ok())
-            .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
-            .collect();
-        assert!(leftovers.is_empty(), "temporary files left behind");
+        fs::remove_dir_all(&tmp).unwrap();
+        assert!(tmp_files().is_empty());
         fs::remove_dir_all(&dir).unwrap();
     }
 }

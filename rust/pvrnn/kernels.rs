@@ -132,7 +132,10 @@ mod tests {
         }
         let mut t = vec![0.0; k * m];
         transpose(m, k, &x, &mut t);
-        assert_eq!(t[k * m - 1], x[m * k - 1]);
-        assert_eq!(t[m], x[1]);
+        for i in 0..m {
+            for j in 0..k {
+                assert_eq!(t[j * m + i], x[i * k + j], "({i}, {j})");
+            }
+        }
     }
 }

@@ -561,6 +561,54 @@ mod tests {
             .collect()
     }
 
+    /// With distinct observations: each call's observed rows are the targets of the history
+    /// from the window's start (before and after slides), and a slide moves A up one row and
+    /// makes the state after the dropped row the start state.
+    #[test]
+    fn a_sliding_window_targets_its_own_history_and_shifts_a() {
+        let mut e = engine(6, 2);
+        e.cfg.adam.lr = 0.0; // A stays as set: the slide alone moves it
+        let (bins, units, dims) = (e.arch.bins, e.arch.units(), e.arch.dims);
+        let x = |k: usize| -0.6 + 0.05 * k as f64;
+        let goal = [None, None, Some(0.4), Some(1.0), None];
+        for k in 0..7 {
+            let (a_before, tape_before) = (e.latent.clone(), e.tape.clone());
+            let r = step(&mut e, &[Some(x(k)), Some(0.3), None, None, None], &goal).unwrap();
+            assert_eq!(
+                (r.window_start, r.past),
+                (k.saturating_sub(2), (k + 1).min(3))
+            );
+            let mut want = vec![0.0; bins];
+            for t in 0..r.past {
+                e.coding.encode_value(x(r.window_start + t), &mut want);
+                for b in 0..2 {
+                    let at = ((t * 2 + b) * units)..((t * 2 + b) * units + bins);
+                    let got: Vec<f64> = e.targets[at].iter().map(|&v| v as f64).collect();
+                    let want32: Vec<f64> = want.iter().map(|&v| v as f32 as f64).collect();
+                    assert_eq!(got, want32, "call {k} row {t} sample {b}");
+                    assert_eq!(e.mask[(t * 2 + b) * dims], 1.0);
+                }
+            }
+            if k >= 3 {
+                // this call slid: A up one row per layer slot, the start state from slot 1
+                for l in 0..e.arch.n_layers() {
+                    let row = 2 * e.arch.layers[l].z;
+                    let (rm, rs) = e.arch.latent_slots(6 * 2, l);
+                    for rg in [rm, rs] {
+                        let (a, b) = (rg.start, rg.start + row);
+                        assert_eq!(e.latent[a..a + 5 * row], a_before[b..b + 5 * row]);
+                    }
+                    let n = 2 * e.arch.layers[l].d;
+                    assert_eq!(e.tape.layers[l].d[..n], tape_before.layers[l].d[n..2 * n]);
+                }
+            }
+            // distinct A for the next call to move
+            for (i, v) in e.latent.iter_mut().enumerate() {
+                *v = (i % 97) as f32 * 0.01 + k as f32;
+            }
+        }
+    }
+
     #[test]
     fn planning_masks_observed_rows_and_goal_on_every_row() {
         let mut e = engine(8, 2);

@@ -120,28 +120,44 @@ mod tests {
 
     #[test]
     fn slide_moves_state_and_latent() {
-        let arch = Arch::new(&NetworkConfig::two_layers([2, 1], [1, 1], 0.1));
+        let arch = Arch::new(&NetworkConfig::two_layers([3, 2], [2, 1], 0.1));
         let (steps, batch) = (4, 2);
         let mut tape = Tape::<f64>::new(&arch, steps, batch);
-        for (i, v) in tape.layers[0].d.iter_mut().enumerate() {
-            *v = i as f64;
+        for (l, lt) in tape.layers.iter_mut().enumerate() {
+            for (i, v) in lt.d.iter_mut().enumerate() {
+                *v = (1000 * l + i) as f64;
+            }
+            for (i, v) in lt.h.iter_mut().enumerate() {
+                *v = -((1000 * l + i) as f64);
+            }
         }
+        let before_tape = tape.clone();
         let mut latent: Vec<f64> = (0..arch.latent_len(steps * batch))
             .map(|i| i as f64)
             .collect();
         let before = latent.clone();
         slide(&arch, &mut tape, &mut latent);
-        // start state <- state after row 0 (slot 1: batch * d = 4 values from index 4)
-        assert_eq!(&tape.layers[0].d[..4], &[4.0, 5.0, 6.0, 7.0]);
-        let (rm, _) = arch.latent_slots(steps * batch, 0);
-        let row = batch; // z = 1
-        for t in 0..steps - 1 {
-            assert_eq!(latent[rm.start + t * row], before[rm.start + (t + 1) * row]);
+        for (l, la) in arch.layers.iter().enumerate() {
+            // start state (slot 0) <- the state after row 0 (slot 1), every sample, d and h
+            let n = batch * la.d;
+            let (new, old) = (&tape.layers[l], &before_tape.layers[l]);
+            assert_eq!(new.d[..n], old.d[n..2 * n], "layer {l} d");
+            assert_eq!(new.h[..n], old.h[n..2 * n], "layer {l} h");
+            // A: row t <- row t + 1 for mu and sigma, every sample and unit; the last row kept
+            let row = batch * la.z;
+            let (rm, rs) = arch.latent_slots(steps * batch, l);
+            for r in [rm, rs] {
+                for t in 0..steps - 1 {
+                    let (to, from) = (r.start + t * row, r.start + (t + 1) * row);
+                    assert_eq!(
+                        latent[to..to + row],
+                        before[from..from + row],
+                        "layer {l} row {t}"
+                    );
+                }
+                let last = r.start + (steps - 1) * row;
+                assert_eq!(latent[last..last + row], before[last..last + row]);
+            }
         }
-        // last row = copy of the previous last row
-        assert_eq!(
-            latent[rm.start + (steps - 1) * row],
-            before[rm.start + (steps - 1) * row]
-        );
     }
 }
