@@ -294,6 +294,38 @@ def test_divergence_stops_training_and_keeps_the_last_finite_state(tmp_path):
     assert Network.load(tmp_path / "again.tgl").epoch == 1
 
 
+def test_sizes_from_files_and_data_are_refused_before_they_are_allocated(tmp_path):
+    """Each of these used to abort the process (a failed allocation of terabytes) or raise a
+    PanicException: a checkpoint or LibPvrnn metadata naming a huge posterior, and training
+    data whose targets alone outgrow the working-memory limit."""
+    import json
+    import struct
+
+    shipped = tglean_rs.shipped_network("exp1b")
+    path = tmp_path / "base.tgl"
+    shipped.save(path, optimizer=False, posterior=False)
+    raw = path.read_bytes()
+    n = struct.unpack("<Q", raw[:8])[0]
+    header = json.loads(raw[8:8 + n])
+    meta = header["__metadata__"]
+    meta.pop("crc32", None)
+    meta.update(posterior_sequences="1000000", posterior_steps="1000000")
+    h = json.dumps(header).encode()
+    h += b" " * ((8 - len(h) % 8) % 8)
+    (tmp_path / "huge.tgl").write_bytes(struct.pack("<Q", len(h)) + h + raw[8 + n:])
+    with pytest.raises(tglean_rs.CheckpointError, match="posterior of 1000000 x 1000000 steps"):
+        Network.load(tmp_path / "huge.tgl")
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    (lib / "metadata.toml").write_text(
+        "[data]\nnSeq = 1000000\nseqLen = 1000000\nrawDim = 5\nrawMin = -1.25\nrawMax = 1.25\n")
+    with pytest.raises(tglean_rs.CheckpointError, match="nSeq x seqLen = 1000000 x 1000000"):
+        Network.from_libpvrnn(lib, NetworkConfig.experiment1())
+    wide = NetworkConfig.from_toml_str("[layers]\nd=[4]\nz=[1]\ntau=[2.0]\nw=[0.001]\n[output]\ndims=5\nbins=2000\n")
+    with pytest.raises(ValueError, match="training on 1 x 200000 steps needs .* working memory"):
+        Network(wide, seed=0).train(np.zeros((1, 200_000, 5)), epochs=1)
+
+
 def test_callback_can_stop_training():
     net = Network(small_config(), seed=0)
     c = net.train(toy_data(), epochs=100, callback=lambda e, r, k: e < 10, callback_every=1)

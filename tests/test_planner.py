@@ -168,6 +168,24 @@ def test_bad_planner_inputs():
         run_episode(p, Mobile2D())
 
 
+def test_sizes_that_would_overflow_are_refused():
+    """A time budget beyond the clock's range (1e300 s raised a PanicException), and a batch
+    whose parts' weight copies alone outgrow the working-memory limit (it aborted)."""
+    net = small_net()
+    obs, goal = [-0.6747, 0.6403], [0.4, 1.0]
+    with pytest.raises(ValueError, match="time_budget = 1e300 must be .* at most 1e9"):
+        Planner(net, time_budget=1e300)
+    with pytest.raises(ValueError, match="at most 1e9"):
+        Planner(net, iterations=2).step(obs, goal, time_budget=1e19)
+    with pytest.raises(ValueError, match="at most 1e9"):
+        tglean_rs.regress_sequence(net, np.zeros((3, 5)), time_budget=1e300)
+    assert Planner(net, iterations=2, time_budget=1e9).step(obs, goal).iterations == 2
+    wide = Network(NetworkConfig.from_toml_str(
+        "[layers]\nd=[1000]\nz=[1]\ntau=[2.0]\nw=[0.001]\n[output]\ndims=5\n"), seed=0)
+    with pytest.raises(ValueError, match="window 2 x 5000 samples needs .* working memory"):
+        Planner(wide, window=2, samples=5000)
+
+
 def test_per_call_iterations_and_time_budget():
     net = small_net()
     p = Planner(net, iterations=4)

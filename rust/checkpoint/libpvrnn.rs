@@ -10,6 +10,7 @@ use crate::config::NetworkConfig;
 use crate::error::{Error, Result};
 use crate::pvrnn::data::to_time_major;
 use crate::pvrnn::network::{Network, TrainedLatent};
+use crate::pvrnn::Tape;
 
 /// Reads one float32 .npy array from any reader; returns (shape, values).
 fn read_npy<R: Read>(reader: R, path: &Path, name: &str) -> Result<(Vec<usize>, Vec<f32>)> {
@@ -114,6 +115,10 @@ pub fn load(dir: &Path, config: NetworkConfig) -> Result<Network> {
     }
     let mut net = Network::new(config, 0)?;
     let (n_seq, steps) = (meta.n_seq, meta.seq_len);
+    // a posterior no training tape could hold is refused before it is allocated
+    let what = format!("nSeq x seqLen = {n_seq} x {steps}");
+    Tape::<f32>::check_size(&net.arch, steps, n_seq, &what)
+        .map_err(|e| Error::format(dir.join("metadata.toml"), e.to_string()))?;
     let rows = n_seq * steps;
     let mut latent = vec![0.0f32; net.arch.latent_len(rows)];
     for l in 0..net.arch.n_layers() {

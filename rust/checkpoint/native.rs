@@ -14,6 +14,7 @@ use crate::error::{Error, Result};
 use crate::pvrnn::adam::Adam;
 use crate::pvrnn::data::to_time_major;
 use crate::pvrnn::network::{Network, TrainState, TrainedLatent};
+use crate::pvrnn::Tape;
 
 /// The value of the `format` metadata key.
 pub const FORMAT: &str = "tglean_rs-checkpoint";
@@ -215,6 +216,9 @@ pub fn from_bytes(data: &[u8]) -> Result<Network> {
             num("posterior_sequences")? as usize,
             num("posterior_steps")? as usize,
         );
+        // a posterior no training tape could hold is refused before it is allocated
+        let what = format!("its posterior of {n_seq} x {steps} steps");
+        Tape::<f32>::check_size(&net.arch, steps, n_seq, &what).map_err(|e| bad(e.to_string()))?;
         let rows = n_seq * steps;
         let mut a = vec![0.0f32; net.arch.latent_len(rows)];
         for l in 0..net.arch.n_layers() {

@@ -129,7 +129,19 @@ impl<F: Real> Tape<F> {
 
     /// The check of [`Tape::try_new`] alone.
     pub fn check_size(arch: &Arch, steps: usize, batch: usize, what: &str) -> Result<()> {
-        let values = tape_values(arch, steps, batch);
+        Self::check_size_with(arch, steps, batch, 0.0, what)
+    }
+
+    /// [`Tape::check_size`] for a tape and `extra` more values beside it (e.g. per-part
+    /// copies of the weights).
+    pub fn check_size_with(
+        arch: &Arch,
+        steps: usize,
+        batch: usize,
+        extra: f64,
+        what: &str,
+    ) -> Result<()> {
+        let values = tape_values(arch, steps, batch) + extra;
         if values > MAX_TAPE_VALUES {
             return Err(Error::InvalidArgument(format!(
                 "{what} needs {:.3e} values of working memory ({:.1} GiB); the limit is {:.0} GiB",

@@ -77,6 +77,9 @@ impl Trainer {
                 [data.n_seq, data.steps, data.dims],
             ));
         }
+        // before any buffer is allocated (the targets alone may be larger than the tape)
+        let what = format!("training on {} x {} steps", data.n_seq, data.steps);
+        Tape::<f32>::check_size(&net.arch, data.steps, data.n_seq, &what)?;
         let rows = data.n_seq * data.steps;
         let fits = net
             .posterior
@@ -109,8 +112,7 @@ impl Trainer {
         // made here and refreshed in place after each epoch's transpose.
         let mut wt = vec![0.0; net.arch.n_params];
         net.arch.transpose_weights(&net.weights, &mut wt);
-        let what = format!("training on {} x {} steps", data.n_seq, data.steps);
-        let mut tape = Tape::try_new(&net.arch, data.steps, data.n_seq, &what)?;
+        let mut tape = Tape::new(&net.arch, data.steps, data.n_seq);
         tape.use_padded_weights(&net.arch, &net.weights, &wt);
         Ok(Trainer {
             tape,

@@ -194,7 +194,7 @@ fn humanoid_dataset<'py>(
         )))
         .py_err();
     }
-    if n_place + n_swing == 0 {
+    if n_place.saturating_add(n_swing) == 0 {
         return Err(Error::Config("n_place + n_swing must be >= 1".into())).py_err();
     }
     let cfg = GenConfig {

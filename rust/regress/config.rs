@@ -75,10 +75,13 @@ impl Budget {
     }
 }
 
+/// The longest time budget (about 31 years): beyond it a deadline overflows the clock.
+pub const MAX_TIME_BUDGET: f64 = 1e9;
+
 fn check_time_budget(t: Option<f64>) -> Result<()> {
     match t {
-        Some(t) if !(t > 0.0 && t.is_finite()) => Err(Error::InvalidArgument(format!(
-            "time_budget = {t} must be a positive number of seconds"
+        Some(t) if !(t > 0.0 && t <= MAX_TIME_BUDGET) => Err(Error::InvalidArgument(format!(
+            "time_budget = {t:?} must be a positive number of seconds, at most {MAX_TIME_BUDGET:e}"
         ))),
         _ => Ok(()),
     }

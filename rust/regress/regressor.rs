@@ -39,8 +39,11 @@ impl Regressor {
         cfg.validate(net.arch.dims)?;
         // the parts' tapes together, before any is made (each part checks only its own)
         let what = format!("window {} x {} samples", cfg.window, cfg.samples);
-        Tape::<f32>::check_size(&net.arch, cfg.window, cfg.samples, &what)?;
-        let parts = part_sizes(cfg.samples)
+        let sizes = part_sizes(cfg.samples);
+        // each part holds the weights, their transpose and padded copies of both
+        let copies = sizes.len() as f64 * 4.0 * net.arch.n_params as f64;
+        Tape::<f32>::check_size_with(&net.arch, cfg.window, cfg.samples, copies, &what)?;
+        let parts = sizes
             .into_iter()
             .enumerate()
             .map(|(k, n)| {
