@@ -159,6 +159,8 @@ def test_exp1d_quick(tmp_path):
     for r in rows:
         ps, pl, pn, pt = (float(r[k]) for k in ("p_short", "p_long", "p_none", "p_through"))
         assert 0 <= ps <= 1 and math.isclose(ps + pl + pn + pt, 1.0)
+        # the side rule also counts the through plans on the goal's side as short
+        assert ps - 1e-12 <= float(r["p_short_side_rule"]) <= ps + pt + 1e-12
         assert int(r["samples"]) == 16
         for b in (1, 2, 4, 8, 16):
             assert 0 <= float(r[f"p_short_best_of_{b}"]) <= 1
@@ -283,6 +285,7 @@ def test_route_classification():
     # that only grazes its surface or a corner's outside does pass
     rows = np.array([[0.5, 0.1], [0.45, 0.4], [0.4, 0.6], [0.3, 0.9]])
     assert exp1d.route_side(polar(rows)) == "through"
+    assert exp1d.route_side(polar(rows), through=False) == "left"  # the side rule: x < 0.5 at y 0.5
     assert not exp1d.enters_box(np.array([[0.30, 0.40], [0.35, 0.475], [0.30, 0.60]]))
     assert exp1d.enters_box(np.array([[0.36, 0.30], [0.36, 0.70]]))  # vertical, inside the x slab
     assert not exp1d.enters_box(np.array([[0.2, 0.5], [0.34, 0.5]]))  # horizontal, short of it

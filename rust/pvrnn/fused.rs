@@ -264,6 +264,9 @@ mod tests {
     #[test]
     fn fused_recursions_give_the_unfused_bits() {
         if !applies(8) {
+            // not vacuous in silence: the fused path does not run on this CPU (AVX-512 or no
+            // AVX2), so there is nothing to compare
+            eprintln!("fused_recursions_give_the_unfused_bits: skipped, the fused path is off on this CPU");
             return;
         }
         let steps = 9;

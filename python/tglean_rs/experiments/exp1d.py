@@ -9,6 +9,8 @@ the start (one planning call of ``iterations`` iterations, samples batched in th
 plan row with y >= 0.5 (the obstacle's height) lies on the goal's side of x = 0.5. Plans whose
 path (the polyline of their decoded positions) enters the obstacle pass it on no side: they are
 "through"; plans that never get to y = 0.5 are "none". Both count as not short.
+``p_short_side_rule`` gives P(short) by the side alone (through plans too, as before session 18),
+for comparison with figures made that way.
 
 Plan selection: the planner returns the best of its B samples by free energy (F_plan, F'_plan
 with TTM). ``p_short_best_of_B`` is P(short) for that selected plan, estimated from the same
@@ -65,11 +67,12 @@ def enters_box(xy: np.ndarray, box=mobile2d.OBSTACLE) -> bool:
     return bool(np.any(t0 < t1))
 
 
-def route_side(plan: np.ndarray) -> str:
+def route_side(plan: np.ndarray, through: bool = True) -> str:
     """'left' / 'right' of the obstacle where the plan first reaches y >= 0.5; 'through' when its
-    path enters the obstacle; 'none' when it never gets to y = 0.5."""
+    path enters the obstacle (unless ``through=False``: the side alone); 'none' when it never
+    gets to y = 0.5."""
     xy = mobile2d.from_polar(np.asarray(plan)[:, :2])
-    if enters_box(xy):
+    if through and enters_box(xy):
         return "through"
     idx = np.nonzero(xy[:, 1] >= 0.5)[0]
     if len(idx) == 0:
@@ -77,12 +80,13 @@ def route_side(plan: np.ndarray) -> str:
     return "left" if xy[idx[0], 0] < 0.5 else "right"
 
 
-def classify(plans: np.ndarray, gx: float) -> np.ndarray:
-    """'short' / 'long' / 'through' / 'none' per plan (samples, W, dims)."""
+def classify(plans: np.ndarray, gx: float, through: bool = True) -> np.ndarray:
+    """'short' / 'long' / 'through' / 'none' per plan (samples, W, dims); ``through=False``:
+    by the side alone, never 'through'."""
     goal_side = "left" if gx < 0.5 else "right"
     out = []
     for p in plans:
-        s = route_side(p)
+        s = route_side(p, through)
         out.append(s if s in ("none", "through") else ("short" if s == goal_side else "long"))
     return np.array(out)
 
@@ -135,7 +139,7 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, quiet: boo
         r = pl.step(start, (g, REACH))
         plans = np.asarray(r.plans)
         return ni, gi, g, ttm, chunk, classify(plans, g), plans[:40], np.asarray(r.free_energies), \
-            time.perf_counter() - ts
+            time.perf_counter() - ts, float(np.mean(classify(plans, g, through=False) == "short"))
 
     jobs = [(ni, gi, float(g), ttm, c) for ni in range(len(seeds)) for gi, g in enumerate(goals)
             for ttm in (0.0, TTM_K) for c in range(p["chunks"])]
@@ -143,25 +147,30 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, quiet: boo
     done = common.parallel(one, jobs)
     res.time("planning_seconds", time.perf_counter() - t1)
     agg: Dict[tuple, Dict[str, Any]] = {}
-    for ni, gi, g, ttm, c, cls, plans, fes, dt in done:
-        a = agg.setdefault((ni, gi, ttm), {"cls": [], "cls40": [], "plans": [], "fe": [], "sec": 0.0, "g": g})
+    for ni, gi, g, ttm, c, cls, plans, fes, dt, side in done:
+        a = agg.setdefault((ni, gi, ttm), {"cls": [], "cls40": [], "plans": [], "fe": [], "sec": 0.0, "g": g,
+                                           "side": []})
+        a["side"].append(side)
         a["cls"].append(cls)
         a["cls40"].append(cls[: len(plans)])
         a["plans"].append(plans)
         a["fe"].append(fes)
         a["sec"] += dt
     P = np.zeros((2, len(seeds), len(goals)))
+    PS = np.zeros((2, len(seeds), len(goals)))  # by the side alone
     bests = [b for b in BEST_OF if b <= per * p["chunks"]]  # the samples each cell holds
     PB = {b: np.zeros((2, len(seeds), len(goals))) for b in bests}
     for (ni, gi, ttm), a in sorted(agg.items()):
         cls, fe = np.concatenate(a["cls"]), np.concatenate(a["fe"])
         ps, pl, pn, pt = (float(np.mean(cls == k)) for k in ("short", "long", "none", "through"))
         P[1 if ttm else 0, ni, gi] = ps
+        PS[1 if ttm else 0, ni, gi] = float(np.mean(a["side"]))  # equal chunks: the cell's mean
         best = {b: best_of_probability(cls == "short", fe, b) for b in bests}
         for b, v in best.items():
             PB[b][1 if ttm else 0, ni, gi] = v
         res.add(network_seed=seeds[ni], network=given[ni] if given else f"ar seed {seeds[ni]}", goal=gi + 1,
                 goal_x=a["g"], ttm=ttm, samples=len(cls), p_short=ps, p_long=pl, p_through=pt, p_none=pn,
+                p_short_side_rule=PS[1 if ttm else 0, ni, gi],
                 mean_fe=float(np.mean(fe)),
                 mean_fe_short=float(np.mean(fe[cls == "short"])) if np.any(cls == "short") else None,
                 mean_fe_long=float(np.mean(fe[cls == "long"])) if np.any(cls == "long") else None,
@@ -174,6 +183,8 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, quiet: boo
         "p_short_without_ttm": p_no, "p_short_with_ttm": p_ttm,
         "p_short_without_ttm_mean": float(P[0].mean()), "p_short_with_ttm_mean": float(P[1].mean()),
         "p_short_per_network_without_ttm": P[0], "p_short_per_network_with_ttm": P[1],
+        "p_short_side_rule_without_ttm_mean": float(PS[0].mean()),
+        "p_short_side_rule_with_ttm_mean": float(PS[1].mean()),
         "best_of": {str(b): {"without_ttm_mean": float(PB[b][0].mean()), "with_ttm_mean": float(PB[b][1].mean()),
                              "without_ttm_per_goal": PB[b][0].mean(axis=0), "with_ttm_per_goal": PB[b][1].mean(axis=0),
                              "per_network_without_ttm": PB[b][0], "per_network_with_ttm": PB[b][1]}
