@@ -263,10 +263,11 @@ impl NetworkConfig {
                 o.raw_min, o.raw_max
             )));
         }
-        // A value halfway between two bins is (0.5 / (bins - 1))^2 / sigma from the nearer in
-        // the encoding's exponent: near 700 both bins underflow and the block is 0 / 0 (at 617
-        // training's first loss was already NaN, at 441 not; 500 is the bound).
-        let sigma_min = (0.5 / (o.bins - 1) as f64).powi(2) / 500.0;
+        // The bins' references span 1.2 (-0.1..1.1), so a value halfway between two bins has
+        // (0.6 / (bins - 1))^2 / sigma in the encoding's exponent for the nearer: beyond ~745
+        // exp underflows to 0 and the block is 0 / 0 (sigma 5e-6 for 10 bins: exponent 889,
+        // NaN from the first epoch; 7e-6: 635, fine). The bound keeps the exponent <= 720.
+        let sigma_min = (0.6 / (o.bins - 1) as f64).powi(2) / 720.0;
         if !(o.sigma > sigma_min && o.sigma.is_finite()) {
             return Err(Error::Config(format!(
                 "output.sigma = {} must be finite and above {sigma_min:.3e} for {} bins (a value between two bins would encode as 0 / 0)",

@@ -330,6 +330,21 @@ def test_cli_results_record_config_seed_and_version(tmp_path):
         assert len((tmp_path / f"{name}.csv").read_text().splitlines()) == rows + 1, name
 
 
+def test_cli_train_that_diverges_writes_its_curve_and_fails(tmp_path, capsys):
+    from tglean_rs import NetworkConfig
+    from tglean_rs.cli import main
+
+    cfg = tmp_path / "hot.toml"
+    cfg.write_text(NetworkConfig.experiment1().to_toml().replace("lr = 0.001", "lr = 10.0"))
+    curve = tmp_path / "c.csv"
+    assert main(["train", "--data", "a", "--config", str(cfg), "--epochs", "20", "--quiet",
+                 "--curve", str(curve), "--out", str(tmp_path / "n.tgl")]) == 2
+    assert "diverged at epoch 2" in capsys.readouterr().err
+    assert len(curve.read_text().splitlines()) == 2  # header + epoch 1
+    assert json.loads((tmp_path / "c.json").read_text())["diverged"].startswith("training diverged")
+    assert Network.load(tmp_path / "n.tgl").epoch == 1
+
+
 def test_cli_infer_refuses_empty_or_flat_data(tmp_path, capsys):
     from tglean_rs.cli import main
 

@@ -281,8 +281,9 @@ def test_divergence_stops_training_and_keeps_the_last_finite_state(tmp_path):
     assert "lr = 10.0" in toml
     net = Network(NetworkConfig.from_toml_str(toml), seed=0)
     path = tmp_path / "div.tgl"
-    with pytest.raises(tglean_rs.NonFiniteError, match="diverged at epoch 2.*after epoch 1"):
+    with pytest.raises(tglean_rs.NonFiniteError, match="diverged at epoch 2.*after epoch 1") as stop:
         net.train(mobile2d.dataset("a"), epochs=40, checkpoint=path, save_every=5)
+    assert list(stop.value.curve["epoch"]) == [1]  # the epochs that ran
     assert net.epoch == 1
     # exactly the state of one epoch: weights and posterior A bit for bit
     one = Network(NetworkConfig.from_toml_str(toml), seed=0)

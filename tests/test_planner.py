@@ -344,6 +344,7 @@ def test_goal_inference_run_reports_each_step_and_can_stop_early(our_net):
     assert all(a is b for a, b in zip(seen, full))  # the very results returned
     part = GoalInferencer(our_net, iterations=5).run(obs, callback=lambda r: r.current < 4)
     assert [r.current for r in part] == [1, 2, 3, 4]
+    assert len(GoalInferencer(our_net, iterations=5).run(obs, callback=lambda r: 0)) == 12  # only False stops
     assert part[3].goal_x == full[3].goal_x  # the same steps, only fewer
 
 
@@ -354,6 +355,8 @@ def test_a_call_into_a_busy_inferencer_says_why(our_net):
     obs = mobile2d.dataset("gi_reach", seed=0)[0, :3, :2]
     with pytest.raises(RuntimeError, match="this GoalInferencer is in use by another call"):
         gi.run(obs, callback=lambda r: gi.step(obs[0]))
+    with pytest.raises(RuntimeError, match="this GoalInferencer is in use by another call"):
+        gi.run(obs, callback=lambda r: gi.reset())
     assert len(gi.run(obs)) == 3  # and it works on
 
 

@@ -203,7 +203,7 @@ class GoalInferencer:
         self, observations: _npt.ArrayLike, callback: Optional[Callable[[StepResult], Optional[bool]]] = None
     ) -> List[StepResult]:
         """Every step of a recorded trajectory from a fresh episode; ``callback(result)`` after
-        each step (progress), False from it ends the run there."""
+        each step (progress); returning False (the bool) ends the run there."""
         ...
     def reset(self) -> None: ...
     @property

@@ -114,21 +114,26 @@ def _train(args: argparse.Namespace) -> int:
             return 2
         if f:
             Path(f).parent.mkdir(parents=True, exist_ok=True)
+    from tglean_rs import NonFiniteError
+
     t0 = time.perf_counter()
-    interrupted = False
+    interrupted, diverged = False, None
     try:
         curve = net.train(data, epochs=args.epochs, progress=not args.quiet, checkpoint=args.out,
                           save_every=args.save_every)
-    except KeyboardInterrupt as stop:
-        # the core's interrupt carries the epochs that ran; one raised before it started has none
+    except (KeyboardInterrupt, NonFiniteError) as stop:
+        # both carry the epochs that ran (one raised before the first epoch has none); the core
+        # has written the checkpoint of the state kept
+        if isinstance(stop, NonFiniteError) and not hasattr(stop, "curve"):
+            raise  # bad data, not a divergence
         curve = getattr(stop, "curve", None) or {"epoch": [], "rec_err": [], "kld": np.zeros((0, 1))}
-        interrupted = True
+        interrupted, diverged = isinstance(stop, KeyboardInterrupt), (stop if isinstance(stop, NonFiniteError) else None)
     dt = time.perf_counter() - t0
-    if not interrupted:
+    if not interrupted and diverged is None:
         net.save(args.out)
     n = len(curve["rec_err"])
     final = f"final rec_err {curve['rec_err'][-1]:.3e}" if n else "no epochs run"
-    what = "interrupted (Ctrl-C) after" if interrupted else "trained"
+    what = "interrupted (Ctrl-C) after" if interrupted else "diverged after" if diverged else "trained"
     wrote = f"; wrote {args.out}" if not interrupted or n else ""  # the core saved what it ran
     print(f"{what} {n} epochs on {args.data} {tuple(data.shape)} in {dt:.1f} s "
           f"({1e3 * dt / max(n, 1):.2f} ms/epoch; now at epoch {net.epoch}); {final}{wrote}")
@@ -139,8 +144,11 @@ def _train(args: argparse.Namespace) -> int:
         side = _sidecar(args.curve, {"command": "train", "data": args.data, "checkpoint": args.out,
                                      "resume": args.resume, "seed": net.seed, "epochs_run": n,
                                      "network_config": net.config.to_toml(), "seconds": round(dt, 3),
-                                     "interrupted": interrupted})
+                                     "interrupted": interrupted, "diverged": str(diverged) if diverged else None})
         print(f"wrote {args.curve} and {side}")
+    if diverged is not None:
+        print(f"tglean: error: {diverged}", file=sys.stderr)
+        return 2
     return 130 if interrupted else 0
 
 

@@ -134,9 +134,9 @@ impl Trainer {
         self
     }
 
-    /// One epoch: forward with fresh noise, BPTT, one Adam step on weights and A.
-    /// One epoch: forward, loss, BPTT, one Adam step on the weights and A. A non-finite loss
-    /// or gradient ends it before the step ([`Error::Diverged`]): the network stays as it was.
+    /// One epoch: forward with fresh noise, loss, BPTT, one Adam step on the weights and A. A
+    /// non-finite loss or gradient ends it before the step ([`Error::Diverged`]): the network
+    /// stays as it was.
     pub fn epoch(&mut self, net: &mut Network) -> Result<EpochLog> {
         let Trainer {
             tape,

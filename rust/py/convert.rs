@@ -42,9 +42,8 @@ pub fn f64_array(
 /// Loads numpy's C API at import. rust-numpy loads it at the first array made, importing
 /// numpy modules; a Ctrl-C pending then (a long first call interrupted) failed that import
 /// and rust-numpy panicked. Made here, the first array meets no pending signal.
-pub fn init(py: Python<'_>) -> PyResult<()> {
+pub fn init(py: Python<'_>) {
     PyArray1::<f64>::zeros(py, 1, false);
-    Ok(())
 }
 
 /// A flat f32 vector as a numpy array of `shape`.
@@ -65,9 +64,10 @@ pub fn array_f64<'py>(
     PyArray1::from_vec(py, v).reshape(shape.to_vec())
 }
 
-/// The wrapper `slf` borrowed for a call that releases the GIL. Another thread that calls into
-/// the same object meanwhile gets a RuntimeError saying so (PyO3's own says "Already
-/// borrowed"); `what` names the class.
+/// The wrapper `slf` borrowed for a call that releases the GIL or calls back into Python (the
+/// long calls and `reset`). A second such call into the same object meanwhile gets a
+/// RuntimeError saying so (PyO3's own says "Already borrowed"; getters and read-only methods
+/// still give PyO3's); `what` names the class.
 pub fn exclusive<'py, T: PyClass<Frozen = pyo3::pyclass::boolean_struct::False>>(
     slf: &Bound<'py, T>,
     what: &str,

@@ -16,7 +16,7 @@ mod world2d;
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", crate::VERSION)?;
-    convert::init(m.py())?;
+    convert::init(m.py());
     interrupt::init(m.py())?;
     interrupt::register(m)?;
     errors::register(m)?;

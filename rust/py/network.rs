@@ -311,7 +311,7 @@ impl PyNetwork {
     /// that ran. With `checkpoint` (its directory must exist: checked before the first epoch),
     /// saves every `save_every` epochs and at the end. A non-finite loss or gradient stops it
     /// with NonFiniteError before that epoch's update: the network (and the checkpoint) keeps
-    /// the last finite state.
+    /// the last finite state, and the error's `curve` holds the epochs that ran.
     #[pyo3(signature = (data, epochs = None, callback = None, callback_every = 100, progress = false, checkpoint = None, save_every = 0))]
     #[allow(clippy::too_many_arguments)]
     fn train<'py>(
@@ -360,14 +360,28 @@ impl PyNetwork {
         };
         let net = &mut this.inner;
         let every = if save_every > 0 { save_every } else { u64::MAX };
+        // the epochs seen, for a divergence's error (train returns no curve with it)
+        let mut seen = Vec::new();
         let result = py.detach(|| {
             let ck = checkpoint
                 .as_deref()
                 .map(|path| Checkpointing { path, every });
-            train(net, &dataset, epochs, ck, &mut |log| obs.observe(log))
+            train(net, &dataset, epochs, ck, &mut |log| {
+                seen.push(log.clone());
+                obs.observe(log)
+            })
         });
         obs.close_bar(py);
-        let curve = result.py_err()?;
+        let curve = match result {
+            Ok(curve) => curve,
+            Err(e @ Error::Diverged { .. }) => {
+                let err = to_py(e); // the epochs that did run: the exception's `curve`
+                let out = curve_dict(py, &seen, this.inner.arch.n_layers())?;
+                err.value(py).setattr("curve", &out)?;
+                return Err(err);
+            }
+            Err(e) => return Err(to_py(e)),
+        };
         let out = curve_dict(py, &curve, this.inner.arch.n_layers())?;
         if let Some(err) = obs.interrupted.take() {
             if err.is_instance_of::<PyKeyboardInterrupt>(py) {

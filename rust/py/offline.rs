@@ -45,10 +45,10 @@ fn regress_sequence(
     let net = &network.inner;
     let dims = net.arch.dims;
     let observed = observed_dims.unwrap_or_else(|| (0..dims).collect());
-    check_dims("observed_dims", &observed, dims, false)?;
+    offline::check_dims("observed_dims", &observed, dims, false).py_err()?;
     let exp1 = dims == 5;
     let goal = goal_dims.unwrap_or_else(|| if exp1 { vec![2, 3] } else { vec![] });
-    check_dims("goal_dims", &goal, dims, true)?;
+    offline::check_dims("goal_dims", &goal, dims, true).py_err()?;
     let marker = marker_dim.or(exp1.then_some(4));
     let (seq, shape) = f64_array(sequence, "sequence", Some(2))?;
     if shape[1] != observed.len() {
@@ -96,26 +96,6 @@ fn regress_sequence(
         inferred_from: observed,
     };
     result_to_py(py, s, &roles)
-}
-
-/// Checks a list of raw dims: each below `dims`, none twice, and (unless `may_be_empty`) some.
-fn check_dims(name: &str, list: &[usize], dims: usize, may_be_empty: bool) -> PyResult<()> {
-    let bad = |m: String| Err(to_py(Error::InvalidArgument(m)));
-    if list.is_empty() && !may_be_empty {
-        return bad(format!("{name} is empty"));
-    }
-    if let Some(d) = list.iter().find(|&&d| d >= dims) {
-        return bad(format!(
-            "{name}: dim {d} out of range (the network has {dims} dims)"
-        ));
-    }
-    let mut sorted = list.to_vec();
-    sorted.sort_unstable();
-    sorted.dedup();
-    if sorted.len() != list.len() {
-        return bad(format!("{name} names a dim twice: {list:?}"));
-    }
-    Ok(())
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

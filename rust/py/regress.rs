@@ -5,6 +5,7 @@ use std::sync::{Arc, Mutex};
 
 use numpy::PyArrayDyn;
 use pyo3::prelude::*;
+use pyo3::types::PyBool;
 
 use super::convert::{array_f64, exclusive, f64_array, nonneg, nonneg_u64, positive};
 use super::errors::{to_py, IntoPy};
@@ -388,8 +389,9 @@ impl PyPlanner {
     }
 
     /// Starts a new episode (empty window, A = 0, the seed's noise, every sample again).
-    fn reset(&mut self) {
-        self.inner.reset()
+    fn reset(slf: &Bound<'_, Self>) -> PyResult<()> {
+        exclusive(slf, "Planner")?.inner.reset();
+        Ok(())
     }
 
     /// The raw dims an observation gives, in its order.
@@ -528,8 +530,8 @@ impl PyGoalInferencer {
     }
 
     /// Runs over a recorded trajectory (steps, observed dims) from a fresh episode; returns the
-    /// per-step results. `callback(result)`, if given, runs after each step (progress); a False
-    /// from it ends the run there (the results so far are returned). Ctrl-C ends it within
+    /// per-step results. `callback(result)`, if given, runs after each step (progress);
+    /// returning False (the bool) ends the run there (the results so far are returned). Ctrl-C ends it within
     /// about 0.1 s (KeyboardInterrupt).
     #[pyo3(signature = (observations, callback = None))]
     fn run(
@@ -561,7 +563,8 @@ impl PyGoalInferencer {
             let r = Py::new(py, result_to_py(py, s, &this.inner.roles)?)?;
             out.push(r.clone_ref(py));
             if let Some(cb) = &callback {
-                if cb.call1(py, (r,))?.bind(py).eq(false)? {
+                // False itself stops (None, 0 and the rest go on)
+                if cb.call1(py, (r,))?.bind(py).is(PyBool::new(py, false)) {
                     break;
                 }
             }
@@ -570,8 +573,9 @@ impl PyGoalInferencer {
     }
 
     /// Starts a new episode (empty window, A = 0, the seed's noise).
-    fn reset(&mut self) {
-        self.inner.reset()
+    fn reset(slf: &Bound<'_, Self>) -> PyResult<()> {
+        exclusive(slf, "GoalInferencer")?.inner.reset();
+        Ok(())
     }
 
     /// The raw dims an observation gives, in its order.

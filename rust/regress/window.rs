@@ -56,7 +56,7 @@ impl WindowPos {
 
     /// Advances by one observed row; returns true when the window slid.
     pub fn advance(&mut self) -> bool {
-        if self.past < self.max_past() {
+        if !self.full() {
             self.past += 1;
             false
         } else {

@@ -298,27 +298,28 @@ pub fn generate_until(cfg: &GenConfig, stop: &mut dyn FnMut() -> bool) -> Result
     let tasks = draw_tasks(cfg.seed, cfg.n_place, cfg.n_swing);
     let mut slots: Vec<Option<Result<Trajectory>>> = (0..n).map(|_| None).collect();
     let next = AtomicUsize::new(0);
-    let done = AtomicUsize::new(0);
     let halt = AtomicBool::new(false);
     let results = std::sync::Mutex::new(&mut slots);
     std::thread::scope(|s| {
-        for _ in 0..cfg.threads.min(n.max(1)) {
-            s.spawn(|| loop {
-                let i = next.fetch_add(1, Ordering::Relaxed);
-                if i >= n || halt.load(Ordering::Relaxed) {
-                    break;
-                }
-                let (xy, goal) = tasks[i];
-                let r = teach(&cfg.world, xy, goal, i);
-                if let Ok(mut g) = results.lock() {
-                    g[i] = Some(r);
-                }
-                done.fetch_add(1, Ordering::Release);
-            });
-        }
-        while done.load(Ordering::Acquire) < n && !halt.load(Ordering::Relaxed) {
+        let workers: Vec<_> = (0..cfg.threads.min(n.max(1)))
+            .map(|_| {
+                s.spawn(|| loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    if i >= n || halt.load(Ordering::Relaxed) {
+                        break;
+                    }
+                    let (xy, goal) = tasks[i];
+                    let r = teach(&cfg.world, xy, goal, i);
+                    if let Ok(mut g) = results.lock() {
+                        g[i] = Some(r);
+                    }
+                })
+            })
+            .collect();
+        // until every worker has ended, normally or not (the scope then re-raises a panic)
+        while !workers.iter().all(|w| w.is_finished()) {
             std::thread::sleep(std::time::Duration::from_millis(50));
-            if stop() {
+            if !halt.load(Ordering::Relaxed) && stop() {
                 halt.store(true, Ordering::Relaxed);
             }
         }
