@@ -152,6 +152,12 @@ def test_bad_planner_inputs():
             Planner(net, **{kw: -1})
     with pytest.raises(ValueError, match="restarts = -2 must be >= 0"):
         GoalInferencer(net, restarts=-2)
+    with pytest.raises(ValueError, match=r"sensory_dims\[1\] = -1 must be >= 0"):
+        Planner(net, sensory_dims=[0, -1])
+    with pytest.raises(ValueError, match="marker_dim = -4 must be >= 0"):
+        GoalInferencer(net, marker_dim=-4)
+    with pytest.raises(ValueError, match=r"observed_dims\[0\] = -1 must be >= 0"):
+        tglean_rs.regress_sequence(net, np.zeros((3, 1)), observed_dims=[-1])
     for t in (2.0, -1.0, float("nan")):
         with pytest.raises(ValueError, match="distal_threshold = .* must be a probability"):
             Planner(net, distal_threshold=t)

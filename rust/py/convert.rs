@@ -103,6 +103,19 @@ pub fn positive(name: &str, v: i128) -> PyResult<usize> {
     }
 }
 
+/// A list of raw dims from Python (each an int >= 0), None kept: a negative entry is a
+/// ValueError naming `name[i]` (PyO3's conversion to usize raises an OverflowError naming
+/// nothing).
+pub fn dim_list(name: &str, v: Option<Vec<i128>>) -> PyResult<Option<Vec<usize>>> {
+    v.map(|v| {
+        v.into_iter()
+            .enumerate()
+            .map(|(i, d)| nonneg(&format!("{name}[{i}]"), d))
+            .collect()
+    })
+    .transpose()
+}
+
 /// [`nonneg`] as u64 (seeds, epochs: up to 2^64 - 1).
 pub fn nonneg_u64(name: &str, v: i128) -> PyResult<u64> {
     u64::try_from(v).map_err(|_| out_of_range(name, v, u64::MAX as u128))

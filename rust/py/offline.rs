@@ -3,7 +3,7 @@
 
 use pyo3::prelude::*;
 
-use super::convert::{f64_array, nonneg_u64, positive};
+use super::convert::{dim_list, f64_array, nonneg, nonneg_u64, positive};
 use super::errors::{to_py, IntoPy};
 use super::interrupt;
 use super::network::PyNetwork;
@@ -27,9 +27,9 @@ fn regress_sequence(
     py: Python<'_>,
     network: &PyNetwork,
     sequence: &Bound<'_, PyAny>,
-    observed_dims: Option<Vec<usize>>,
-    goal_dims: Option<Vec<usize>>,
-    marker_dim: Option<usize>,
+    observed_dims: Option<Vec<i128>>,
+    goal_dims: Option<Vec<i128>>,
+    marker_dim: Option<i128>,
     iterations: i128,
     lr: f64,
     samples: i128,
@@ -44,11 +44,13 @@ fn regress_sequence(
 ) -> PyResult<PyStepResult> {
     let net = &network.inner;
     let dims = net.arch.dims;
-    let observed = observed_dims.unwrap_or_else(|| (0..dims).collect());
+    let observed = dim_list("observed_dims", observed_dims)?.unwrap_or_else(|| (0..dims).collect());
     offline::check_dims("observed_dims", &observed, dims, false).py_err()?;
     let exp1 = dims == 5;
-    let goal = goal_dims.unwrap_or_else(|| if exp1 { vec![2, 3] } else { vec![] });
+    let goal =
+        dim_list("goal_dims", goal_dims)?.unwrap_or_else(|| if exp1 { vec![2, 3] } else { vec![] });
     offline::check_dims("goal_dims", &goal, dims, true).py_err()?;
+    let marker_dim = marker_dim.map(|v| nonneg("marker_dim", v)).transpose()?;
     let marker = marker_dim.or(exp1.then_some(4));
     let (seq, shape) = f64_array(sequence, "sequence", Some(2))?;
     if shape[1] != observed.len() {

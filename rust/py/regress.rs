@@ -7,7 +7,7 @@ use numpy::PyArrayDyn;
 use pyo3::prelude::*;
 use pyo3::types::PyBool;
 
-use super::convert::{array_f64, exclusive, f64_array, nonneg, nonneg_u64, positive};
+use super::convert::{array_f64, dim_list, exclusive, f64_array, nonneg, nonneg_u64, positive};
 use super::errors::{to_py, IntoPy};
 use super::interrupt;
 use super::network::PyNetwork;
@@ -315,9 +315,9 @@ impl PyPlanner {
         seed: i128,
         kappa: Option<f64>,
         distal_threshold: f64,
-        sensory_dims: Option<Vec<usize>>,
-        goal_dims: Option<Vec<usize>>,
-        marker_dim: Option<usize>,
+        sensory_dims: Option<Vec<i128>>,
+        goal_dims: Option<Vec<i128>>,
+        marker_dim: Option<i128>,
         smooth: bool,
         time_budget: Option<f64>,
         calibrated_decode: bool,
@@ -331,6 +331,9 @@ impl PyPlanner {
         let samples = positive("samples", samples)?;
         let seed = nonneg_u64("seed", seed)?;
         let threads = positive("threads", threads)?;
+        let sensory_dims = dim_list("sensory_dims", sensory_dims)?;
+        let goal_dims = dim_list("goal_dims", goal_dims)?;
+        let marker_dim = marker_dim.map(|v| nonneg("marker_dim", v)).transpose()?;
         let roles = roles_for(network, sensory_dims, goal_dims, marker_dim, None)?;
         let cfg = make_config(
             window,
@@ -460,9 +463,9 @@ impl PyGoalInferencer {
         seed: i128,
         kappa: Option<f64>,
         distal_threshold: f64,
-        observed_dims: Option<Vec<usize>>,
-        goal_dims: Option<Vec<usize>>,
-        marker_dim: Option<usize>,
+        observed_dims: Option<Vec<i128>>,
+        goal_dims: Option<Vec<i128>>,
+        marker_dim: Option<i128>,
         time_budget: Option<f64>,
         calibrated_decode: bool,
         dim_weights: Option<Vec<f64>>,
@@ -475,6 +478,9 @@ impl PyGoalInferencer {
         let seed = nonneg_u64("seed", seed)?;
         let restarts = nonneg("restarts", restarts)?;
         let threads = positive("threads", threads)?;
+        let observed_dims = dim_list("observed_dims", observed_dims)?;
+        let goal_dims = dim_list("goal_dims", goal_dims)?;
+        let marker_dim = marker_dim.map(|v| nonneg("marker_dim", v)).transpose()?;
         let roles = roles_for(
             network,
             observed_dims.clone(),
