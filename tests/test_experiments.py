@@ -371,13 +371,13 @@ def test_cli_exp1_hands_each_option_to_its_experiment(monkeypatch, tmp_path):
     assert all(kw["iterations"] == 9 for kw in got.values())
 
 
-def test_cli_ctrl_c_exits_130_with_a_line():
+def test_cli_ctrl_c_exits_130_with_a_line(tmp_path):
     from conftest import run_interrupted
 
     # a background job inherits SIGINT ignored; a terminal user's tglean has the default handler
     script = ("import signal, sys\nsignal.signal(signal.SIGINT, signal.default_int_handler)\n"
               "from tglean_rs import cli\nprint('ready', flush=True)\n"
-              "sys.exit(cli.main(['plan', '--iterations', '1000000', '--out', '/tmp/tglean_never']))\n")
+              f"sys.exit(cli.main(['plan', '--iterations', '1000000', '--out', {str(tmp_path)!r}]))\n")
     code, out, err = run_interrupted(script, after=1.5)
     assert code == 130, (code, err)
     assert b"tglean: interrupted (Ctrl-C)" in err and b"Traceback" not in err, err

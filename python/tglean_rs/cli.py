@@ -118,16 +118,18 @@ def _train(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
     interrupted, diverged = False, None
+    # a stopped run's exception carries the epochs that ran (one raised before the first epoch
+    # has none), and the core has written the checkpoint of the state it kept
+    none_ran = {"epoch": [], "rec_err": [], "kld": np.zeros((0, 1))}
     try:
         curve = net.train(data, epochs=args.epochs, progress=not args.quiet, checkpoint=args.out,
                           save_every=args.save_every)
-    except (KeyboardInterrupt, NonFiniteError) as stop:
-        # both carry the epochs that ran (one raised before the first epoch has none); the core
-        # has written the checkpoint of the state kept
-        if isinstance(stop, NonFiniteError) and not hasattr(stop, "curve"):
+    except KeyboardInterrupt as stop:
+        curve, interrupted = getattr(stop, "curve", None) or none_ran, True
+    except NonFiniteError as stop:
+        if not hasattr(stop, "curve"):
             raise  # bad data, not a divergence
-        curve = getattr(stop, "curve", None) or {"epoch": [], "rec_err": [], "kld": np.zeros((0, 1))}
-        interrupted, diverged = isinstance(stop, KeyboardInterrupt), (stop if isinstance(stop, NonFiniteError) else None)
+        curve, diverged = stop.curve, stop
     dt = time.perf_counter() - t0
     if not interrupted and diverged is None:
         net.save(args.out)

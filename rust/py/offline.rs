@@ -7,10 +7,11 @@ use super::convert::{dim_list, f64_array, nonneg, nonneg_u64, positive};
 use super::errors::{to_py, IntoPy};
 use super::interrupt;
 use super::network::PyNetwork;
-use super::regress::{make_config, raise_if_set, result_to_py, signal_poll, PyStepResult};
+use super::regress::{adam_lr, raise_if_set, result_to_py, signal_poll, PyStepResult};
 use crate::error::Error;
 use crate::regress::modes::Roles;
 use crate::regress::offline;
+use crate::regress::RegressConfig;
 
 /// Infers the posterior of a recorded `sequence` (steps, observed dims) in one window covering
 /// it, every row observed in `observed_dims` (default: every dim) and no goal: the spec's
@@ -68,23 +69,22 @@ fn regress_sequence(
             row
         })
         .collect();
-    let mut cfg = make_config(
-        shape[0],
-        positive("iterations", iterations)?,
-        lr,
-        positive("samples", samples)?,
-        0.0,
-        nonneg_u64("seed", seed)?,
+    // window and past: regress_sequence sets them to the sequence's length
+    let cfg = RegressConfig {
+        iterations: positive("iterations", iterations)?,
+        adam: adam_lr(lr),
+        samples: positive("samples", samples)?,
+        seed: nonneg_u64("seed", seed)?,
         kappa,
+        marker_dim: marker,
         distal_threshold,
         time_budget,
         calibrated_decode,
         dim_weights,
-        0,
         prior_init,
-        positive("threads", threads)?,
-    );
-    cfg.marker_dim = marker;
+        threads: positive("threads", threads)?,
+        ..RegressConfig::experiment1()
+    };
     interrupt::check_stop()?;
     let (poll, slot) = signal_poll();
     let s = py

@@ -220,43 +220,11 @@ pub(super) fn result_to_py(py: Python<'_>, s: ModeStep, roles: &Roles) -> PyResu
     })
 }
 
-#[allow(clippy::too_many_arguments)]
-pub(super) fn make_config(
-    window: usize,
-    iterations: usize,
-    lr: f64,
-    samples: usize,
-    ttm: f64,
-    seed: u64,
-    kappa: Option<f64>,
-    distal_threshold: f64,
-    time_budget: Option<f64>,
-    calibrated_decode: bool,
-    dim_weights: Option<Vec<f64>>,
-    restarts: usize,
-    prior_init: bool,
-    threads: usize,
-) -> RegressConfig {
-    RegressConfig {
-        window,
-        past: None,
-        iterations,
-        adam: AdamConfig {
-            lr,
-            ..AdamConfig::default()
-        },
-        kappa,
-        samples,
-        ttm,
-        marker_dim: None,
-        distal_threshold,
-        seed,
-        time_budget,
-        calibrated_decode,
-        dim_weights,
-        restarts,
-        prior_init,
-        threads,
+/// Adam's settings with the learning rate `lr` (eps 1e-4: the reference's).
+pub(super) fn adam_lr(lr: f64) -> AdamConfig {
+    AdamConfig {
+        lr,
+        ..AdamConfig::default()
     }
 }
 
@@ -335,10 +303,11 @@ impl PyPlanner {
         let goal_dims = dim_list("goal_dims", goal_dims)?;
         let marker_dim = marker_dim.map(|v| nonneg("marker_dim", v)).transpose()?;
         let roles = roles_for(network, sensory_dims, goal_dims, marker_dim, None)?;
-        let cfg = make_config(
+        // the rest (no restarts, the marker from the roles) as the engine's defaults
+        let cfg = RegressConfig {
             window,
             iterations,
-            lr,
+            adam: adam_lr(lr),
             samples,
             ttm,
             seed,
@@ -347,10 +316,10 @@ impl PyPlanner {
             time_budget,
             calibrated_decode,
             dim_weights,
-            0,
             prior_init,
             threads,
-        );
+            ..RegressConfig::experiment1()
+        };
         let mut inner = Planner::new(&network.inner, cfg, roles)
             .py_err()?
             .with_smoothing(smooth)
@@ -488,12 +457,12 @@ impl PyGoalInferencer {
             marker_dim,
             observed_dims,
         )?;
-        let cfg = make_config(
+        // the rest (no TTM, A = 0 at the start, the marker from the roles) as the defaults
+        let cfg = RegressConfig {
             window,
             iterations,
-            lr,
+            adam: adam_lr(lr),
             samples,
-            0.0,
             seed,
             kappa,
             distal_threshold,
@@ -501,9 +470,9 @@ impl PyGoalInferencer {
             calibrated_decode,
             dim_weights,
             restarts,
-            false,
             threads,
-        );
+            ..RegressConfig::experiment1()
+        };
         let mut inner = GoalInferencer::new(&network.inner, cfg, roles).py_err()?;
         let interrupted = poll_signals(&mut inner.engine);
         Ok(Self { inner, interrupted })

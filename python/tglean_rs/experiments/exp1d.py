@@ -29,7 +29,7 @@ import time
 from fractions import Fraction
 from math import comb
 from pathlib import Path
-from typing import Any, Dict, Optional, Sequence
+from typing import Any, Dict, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -67,28 +67,38 @@ def enters_box(xy: np.ndarray, box=mobile2d.OBSTACLE) -> bool:
     return bool(np.any(t0 < t1))
 
 
-def route_side(plan: np.ndarray, through: bool = True) -> str:
-    """'left' / 'right' of the obstacle where the plan first reaches y >= 0.5; 'through' when its
-    path enters the obstacle (unless ``through=False``: the side alone); 'none' when it never
-    gets to y = 0.5."""
+def route(plan: np.ndarray) -> Tuple[str, bool]:
+    """(side, through) of a plan: 'left' / 'right' of x = 0.5 where it first reaches y >= 0.5
+    ('none' when it never does), and whether its path enters the obstacle."""
     xy = mobile2d.from_polar(np.asarray(plan)[:, :2])
-    if through and enters_box(xy):
-        return "through"
     idx = np.nonzero(xy[:, 1] >= 0.5)[0]
-    if len(idx) == 0:
-        return "none"
-    return "left" if xy[idx[0], 0] < 0.5 else "right"
+    side = "none" if len(idx) == 0 else ("left" if xy[idx[0], 0] < 0.5 else "right")
+    return side, enters_box(xy)
+
+
+def route_side(plan: np.ndarray, through: bool = True) -> str:
+    """The plan's side (:func:`route`); 'through' when its path enters the obstacle, unless
+    ``through=False`` (the side alone)."""
+    side, inside = route(plan)
+    return "through" if through and inside else side
+
+
+def labels(routes: Sequence[Tuple[str, bool]], gx: float, through: bool = True) -> np.ndarray:
+    """'short' / 'long' / 'through' / 'none' per :func:`route` for a goal at ``gx``;
+    ``through=False``: by the side alone, never 'through'."""
+    goal_side = "left" if gx < 0.5 else "right"
+    out = []
+    for side, inside in routes:
+        if through and inside:
+            out.append("through")
+        else:
+            out.append(side if side == "none" else ("short" if side == goal_side else "long"))
+    return np.array(out)
 
 
 def classify(plans: np.ndarray, gx: float, through: bool = True) -> np.ndarray:
-    """'short' / 'long' / 'through' / 'none' per plan (samples, W, dims); ``through=False``:
-    by the side alone, never 'through'."""
-    goal_side = "left" if gx < 0.5 else "right"
-    out = []
-    for p in plans:
-        s = route_side(p, through)
-        out.append(s if s in ("none", "through") else ("short" if s == goal_side else "long"))
-    return np.array(out)
+    """:func:`labels` of every plan (samples, W, dims)."""
+    return labels([route(p) for p in plans], gx, through)
 
 
 def best_of_probability(short: np.ndarray, fe: np.ndarray, b: int) -> float:
@@ -138,8 +148,10 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, quiet: boo
                      seed=10_000 * ni + 1000 * gi + 10 * chunk + (1 if ttm else 0))
         r = pl.step(start, (g, REACH))
         plans = np.asarray(r.plans)
-        return ni, gi, g, ttm, chunk, classify(plans, g), plans[:40], np.asarray(r.free_energies), \
-            time.perf_counter() - ts, float(np.mean(classify(plans, g, through=False) == "short"))
+        routes = [route(p) for p in plans]  # once, for both rules
+        side_short = float(np.mean(labels(routes, g, through=False) == "short"))
+        return ni, gi, g, ttm, chunk, labels(routes, g), plans[:40], np.asarray(r.free_energies), \
+            time.perf_counter() - ts, side_short
 
     jobs = [(ni, gi, float(g), ttm, c) for ni in range(len(seeds)) for gi, g in enumerate(goals)
             for ttm in (0.0, TTM_K) for c in range(p["chunks"])]
