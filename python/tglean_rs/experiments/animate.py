@@ -7,6 +7,7 @@ import io
 import shutil
 import subprocess
 import tempfile
+import warnings
 from pathlib import Path
 from typing import List, Optional, Sequence
 
@@ -149,16 +150,31 @@ def write_gif(frames: List, path: Path, fps: float = 8.0, mp4: bool = True) -> L
     written = [path]
     ff = shutil.which("ffmpeg")
     if mp4 and ff:
-        with tempfile.TemporaryDirectory() as tmp:
-            for i, f in enumerate(frames):
-                w, h = f.width - f.width % 2, f.height - f.height % 2
-                f.crop((0, 0, w, h)).save(Path(tmp) / f"f{i:04d}.png")
-            out = path.with_suffix(".mp4")
-            r = subprocess.run([ff, "-y", "-loglevel", "error", "-framerate", str(fps), "-i",
-                                str(Path(tmp) / "f%04d.png"), "-pix_fmt", "yuv420p", str(out)])
-            if r.returncode == 0:
-                written.append(out)
+        out = _write_mp4(ff, frames, path.with_suffix(".mp4"), fps)
+        if out is not None:
+            written.append(out)
     return written
+
+
+def _write_mp4(ffmpeg: str, frames: List, out: Path, fps: float) -> Optional[Path]:
+    """The frames as an H.264 MP4 (yuv420p, so even sizes: odd edges are cropped). An ffmpeg
+    that fails gives a warning with its message, not an error: the GIF is already written."""
+    with tempfile.TemporaryDirectory() as tmp:
+        for i, f in enumerate(frames):
+            w, h = f.width - f.width % 2, f.height - f.height % 2
+            f.crop((0, 0, w, h)).save(Path(tmp) / f"f{i:04d}.png")
+        cmd = [ffmpeg, "-y", "-loglevel", "error", "-framerate", str(fps), "-i",
+               str(Path(tmp) / "f%04d.png"), "-pix_fmt", "yuv420p", str(out)]
+        try:
+            r = subprocess.run(cmd, capture_output=True, text=True)
+        except OSError as e:
+            r = subprocess.CompletedProcess(cmd, -1, "", str(e))
+    if r.returncode == 0 and out.is_file():
+        return out
+    msg = (r.stderr or "").strip().splitlines()[-1:] or [f"exit code {r.returncode}"]
+    warnings.warn(f"{ffmpeg} did not write {out} ({msg[0]}); only the GIF was written", RuntimeWarning,
+                  stacklevel=3)
+    return None
 
 
 def stitch(frame_lists: Sequence[List]) -> List:
