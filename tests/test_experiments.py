@@ -393,6 +393,15 @@ def test_cli_parses_every_command():
         assert callable(p.parse_args(argv).func)
 
 
+def test_cli_version_is_the_package_version(capsys):
+    from tglean_rs import cli
+
+    with pytest.raises(SystemExit) as e:
+        cli.main(["--version"])
+    assert e.value.code == 0
+    assert capsys.readouterr().out.strip() == f"tglean {__version__}"
+
+
 def _short_reach(tmp_path):
     """The first 6 steps of a generated reach observation, as a .npy (steps, dims)."""
     from tglean_rs.worlds import mobile2d

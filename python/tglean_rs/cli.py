@@ -518,7 +518,10 @@ COMMANDS: List[Callable[[argparse._SubParsersAction], None]] = [
 
 
 def build_parser() -> argparse.ArgumentParser:
+    import tglean_rs
+
     parser = argparse.ArgumentParser(prog="tglean", description="T-GLean tools")
+    parser.add_argument("--version", action="version", version=f"tglean {tglean_rs.__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     for add in COMMANDS:
         add(sub)
