@@ -67,11 +67,11 @@ pub struct Tape<F> {
     /// Whether row 0 is the sequence's first step (prior N(0, 1), KL weight w1).
     pub initial: bool,
     /// Whether the passes compute only what the objective's gradient reads: each row's
-    /// [`Tape::out_span`] of the output (the softmax forwards, the output error backwards) and
-    /// no `lse` (the reconstruction error's value needs it, its gradient does not). A partial
-    /// pass writes neither `logits` nor `lse`, and outside the spans `x` and `go` are stale;
-    /// weight gradients need a full pass. The planning engine turns it on for every iteration but a
-    /// call's scored last one.
+    /// [`Tape::out_spans`] entry of the output (the softmax forwards, the output error
+    /// backwards) and no `lse` (the reconstruction error's value needs it, its gradient does
+    /// not). A partial pass writes neither `logits` nor `lse`, and outside the spans `x` and
+    /// `go` are stale; weight gradients need a full pass. The planning engine turns it on for
+    /// every iteration but a call's scored last one.
     pub partial: bool,
     /// Per row, the output units the objective reads (default all): the planner's rows need
     /// only their masked blocks (and the TTM's marker block). Set by [`Tape::set_out_spans`].
@@ -228,12 +228,12 @@ impl<F: Real> Tape<F> {
         }
     }
 
-    /// Sets [`Tape::out_span`] of every row from a (rows x dims) mask: from the row's first to
-    /// its last block with a nonzero mask or index `also` (empty when there is none); and the
-    /// runs of [`Tape::out_groups`]: consecutive rows of equal spans, no run of one row unless
-    /// the tape has one row (a run that would have one row takes a neighbour in, with the
-    /// union of their spans: a product of one row rounds differently from one of many, whose
-    /// elements are each one FMA chain; see `gemm.rs`).
+    /// Sets every row's [`Tape::out_spans`] entry from a (rows x dims) mask: from the row's
+    /// first to its last block with a nonzero mask or index `also` (empty when there is none);
+    /// and the runs of [`Tape::out_groups`]: consecutive rows of equal spans, no run of one row
+    /// unless the tape has one row (a run that would have one row takes a neighbour in, with
+    /// the union of their spans: a product of one row rounds differently from one of many,
+    /// whose elements are each one FMA chain; see `gemm.rs`).
     pub fn set_out_spans(&mut self, arch: &Arch, mask: &[F], also: Option<usize>) {
         let (dims, bins) = (arch.dims, arch.bins);
         for (r, span) in self.out_span.iter_mut().enumerate() {
