@@ -9,7 +9,9 @@ use super::convert::{nonneg, nonneg_u64};
 use super::errors::IntoPy;
 use super::interrupt;
 use crate::error::Error;
-use crate::world::humanoid::dataset::{generate_until, teach, GenConfig, Trajectory, N_DIMS};
+use crate::world::humanoid::dataset::{
+    generate_until, teach, Dataset, GenConfig, Trajectory, N_DIMS,
+};
 use crate::world::humanoid::robot::{JOINTS, N_CMD, N_JOINTS};
 use crate::world::humanoid::scene;
 use crate::world::humanoid::teacher::SEQ_LEN;
@@ -184,6 +186,19 @@ fn humanoid_dataset<'py>(
     threads: i128,
     tracking_noise: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let cfg = dataset_config(seed, n_place, n_swing, threads, tracking_noise)?;
+    let ds = generate_interruptibly(py, &cfg)?;
+    dataset_dict(py, &ds, cfg.seed)
+}
+
+/// The generator's settings from `humanoid_dataset`'s arguments, checked.
+fn dataset_config(
+    seed: i128,
+    n_place: i128,
+    n_swing: i128,
+    threads: i128,
+    tracking_noise: f64,
+) -> PyResult<GenConfig> {
     let seed = nonneg_u64("seed", seed)?;
     let n_place = nonneg("n_place", n_place)?;
     let n_swing = nonneg("n_swing", n_swing)?;
@@ -197,7 +212,7 @@ fn humanoid_dataset<'py>(
     if n_place.saturating_add(n_swing) == 0 {
         return Err(Error::Config("n_place + n_swing must be >= 1".into())).py_err();
     }
-    let cfg = GenConfig {
+    Ok(GenConfig {
         seed,
         n_place,
         n_swing,
@@ -207,18 +222,26 @@ fn humanoid_dataset<'py>(
             noise_seed: seed,
             ..Default::default()
         },
-    };
-    // Ctrl-C ends it within about 50 ms and a trajectory (the error the handler raised kept)
+    })
+}
+
+/// Runs the generator without the GIL; Ctrl-C ends it within about 50 ms and a trajectory,
+/// raising the error the signal handler raised.
+fn generate_interruptibly(py: Python<'_>, cfg: &GenConfig) -> PyResult<Dataset> {
     let mut signal = None;
     let mut stop = || {
         signal = interrupt::pending();
         signal.is_some()
     };
-    let ds = py.detach(|| generate_until(&cfg, &mut stop));
+    let ds = py.detach(|| generate_until(cfg, &mut stop));
     if let Some(e) = signal {
         return Err(e);
     }
-    let ds = ds.py_err()?;
+    ds.py_err()
+}
+
+/// The dataset as `humanoid_dataset`'s dict: arrays, per-trajectory lists and the report.
+fn dataset_dict<'py>(py: Python<'py>, ds: &Dataset, seed: u64) -> PyResult<Bound<'py, PyDict>> {
     let n = ds.trajectories.len();
     let d = PyDict::new(py);
     d.set_item(
@@ -258,34 +281,22 @@ fn humanoid_dataset<'py>(
         })
         .collect();
     d.set_item("goal", goals)?;
-    d.set_item(
-        "success",
-        ds.trajectories
-            .iter()
-            .map(|t| t.outcome.success)
-            .collect::<Vec<_>>(),
-    )?;
-    d.set_item(
-        "reason",
-        ds.trajectories
-            .iter()
-            .map(|t| t.outcome.reason.clone())
-            .collect::<Vec<_>>(),
-    )?;
-    d.set_item(
-        "place_error",
-        ds.trajectories
-            .iter()
-            .map(|t| t.outcome.place_error)
-            .collect::<Vec<_>>(),
-    )?;
-    d.set_item(
-        "distal_step",
-        ds.trajectories
-            .iter()
-            .map(|t| t.distal_step)
-            .collect::<Vec<_>>(),
-    )?;
+    let success: Vec<bool> = ds.trajectories.iter().map(|t| t.outcome.success).collect();
+    d.set_item("success", success)?;
+    let reason: Vec<&str> = ds
+        .trajectories
+        .iter()
+        .map(|t| t.outcome.reason.as_ref())
+        .collect();
+    d.set_item("reason", reason)?;
+    let place_error: Vec<f64> = ds
+        .trajectories
+        .iter()
+        .map(|t| t.outcome.place_error)
+        .collect();
+    d.set_item("place_error", place_error)?;
+    let distal: Vec<Option<usize>> = ds.trajectories.iter().map(|t| t.distal_step).collect();
+    d.set_item("distal_step", distal)?;
     let r = ds.report();
     d.set_item("report", r.to_string())?;
     d.set_item("place_rate", r.place_rate())?;

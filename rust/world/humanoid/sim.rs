@@ -171,6 +171,227 @@ pub const HOME: [f64; N_JOINTS] = [
     0.0, 0.5, // head (the tracking controller takes over)
 ];
 
+/// The scene, one fixed body: the table, the floor and the platform. Returns the table's and
+/// the platform's colliders (the surfaces an object rests on).
+fn insert_scene(pw: &mut PhysicsWorld) -> [ColliderHandle; 2] {
+    let scene_groups =
+        InteractionGroups::new(G_SCENE, G_HANDS.union(G_OBJECT), InteractionTestMode::And);
+    // table
+    let table = pw.insert_body(RigidBodyBuilder::fixed());
+    let table_collider = pw.insert_collider(
+        slab(
+            TABLE_X,
+            TABLE_HALF_Y,
+            TABLE_TOP - TABLE_THICK / 2.0,
+            TABLE_THICK / 2.0,
+        )
+        .collision_groups(scene_groups),
+        Some(table),
+    );
+    // floor
+    pw.insert_collider(
+        ColliderBuilder::cuboid(5.0, 5.0, 0.05)
+            .translation(v3([0.0, 0.0, FLOOR_Z - 0.05]))
+            .friction(SURFACE_FRICTION as f32)
+            .collision_groups(scene_groups),
+        Some(table),
+    );
+    // platform
+    let platform_collider = pw.insert_collider(
+        slab(
+            PLATFORM_X,
+            PLATFORM_HALF_Y,
+            TABLE_TOP + PLATFORM_HEIGHT / 2.0,
+            PLATFORM_HEIGHT / 2.0,
+        )
+        .collision_groups(scene_groups),
+        Some(table),
+    );
+
+    [table_collider, platform_collider]
+}
+
+/// A box spanning `x` (from, to), centred on y = 0 with half-width `half_y`, centred at height
+/// `z` with half-thickness `half_z`, with the scene's surface friction.
+fn slab(x: [f64; 2], half_y: f64, z: f64, half_z: f64) -> ColliderBuilder {
+    ColliderBuilder::cuboid(((x[1] - x[0]) / 2.0) as f32, half_y as f32, half_z as f32)
+        .translation(v3([(x[0] + x[1]) / 2.0, 0.0, z]))
+        .friction(SURFACE_FRICTION as f32)
+}
+
+/// Handles of the robot's parts in the physics world.
+struct RobotParts {
+    links: [RigidBodyHandle; N_JOINTS],
+    joints: [MultibodyJointHandle; N_JOINTS],
+    hands: [ColliderHandle; 2],
+}
+
+/// The robot: a fixed base, one dynamic body per joint's link at the home posture with its
+/// collider, and the multibody's revolute joints (limits, position motors) set to that posture.
+fn insert_robot(pw: &mut PhysicsWorld, cfg: &WorldConfig) -> Result<RobotParts> {
+    let base = pw.insert_body(RigidBodyBuilder::fixed().translation(v3(robot::BASE)));
+    let (links, hands) = insert_links(pw);
+    let joints = insert_joints(pw, cfg, base, &links)?;
+    set_home_posture(pw, &joints);
+    Ok(RobotParts {
+        links,
+        joints,
+        hands,
+    })
+}
+
+/// One dynamic body per joint's link, posed by the forward kinematics of [`HOME`], with its
+/// collider ([`link_collider`]). Returns the bodies and the two hands' colliders.
+fn insert_links(pw: &mut PhysicsWorld) -> ([RigidBodyHandle; N_JOINTS], [ColliderHandle; 2]) {
+    let home = forward_kinematics(&HOME);
+    let link_groups = InteractionGroups::new(G_LINKS, Group::NONE, InteractionTestMode::And);
+    let hand_groups =
+        InteractionGroups::new(G_HANDS, G_OBJECT.union(G_SCENE), InteractionTestMode::And);
+    let mut links = [RigidBodyHandle::invalid(); N_JOINTS];
+    let mut hands = [ColliderHandle::invalid(); 2];
+    for i in 0..N_JOINTS {
+        let body = pw.insert_body(
+            RigidBodyBuilder::dynamic()
+                .pose(to_pose(&home[i]))
+                .can_sleep(false)
+                .additional_mass_properties(MassProperties::from_ball(50.0 / 0.0042, 0.01)),
+        );
+        links[i] = body;
+        if let Some(c) = link_collider(JOINTS[i].name, link_groups, hand_groups) {
+            let h = pw.insert_collider(c, Some(body));
+            if i == LEFT_HAND {
+                hands[0] = h;
+            } else if i == RIGHT_HAND {
+                hands[1] = h;
+            }
+        }
+    }
+    (links, hands)
+}
+
+/// The multibody's revolute joints from [`JOINTS`]: each with its limits, a position motor at
+/// its home angle (`cfg`'s stiffness and damping) and its torque limit; no contacts between
+/// jointed links.
+fn insert_joints(
+    pw: &mut PhysicsWorld,
+    cfg: &WorldConfig,
+    base: RigidBodyHandle,
+    links: &[RigidBodyHandle; N_JOINTS],
+) -> Result<[MultibodyJointHandle; N_JOINTS]> {
+    let mut joints = [MultibodyJointHandle::invalid(); N_JOINTS];
+    for (i, d) in JOINTS.iter().enumerate() {
+        let parent = d.parent.map_or(base, |p| links[p]);
+        let ra = x_to_axis(d.axis);
+        let joint = GenericJointBuilder::new(JointAxesMask::LOCKED_REVOLUTE_AXES)
+            .local_frame1(Pose::from_parts(v3(d.anchor), ra))
+            .local_frame2(Pose::from_parts(Vector::ZERO, ra))
+            .limits(JointAxis::AngX, [d.limits[0] as f32, d.limits[1] as f32])
+            .motor_position(
+                JointAxis::AngX,
+                HOME[i] as f32,
+                cfg.stiffness as f32,
+                cfg.damping as f32,
+            )
+            .motor_max_force(JointAxis::AngX, d.max_torque as f32)
+            .contacts_enabled(false);
+        joints[i] = pw
+            .insert_multibody_joint(parent, links[i], joint)
+            .ok_or_else(|| Error::InvalidArgument(format!("multibody joint {}", d.name)))?;
+    }
+    Ok(joints)
+}
+
+/// Puts the multibody's generalized coordinates at the home posture and its links' bodies
+/// where they follow from it.
+fn set_home_posture(pw: &mut PhysicsWorld, joints: &[MultibodyJointHandle; N_JOINTS]) {
+    for i in 0..N_JOINTS {
+        if let Some((mb, id)) = pw.multibody_joints.get_mut(joints[i]) {
+            if let Some(link) = mb.link_mut(id) {
+                link.joint.apply_displacement(&[HOME[i] as f32]);
+            }
+        }
+    }
+    if let Some((mb, _)) = pw.multibody_joints.get_mut(joints[0]) {
+        mb.forward_kinematics(&pw.bodies, true);
+        mb.update_rigid_bodies(&mut pw.bodies, true);
+    }
+}
+
+/// The collider of the link of joint `name`, if it has one: capsules for the upper arms and
+/// forearms, a box for each hand (the grasping surfaces), the torso's box, the head's ball.
+fn link_collider(
+    name: &str,
+    links: InteractionGroups,
+    hands: InteractionGroups,
+) -> Option<ColliderBuilder> {
+    if name.ends_with("shoulder_yaw") {
+        Some(
+            ColliderBuilder::capsule_z((UPPER_ARM_HALF) as f32, 0.04)
+                .translation(v3([0.0, 0.0, -UPPER_ARM_HALF]))
+                .density(700.0)
+                .collision_groups(links),
+        )
+    } else if name.ends_with("elbow") {
+        Some(
+            ColliderBuilder::capsule_z((FOREARM_HALF) as f32, 0.035)
+                .translation(v3([0.0, 0.0, -FOREARM_HALF]))
+                .density(700.0)
+                .collision_groups(links),
+        )
+    } else if name.ends_with("wrist_pitch") {
+        Some(
+            ColliderBuilder::cuboid(
+                HAND_HALF[0] as f32,
+                HAND_HALF[1] as f32,
+                HAND_HALF[2] as f32,
+            )
+            .translation(v3([0.0, 0.0, -HAND_OFFSET]))
+            .mass(0.4)
+            .friction(HAND_FRICTION as f32)
+            .collision_groups(hands),
+        )
+    } else if name == "hip_pitch" {
+        Some(
+            ColliderBuilder::cuboid(0.08, 0.14, (robot::TORSO_LEN / 2.0) as f32)
+                .translation(v3([0.0, 0.0, robot::TORSO_LEN / 2.0]))
+                .mass(12.0)
+                .collision_groups(links),
+        )
+    } else if name == "head_tilt" {
+        Some(
+            ColliderBuilder::ball(0.09)
+                .mass(1.5)
+                .collision_groups(links),
+        )
+    } else {
+        None
+    }
+}
+
+/// The object: a dynamic cylinder lying on the table at `xy`, with continuous collision
+/// detection. Returns its body and collider.
+fn insert_object(pw: &mut PhysicsWorld, xy: [f64; 2]) -> (RigidBodyHandle, ColliderHandle) {
+    let object = pw.insert_body(
+        RigidBodyBuilder::dynamic()
+            .translation(v3([xy[0], xy[1], rest_z_table()]))
+            .ccd_enabled(true),
+    );
+    let object_collider = pw.insert_collider(
+        ColliderBuilder::cylinder(OBJ_HALF_HEIGHT as f32, OBJ_RADIUS as f32)
+            .rotation(Vector::new(std::f32::consts::FRAC_PI_2, 0.0, 0.0))
+            .mass(OBJ_MASS as f32)
+            .friction(OBJ_FRICTION as f32)
+            .collision_groups(InteractionGroups::new(
+                G_OBJECT,
+                G_HANDS.union(G_SCENE),
+                InteractionTestMode::And,
+            )),
+        Some(object),
+    );
+
+    (object, object_collider)
+}
+
 impl HumanoidWorld {
     /// A world with the object's centre at `object_xy` (must lie in the workspace) and `goal`.
     pub fn new(cfg: WorldConfig, object_xy: [f64; 2], goal: Goal) -> Result<Self> {
@@ -178,170 +399,14 @@ impl HumanoidWorld {
         let mut pw = PhysicsWorld::new();
         pw.gravity = Vector::new(0.0, 0.0, -9.81);
         pw.integration_parameters.dt = (1.0 / (CONTROL_HZ * SUBSTEPS as f64)) as f32;
-
-        let scene_groups =
-            InteractionGroups::new(G_SCENE, G_HANDS.union(G_OBJECT), InteractionTestMode::And);
-        // table
-        let table = pw.insert_body(RigidBodyBuilder::fixed());
-        let table_collider = pw.insert_collider(
-            ColliderBuilder::cuboid(
-                ((TABLE_X[1] - TABLE_X[0]) / 2.0) as f32,
-                TABLE_HALF_Y as f32,
-                (TABLE_THICK / 2.0) as f32,
-            )
-            .translation(v3([
-                (TABLE_X[0] + TABLE_X[1]) / 2.0,
-                0.0,
-                TABLE_TOP - TABLE_THICK / 2.0,
-            ]))
-            .friction(SURFACE_FRICTION as f32)
-            .collision_groups(scene_groups),
-            Some(table),
-        );
-        // floor
-        pw.insert_collider(
-            ColliderBuilder::cuboid(5.0, 5.0, 0.05)
-                .translation(v3([0.0, 0.0, FLOOR_Z - 0.05]))
-                .friction(SURFACE_FRICTION as f32)
-                .collision_groups(scene_groups),
-            Some(table),
-        );
-        // platform
-        let platform_collider = pw.insert_collider(
-            ColliderBuilder::cuboid(
-                ((PLATFORM_X[1] - PLATFORM_X[0]) / 2.0) as f32,
-                PLATFORM_HALF_Y as f32,
-                (PLATFORM_HEIGHT / 2.0) as f32,
-            )
-            .translation(v3([
-                (PLATFORM_X[0] + PLATFORM_X[1]) / 2.0,
-                0.0,
-                TABLE_TOP + PLATFORM_HEIGHT / 2.0,
-            ]))
-            .friction(SURFACE_FRICTION as f32)
-            .collision_groups(scene_groups),
-            Some(table),
-        );
-
-        // robot
-        let base = pw.insert_body(RigidBodyBuilder::fixed().translation(v3(robot::BASE)));
-        let home = forward_kinematics(&HOME);
-        let link_groups = InteractionGroups::new(G_LINKS, Group::NONE, InteractionTestMode::And);
-        let hand_groups =
-            InteractionGroups::new(G_HANDS, G_OBJECT.union(G_SCENE), InteractionTestMode::And);
-        let mut links = [RigidBodyHandle::invalid(); N_JOINTS];
-        let mut hands = [ColliderHandle::invalid(); 2];
-        for i in 0..N_JOINTS {
-            let body = pw.insert_body(
-                RigidBodyBuilder::dynamic()
-                    .pose(to_pose(&home[i]))
-                    .can_sleep(false)
-                    .additional_mass_properties(MassProperties::from_ball(50.0 / 0.0042, 0.01)),
-            );
-            links[i] = body;
-            let name = JOINTS[i].name;
-            let collider = if name.ends_with("shoulder_yaw") {
-                Some(
-                    ColliderBuilder::capsule_z((UPPER_ARM_HALF) as f32, 0.04)
-                        .translation(v3([0.0, 0.0, -UPPER_ARM_HALF]))
-                        .density(700.0)
-                        .collision_groups(link_groups),
-                )
-            } else if name.ends_with("elbow") {
-                Some(
-                    ColliderBuilder::capsule_z((FOREARM_HALF) as f32, 0.035)
-                        .translation(v3([0.0, 0.0, -FOREARM_HALF]))
-                        .density(700.0)
-                        .collision_groups(link_groups),
-                )
-            } else if name.ends_with("wrist_pitch") {
-                Some(
-                    ColliderBuilder::cuboid(
-                        HAND_HALF[0] as f32,
-                        HAND_HALF[1] as f32,
-                        HAND_HALF[2] as f32,
-                    )
-                    .translation(v3([0.0, 0.0, -HAND_OFFSET]))
-                    .mass(0.4)
-                    .friction(HAND_FRICTION as f32)
-                    .collision_groups(hand_groups),
-                )
-            } else if name == "hip_pitch" {
-                Some(
-                    ColliderBuilder::cuboid(0.08, 0.14, (robot::TORSO_LEN / 2.0) as f32)
-                        .translation(v3([0.0, 0.0, robot::TORSO_LEN / 2.0]))
-                        .mass(12.0)
-                        .collision_groups(link_groups),
-                )
-            } else if name == "head_tilt" {
-                Some(
-                    ColliderBuilder::ball(0.09)
-                        .mass(1.5)
-                        .collision_groups(link_groups),
-                )
-            } else {
-                None
-            };
-            if let Some(c) = collider {
-                let h = pw.insert_collider(c, Some(body));
-                if i == LEFT_HAND {
-                    hands[0] = h;
-                } else if i == RIGHT_HAND {
-                    hands[1] = h;
-                }
-            }
-        }
-        let mut joints = [MultibodyJointHandle::invalid(); N_JOINTS];
-        for (i, d) in JOINTS.iter().enumerate() {
-            let parent = d.parent.map_or(base, |p| links[p]);
-            let ra = x_to_axis(d.axis);
-            let joint = GenericJointBuilder::new(JointAxesMask::LOCKED_REVOLUTE_AXES)
-                .local_frame1(Pose::from_parts(v3(d.anchor), ra))
-                .local_frame2(Pose::from_parts(Vector::ZERO, ra))
-                .limits(JointAxis::AngX, [d.limits[0] as f32, d.limits[1] as f32])
-                .motor_position(
-                    JointAxis::AngX,
-                    HOME[i] as f32,
-                    cfg.stiffness as f32,
-                    cfg.damping as f32,
-                )
-                .motor_max_force(JointAxis::AngX, d.max_torque as f32)
-                .contacts_enabled(false);
-            joints[i] = pw
-                .insert_multibody_joint(parent, links[i], joint)
-                .ok_or_else(|| Error::InvalidArgument(format!("multibody joint {}", d.name)))?;
-        }
-        // Put the generalized coordinates at the home posture.
-        for i in 0..N_JOINTS {
-            if let Some((mb, id)) = pw.multibody_joints.get_mut(joints[i]) {
-                if let Some(link) = mb.link_mut(id) {
-                    link.joint.apply_displacement(&[HOME[i] as f32]);
-                }
-            }
-        }
-        if let Some((mb, _)) = pw.multibody_joints.get_mut(joints[0]) {
-            mb.forward_kinematics(&pw.bodies, true);
-            mb.update_rigid_bodies(&mut pw.bodies, true);
-        }
-
-        // the object
-        let object = pw.insert_body(
-            RigidBodyBuilder::dynamic()
-                .translation(v3([object_xy[0], object_xy[1], rest_z_table()]))
-                .ccd_enabled(true),
-        );
-        let object_collider = pw.insert_collider(
-            ColliderBuilder::cylinder(OBJ_HALF_HEIGHT as f32, OBJ_RADIUS as f32)
-                .rotation(Vector::new(std::f32::consts::FRAC_PI_2, 0.0, 0.0))
-                .mass(OBJ_MASS as f32)
-                .friction(OBJ_FRICTION as f32)
-                .collision_groups(InteractionGroups::new(
-                    G_OBJECT,
-                    G_HANDS.union(G_SCENE),
-                    InteractionTestMode::And,
-                )),
-            Some(object),
-        );
+        // insertion order fixes the handles and so the solver's order: scene, robot, object
+        let surfaces = insert_scene(&mut pw);
+        let RobotParts {
+            links,
+            joints,
+            hands,
+        } = insert_robot(&mut pw, &cfg)?;
+        let (object, object_collider) = insert_object(&mut pw, object_xy);
 
         let rng = ChaCha8Rng::seed_from_u64(cfg.noise_seed);
         let mut w = Self {
@@ -358,7 +423,7 @@ impl HumanoidWorld {
             rng,
             steps: 0,
             grasp_events: Vec::new(),
-            surfaces: [table_collider, platform_collider],
+            surfaces,
             diag: Diagnostics::default(),
         };
         let head = w.desired_head(0.0, 0.0);

@@ -212,6 +212,128 @@ pub fn run_episode(world: &mut HumanoidWorld) -> Result<Episode> {
     let obs0 = world.observe();
     let goal = world.goal();
     let start = [obs0.object_position[0], obs0.object_position[1]];
+    let (keys, back_home_from) = key_frames(start, goal);
+    let mut state = TeacherState::new();
+    let mut observations = vec![obs0];
+    let mut targets = Vec::with_capacity(SEQ_LEN - 1);
+    let mut ik_errors = Vec::with_capacity(SEQ_LEN - 1);
+    for t in 1..SEQ_LEN {
+        let (c, w) = match goal {
+            Goal::Swing if t > SWING_CARRY_END => (swing_point(t), OBJ_RADIUS - SQUEEZE),
+            _ => path(&keys, t),
+        };
+        let c = state.corrected(c, &world.observe(), &keys, goal, t);
+        let (cmd, e) = match back_home_from {
+            Some(t0) if t > t0 => (state.home_blend(t - t0), 0.0),
+            _ => state.solve(c, w, goal, t),
+        };
+        ik_errors.push(e);
+        let tgt: [f64; N_CMD] = std::array::from_fn(|i| cmd[i]);
+        world.step(&tgt)?;
+        targets.push(tgt);
+        observations.push(world.observe());
+    }
+    Ok(Episode {
+        object_start: start,
+        goal,
+        observations,
+        targets,
+        grasp_events: world.grasp_events().to_vec(),
+        max_ik_error: ik_errors.iter().fold(0.0, |m: f64, &e| m.max(e)),
+        ik_errors,
+        diagnostics: world.diagnostics(),
+    })
+}
+
+/// What the teacher carries from step to step.
+struct TeacherState {
+    /// The IK's current joint angles (warm start of the next solve).
+    q: [f64; N_JOINTS],
+    /// Correction of the palm target for where the grasped object really is.
+    bias: Vector3<f64>,
+    /// The last IK solution (start of the blend back home).
+    last_ik: [f64; N_JOINTS],
+    /// The fingers' directions at the grasp (step 32), kept while placing.
+    grasp_fingers: Option<[Vector3<f64>; 2]>,
+}
+
+impl TeacherState {
+    fn new() -> Self {
+        Self {
+            q: HOME,
+            bias: Vector3::zeros(),
+            last_ik: HOME,
+            grasp_fingers: None,
+        }
+    }
+
+    /// The palm target `c` corrected for the grasped object's offset: while carrying, half the
+    /// previous step's error is added to the bias (at most 5 cm); while swinging it is frozen
+    /// (a lagging loop would amplify the swing); before the grasp it is zero.
+    fn corrected(
+        &mut self,
+        c: Vector3<f64>,
+        obs: &Observation,
+        keys: &[Key],
+        goal: Goal,
+        t: usize,
+    ) -> Vector3<f64> {
+        let swinging = matches!(goal, Goal::Swing) && t > SWING_CARRY_END;
+        if obs.grasped && t > 31 && !swinging {
+            let p = Vector3::from(obs.object_position) + Vector3::new(0.0, 0.0, GRASP_DZ);
+            let desired_prev = path_or_swing(keys, goal, t - 1);
+            self.bias += (desired_prev - p) * 0.5;
+            let n = self.bias.norm();
+            if n > 0.05 {
+                self.bias *= 0.05 / n;
+            }
+            c + self.bias
+        } else if swinging {
+            c + self.bias
+        } else {
+            if t <= 31 {
+                self.bias = Vector3::zeros();
+            }
+            c
+        }
+    }
+
+    /// The joint-space blend from the last IK solution back home, `s` steps into it (12 steps,
+    /// minimum jerk).
+    fn home_blend(&self, s: usize) -> [f64; N_JOINTS] {
+        let s = min_jerk(s as f64 / 12.0);
+        std::array::from_fn(|i| self.last_ik[i] + (HOME[i] - self.last_ik[i]) * s)
+    }
+
+    /// The IK command for palm centre `c` and grip width `w` at step `t`, with its palm error.
+    /// Rows 0-2 hold home and the approach is blended in from it.
+    fn solve(&mut self, c: Vector3<f64>, w: f64, goal: Goal, t: usize) -> ([f64; N_JOINTS], f64) {
+        if t == 32 {
+            self.grasp_fingers = Some(finger_dirs(&self.q));
+        }
+        let fingers = match (goal, self.grasp_fingers) {
+            (Goal::Place(_), Some(f)) if t > 59 => Some(place_fingers(f, t)),
+            _ => None,
+        };
+        let e = solve_pair(&mut self.q, &c, w, fingers, wrist_pull(t));
+        self.last_ik = self.q;
+        let q = self.q;
+        if t <= APPROACH_END {
+            // rows 0-2 hold home: s = 0 up to t = 2 (`t - 2` in usize wrapped at t = 1 and sent
+            // the full approach posture for one step: a jerk in every trajectory of the session
+            // 1-5 datasets)
+            let s = approach_blend(t);
+            (std::array::from_fn(|i| HOME[i] + (q[i] - HOME[i]) * s), e)
+        } else {
+            (q, e)
+        }
+    }
+}
+
+/// The palm centre's and grip width's key frames ([`path`]): approach, grasp, lift, then the
+/// goal's carry (place: above the goal, down, release, up; swing: to the swing's centre).
+/// Returns them with the step after which a place blends back home in joint space.
+fn key_frames(start: [f64; 2], goal: Goal) -> (Vec<Key>, Option<usize>) {
     let zg = TABLE_TOP + OBJ_HALF_HEIGHT + GRASP_DZ;
     let r = OBJ_RADIUS;
     let o = Vector3::new(start[0], start[1], zg);
@@ -274,81 +396,7 @@ pub fn run_episode(world: &mut HumanoidWorld) -> Result<Episode> {
             w: r - SQUEEZE,
         }),
     }
-
-    let mut q = HOME;
-    let mut observations = vec![obs0];
-    let mut targets = Vec::with_capacity(SEQ_LEN - 1);
-    let mut bias = Vector3::zeros();
-    let mut max_ik_error: f64 = 0.0;
-    let mut last_ik = HOME;
-    let mut grasp_fingers = None;
-    let mut ik_errors = Vec::with_capacity(SEQ_LEN - 1);
-    for t in 1..SEQ_LEN {
-        let (mut c, w) = match goal {
-            Goal::Swing if t > SWING_CARRY_END => (swing_point(t), r - SQUEEZE),
-            _ => path(&keys, t),
-        };
-        let obs = world.observe();
-        let swinging = matches!(goal, Goal::Swing) && t > SWING_CARRY_END;
-        if obs.grasped && t > 31 && !swinging {
-            let p = Vector3::from(obs.object_position) + Vector3::new(0.0, 0.0, GRASP_DZ);
-            let desired_prev = path_or_swing(&keys, goal, t - 1);
-            bias += (desired_prev - p) * 0.5;
-            let n = bias.norm();
-            if n > 0.05 {
-                bias *= 0.05 / n;
-            }
-            c += bias;
-        } else if swinging {
-            // the correction is frozen while swinging (a lagging loop would amplify the swing)
-            c += bias;
-        } else if t <= 31 {
-            bias = Vector3::zeros();
-        }
-        let cmd: [f64; N_JOINTS] = match back_home_from {
-            Some(t0) if t > t0 => {
-                ik_errors.push(0.0);
-                let s = min_jerk((t - t0) as f64 / 12.0);
-                std::array::from_fn(|i| last_ik[i] + (HOME[i] - last_ik[i]) * s)
-            }
-            _ => {
-                if t == 32 {
-                    grasp_fingers = Some(finger_dirs(&q));
-                }
-                let fingers = match (goal, grasp_fingers) {
-                    (Goal::Place(_), Some(f)) if t > 59 => Some(place_fingers(f, t)),
-                    _ => None,
-                };
-                let e = solve_pair(&mut q, &c, w, fingers, wrist_pull(t));
-                max_ik_error = max_ik_error.max(e);
-                ik_errors.push(e);
-                last_ik = q;
-                if t <= APPROACH_END {
-                    // rows 0-2 hold home: s = 0 up to t = 2 (`t - 2` in usize wrapped at t = 1
-                    // and sent the full approach posture for one step: a jerk in every
-                    // trajectory of the session 1-5 datasets)
-                    let s = approach_blend(t);
-                    std::array::from_fn(|i| HOME[i] + (q[i] - HOME[i]) * s)
-                } else {
-                    q
-                }
-            }
-        };
-        let tgt: [f64; N_CMD] = std::array::from_fn(|i| cmd[i]);
-        world.step(&tgt)?;
-        targets.push(tgt);
-        observations.push(world.observe());
-    }
-    Ok(Episode {
-        object_start: start,
-        goal,
-        observations,
-        targets,
-        grasp_events: world.grasp_events().to_vec(),
-        max_ik_error,
-        ik_errors,
-        diagnostics: world.diagnostics(),
-    })
+    (keys, back_home_from)
 }
 
 fn path_or_swing(keys: &[Key], goal: Goal, t: usize) -> Vector3<f64> {
