@@ -82,6 +82,7 @@ def test_an_mp4_is_written_beside_the_gif_when_ffmpeg_is_on_path(tmp_path):
     assert write_gif(_frames(), tmp_path / "b.gif", mp4=False) == [tmp_path / "b.gif"]
 
 
+@pytest.mark.skipif(sys.platform == "win32", reason="the fake ffmpeg is a /bin/sh script")
 def test_a_failing_ffmpeg_warns_and_keeps_the_gif(tmp_path, monkeypatch):
     from tglean_rs.experiments.animate import write_gif
 
@@ -91,6 +92,7 @@ def test_a_failing_ffmpeg_warns_and_keeps_the_gif(tmp_path, monkeypatch):
     fake.write_text("#!/bin/sh\necho 'Unknown encoder libx264' >&2\nexit 1\n")
     fake.chmod(0o755)
     monkeypatch.setenv("PATH", f"{bindir}{os.pathsep}{os.environ.get('PATH', '')}")
+    (tmp_path / "a.mp4").write_bytes(b"an older episode's")
     with pytest.warns(RuntimeWarning, match="Unknown encoder libx264"):
         written = write_gif(_frames(4), tmp_path / "a.gif")
     assert written == [tmp_path / "a.gif"] and (tmp_path / "a.gif").stat().st_size > 0

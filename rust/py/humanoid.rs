@@ -225,8 +225,8 @@ fn dataset_config(
     })
 }
 
-/// Runs the generator without the GIL; Ctrl-C ends it within about 50 ms and a trajectory,
-/// raising the error the signal handler raised.
+/// Runs the generator without the GIL. Ctrl-C ends it about 50 ms after each worker's current
+/// trajectory, raising the error the signal handler raised.
 fn generate_interruptibly(py: Python<'_>, cfg: &GenConfig) -> PyResult<Dataset> {
     let mut signal = None;
     let mut stop = || {

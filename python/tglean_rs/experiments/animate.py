@@ -157,8 +157,9 @@ def write_gif(frames: List, path: Path, fps: float = 8.0, mp4: bool = True) -> L
 
 
 def _write_mp4(ffmpeg: str, frames: List, out: Path, fps: float) -> Optional[Path]:
-    """The frames as an H.264 MP4 (yuv420p, so even sizes: odd edges are cropped). An ffmpeg
-    that fails gives a warning with its message, not an error: the GIF is already written."""
+    """The frames as an MP4 (ffmpeg's default encoder for .mp4: H.264 where it has libx264;
+    yuv420p, so even sizes: odd edges are cropped). An ffmpeg that fails gives a warning with
+    its message, not an error (the GIF is already written), and leaves no MP4 behind."""
     with tempfile.TemporaryDirectory() as tmp:
         for i, f in enumerate(frames):
             w, h = f.width - f.width % 2, f.height - f.height % 2
@@ -171,6 +172,7 @@ def _write_mp4(ffmpeg: str, frames: List, out: Path, fps: float) -> Optional[Pat
             r = subprocess.CompletedProcess(cmd, -1, "", str(e))
     if r.returncode == 0 and out.is_file():
         return out
+    out.unlink(missing_ok=True)  # a partial file, or an older episode's
     msg = (r.stderr or "").strip().splitlines()[-1:] or [f"exit code {r.returncode}"]
     warnings.warn(f"{ffmpeg} did not write {out} ({msg[0]}); only the GIF was written", RuntimeWarning,
                   stacklevel=3)

@@ -321,22 +321,22 @@ fn set_home_posture(pw: &mut PhysicsWorld, joints: &[MultibodyJointHandle; N_JOI
 /// forearms, a box for each hand (the grasping surfaces), the torso's box, the head's ball.
 fn link_collider(
     name: &str,
-    links: InteractionGroups,
-    hands: InteractionGroups,
+    link_groups: InteractionGroups,
+    hand_groups: InteractionGroups,
 ) -> Option<ColliderBuilder> {
     if name.ends_with("shoulder_yaw") {
         Some(
             ColliderBuilder::capsule_z((UPPER_ARM_HALF) as f32, 0.04)
                 .translation(v3([0.0, 0.0, -UPPER_ARM_HALF]))
                 .density(700.0)
-                .collision_groups(links),
+                .collision_groups(link_groups),
         )
     } else if name.ends_with("elbow") {
         Some(
             ColliderBuilder::capsule_z((FOREARM_HALF) as f32, 0.035)
                 .translation(v3([0.0, 0.0, -FOREARM_HALF]))
                 .density(700.0)
-                .collision_groups(links),
+                .collision_groups(link_groups),
         )
     } else if name.ends_with("wrist_pitch") {
         Some(
@@ -348,20 +348,20 @@ fn link_collider(
             .translation(v3([0.0, 0.0, -HAND_OFFSET]))
             .mass(0.4)
             .friction(HAND_FRICTION as f32)
-            .collision_groups(hands),
+            .collision_groups(hand_groups),
         )
     } else if name == "hip_pitch" {
         Some(
             ColliderBuilder::cuboid(0.08, 0.14, (robot::TORSO_LEN / 2.0) as f32)
                 .translation(v3([0.0, 0.0, robot::TORSO_LEN / 2.0]))
                 .mass(12.0)
-                .collision_groups(links),
+                .collision_groups(link_groups),
         )
     } else if name == "head_tilt" {
         Some(
             ColliderBuilder::ball(0.09)
                 .mass(1.5)
-                .collision_groups(links),
+                .collision_groups(link_groups),
         )
     } else {
         None

@@ -269,7 +269,8 @@ impl TeacherState {
 
     /// The palm target `c` corrected for the grasped object's offset: while carrying, half the
     /// previous step's error is added to the bias (at most 5 cm); while swinging it is frozen
-    /// (a lagging loop would amplify the swing); before the grasp it is zero.
+    /// (a lagging loop would amplify the swing); up to step 31 (before the grasp) it is reset;
+    /// after it, with nothing grasped, it is kept but not applied.
     fn corrected(
         &mut self,
         c: Vector3<f64>,
@@ -330,6 +331,11 @@ impl TeacherState {
     }
 }
 
+/// A key frame: palm centre `c` and grip width `w` at step `t`.
+fn key(t: usize, c: Vector3<f64>, w: f64) -> Key {
+    Key { t, c, w }
+}
+
 /// The palm centre's and grip width's key frames ([`path`]): approach, grasp, lift, then the
 /// goal's carry (place: above the goal, down, release, up; swing: to the swing's centre).
 /// Returns them with the step after which a place blends back home in joint space.
@@ -340,26 +346,10 @@ fn key_frames(start: [f64; 2], goal: Goal) -> (Vec<Key>, Option<usize>) {
     let pre = o + Vector3::new(0.0, 0.0, 0.08);
     let lifted = o + Vector3::new(0.0, 0.0, LIFT);
     let mut keys = vec![
-        Key {
-            t: APPROACH_END,
-            c: pre,
-            w: r + OPEN,
-        },
-        Key {
-            t: 25,
-            c: o,
-            w: r + OPEN,
-        },
-        Key {
-            t: 31,
-            c: o,
-            w: r - SQUEEZE,
-        },
-        Key {
-            t: LIFT_END,
-            c: lifted,
-            w: r - SQUEEZE,
-        },
+        key(APPROACH_END, pre, r + OPEN),
+        key(25, o, r + OPEN),
+        key(31, o, r - SQUEEZE),
+        key(LIFT_END, lifted, r - SQUEEZE),
     ];
     let mut back_home_from = None;
     match goal {
@@ -368,33 +358,13 @@ fn key_frames(start: [f64; 2], goal: Goal) -> (Vec<Key>, Option<usize>) {
             let zp = rest_z_platform() + GRASP_DZ;
             let above = Vector3::new(gx, gy, zp + 0.10);
             let down = Vector3::new(gx, gy, zp + 0.003);
-            keys.push(Key {
-                t: 59,
-                c: above,
-                w: r - SQUEEZE,
-            });
-            keys.push(Key {
-                t: 67,
-                c: down,
-                w: r - SQUEEZE,
-            });
-            keys.push(Key {
-                t: 72,
-                c: down,
-                w: r + OPEN,
-            });
-            keys.push(Key {
-                t: 80,
-                c: down + Vector3::new(0.0, 0.0, 0.10),
-                w: r + OPEN,
-            });
+            keys.push(key(59, above, r - SQUEEZE));
+            keys.push(key(67, down, r - SQUEEZE));
+            keys.push(key(72, down, r + OPEN));
+            keys.push(key(80, down + Vector3::new(0.0, 0.0, 0.10), r + OPEN));
             back_home_from = Some(80);
         }
-        Goal::Swing => keys.push(Key {
-            t: SWING_CARRY_END,
-            c: swing_centre(),
-            w: r - SQUEEZE,
-        }),
+        Goal::Swing => keys.push(key(SWING_CARRY_END, swing_centre(), r - SQUEEZE)),
     }
     (keys, back_home_from)
 }
