@@ -276,7 +276,7 @@ def test_route_classification():
 
     data = mobile2d.dataset("ar")
     cls = exp1d.classify(data, 0.3)  # every teaching row against a left goal
-    sides = [exp1d.route_side(p) for p in data]
+    sides = [exp1d.route(p)[0] for p in data]
     assert set(sides) == {"left", "right"}
     # even rows go left, odd rows right (the dataset's alternation)
     assert all(s == ("left" if i % 2 == 0 else "right") for i, s in enumerate(sides))
@@ -284,8 +284,9 @@ def test_route_classification():
     # a path into the obstacle passes it on no side, even when it ends on the goal's side; one
     # that only grazes its surface or a corner's outside does pass
     rows = np.array([[0.5, 0.1], [0.45, 0.4], [0.4, 0.6], [0.3, 0.9]])
-    assert exp1d.route_side(polar(rows)) == "through"
-    assert exp1d.route_side(polar(rows), through=False) == "left"  # the side rule: x < 0.5 at y 0.5
+    assert exp1d.route(polar(rows)) == ("left", True)  # the side rule: x < 0.5 at y 0.5
+    assert list(exp1d.classify(polar(rows)[None], 0.3)) == ["through"]
+    assert list(exp1d.classify(polar(rows)[None], 0.3, through=False)) == ["short"]
     assert not exp1d.enters_box(np.array([[0.30, 0.40], [0.35, 0.475], [0.30, 0.60]]))
     assert exp1d.enters_box(np.array([[0.36, 0.30], [0.36, 0.70]]))  # vertical, inside the x slab
     assert not exp1d.enters_box(np.array([[0.2, 0.5], [0.34, 0.5]]))  # horizontal, short of it

@@ -116,6 +116,11 @@ pub fn dim_list(name: &str, v: Option<Vec<i128>>) -> PyResult<Option<Vec<usize>>
     .transpose()
 }
 
+/// One optional raw dim from Python: None kept, a negative value a ValueError naming `name`.
+pub fn opt_dim(name: &str, v: Option<i128>) -> PyResult<Option<usize>> {
+    v.map(|d| nonneg(name, d)).transpose()
+}
+
 /// [`nonneg`] as u64 (seeds, epochs: up to 2^64 - 1).
 pub fn nonneg_u64(name: &str, v: i128) -> PyResult<u64> {
     u64::try_from(v).map_err(|_| out_of_range(name, v, u64::MAX as u128))

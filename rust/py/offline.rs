@@ -3,13 +3,13 @@
 
 use pyo3::prelude::*;
 
-use super::convert::{dim_list, f64_array, nonneg, nonneg_u64, positive};
+use super::convert::{dim_list, f64_array, nonneg_u64, opt_dim, positive};
 use super::errors::{to_py, IntoPy};
 use super::interrupt;
 use super::network::PyNetwork;
 use super::regress::{adam_lr, raise_if_set, result_to_py, signal_poll, PyStepResult};
 use crate::error::Error;
-use crate::regress::modes::Roles;
+use crate::regress::modes::{check_dims, Roles};
 use crate::regress::offline;
 use crate::regress::RegressConfig;
 
@@ -46,12 +46,12 @@ fn regress_sequence(
     let net = &network.inner;
     let dims = net.arch.dims;
     let observed = dim_list("observed_dims", observed_dims)?.unwrap_or_else(|| (0..dims).collect());
-    offline::check_dims("observed_dims", &observed, dims, false).py_err()?;
+    check_dims("observed_dims", &observed, dims, false).py_err()?;
     let exp1 = dims == 5;
     let goal =
         dim_list("goal_dims", goal_dims)?.unwrap_or_else(|| if exp1 { vec![2, 3] } else { vec![] });
-    offline::check_dims("goal_dims", &goal, dims, true).py_err()?;
-    let marker_dim = marker_dim.map(|v| nonneg("marker_dim", v)).transpose()?;
+    check_dims("goal_dims", &goal, dims, true).py_err()?;
+    let marker_dim = opt_dim("marker_dim", marker_dim)?;
     let marker = marker_dim.or(exp1.then_some(4));
     let (seq, shape) = f64_array(sequence, "sequence", Some(2))?;
     if shape[1] != observed.len() {

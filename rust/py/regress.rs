@@ -7,7 +7,9 @@ use numpy::PyArrayDyn;
 use pyo3::prelude::*;
 use pyo3::types::PyBool;
 
-use super::convert::{array_f64, dim_list, exclusive, f64_array, nonneg, nonneg_u64, positive};
+use super::convert::{
+    array_f64, dim_list, exclusive, f64_array, nonneg, nonneg_u64, opt_dim, positive,
+};
 use super::errors::{to_py, IntoPy};
 use super::interrupt;
 use super::network::PyNetwork;
@@ -301,7 +303,7 @@ impl PyPlanner {
         let threads = positive("threads", threads)?;
         let sensory_dims = dim_list("sensory_dims", sensory_dims)?;
         let goal_dims = dim_list("goal_dims", goal_dims)?;
-        let marker_dim = marker_dim.map(|v| nonneg("marker_dim", v)).transpose()?;
+        let marker_dim = opt_dim("marker_dim", marker_dim)?;
         let roles = roles_for(network, sensory_dims, goal_dims, marker_dim, None)?;
         // the rest (no restarts, the marker from the roles) as the engine's defaults
         let cfg = RegressConfig {
@@ -449,7 +451,7 @@ impl PyGoalInferencer {
         let threads = positive("threads", threads)?;
         let observed_dims = dim_list("observed_dims", observed_dims)?;
         let goal_dims = dim_list("goal_dims", goal_dims)?;
-        let marker_dim = marker_dim.map(|v| nonneg("marker_dim", v)).transpose()?;
+        let marker_dim = opt_dim("marker_dim", marker_dim)?;
         let roles = roles_for(
             network,
             observed_dims.clone(),

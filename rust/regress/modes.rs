@@ -41,19 +41,7 @@ impl Roles {
             .chain(self.marker.iter())
             .copied()
             .collect();
-        if let Some(&d) = all.iter().find(|&&d| d >= dims) {
-            return Err(Error::InvalidArgument(format!(
-                "dim {d} out of range: the network has {dims} dims"
-            )));
-        }
-        let mut sorted = all.clone();
-        sorted.sort_unstable();
-        sorted.dedup();
-        if sorted.len() != all.len() {
-            return Err(Error::InvalidArgument(
-                "sensory, goal and marker dims overlap".into(),
-            ));
-        }
+        check_dims("sensory, goal and marker dims", &all, dims, true)?;
         if self.sensory.is_empty() || self.inferred_from.is_empty() {
             return Err(Error::InvalidArgument(
                 "sensory dims and the dims goal inference observes must not be empty".into(),
@@ -70,6 +58,27 @@ impl Roles {
         }
         Ok(())
     }
+}
+
+/// Checks a list of raw dims: each below `dims`, none twice, and (unless `may_be_empty`)
+/// some; `name` names the list in the error.
+pub fn check_dims(name: &str, list: &[usize], dims: usize, may_be_empty: bool) -> Result<()> {
+    let bad = |m: String| Err(Error::InvalidArgument(m));
+    if list.is_empty() && !may_be_empty {
+        return bad(format!("{name} is empty"));
+    }
+    if let Some(d) = list.iter().find(|&&d| d >= dims) {
+        return bad(format!(
+            "{name}: dim {d} out of range (the network has {dims} dims)"
+        ));
+    }
+    let mut sorted = list.to_vec();
+    sorted.sort_unstable();
+    sorted.dedup();
+    if sorted.len() != list.len() {
+        return bad(format!("{name}: a dim given twice in {list:?}"));
+    }
+    Ok(())
 }
 
 /// The distal-step estimate across calls (spec "Distal step and stopping").
@@ -315,6 +324,18 @@ pub fn classify(g: f64) -> (&'static str, [f64; 3]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn dim_lists_are_checked() {
+        assert!(
+            check_dims("d", &[0, 4], 5, false).is_ok() && check_dims("d", &[], 5, true).is_ok()
+        );
+        let msg = |r: Result<()>| r.unwrap_err().to_string();
+        assert!(msg(check_dims("d", &[], 5, false)).contains("d is empty"));
+        assert!(msg(check_dims("d", &[5], 5, false)).contains("dim 5 out of range"));
+        assert!(msg(check_dims("d", &[1, 1], 5, false)).contains("twice"));
+    }
+
     use crate::config::NetworkConfig;
 
     fn net() -> Network {

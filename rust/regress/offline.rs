@@ -51,27 +51,6 @@ pub fn regress_sequence(
     ))
 }
 
-/// Checks a list of raw dims given for a sequence: each below `dims`, none twice, and (unless
-/// `may_be_empty`) some; `name` names the list in the error.
-pub fn check_dims(name: &str, list: &[usize], dims: usize, may_be_empty: bool) -> Result<()> {
-    let bad = |m: String| Err(Error::InvalidArgument(m));
-    if list.is_empty() && !may_be_empty {
-        return bad(format!("{name} is empty"));
-    }
-    if let Some(d) = list.iter().find(|&&d| d >= dims) {
-        return bad(format!(
-            "{name}: dim {d} out of range (the network has {dims} dims)"
-        ));
-    }
-    let mut sorted = list.to_vec();
-    sorted.sort_unstable();
-    sorted.dedup();
-    if sorted.len() != list.len() {
-        return bad(format!("{name} names a dim twice: {list:?}"));
-    }
-    Ok(())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -131,17 +110,6 @@ mod tests {
         rows[11] = vec![None; 5];
         let r = regress_sequence(&net, cfg(1), &rows, None).unwrap().result;
         assert!(r.evidence_rec[0] < a);
-    }
-
-    #[test]
-    fn dim_lists_are_checked() {
-        assert!(
-            check_dims("d", &[0, 4], 5, false).is_ok() && check_dims("d", &[], 5, true).is_ok()
-        );
-        let msg = |r: Result<()>| r.unwrap_err().to_string();
-        assert!(msg(check_dims("d", &[], 5, false)).contains("d is empty"));
-        assert!(msg(check_dims("d", &[5], 5, false)).contains("dim 5 out of range"));
-        assert!(msg(check_dims("d", &[1, 1], 5, false)).contains("twice"));
     }
 
     #[test]

@@ -76,13 +76,6 @@ def route(plan: np.ndarray) -> Tuple[str, bool]:
     return side, enters_box(xy)
 
 
-def route_side(plan: np.ndarray, through: bool = True) -> str:
-    """The plan's side (:func:`route`); 'through' when its path enters the obstacle, unless
-    ``through=False`` (the side alone)."""
-    side, inside = route(plan)
-    return "through" if through and inside else side
-
-
 def labels(routes: Sequence[Tuple[str, bool]], gx: float, through: bool = True) -> np.ndarray:
     """'short' / 'long' / 'through' / 'none' per :func:`route` for a goal at ``gx``;
     ``through=False``: by the side alone, never 'through'."""

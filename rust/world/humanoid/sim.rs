@@ -324,20 +324,17 @@ fn link_collider(
     link_groups: InteractionGroups,
     hand_groups: InteractionGroups,
 ) -> Option<ColliderBuilder> {
+    // an arm segment: a capsule hanging from its joint
+    let segment = |half: f64, radius: f32| {
+        ColliderBuilder::capsule_z(half as f32, radius)
+            .translation(v3([0.0, 0.0, -half]))
+            .density(700.0)
+            .collision_groups(link_groups)
+    };
     if name.ends_with("shoulder_yaw") {
-        Some(
-            ColliderBuilder::capsule_z((UPPER_ARM_HALF) as f32, 0.04)
-                .translation(v3([0.0, 0.0, -UPPER_ARM_HALF]))
-                .density(700.0)
-                .collision_groups(link_groups),
-        )
+        Some(segment(UPPER_ARM_HALF, 0.04))
     } else if name.ends_with("elbow") {
-        Some(
-            ColliderBuilder::capsule_z((FOREARM_HALF) as f32, 0.035)
-                .translation(v3([0.0, 0.0, -FOREARM_HALF]))
-                .density(700.0)
-                .collision_groups(link_groups),
-        )
+        Some(segment(FOREARM_HALF, 0.035))
     } else if name.ends_with("wrist_pitch") {
         Some(
             ColliderBuilder::cuboid(
