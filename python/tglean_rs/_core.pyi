@@ -118,7 +118,9 @@ class StepResult:
 class Planner:
     """Online goal-directed planning. With ``samples > 1`` and ``commit`` (the default) the first
     call's best sample is executed throughout and, from the second call on, optimised alone
-    (results then hold one sample); ``reset`` brings the whole batch back."""
+    (results then hold one sample); ``reset`` brings the whole batch back. With ``ttm > 0`` the
+    stop rule fires early in the closed loop (the distal marker moves ahead of the arrival):
+    run such episodes with ``run_episode(..., stop=False)``."""
 
     def __init__(
         self,

@@ -263,7 +263,9 @@ fn roles_for(
 /// do not depend on it). `commit` (default True): with several samples, execute throughout the
 /// sample that was best at the first call after construction or `reset`, and optimise only it
 /// from the second call (so B samples cost B only in the first call; False: every call
-/// optimises all and returns its own best).
+/// optimises all and returns its own best). `ttm` > 0 (eq. 14) is for plan generation, as in
+/// Experiment 1D: executed in the closed loop, its plans fire the stop rule early (the distal
+/// marker moves ahead of the arrival), so run such episodes with `run_episode(..., stop=False)`.
 #[pyclass(name = "Planner", module = "tglean_rs._core")]
 pub struct PyPlanner {
     inner: Planner,
