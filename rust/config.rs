@@ -198,6 +198,20 @@ impl NetworkConfig {
 
     /// Checks every value, naming the offending key.
     pub fn validate(&self) -> Result<()> {
+        self.validate_layers()?;
+        let params = self.params_estimate();
+        if params > MAX_PARAMS as f64 {
+            return Err(Error::Config(format!(
+                "layers.d / layers.z / output.dims x bins make {params:.3e} parameters; the \
+                 limit is {MAX_PARAMS} (the Experiment 1 network has 13,674)"
+            )));
+        }
+        self.validate_output()?;
+        self.validate_train()
+    }
+
+    /// The `[layers]` table: one entry per layer in every list, sizes >= 1, tau >= 1, w >= 0.
+    fn validate_layers(&self) -> Result<()> {
         let l = &self.layers;
         let n = l.d.len();
         if n == 0 {
@@ -240,14 +254,12 @@ impl NetworkConfig {
                 l.w1
             )));
         }
+        Ok(())
+    }
+
+    /// The `[output]` table: dims, bins, the raw range and a sigma the encoding can represent.
+    fn validate_output(&self) -> Result<()> {
         let o = &self.output;
-        let params = self.params_estimate();
-        if params > MAX_PARAMS as f64 {
-            return Err(Error::Config(format!(
-                "layers.d / layers.z / output.dims x bins make {params:.3e} parameters; the \
-                 limit is {MAX_PARAMS} (the Experiment 1 network has 13,674)"
-            )));
-        }
         if o.dims == 0 {
             return Err(Error::Config("output.dims must be >= 1".into()));
         }
@@ -274,6 +286,11 @@ impl NetworkConfig {
                 o.sigma, o.bins
             )));
         }
+        Ok(())
+    }
+
+    /// The `[train]` table: Adam's settings.
+    fn validate_train(&self) -> Result<()> {
         let t = &self.train;
         if !(t.lr > 0.0 && t.lr.is_finite()) {
             return Err(Error::Config(format!("train.lr = {} must be > 0", t.lr)));

@@ -122,39 +122,13 @@ pub fn load(dir: &Path, config: NetworkConfig) -> Result<Network> {
     let rows = n_seq * steps;
     let mut latent = vec![0.0f32; net.arch.latent_len(rows)];
     for l in 0..net.arch.n_layers() {
-        let (la, s) = (net.arch.layers[l].clone(), net.arch.slots[l].clone());
-        let ldir = dir.join(format!("layer{}", l + 1));
-        let mut w = Npz::open(&ldir.join("W.npz"))?;
-        let mut b = Npz::open(&ldir.join("B.npz"))?;
-        let mut put =
-            |range: std::ops::Range<usize>, v: Vec<f32>| net.weights[range].copy_from_slice(&v);
-        put(s.w_dd, w.array("Wdh", &[la.d, la.d])?);
-        put(s.w_zd, w.array("Wzh", &[la.d, la.z])?);
-        if la.d_above > 0 {
-            put(s.w_top, w.array("Whdh", &[la.d, la.d_above])?);
-        } else if w.has("Whdh") {
-            return Err(Error::format(
-                ldir.join("W.npz"),
-                "Whdh present in the top layer: the config has too few layers",
-            ));
-        }
-        put(s.w_mu, w.array("Wdmp", &[la.z, la.d])?);
-        put(s.w_sigma, w.array("Wdsp", &[la.z, la.d])?);
-        put(s.b_h, b.array("Bh", &[la.d])?);
-        put(s.b_mu, b.array("Bmp", &[la.z])?);
-        put(s.b_sigma, b.array("Bsp", &[la.z])?);
-        let mut a = Npz::open(&ldir.join("A.npz"))?;
-        let (mut mu, mut sg) = (
-            Vec::with_capacity(rows * la.z),
-            Vec::with_capacity(rows * la.z),
-        );
-        for seq in 0..n_seq {
-            mu.extend(a.array(&format!("AMu_{seq}"), &[steps, la.z])?);
-            sg.extend(a.array(&format!("ASigma_{seq}"), &[steps, la.z])?);
-        }
-        let (rm, rs) = net.arch.latent_slots(rows, l);
-        latent[rm].copy_from_slice(&to_time_major(&mu, steps, n_seq, la.z));
-        latent[rs].copy_from_slice(&to_time_major(&sg, steps, n_seq, la.z));
+        load_layer(
+            &mut net,
+            &dir.join(format!("layer{}", l + 1)),
+            l,
+            (n_seq, steps),
+            &mut latent,
+        )?;
     }
     let extra = dir.join(format!("layer{}", net.arch.n_layers() + 1));
     if extra.exists() {
@@ -163,23 +137,7 @@ pub fn load(dir: &Path, config: NetworkConfig) -> Result<Network> {
             "the checkpoint has more layers than the config",
         ));
     }
-    let units = net.arch.units();
-    let d0 = net.arch.layers[0].d;
-    let sm = dir.join("smLayer");
-    let wp = sm.join("W.npy");
-    let bp = sm.join("b.npy");
-    let (ws, wv) = read_npy(File::open(&wp).map_err(|e| Error::io(&wp, e))?, &wp, "W")?;
-    let (bs, bv) = read_npy(File::open(&bp).map_err(|e| Error::io(&bp, e))?, &bp, "b")?;
-    if ws != [units, d0] || bs != [units] {
-        return Err(Error::format(
-            &sm,
-            format!(
-                "output layer shapes {ws:?}, {bs:?}; the config needs [{units}, {d0}], [{units}]"
-            ),
-        ));
-    }
-    net.weights[net.arch.w_out.clone()].copy_from_slice(&wv);
-    net.weights[net.arch.b_out.clone()].copy_from_slice(&bv);
+    load_output_layer(&mut net, &dir.join("smLayer"))?;
     crate::error::check_finite("checkpoint weights", &net.weights)?;
     net.posterior = Some(TrainedLatent {
         n_seq,
@@ -187,4 +145,70 @@ pub fn load(dir: &Path, config: NetworkConfig) -> Result<Network> {
         a: latent,
     });
     Ok(net)
+}
+
+/// Layer `l`'s weights and biases (`W.npz`, `B.npz`) into `net`, and its posterior A (`A.npz`,
+/// one `AMu_k` / `ASigma_k` per sequence) into `latent`, time-major.
+fn load_layer(
+    net: &mut Network,
+    ldir: &Path,
+    l: usize,
+    (n_seq, steps): (usize, usize),
+    latent: &mut [f32],
+) -> Result<()> {
+    let rows = n_seq * steps;
+    let (la, s) = (net.arch.layers[l].clone(), net.arch.slots[l].clone());
+    let mut w = Npz::open(&ldir.join("W.npz"))?;
+    let mut b = Npz::open(&ldir.join("B.npz"))?;
+    let mut put =
+        |range: std::ops::Range<usize>, v: Vec<f32>| net.weights[range].copy_from_slice(&v);
+    put(s.w_dd, w.array("Wdh", &[la.d, la.d])?);
+    put(s.w_zd, w.array("Wzh", &[la.d, la.z])?);
+    if la.d_above > 0 {
+        put(s.w_top, w.array("Whdh", &[la.d, la.d_above])?);
+    } else if w.has("Whdh") {
+        return Err(Error::format(
+            ldir.join("W.npz"),
+            "Whdh present in the top layer: the config has too few layers",
+        ));
+    }
+    put(s.w_mu, w.array("Wdmp", &[la.z, la.d])?);
+    put(s.w_sigma, w.array("Wdsp", &[la.z, la.d])?);
+    put(s.b_h, b.array("Bh", &[la.d])?);
+    put(s.b_mu, b.array("Bmp", &[la.z])?);
+    put(s.b_sigma, b.array("Bsp", &[la.z])?);
+    let mut a = Npz::open(&ldir.join("A.npz"))?;
+    let (mut mu, mut sg) = (
+        Vec::with_capacity(rows * la.z),
+        Vec::with_capacity(rows * la.z),
+    );
+    for seq in 0..n_seq {
+        mu.extend(a.array(&format!("AMu_{seq}"), &[steps, la.z])?);
+        sg.extend(a.array(&format!("ASigma_{seq}"), &[steps, la.z])?);
+    }
+    let (rm, rs) = net.arch.latent_slots(rows, l);
+    latent[rm].copy_from_slice(&to_time_major(&mu, steps, n_seq, la.z));
+    latent[rs].copy_from_slice(&to_time_major(&sg, steps, n_seq, la.z));
+    Ok(())
+}
+
+/// The softmax output layer (`smLayer/W.npy`, `b.npy`) into `net`.
+fn load_output_layer(net: &mut Network, sm: &Path) -> Result<()> {
+    let units = net.arch.units();
+    let d0 = net.arch.layers[0].d;
+    let wp = sm.join("W.npy");
+    let bp = sm.join("b.npy");
+    let (ws, wv) = read_npy(File::open(&wp).map_err(|e| Error::io(&wp, e))?, &wp, "W")?;
+    let (bs, bv) = read_npy(File::open(&bp).map_err(|e| Error::io(&bp, e))?, &bp, "b")?;
+    if ws != [units, d0] || bs != [units] {
+        return Err(Error::format(
+            sm,
+            format!(
+                "output layer shapes {ws:?}, {bs:?}; the config needs [{units}, {d0}], [{units}]"
+            ),
+        ));
+    }
+    net.weights[net.arch.w_out.clone()].copy_from_slice(&wv);
+    net.weights[net.arch.b_out.clone()].copy_from_slice(&bv);
+    Ok(())
 }

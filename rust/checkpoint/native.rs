@@ -157,42 +157,68 @@ pub fn from_bytes(data: &[u8]) -> Result<Network> {
     let (_, header) =
         SafeTensors::read_metadata(data).map_err(|e| bad(format!("not a checkpoint ({e})")))?;
     let meta = header.metadata().clone().unwrap_or_default();
-    let get = |k: &str| {
-        meta.get(k)
-            .ok_or_else(|| bad(format!("metadata key {k} missing")))
+    check_format(&meta)?;
+    let r = Reader {
+        meta,
+        st: SafeTensors::deserialize(data).map_err(|e| bad(e.to_string()))?,
     };
-    if get("format")? != FORMAT {
+    r.check_crc()?;
+    let config = NetworkConfig::from_toml_str(r.get("config")?)?;
+    let mut net = Network::new(config, r.num("seed")?)?;
+    net.epoch = r.num("epoch")?;
+    for (name, range, shape) in net.arch.tensors() {
+        let v = r.tensor(&name, &shape)?;
+        net.weights[range].copy_from_slice(&v);
+    }
+    crate::error::check_finite("checkpoint weights", &net.weights)?;
+    if r.meta.contains_key("posterior_sequences") {
+        net.posterior = Some(r.posterior(&net)?);
+    }
+    if r.meta.contains_key("adam_weights_t") {
+        net.train_state = Some(r.train_state(&net)?);
+    }
+    Ok(net)
+}
+
+fn meta_get<'m>(meta: &'m HashMap<String, String>, k: &str) -> Result<&'m str> {
+    meta.get(k)
+        .map(String::as_str)
+        .ok_or_else(|| bad(format!("metadata key {k} missing")))
+}
+
+/// The format keys, checked before the tensors are read.
+fn check_format(meta: &HashMap<String, String>) -> Result<()> {
+    if meta_get(meta, "format")? != FORMAT {
         return Err(bad("not a tglean_rs checkpoint (format key)"));
     }
-    if get("format_version")? != FORMAT_VERSION {
-        return Err(bad(format!(
-            "unsupported format_version {}",
-            get("format_version")?
-        )));
+    let version = meta_get(meta, "format_version")?;
+    if version != FORMAT_VERSION {
+        return Err(bad(format!("unsupported format_version {version}")));
     }
-    let num = |k: &str| -> Result<u64> {
-        get(k)?
+    Ok(())
+}
+
+/// A checkpoint's metadata and tensors, read with errors that name what is wrong.
+struct Reader<'a> {
+    meta: HashMap<String, String>,
+    st: SafeTensors<'a>,
+}
+
+impl Reader<'_> {
+    fn get(&self, k: &str) -> Result<&str> {
+        meta_get(&self.meta, k)
+    }
+
+    fn num(&self, k: &str) -> Result<u64> {
+        self.get(k)?
             .parse()
             .map_err(|_| bad(format!("metadata {k} is not a number")))
-    };
-    let st = SafeTensors::deserialize(data).map_err(|e| bad(e.to_string()))?;
-    if let Some(want) = meta.get(CRC_KEY) {
-        let tensors = st.tensors();
-        let got = checksum(
-            &meta,
-            tensors
-                .iter()
-                .map(|(n, t)| (n.as_str(), t.shape(), t.data())),
-        );
-        if &got != want {
-            return Err(bad(format!(
-                "damaged: its checksum is {got}, the file records {want}"
-            )));
-        }
     }
-    let config = NetworkConfig::from_toml_str(get("config")?)?;
-    let tensor = |name: &str, shape: &[usize]| -> Result<Vec<f32>> {
-        let t = st
+
+    /// An F32 tensor of exactly `shape`.
+    fn tensor(&self, name: &str, shape: &[usize]) -> Result<Vec<f32>> {
+        let t = self
+            .st
             .tensor(name)
             .map_err(|_| bad(format!("tensor {name} missing")))?;
         if t.dtype() != Dtype::F32 || t.shape() != shape {
@@ -203,18 +229,33 @@ pub fn from_bytes(data: &[u8]) -> Result<Network> {
             )));
         }
         Ok(floats(t.data()))
-    };
-    let mut net = Network::new(config, num("seed")?)?;
-    net.epoch = num("epoch")?;
-    for (name, range, shape) in net.arch.tensors() {
-        let v = tensor(&name, &shape)?;
-        net.weights[range].copy_from_slice(&v);
     }
-    crate::error::check_finite("checkpoint weights", &net.weights)?;
-    if meta.contains_key("posterior_sequences") {
+
+    /// The recorded checksum, where there is one, against the file's metadata and tensors.
+    fn check_crc(&self) -> Result<()> {
+        let Some(want) = self.meta.get(CRC_KEY) else {
+            return Ok(());
+        };
+        let tensors = self.st.tensors();
+        let got = checksum(
+            &self.meta,
+            tensors
+                .iter()
+                .map(|(n, t)| (n.as_str(), t.shape(), t.data())),
+        );
+        if &got != want {
+            return Err(bad(format!(
+                "damaged: its checksum is {got}, the file records {want}"
+            )));
+        }
+        Ok(())
+    }
+
+    /// The trained posterior A (stored sequence-major, held time-major).
+    fn posterior(&self, net: &Network) -> Result<TrainedLatent> {
         let (n_seq, steps) = (
-            num("posterior_sequences")? as usize,
-            num("posterior_steps")? as usize,
+            self.num("posterior_sequences")? as usize,
+            self.num("posterior_steps")? as usize,
         );
         // a posterior no training tape could hold is refused before it is allocated
         let what = format!("its posterior of {n_seq} x {steps} steps");
@@ -224,30 +265,31 @@ pub fn from_bytes(data: &[u8]) -> Result<Network> {
         for l in 0..net.arch.n_layers() {
             let z = net.arch.layers[l].z;
             let (rm, rs) = net.arch.latent_slots(rows, l);
-            let mu = tensor(&format!("layer{}.A_mu", l + 1), &[n_seq, steps, z])?;
-            let sg = tensor(&format!("layer{}.A_sigma", l + 1), &[n_seq, steps, z])?;
+            let mu = self.tensor(&format!("layer{}.A_mu", l + 1), &[n_seq, steps, z])?;
+            let sg = self.tensor(&format!("layer{}.A_sigma", l + 1), &[n_seq, steps, z])?;
             a[rm].copy_from_slice(&to_time_major(&mu, steps, n_seq, z));
             a[rs].copy_from_slice(&to_time_major(&sg, steps, n_seq, z));
         }
-        net.posterior = Some(TrainedLatent { n_seq, steps, a });
+        Ok(TrainedLatent { n_seq, steps, a })
     }
-    if meta.contains_key("adam_weights_t") {
+
+    /// Adam's moments and step counts for the weights and the posterior.
+    fn train_state(&self, net: &Network) -> Result<TrainState> {
         let nw = net.arch.n_params;
         let na = net.posterior.as_ref().map_or(0, |p| p.a.len());
-        net.train_state = Some(TrainState {
+        Ok(TrainState {
             adam_w: Adam {
-                m: tensor("adam.weights.m", &[nw])?,
-                v: tensor("adam.weights.v", &[nw])?,
-                t: num("adam_weights_t")?,
+                m: self.tensor("adam.weights.m", &[nw])?,
+                v: self.tensor("adam.weights.v", &[nw])?,
+                t: self.num("adam_weights_t")?,
             },
             adam_a: Adam {
-                m: tensor("adam.latent.m", &[na])?,
-                v: tensor("adam.latent.v", &[na])?,
-                t: num("adam_latent_t")?,
+                m: self.tensor("adam.latent.m", &[na])?,
+                v: self.tensor("adam.latent.v", &[na])?,
+                t: self.num("adam_latent_t")?,
             },
-        });
+        })
     }
-    Ok(net)
 }
 
 #[cfg(test)]

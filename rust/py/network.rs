@@ -372,29 +372,8 @@ impl PyNetwork {
             })
         });
         obs.close_bar(py);
-        let curve = match result {
-            Ok(curve) => curve,
-            Err(e @ Error::Diverged { .. }) => {
-                let err = to_py(e); // the epochs that did run: the exception's `curve`
-                let out = curve_dict(py, &seen, this.inner.arch.n_layers())?;
-                err.value(py).setattr("curve", &out)?;
-                return Err(err);
-            }
-            Err(e) => return Err(to_py(e)),
-        };
-        let out = curve_dict(py, &curve, this.inner.arch.n_layers())?;
-        if let Some(err) = obs.interrupted.take() {
-            if err.is_instance_of::<PyKeyboardInterrupt>(py) {
-                eprintln!(
-                    "tglean_rs: training stopped at epoch {} (Ctrl-C); the trained state is kept",
-                    this.inner.epoch
-                );
-            }
-            // the epochs that did run: the exception's `curve`
-            err.value(py).setattr("curve", &out)?;
-            return Err(err);
-        }
-        Ok(out)
+        let (n_layers, epoch) = (this.inner.arch.n_layers(), this.inner.epoch);
+        training_outcome(py, result, &seen, obs.interrupted.take(), (n_layers, epoch))
     }
 
     /// Regenerates every training sequence from its trained posterior A. Returns {"x" (decoded),
@@ -498,4 +477,36 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyNetworkConfig>()?;
     m.add_class::<PyNetwork>()?;
     Ok(())
+}
+
+/// A training run's outcome for Python: its learning curve, or the exception (divergence, a
+/// callback's, Ctrl-C) with the epochs that did run as its `curve`.
+fn training_outcome<'py>(
+    py: Python<'py>,
+    result: crate::error::Result<Vec<EpochLog>>,
+    seen: &[EpochLog],
+    interrupted: Option<PyErr>,
+    (n_layers, epoch): (usize, u64),
+) -> PyResult<Bound<'py, PyDict>> {
+    let curve = match result {
+        Ok(curve) => curve,
+        Err(e @ Error::Diverged { .. }) => {
+            let err = to_py(e);
+            err.value(py)
+                .setattr("curve", curve_dict(py, seen, n_layers)?)?;
+            return Err(err);
+        }
+        Err(e) => return Err(to_py(e)),
+    };
+    let out = curve_dict(py, &curve, n_layers)?;
+    if let Some(err) = interrupted {
+        if err.is_instance_of::<PyKeyboardInterrupt>(py) {
+            eprintln!(
+                "tglean_rs: training stopped at epoch {epoch} (Ctrl-C); the trained state is kept"
+            );
+        }
+        err.value(py).setattr("curve", &out)?;
+        return Err(err);
+    }
+    Ok(out)
 }

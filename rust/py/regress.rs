@@ -143,39 +143,9 @@ pub(super) fn result_to_py(py: Python<'_>, s: ModeStep, roles: &Roles) -> PyResu
         .flat_map(|t| roles.goal.iter().map(move |&d| (t, d)))
         .map(|(t, d)| row(t, d))
         .collect();
-    let (goal_x, category, conf, probs) = match roles.goal.as_slice() {
-        [gx, gc] => {
-            let (name, p) = classify(row(cur, *gc));
-            let i = crate::regress::modes::CATEGORIES
-                .iter()
-                .position(|c| c.0 == name)
-                .unwrap_or(0);
-            (
-                row(cur, *gx),
-                Some(name.to_string()),
-                p[i],
-                Some(array_f64(py, p.to_vec(), &[3])?.unbind()),
-            )
-        }
-        [gx, ..] => (row(cur, *gx), None, f64::NAN, None),
-        [] => (f64::NAN, None, f64::NAN, None),
-    };
-    let next_row: Option<Vec<f64>> = match &s.smoothed {
-        Some(sm) if sm.len() >= dims => Some(sm[..dims].to_vec()),
-        Some(_) => None,
-        None => (r.past < w).then(|| (0..dims).map(|d| row(r.past, d)).collect()),
-    };
-    let next_sensory = match next_row {
-        Some(nr) => Some(
-            array_f64(
-                py,
-                roles.sensory.iter().map(|&d| nr[d]).collect(),
-                &[roles.sensory.len()],
-            )?
-            .unbind(),
-        ),
-        None => None,
-    };
+    let (goal_x, category, conf, probs) =
+        goal_reading(py, &plan[cur * dims..(cur + 1) * dims], roles)?;
+    let next_sensory = next_sensory(py, &s, &plan, roles)?;
     let smoothed = match &s.smoothed {
         Some(sm) => Some(array_f64(py, sm.clone(), &[sm.len() / dims, dims])?.unbind()),
         None => None,
@@ -220,6 +190,53 @@ pub(super) fn result_to_py(py: Python<'_>, s: ModeStep, roles: &Roles) -> PyResu
         past: r.past,
         current: s.current,
     })
+}
+
+/// Goal x, category, its confidence, and the three soft assignments.
+type GoalReading = (f64, Option<String>, f64, Option<Py<PyArrayDyn<f64>>>);
+
+/// The expected goal at the current row `cur_row` (decoded dims): goal x, and with a category
+/// dim the nearest category, its confidence and the three soft assignments.
+fn goal_reading(py: Python<'_>, cur_row: &[f64], roles: &Roles) -> PyResult<GoalReading> {
+    Ok(match roles.goal.as_slice() {
+        [gx, gc] => {
+            let (name, p) = classify(cur_row[*gc]);
+            let i = crate::regress::modes::CATEGORIES
+                .iter()
+                .position(|c| c.0 == name)
+                .unwrap_or(0);
+            (
+                cur_row[*gx],
+                Some(name.to_string()),
+                p[i],
+                Some(array_f64(py, p.to_vec(), &[3])?.unbind()),
+            )
+        }
+        [gx, ..] => (cur_row[*gx], None, f64::NAN, None),
+        [] => (f64::NAN, None, f64::NAN, None),
+    })
+}
+
+/// The sensory dims of the next row: the smoothed plan's first row with smoothing on, else the
+/// best plan's first future row (None when the window has no future row).
+fn next_sensory(
+    py: Python<'_>,
+    s: &ModeStep,
+    plan: &[f64],
+    roles: &Roles,
+) -> PyResult<Option<Py<PyArrayDyn<f64>>>> {
+    let (w, dims, past) = (s.result.window, s.result.dims, s.result.past);
+    let next_row: Option<&[f64]> = match &s.smoothed {
+        Some(sm) if sm.len() >= dims => Some(&sm[..dims]),
+        Some(_) => None,
+        None => (past < w).then(|| &plan[past * dims..(past + 1) * dims]),
+    };
+    next_row
+        .map(|nr| {
+            let v = roles.sensory.iter().map(|&d| nr[d]).collect();
+            Ok(array_f64(py, v, &[roles.sensory.len()])?.unbind())
+        })
+        .transpose()
 }
 
 /// Adam's settings with the learning rate `lr` (eps 1e-4: the reference's).

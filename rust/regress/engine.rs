@@ -444,21 +444,35 @@ impl WindowEngine {
 
     /// Scores the last forward pass and decodes it.
     fn collect(&self, po: &PlanObjective<f32>, iterations: usize) -> StepResult {
+        let mut res = self.empty_result(iterations);
+        self.add_rows(po, &mut res);
+        self.add_distal(po.ttm, &mut res);
+        let k = po.ttm.map_or(0.0, |t| t.k);
+        let nl = res.layers;
+        for b in 0..res.samples {
+            let kl: f64 = (0..nl)
+                .map(|l| res.evidence_kl[b * nl + l] + res.expected_kl[b * nl + l])
+                .sum();
+            res.free_energy[b] = res.evidence_rec[b] + res.expected_rec[b] + kl + k * res.gamma[b];
+        }
+        res.best = (0..res.samples)
+            .min_by(|&a, &b| res.free_energy[a].total_cmp(&res.free_energy[b]))
+            .unwrap_or(0);
+        res
+    }
+
+    /// A result of this call's sizes with every figure 0.
+    fn empty_result(&self, iterations: usize) -> StepResult {
         let (w, batch, dims, nl) = (
             self.cfg.window,
             self.cfg.samples,
             self.arch.dims,
             self.arch.n_layers(),
         );
-        let past = self.pos.past;
-        let tape = &self.tape;
-        let mut rec = vec![0.0; w * batch];
-        rec_rows(&self.arch, tape, &po.obj, &mut rec);
-        let kappa = po.obj.kl_scale as f64;
-        let mut res = StepResult {
+        StepResult {
             window_start: self.pos.start,
-            past,
-            initial: tape.initial,
+            past: self.pos.past,
+            initial: self.tape.initial,
             samples: batch,
             window: w,
             dims,
@@ -474,7 +488,18 @@ impl WindowEngine {
             distal_p: Vec::new(),
             gamma: vec![0.0; batch],
             best: 0,
-        };
+        }
+    }
+
+    /// Per row and sample: the decoded plan, the reconstruction and kappa-scaled KL into the
+    /// evidence (past rows) or expected (future rows) free energy, and the Z information
+    /// KL[q || N(0, 1)] per layer.
+    fn add_rows(&self, po: &PlanObjective<f32>, res: &mut StepResult) {
+        let (w, batch, dims, nl, past) = (res.window, res.samples, res.dims, res.layers, res.past);
+        let tape = &self.tape;
+        let mut rec = vec![0.0; w * batch];
+        rec_rows(&self.arch, tape, &po.obj, &mut rec);
+        let kappa = po.obj.kl_scale as f64;
         let mut decoded = crate::pvrnn::generate::decode_rows_with(&self.coding, &tape.x);
         if let Some(cal) = &self.calibration {
             decoded.iter_mut().for_each(|v| *v = cal.apply(*v));
@@ -505,6 +530,11 @@ impl WindowEngine {
                 }
             }
         }
+    }
+
+    /// Each sample's distal probabilities (with a marker dim) and its TTM gamma.
+    fn add_distal(&self, ttm: Option<Ttm>, res: &mut StepResult) {
+        let (w, batch, tape) = (res.window, res.samples, &self.tape);
         let (mut sp, mut sm) = (vec![0.0; w], vec![0.0; w]);
         if let Some(md) = self.cfg.marker_dim {
             res.distal_p = vec![0.0; batch * w];
@@ -517,19 +547,7 @@ impl WindowEngine {
                 );
             }
         }
-        let ttm = po.ttm;
-        let k = ttm.map_or(0.0, |t| t.k);
         res.gamma = gammas(&self.coding, tape, ttm, &mut sp, &mut sm);
-        for b in 0..batch {
-            let kl: f64 = (0..nl)
-                .map(|l| res.evidence_kl[b * nl + l] + res.expected_kl[b * nl + l])
-                .sum();
-            res.free_energy[b] = res.evidence_rec[b] + res.expected_rec[b] + kl + k * res.gamma[b];
-        }
-        res.best = (0..batch)
-            .min_by(|&a, &b| res.free_energy[a].total_cmp(&res.free_energy[b]))
-            .unwrap_or(0);
-        res
     }
 }
 
