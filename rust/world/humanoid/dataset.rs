@@ -26,7 +26,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::scene::{goal_xy, on_platform, rest_z_platform, WORKSPACE_X, WORKSPACE_Y};
-use super::sim::{Goal, HumanoidWorld, WorldConfig};
+use super::sim::{Goal, HumanoidWorld, Observation, WorldConfig};
 use super::teacher::{run_episode, Episode, SEQ_LEN};
 use crate::error::{Error, Result};
 
@@ -186,72 +186,11 @@ pub fn draw_tasks(seed: u64, n_place: usize, n_swing: usize) -> Vec<([f64; 2], G
 /// Judges an episode and builds its raw rows.
 pub fn evaluate(index: usize, ep: Episode) -> Trajectory {
     let goal = ep.goal;
-    let obs = &ep.observations;
-    let gvec = goal.vector();
-    let first_grasp = ep.grasp_events.iter().find(|e| e.1).map(|e| e.0);
-    let mut reason = String::new();
-    let mut place_error = f64::NAN;
-    let mut distal = None;
-    match goal {
-        Goal::Place(a) => {
-            let [gx, gy] = goal_xy(a);
-            let last = obs[obs.len() - 1];
-            let p = last.object_position;
-            place_error = ((p[0] - gx).powi(2) + (p[1] - gy).powi(2)).sqrt();
-            let release = ep.grasp_events.iter().rev().find(|e| !e.1).map(|e| e.0);
-            distal = release.and_then(|r| {
-                (r + 1..obs.len()).find(|&t| {
-                    let o = &obs[t];
-                    o.object_speed < REST_SPEED
-                        && on_platform(o.object_position[0], o.object_position[1])
-                        && (o.object_position[2] - rest_z_platform()).abs() < 0.005
-                })
-            });
-            if first_grasp.is_none() {
-                reason = "never grasped".into();
-            } else if release.is_none() {
-                reason = "never released".into();
-            } else if !on_platform(p[0], p[1]) || (p[2] - rest_z_platform()).abs() > 0.005 {
-                reason = format!("not resting on the platform (final centre {p:.3?})");
-            } else if last.object_speed >= REST_SPEED {
-                reason = format!("not at rest (speed {:.3} m/s)", last.object_speed);
-            } else if place_error > PLACE_TOL {
-                reason = format!(
-                    "final error {:.2} cm > {:.1} cm",
-                    100.0 * place_error,
-                    100.0 * PLACE_TOL
-                );
-            } else if distal.is_none() {
-                reason = "no distal step (never came to rest)".into();
-            }
-        }
-        Goal::Swing => match first_grasp {
-            None => reason = "never grasped".into(),
-            Some(g) => {
-                if let Some(r) = ep.grasp_events.iter().find(|e| !e.1 && e.0 >= g) {
-                    reason = format!("grasp lost at step {}", r.0);
-                } else if !obs[g + 1..].iter().all(|o| o.grasped) {
-                    reason = "grasp not held to the end".into();
-                }
-            }
-        },
-    }
-    let raw = obs
-        .iter()
-        .enumerate()
-        .map(|(t, o)| {
-            let mut row = [0.0; N_DIMS];
-            row[..14].copy_from_slice(&o.joints);
-            row[14] = o.head[0];
-            row[15] = o.head[1];
-            row[16..19].copy_from_slice(&gvec);
-            row[19] = distal.map_or(0.0, |ts| {
-                let d = t as f64 - ts as f64;
-                (-0.5 * (d / 0.5).powi(2)).exp() / (0.5 * (2.0 * std::f64::consts::PI).sqrt())
-            });
-            row
-        })
-        .collect();
+    let (place_error, distal, reason) = match goal {
+        Goal::Place(a) => check_place(&ep, a),
+        Goal::Swing => (f64::NAN, None, check_swing(&ep)),
+    };
+    let raw = teaching_rows(&ep.observations, goal.vector(), distal);
     let outcome = Outcome {
         index,
         goal,
@@ -266,6 +205,83 @@ pub fn evaluate(index: usize, ep: Episode) -> Trajectory {
         outcome,
         distal_step: distal,
     }
+}
+
+/// A place episode: the final error from the goal position, the distal step (the first step
+/// after the release with the object at rest on the platform) and why it failed ("" if it
+/// did not).
+fn check_place(ep: &Episode, a: f64) -> (f64, Option<usize>, String) {
+    let obs = &ep.observations;
+    let [gx, gy] = goal_xy(a);
+    let last = obs[obs.len() - 1];
+    let p = last.object_position;
+    let place_error = ((p[0] - gx).powi(2) + (p[1] - gy).powi(2)).sqrt();
+    let release = ep.grasp_events.iter().rev().find(|e| !e.1).map(|e| e.0);
+    let distal = release.and_then(|r| {
+        (r + 1..obs.len()).find(|&t| {
+            let o = &obs[t];
+            o.object_speed < REST_SPEED
+                && on_platform(o.object_position[0], o.object_position[1])
+                && (o.object_position[2] - rest_z_platform()).abs() < 0.005
+        })
+    });
+    let reason = if !ep.grasp_events.iter().any(|e| e.1) {
+        "never grasped".into()
+    } else if release.is_none() {
+        "never released".into()
+    } else if !on_platform(p[0], p[1]) || (p[2] - rest_z_platform()).abs() > 0.005 {
+        format!("not resting on the platform (final centre {p:.3?})")
+    } else if last.object_speed >= REST_SPEED {
+        format!("not at rest (speed {:.3} m/s)", last.object_speed)
+    } else if place_error > PLACE_TOL {
+        format!(
+            "final error {:.2} cm > {:.1} cm",
+            100.0 * place_error,
+            100.0 * PLACE_TOL
+        )
+    } else if distal.is_none() {
+        "no distal step (never came to rest)".into()
+    } else {
+        String::new()
+    };
+    (place_error, distal, reason)
+}
+
+/// A swing episode: why it failed ("" if it did not): the grasp must come and hold to the end.
+fn check_swing(ep: &Episode) -> String {
+    let obs = &ep.observations;
+    match ep.grasp_events.iter().find(|e| e.1).map(|e| e.0) {
+        None => "never grasped".into(),
+        Some(g) => {
+            if let Some(r) = ep.grasp_events.iter().find(|e| !e.1 && e.0 >= g) {
+                format!("grasp lost at step {}", r.0)
+            } else if !obs[g + 1..].iter().all(|o| o.grasped) {
+                "grasp not held to the end".into()
+            } else {
+                String::new()
+            }
+        }
+    }
+}
+
+/// The raw teaching rows: 14 joints, 2 head angles, the 3-dim goal and the distal marker (the
+/// Gaussian density around the distal step, sd 0.5; 0 throughout without one).
+fn teaching_rows(obs: &[Observation], gvec: [f64; 3], distal: Option<usize>) -> Vec<[f64; N_DIMS]> {
+    obs.iter()
+        .enumerate()
+        .map(|(t, o)| {
+            let mut row = [0.0; N_DIMS];
+            row[..14].copy_from_slice(&o.joints);
+            row[14] = o.head[0];
+            row[15] = o.head[1];
+            row[16..19].copy_from_slice(&gvec);
+            row[19] = distal.map_or(0.0, |ts| {
+                let d = t as f64 - ts as f64;
+                (-0.5 * (d / 0.5).powi(2)).exp() / (0.5 * (2.0 * std::f64::consts::PI).sqrt())
+            });
+            row
+        })
+        .collect()
 }
 
 /// One teaching trajectory: the teacher's episode for the object at `xy` and `goal` in a fresh
