@@ -270,6 +270,15 @@ def test_run_episode_can_ignore_the_stop_rule(our_net):
     assert len(ep2.results) == len(ep.results) + 3 and ep2.stopped
 
 
+def test_ttm_episode_reaches_the_goal_with_the_stop_rule_off(our_net):
+    # The README's TTM line: the stop rule is off (TTM's plans fire it early), the step limit ends
+    # the episode, and the agent is then at the goal.
+    ep = run_episode(Planner(our_net, ttm=0.1, seed=0), Mobile2D(), goal=(0.35, 1.0), max_steps=45,
+                     stop=False)
+    assert len(ep.results) == 45
+    assert np.hypot(*(ep.final_position - (0.35, 0.9))) <= 0.03, ep.final_position
+
+
 def _expectation_bias_inverse(v):
     """numpy copy of the spec's coding (10 bins on [-1.25, 1.25], sigma 0.05) and the inverse of
     v -> decode(encode(v)), to check the engine's calibrated decoding independently."""
