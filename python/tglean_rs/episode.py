@@ -83,8 +83,8 @@ def run_episode(
     ``stop=False`` ignores the stop rule (cycling goals have no distal step, but a spurious
     marker peak can fire it): the episode then runs ``max_steps`` calls; ``Episode.stopped``
     still tells whether the rule fired. Use it for a Planner with ``ttm > 0`` too: TTM's plans
-    raise the distal marker ahead of the arrival, so the stop rule fires after a few steps,
-    long before the goal (measured on four networks: docs/results-exp1.md, 1D, session 20).
+    raise the distal marker ahead of the arrival, so the stop rule fires before the goal
+    (measured on four networks: docs/results-exp1.md, 1D, session 20).
     """
     from tglean_rs.worlds.mobile2d import from_polar
 

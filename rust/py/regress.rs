@@ -217,8 +217,9 @@ fn goal_reading(py: Python<'_>, cur_row: &[f64], roles: &Roles) -> PyResult<Goal
     })
 }
 
-/// The sensory dims of the next row: the smoothed plan's first row with smoothing on, else the
-/// best plan's first future row (None when the window has no future row).
+/// The sensory dims of the next row: the smoothed plan's first row with smoothing on (None
+/// when the smoothed rows hold less than one row), else the best plan's first future row (None
+/// when the window has no future row).
 fn next_sensory(
     py: Python<'_>,
     s: &ModeStep,
