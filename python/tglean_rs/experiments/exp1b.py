@@ -55,37 +55,53 @@ def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int
                                      dataset="a", planner="Planner(window=70, lr=0.04, kappa=1/W)"))
     data = mobile2d.dataset("a")
     t0 = time.perf_counter()
-    if network:
-        net = common.load_network(network)
-        src = str(network)
-    elif p["epochs"] <= 0:
-        net = common.load_shipped("exp1b")
-        src = "shipped exp1b_a.tgl"
-    else:
-        log(f"1B: training on a for {p['epochs']} epochs (seed {seed})")
-        net = common.get_network("a", seed, p["epochs"], cache or out / "networks", log)
-        src = f"trained a seed {seed} {p['epochs']} epochs"
+    net, res.config["network_source"] = _network(p, network, seed, cache or out / "networks", log)
     res.time("network_seconds", time.perf_counter() - t0)
-    res.config["network_source"] = src
-
     goals = common.untrained_goals(p["goals"], goal_seed, common.trained_goal_xs(data))
-    ranges = common.dataset_ranges(data)
-    it = p["iterations"]
+    t1 = time.perf_counter()
+    done = _episodes(net, p, goals)
+    res.time("episodes_seconds", time.perf_counter() - t1)
+    first = _score(done, res, data, goals, log)
+    t2 = time.perf_counter()
+    _figures(first, res, out, p["animate_every"] if animate else None)
+    res.time("figures_seconds", time.perf_counter() - t2)
+    res.write()
+    return res.summary
+
+
+def _network(p: Dict[str, Any], network: Optional[str], seed: int, cache: Path, log):
+    """(network, where it came from): the given checkpoint, the shipped 1B network (epochs <= 0)
+    or one trained on ``a`` (cached)."""
+    if network:
+        return common.load_network(network), str(network)
+    if p["epochs"] <= 0:
+        return common.load_shipped("exp1b"), "shipped exp1b_a.tgl"
+    log(f"1B: training on a for {p['epochs']} epochs (seed {seed})")
+    net = common.get_network("a", seed, p["epochs"], cache, log)
+    return net, f"trained a seed {seed} {p['epochs']} epochs"
+
+
+def _episodes(net, p: Dict[str, Any], goals) -> list:
+    """One closed-loop episode per reaching goal and ``p["cycles"]`` per cycling direction, each
+    with its own planner seed: (kind, goal, seed, episode, seconds) in that order."""
     jobs = [("reach", float(g), i) for i, g in enumerate(goals)]
     jobs += [("cw", CW, 100 + k) for k in range(p["cycles"])]
     jobs += [("ccw", CCW, 200 + k) for k in range(p["cycles"])]
 
     def one(kind: str, g: float, pseed: int):
         ts = time.perf_counter()
-        kw = dict(iterations=it, seed=pseed, smooth=p["smooth"], calibrated_decode=p["calibrated"],
+        kw = dict(iterations=p["iterations"], seed=pseed, smooth=p["smooth"], calibrated_decode=p["calibrated"],
                   samples=p["plan_samples"], commit=p["commit"])
         ep = common.reach(net, g, **kw) if kind == "reach" else common.cycle(net, g, **kw)
         return kind, g, pseed, ep, time.perf_counter() - ts
 
-    t1 = time.perf_counter()
-    done = common.parallel(one, jobs)
-    res.time("episodes_seconds", time.perf_counter() - t1)
+    return common.parallel(one, jobs)
 
+
+def _score(done: list, res: Results, data: np.ndarray, goals: np.ndarray, log) -> Dict[str, Any]:
+    """A CSV row per episode (reaching: the final position's error; cycling: NRMSD against the
+    teaching cycle) and the summary; returns the first episode of each kind for the figures."""
+    ranges = common.dataset_ranges(data)
     finals, gxs, cyc = [], [], {"cw": [], "ccw": []}
     first: Dict[str, Any] = {}
     for kind, g, pseed, ep, dt in done:
@@ -108,7 +124,6 @@ def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int
                     final_x=ep.final_position[0], final_y=ep.final_position[1], nrmsd=nr,
                     residual_fe=ep.results[-1].free_energy, stop_rule_fired=len(ep.stop_fired), seconds=dt)
             log(f"  {kind} seed {pseed}: NRMSD {nr:.5f} ({dt:.1f} s)")
-
     reach_n = common.reach_nrmsd(np.array(finals), gxs)
     cyc_all = cyc["cw"] + cyc["ccw"]
     res.summary = {
@@ -125,8 +140,11 @@ def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int
     }
     log(f"1B NRMSD reaching {reach_n:.6f} (paper {PAPER['reaching']}), cycling {np.mean(cyc_all):.6f} "
         f"(paper {PAPER['cycling']})")
+    return first
 
-    t2 = time.perf_counter()
+
+def _figures(first: Dict[str, Any], res: Results, out: Path, animate_every: Optional[int]) -> None:
+    """Fig. 10 for the first reach, cw and ccw episode; with ``animate_every`` their GIF (and MP4)."""
     from tglean_rs.experiments import figures
 
     for kind in ("reach", "cw", "ccw"):
@@ -134,17 +152,14 @@ def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int
         goal = (g, 1.0) if kind == "reach" else (0.0, g)
         f = res.file(out / f"fig10_{kind}.png")
         figures.episode_frame(ep.positions, ep.results, len(ep.results) - 1, goal, title=f"1B {kind}", path=str(f))
-    if animate:
-        from tglean_rs.experiments import animate as anim
+    if animate_every is None:
+        return
+    from tglean_rs.experiments import animate as anim
 
-        frames = []
-        for kind in ("reach", "cw", "ccw"):
-            g, ep = first[kind]
-            goal = (g, 1.0) if kind == "reach" else (0.0, g)
-            frames += anim.fast_frames(ep.positions, ep.results, goal, title=f"1B {kind}",
-                                          every=p["animate_every"])
-        for f in anim.write_gif(frames, out / "exp1b_episodes.gif"):
-            res.file(f)
-    res.time("figures_seconds", time.perf_counter() - t2)
-    res.write()
-    return res.summary
+    frames = []
+    for kind in ("reach", "cw", "ccw"):
+        g, ep = first[kind]
+        goal = (g, 1.0) if kind == "reach" else (0.0, g)
+        frames += anim.fast_frames(ep.positions, ep.results, goal, title=f"1B {kind}", every=animate_every)
+    for f in anim.write_gif(frames, out / "exp1b_episodes.gif"):
+        res.file(f)

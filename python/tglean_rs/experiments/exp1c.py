@@ -106,10 +106,7 @@ def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int
     p.update({k: v for k, v in overrides.items() if v is not None})
     out = Path(out)
     res = Results(out, "exp1c", dict(p, seed=seed, network=network or "shipped exp1b_a.tgl", quick=quick))
-    if network:
-        net = common.load_network(network)
-    else:
-        net = common.load_shipped("exp1b")
+    net = common.load_network(network) if network else common.load_shipped("exp1b")
     sets = trajectories(seed, quick)
 
     def one(k: int, s: Dict[str, Any]):
@@ -123,50 +120,68 @@ def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int
     t0 = time.perf_counter()
     done = common.parallel(one, list(enumerate(sets)))
     res.time("inference_seconds", time.perf_counter() - t0)
-
-    summary: Dict[str, Any] = {}
-    for s, results, dt in done:
-        seq = s["seq"]
-        truth = [CAT_OF[float(c)] for c in seq[:, 3]]
-        inferred = [r.category for r in results]
-        gx = np.array([r.goal_x for r in results])
-        for t, r in enumerate(results):
-            res.add(trajectory=s["name"], step=t + 1, true_category=truth[t], true_goal_x=seq[t, 2],
-                    category=r.category, confidence=r.category_confidence, goal_x=r.goal_x,
-                    free_energy=r.free_energy, evidence_fe=r.evidence_fe, expected_fe=r.expected_fe)
-        ok = [a == b for a, b in zip(inferred, truth)]
-        item: Dict[str, Any] = {"steps": len(results), "final_category": inferred[-1],
-                                "true_final_category": truth[-1], "correct_at_end": ok[-1],
-                                "category_stable_step": stable_from(ok), "seconds": round(dt, 2),
-                                "peak_fe_step": int(np.argmax([r.free_energy for r in results])) + 1}
-        if truth[-1] == "reach":
-            err = np.abs(gx - seq[:, 2])
-            item.update(true_goal_x=float(seq[-1, 2]), final_goal_x=float(gx[-1]), goal_x_error=float(err[-1]),
-                        goal_x_stable_step=stable_from(list(err <= GX_TOL)))
-        if s["name"].startswith("composite"):
-            sw = []
-            for a, b, c in segments(truth):
-                okseg = ok[a:b]
-                st = stable_from(okseg)
-                sw.append({"category": c, "start": a + 1, "end": b, "recognised_step": None if st is None else a + st,
-                           "delay": None if st is None else st - 1,
-                           "share_right": round(sum(okseg) / len(okseg), 3)})
-            item["segments"] = sw
-            item["switches_recognised"] = all(held(x["recognised_step"], x["end"]) for x in sw)
-        item["stable_before_end"] = held(item["category_stable_step"], len(results))
-        summary[s["name"]] = item
-        log(f"  {s['name']:12s}: final {inferred[-1]} (truth {truth[-1]}), stable from step "
-            f"{item['category_stable_step']} of {len(results)}"
-            + (f", goal x {gx[-1]:.4f} vs {seq[-1, 2]:.4f} (stable within {GX_TOL} from step {item['goal_x_stable_step']})"
-               if truth[-1] == "reach" else "")
-            + (f", segments {[(x['category'], x['start'], x['recognised_step']) for x in item['segments']]}"
-               if "segments" in item else "") + f" ({dt:.1f} s)")
+    summary = {s["name"]: _score(s, results, dt, res, log) for s, results, dt in done}
     res.summary = summary
+    t1 = time.perf_counter()
+    _figures({s["name"]: (s, results) for s, results, _ in done}, res, out,
+             p["animate_every"] if animate else None)
+    res.time("figures_seconds", time.perf_counter() - t1)
+    res.write()
+    return summary
 
+
+def _score(s: Dict[str, Any], results, dt: float, res: Results, log) -> Dict[str, Any]:
+    """One trajectory's CSV rows (per step) and summary: the final and true category, the step
+    from which the category is right to the end, for reaches the goal x error and its stable
+    step, for the composites each leg's recognition."""
+    seq = s["seq"]
+    truth = [CAT_OF[float(c)] for c in seq[:, 3]]
+    inferred = [r.category for r in results]
+    gx = np.array([r.goal_x for r in results])
+    for t, r in enumerate(results):
+        res.add(trajectory=s["name"], step=t + 1, true_category=truth[t], true_goal_x=seq[t, 2],
+                category=r.category, confidence=r.category_confidence, goal_x=r.goal_x,
+                free_energy=r.free_energy, evidence_fe=r.evidence_fe, expected_fe=r.expected_fe)
+    ok = [a == b for a, b in zip(inferred, truth)]
+    item: Dict[str, Any] = {"steps": len(results), "final_category": inferred[-1],
+                            "true_final_category": truth[-1], "correct_at_end": ok[-1],
+                            "category_stable_step": stable_from(ok), "seconds": round(dt, 2),
+                            "peak_fe_step": int(np.argmax([r.free_energy for r in results])) + 1}
+    if truth[-1] == "reach":
+        err = np.abs(gx - seq[:, 2])
+        item.update(true_goal_x=float(seq[-1, 2]), final_goal_x=float(gx[-1]), goal_x_error=float(err[-1]),
+                    goal_x_stable_step=stable_from(list(err <= GX_TOL)))
+    if s["name"].startswith("composite"):
+        item["segments"] = _legs(truth, ok)
+        item["switches_recognised"] = all(held(x["recognised_step"], x["end"]) for x in item["segments"])
+    item["stable_before_end"] = held(item["category_stable_step"], len(results))
+    log(f"  {s['name']:12s}: final {inferred[-1]} (truth {truth[-1]}), stable from step "
+        f"{item['category_stable_step']} of {len(results)}"
+        + (f", goal x {gx[-1]:.4f} vs {seq[-1, 2]:.4f} (stable within {GX_TOL} from step {item['goal_x_stable_step']})"
+           if truth[-1] == "reach" else "")
+        + (f", segments {[(x['category'], x['start'], x['recognised_step']) for x in item['segments']]}"
+           if "segments" in item else "") + f" ({dt:.1f} s)")
+    return item
+
+
+def _legs(truth: Sequence[str], ok: Sequence[bool]) -> List[Dict[str, Any]]:
+    """Each leg of a composite (a run of one true category): its span (1-based), the step from
+    which it is read right to its end, the delay and the share of its steps read right."""
+    sw = []
+    for a, b, c in segments(truth):
+        okseg = ok[a:b]
+        st = stable_from(okseg)
+        sw.append({"category": c, "start": a + 1, "end": b, "recognised_step": None if st is None else a + st,
+                   "delay": None if st is None else st - 1,
+                   "share_right": round(sum(okseg) / len(okseg), 3)})
+    return sw
+
+
+def _figures(by: Dict[str, tuple], res: Results, out: Path, animate_every: Optional[int]) -> None:
+    """Figs. 12-14 and the inference timeline per trajectory; with ``animate_every`` the GIF (and
+    MP4) of the composite's inference (or the first trajectory's)."""
     from tglean_rs.experiments import figures
 
-    t1 = time.perf_counter()
-    by = {s["name"]: (s, results) for s, results, _ in done}
     for name, (s, results) in by.items():
         pos = mobile2d.from_polar(s["seq"][:, :2])
         n = len(results)
@@ -181,15 +196,13 @@ def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int
                                    truth_x=s["seq"][:, 2], title=f"1C {name}")
         figures.episode_frame(pos, results, n - 1, None, title=f"1C {name}", observed_only=True,
                               path=str(res.file(out / f"fig14_{name}.png")))
-    if animate:
-        from tglean_rs.experiments import animate as anim
+    if animate_every is None:
+        return
+    from tglean_rs.experiments import animate as anim
 
-        name = "composite" if "composite" in by else next(iter(by))
-        s, results = by[name]
-        frames = anim.fast_frames(mobile2d.from_polar(s["seq"][:, :2]), results, None, title=f"1C {name}",
-                                     every=p["animate_every"], observed_only=True)
-        for f in anim.write_gif(frames, out / "exp1c_inference.gif"):
-            res.file(f)
-    res.time("figures_seconds", time.perf_counter() - t1)
-    res.write()
-    return summary
+    name = "composite" if "composite" in by else next(iter(by))
+    s, results = by[name]
+    frames = anim.fast_frames(mobile2d.from_polar(s["seq"][:, :2]), results, None, title=f"1C {name}",
+                              every=animate_every, observed_only=True)
+    for f in anim.write_gif(frames, out / "exp1c_inference.gif"):
+        res.file(f)

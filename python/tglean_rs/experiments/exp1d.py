@@ -125,13 +125,31 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, quiet: boo
     res = Results(out, "exp1d", dict(p, goals=list(goals), ttm_k=TTM_K, seeds=seeds, quick=quick,
                                      dataset="given checkpoints" if given else "ar", networks_given=given))
     t0 = time.perf_counter()
+    nets = _networks(p, given, seeds, cache, log)
+    res.time("training_seconds", time.perf_counter() - t0)
+    t1 = time.perf_counter()
+    agg = _plan_cells(nets, p, goals)
+    res.time("planning_seconds", time.perf_counter() - t1)
+    P, PB = _tables(agg, res, p, (seeds, given), (len(goals), log))
+    _figures(res, out, goals, P, PB, agg)
+    res.write()
+    return res.summary
+
+
+def _networks(p: Dict[str, Any], given, seeds, cache: Path, log) -> list:
+    """The given checkpoints, loaded, or ``p["networks"]`` networks trained on ``ar`` (cached)."""
     if given:
         log(f"1D: {len(given)} given networks (nothing trained; --epochs and --cache unused): {', '.join(given)}")
-        nets = [common.load_network(n) for n in given]
-    else:
-        log(f"1D: {len(seeds)} networks on ar, {p['epochs']} epochs")
-        nets = common.parallel(common.get_network, [("ar", s, p["epochs"], cache, log) for s in seeds])
-    res.time("training_seconds", time.perf_counter() - t0)
+        return [common.load_network(n) for n in given]
+    log(f"1D: {len(seeds)} networks on ar, {p['epochs']} epochs")
+    return common.parallel(common.get_network, [("ar", s, p["epochs"], cache, log) for s in seeds])
+
+
+def _plan_cells(nets: list, p: Dict[str, Any], goals) -> Dict[tuple, Dict[str, Any]]:
+    """Every (network, goal, condition) cell's samples: ``p["chunks"]`` planning calls of
+    ``samples / chunks`` batched samples from the start, each with its own seed. Returns per
+    cell the labels (all, and of the first 40 plans kept for the figure), the plans kept, the
+    free energies, the planning seconds, the goal x and the side rule's P(short) per call."""
     start = np.asarray(Mobile2D().observe(), dtype=np.float64)
     per = p["samples"] // p["chunks"]
 
@@ -146,13 +164,10 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, quiet: boo
         return ni, gi, g, ttm, chunk, labels(routes, g), plans[:40], np.asarray(r.free_energies), \
             time.perf_counter() - ts, side_short
 
-    jobs = [(ni, gi, float(g), ttm, c) for ni in range(len(seeds)) for gi, g in enumerate(goals)
+    jobs = [(ni, gi, float(g), ttm, c) for ni in range(len(nets)) for gi, g in enumerate(goals)
             for ttm in (0.0, TTM_K) for c in range(p["chunks"])]
-    t1 = time.perf_counter()
-    done = common.parallel(one, jobs)
-    res.time("planning_seconds", time.perf_counter() - t1)
     agg: Dict[tuple, Dict[str, Any]] = {}
-    for ni, gi, g, ttm, c, cls, plans, fes, dt, side in done:
+    for ni, gi, g, ttm, c, cls, plans, fes, dt, side in common.parallel(one, jobs):
         a = agg.setdefault((ni, gi, ttm), {"cls": [], "cls40": [], "plans": [], "fe": [], "sec": 0.0, "g": g,
                                            "side": []})
         a["side"].append(side)
@@ -161,10 +176,17 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, quiet: boo
         a["plans"].append(plans)
         a["fe"].append(fes)
         a["sec"] += dt
-    P = np.zeros((2, len(seeds), len(goals)))
-    PS = np.zeros((2, len(seeds), len(goals)))  # by the side alone
-    bests = [b for b in BEST_OF if b <= per * p["chunks"]]  # the samples each cell holds
-    PB = {b: np.zeros((2, len(seeds), len(goals))) for b in bests}
+    return agg
+
+
+def _tables(agg, res: Results, p: Dict[str, Any], nets, sizes) -> Tuple[np.ndarray, Dict[int, np.ndarray]]:
+    """One CSV row per cell and the summary; returns P(short) per (condition, network, goal) and
+    the same for the best of B, per B."""
+    (seeds, given), (n_goals, log) = nets, sizes
+    P = np.zeros((2, len(seeds), n_goals))
+    PS = np.zeros((2, len(seeds), n_goals))  # by the side alone
+    bests = [b for b in BEST_OF if b <= p["samples"] // p["chunks"] * p["chunks"]]  # the samples each cell holds
+    PB = {b: np.zeros((2, len(seeds), n_goals)) for b in bests}
     for (ni, gi, ttm), a in sorted(agg.items()):
         cls, fe = np.concatenate(a["cls"]), np.concatenate(a["fe"])
         ps, pl, pn, pt = (float(np.mean(cls == k)) for k in ("short", "long", "none", "through"))
@@ -183,9 +205,19 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, quiet: boo
         log(f"  net {seeds[ni]} goal {gi + 1} (x={a['g']:.4f}) ttm={ttm}: P(short) {ps:.3f} "
             f"long {pl:.3f} through {pt:.3f} none {pn:.3f}; best of B " + " ".join(f"{b}:{v:.3f}" for b, v in best.items())
             + f" ({a['sec']:.1f} s)")
-    p_no, p_ttm = P[0].mean(axis=0), P[1].mean(axis=0)
-    res.summary = {
-        "p_short_without_ttm": p_no, "p_short_with_ttm": p_ttm,
+    res.summary = _summary(P, PS, PB)
+    log(f"1D P(short) without TTM {P[0].mean():.3f} per goal {np.round(P[0].mean(axis=0), 3)}; "
+        f"with TTM {P[1].mean():.3f} per goal {np.round(P[1].mean(axis=0), 3)}")
+    log("1D P(short) of the best of B by free energy, without / with TTM: "
+        + "; ".join(f"B={b} {PB[b][0].mean():.3f} / {PB[b][1].mean():.3f}" for b in PB))
+    return P, PB
+
+
+def _summary(P: np.ndarray, PS: np.ndarray, PB: Dict[int, np.ndarray]) -> Dict[str, Any]:
+    """exp1d.json's summary from P(short) per (condition, network, goal): by the route rule, by
+    the side alone, and of the best of B."""
+    return {
+        "p_short_without_ttm": P[0].mean(axis=0), "p_short_with_ttm": P[1].mean(axis=0),
         "p_short_without_ttm_mean": float(P[0].mean()), "p_short_with_ttm_mean": float(P[1].mean()),
         "p_short_per_network_without_ttm": P[0], "p_short_per_network_with_ttm": P[1],
         "p_short_side_rule_without_ttm_mean": float(PS[0].mean()),
@@ -193,19 +225,20 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, quiet: boo
         "best_of": {str(b): {"without_ttm_mean": float(PB[b][0].mean()), "with_ttm_mean": float(PB[b][1].mean()),
                              "without_ttm_per_goal": PB[b][0].mean(axis=0), "with_ttm_per_goal": PB[b][1].mean(axis=0),
                              "per_network_without_ttm": PB[b][0], "per_network_with_ttm": PB[b][1]}
-                    for b in bests},
+                    for b in PB},
         "select_b": SELECT_B,
         "teaching_ratio_short": 0.5, "paper": {"without_ttm": "about 0.5", "with_ttm": "over 0.9"},
     }
-    log(f"1D P(short) without TTM {P[0].mean():.3f} per goal {np.round(p_no, 3)}; "
-        f"with TTM {P[1].mean():.3f} per goal {np.round(p_ttm, 3)}")
-    log("1D P(short) of the best of B by free energy, without / with TTM: "
-        + "; ".join(f"B={b} {PB[b][0].mean():.3f} / {PB[b][1].mean():.3f}" for b in bests))
+
+
+def _figures(res: Results, out: Path, goals, P: np.ndarray, PB: Dict[int, np.ndarray], agg) -> None:
+    """Fig. 17 (per-sample and best-of-``SELECT_B`` P(short), mean and sd over networks) and
+    Fig. 15-style plan samples of network 0, goal 2."""
     from tglean_rs.experiments import figures
 
     def fig17(q: np.ndarray, name: str, title: str = "") -> None:
         # q: (condition, network, goal); the bars are the mean over networks, the spread their sd
-        sd = q.std(axis=1) if len(seeds) > 1 else (None, None)
+        sd = q.std(axis=1) if q.shape[1] > 1 else (None, None)
         figures.short_path_probabilities(list(goals), q[0].mean(axis=0), q[1].mean(axis=0),
                                          str(res.file(out / name)), sd[0], sd[1], title=title)
 
@@ -218,5 +251,3 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, quiet: boo
         figures.plan_samples(np.concatenate(a["plans"]), np.concatenate(a["cls40"]) == "short",
                              a["g"], str(res.file(out / f"fig15_samples_{name}.png")),
                              title=f"goal 2, {'TTM k=0.1' if ttm else 'no TTM'}")
-    res.write()
-    return res.summary

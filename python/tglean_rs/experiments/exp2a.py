@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import os
 import time
+from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
@@ -110,6 +111,44 @@ def _plot(rows, traces, path, c):
     plt.close(fig)
 
 
+@dataclass
+class _Setup:
+    """What every trial of a run shares: the network, the scaling, the teaching set's goals,
+    starts and per-dim range, the world's constants and the squeeze and hold offsets."""
+
+    net: object
+    iterations: int
+    head_weight: float
+    steps: int
+    lo: np.ndarray
+    hi: np.ndarray
+    raw: np.ndarray
+    goals_t: np.ndarray
+    swing_idx: np.ndarray
+    starts: np.ndarray
+    dmin: np.ndarray
+    dmax: np.ndarray
+    c: dict
+    off: Optional[np.ndarray]
+    hold: Optional[np.ndarray]
+
+    def planner(self, seed: int):
+        return _planner(self.net, self.iterations, seed, self.head_weight)
+
+
+def _setup(net, network, data, scaling, *, iterations, head_weight, steps, offset, hold_gain) -> _Setup:
+    raw = np.asarray(data["raw"])
+    scaling = scaling or hl.scaling_for(network)
+    lo, hi = (np.asarray(scaling["lo"]), np.asarray(scaling["hi"])) if scaling else (np.asarray(data["lo"]), np.asarray(data["hi"]))
+    goals_t = np.array([np.nan if g is None else g for g in data["goal"]], float)
+    return _Setup(
+        net=net, iterations=iterations, head_weight=head_weight, steps=steps, lo=lo, hi=hi, raw=raw,
+        goals_t=goals_t, swing_idx=np.where(np.isnan(goals_t))[0], starts=np.asarray(data["object_start"]),
+        dmin=raw.reshape(-1, raw.shape[-1]).min(0), dmax=raw.reshape(-1, raw.shape[-1]).max(0),
+        c=hw.constants(), off=hl.squeeze_offset_from_data(data) if offset else None,
+        hold=hold_gain * hl.squeeze_offset_from_data(data) if hold_gain else None)
+
+
 def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing: int = 3,
         seed: int = 0, iterations: int = 100, steps: int = 99, offset: bool = True,
         hold_gain: float = 0.0, head_weight: float = 1.0,
@@ -118,99 +157,131 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
     t_start = time.time()
     net, net_path = hl.load_network(network)
     data = data if data is not None else hl.teaching_data()
-    raw = np.asarray(data["raw"])
-    scaling = scaling or hl.scaling_for(network)
-    lo, hi = (np.asarray(scaling["lo"]), np.asarray(scaling["hi"])) if scaling else (np.asarray(data["lo"]), np.asarray(data["hi"]))
-    goals_t = np.array([np.nan if g is None else g for g in data["goal"]], float)
-    place_idx, swing_idx = np.where(~np.isnan(goals_t))[0], np.where(np.isnan(goals_t))[0]
-    starts = np.asarray(data["object_start"])
-    dmin, dmax = raw.reshape(-1, raw.shape[-1]).min(0), raw.reshape(-1, raw.shape[-1]).max(0)
-    c = hw.constants()
-    goal_range_m = (np.nanmax(goals_t) - np.nanmin(goals_t)) * c["goal_y_max"]
-    off = hl.squeeze_offset_from_data(data) if offset else None
-    hold = hold_gain * hl.squeeze_offset_from_data(data) if hold_gain else None
+    st = _setup(net, network, data, scaling, iterations=iterations, head_weight=head_weight, steps=steps,
+                offset=offset, hold_gain=hold_gain)
     rng = np.random.default_rng(seed + 2000)
-    s_lo, s_hi = starts.min(0), starts.max(0)
-    draws = place_draws(rng, starts, n_place)
-
     rows, timings, traces = [], [], {}
     gif_path = None
     place_err = []
-    for k, (g, xy) in enumerate(draws):
-        w = hw.Humanoid(xy, g)
-        frames = [] if (gif and k == 0) else None
-        t0 = time.time()
-        res = hl.run_closed_loop(_planner(net, iterations, seed + k, head_weight), w, g, lo, hi, steps=steps,
-                                 target_offset=off, hold_offset=hold, frames=frames)
-        p = res.object_position[-1]
-        gx, gy = c["goal_x"], g * c["goal_y_max"]
-        err = float(np.hypot(p[0] - gx, p[1] - gy))
-        place_err.append(err)
+    for k, (g, xy) in enumerate(place_draws(rng, st.starts, n_place)):
+        row, res, frames = _place_trial(st, k, g, xy, seed + k, want_frames=gif and k == 0)
+        place_err.append(row["error_m"])
         timings.append(res.timing())
         traces[f"place{k}_object"], traces[f"place{k}_joints"] = res.object_position, res.joints
-        on_platform = bool(c["platform_x"][0] <= p[0] <= c["platform_x"][1] and abs(p[1]) <= c["platform_half_y"]
-                           and p[2] > c["platform_height"])
-        row = {"kind": "place", "trial": k, "goal": g, "object_x": xy[0], "object_y": xy[1],
-               "nearest_teach_goal": float(np.nanmin(np.abs(goals_t - g))),
-               "nearest_teach_start_m": float(np.min(np.linalg.norm(starts - xy, axis=1))),
-               "final_x": p[0], "final_y": p[1], "final_z": p[2], "goal_px": gx, "goal_py": gy,
-               "error_m": err, "error_y_m": float(abs(p[1] - gy)), "on_platform": on_platform,
-               "teacher_error_m": float(hw.teach(xy, g)["place_error"]),
-               "grasp_events": str(res.grasp_events), "stopped_at": res.stopped_at,
-               "distal_step": res.distal_step[-1] if res.distal_step else None,
-               "plan_mean_s": timings[-1]["plan_mean_s"], "physics_mean_s": timings[-1]["physics_mean_s"],
-               "wall_s": time.time() - t0}
         rows.append(row)
         if verbose:
-            print(f"place {k}: goal {g:+.3f} obj ({xy[0]:.3f},{xy[1]:+.3f}) final ({p[0]:.3f},{p[1]:+.3f},{p[2]:.3f}) "
-                  f"err {100 * err:.2f} cm events {res.grasp_events} plan {timings[-1]['plan_mean_s'] * 1e3:.0f} ms", flush=True)
+            print(f"place {k}: goal {g:+.3f} obj ({xy[0]:.3f},{xy[1]:+.3f}) final ({row['final_x']:.3f},"
+                  f"{row['final_y']:+.3f},{row['final_z']:.3f}) err {100 * row['error_m']:.2f} cm events "
+                  f"{res.grasp_events} plan {timings[-1]['plan_mean_s'] * 1e3:.0f} ms", flush=True)
         if frames:
             os.makedirs(out_dir, exist_ok=True)
             snaps = [hl.Snapshot(P, o, g) for P, o in frames]
             gif_path = os.path.join(out_dir, "place_episode.gif")
             hw.render_frames(snaps, os.path.join(out_dir, "frames"), every=5, gif=gif_path, prefix="place")
     swing_err, swing_same = [], []
+    s_lo, s_hi = st.starts.min(0), st.starts.max(0)
     for k in range(n_swing):
         xy = rng.uniform(s_lo, s_hi)
-        w = hw.Humanoid(xy, "swing")
-        t0 = time.time()
-        res = hl.run_closed_loop(_planner(net, iterations, seed + 100 + k, head_weight), w, "swing", lo, hi,
-                                 steps=steps, target_offset=off, hold_offset=hold, settle_steps=0)
+        row, res, closest = _swing_trial(st, k, xy, seed + 100 + k)
         timings.append(res.timing())
-        teacher = hw.teach(xy, "swing")["raw"]
-        if len(res.joints) >= SWING_ROWS[1]:
-            e, j = swing_nrmsd(res.joints, raw[swing_idx], dmin, dmax)
-            j = int(swing_idx[j])
-            e_same, _ = swing_nrmsd(res.joints, teacher[None], dmin, dmax)
-        else:
-            e, j, e_same = float("nan"), -1, float("nan")
-        swing_same.append(e_same)
-        swing_err.append(e)
+        swing_err.append(row["swing_nrmsd"])
+        swing_same.append(row["swing_nrmsd_same_position"])
         traces[f"swing{k}_object"], traces[f"swing{k}_joints"] = res.object_position, res.joints
-        traces[f"swing{k}_closest_teach"] = raw[j] if j >= 0 else np.zeros((0,))
-        held = bool(res.grasped[SWING_ROWS[0]:].all()) if len(res.grasped) > SWING_ROWS[0] else False
-        z = res.object_position[:, 2]
-        rows.append({"kind": "swing", "trial": k, "goal": None, "object_x": xy[0], "object_y": xy[1],
-                     "nearest_teach_goal": None,
-                     "nearest_teach_start_m": float(np.min(np.linalg.norm(starts - xy, axis=1))),
-                     "final_x": res.object_position[-1, 0], "final_y": res.object_position[-1, 1],
-                     "final_z": res.object_position[-1, 2], "swing_nrmsd": e, "closest_teach": j,
-                     "swing_nrmsd_same_position": e_same,
-                     "held_through_swing": held,
-                     "object_z_pp_swing": float(z[SWING_ROWS[0]:].max() - z[SWING_ROWS[0]:].min()) if len(z) > SWING_ROWS[0] else None,
-                     "grasp_events": str(res.grasp_events), "stopped_at": res.stopped_at,
-                     "plan_mean_s": timings[-1]["plan_mean_s"], "physics_mean_s": timings[-1]["physics_mean_s"],
-                     "wall_s": time.time() - t0})
+        traces[f"swing{k}_closest_teach"] = closest
+        rows.append(row)
         if verbose:
-            print(f"swing {k}: obj ({xy[0]:.3f},{xy[1]:+.3f}) NRMSD {e:.5f} (closest teach {j}; "
-                  f"vs the teacher at this position {e_same:.5f}) held {held} "
-                  f"events {res.grasp_events}", flush=True)
+            print(f"swing {k}: obj ({xy[0]:.3f},{xy[1]:+.3f}) NRMSD {row['swing_nrmsd']:.5f} (closest teach "
+                  f"{row['closest_teach']}; vs the teacher at this position {row['swing_nrmsd_same_position']:.5f}) "
+                  f"held {row['held_through_swing']} events {res.grasp_events}", flush=True)
+    summary = _summary(st, rows, timings, (place_err, swing_err, swing_same),
+                       dict(network=net_path, network_epoch=int(net.epoch), quick=quick, seed=seed,
+                            iterations=iterations, steps=steps, hold_gain=hold_gain, head_weight=head_weight))
+    summary.update(gif=gif_path, wall_s=time.time() - t_start)
+    hl.write_results(out_dir, "exp2a", rows, summary)
+    np.savez_compressed(os.path.join(out_dir, "exp2a_traces.npz"), **traces)
+    try:
+        _plot(rows, traces, os.path.join(out_dir, "exp2a.png"), st.c)
+    except Exception as e:  # a figure is a convenience; the numbers are in the JSON
+        print(f"(no figure: {e})")
+    if verbose:
+        print(f"2A: place NRMSD {summary['place_nrmsd']} (paper 0.10053), swing NRMSD {summary['swing_nrmsd']} "
+              f"(paper 0.01514; teacher's floor {summary['swing_nrmsd_teacher_floor']}, vs the teacher at the same "
+              f"positions {summary['swing_nrmsd_same_position']})")
+    return summary
+
+
+def _place_trial(st: _Setup, k: int, g: float, xy, pseed: int, want_frames: bool):
+    """One grasp-place trial toward goal ``g`` with the object at ``xy``: (CSV row, loop
+    result, frames or None)."""
+    c = st.c
+    w = hw.Humanoid(xy, g)
+    frames = [] if want_frames else None
+    t0 = time.time()
+    res = hl.run_closed_loop(st.planner(pseed), w, g, st.lo, st.hi, steps=st.steps,
+                             target_offset=st.off, hold_offset=st.hold, frames=frames)
+    p = res.object_position[-1]
+    gx, gy = c["goal_x"], g * c["goal_y_max"]
+    err = float(np.hypot(p[0] - gx, p[1] - gy))
+    timing = res.timing()
+    on_platform = bool(c["platform_x"][0] <= p[0] <= c["platform_x"][1] and abs(p[1]) <= c["platform_half_y"]
+                       and p[2] > c["platform_height"])
+    row = {"kind": "place", "trial": k, "goal": g, "object_x": xy[0], "object_y": xy[1],
+           "nearest_teach_goal": float(np.nanmin(np.abs(st.goals_t - g))),
+           "nearest_teach_start_m": float(np.min(np.linalg.norm(st.starts - xy, axis=1))),
+           "final_x": p[0], "final_y": p[1], "final_z": p[2], "goal_px": gx, "goal_py": gy,
+           "error_m": err, "error_y_m": float(abs(p[1] - gy)), "on_platform": on_platform,
+           "teacher_error_m": float(hw.teach(xy, g)["place_error"]),
+           "grasp_events": str(res.grasp_events), "stopped_at": res.stopped_at,
+           "distal_step": res.distal_step[-1] if res.distal_step else None,
+           "plan_mean_s": timing["plan_mean_s"], "physics_mean_s": timing["physics_mean_s"],
+           "wall_s": time.time() - t0}
+    return row, res, frames
+
+
+def _swing_trial(st: _Setup, k: int, xy, pseed: int):
+    """One grasp-swing trial with the object at ``xy``: (CSV row, loop result, the closest
+    teaching trajectory)."""
+    w = hw.Humanoid(xy, "swing")
+    t0 = time.time()
+    res = hl.run_closed_loop(st.planner(pseed), w, "swing", st.lo, st.hi,
+                             steps=st.steps, target_offset=st.off, hold_offset=st.hold, settle_steps=0)
+    timing = res.timing()
+    teacher = hw.teach(xy, "swing")["raw"]
+    if len(res.joints) >= SWING_ROWS[1]:
+        e, j = swing_nrmsd(res.joints, st.raw[st.swing_idx], st.dmin, st.dmax)
+        j = int(st.swing_idx[j])
+        e_same, _ = swing_nrmsd(res.joints, teacher[None], st.dmin, st.dmax)
+    else:
+        e, j, e_same = float("nan"), -1, float("nan")
+    held = bool(res.grasped[SWING_ROWS[0]:].all()) if len(res.grasped) > SWING_ROWS[0] else False
+    z = res.object_position[:, 2]
+    row = {"kind": "swing", "trial": k, "goal": None, "object_x": xy[0], "object_y": xy[1],
+           "nearest_teach_goal": None,
+           "nearest_teach_start_m": float(np.min(np.linalg.norm(st.starts - xy, axis=1))),
+           "final_x": res.object_position[-1, 0], "final_y": res.object_position[-1, 1],
+           "final_z": res.object_position[-1, 2], "swing_nrmsd": e, "closest_teach": j,
+           "swing_nrmsd_same_position": e_same,
+           "held_through_swing": held,
+           "object_z_pp_swing": float(z[SWING_ROWS[0]:].max() - z[SWING_ROWS[0]:].min()) if len(z) > SWING_ROWS[0] else None,
+           "grasp_events": str(res.grasp_events), "stopped_at": res.stopped_at,
+           "plan_mean_s": timing["plan_mean_s"], "physics_mean_s": timing["physics_mean_s"],
+           "wall_s": time.time() - t0}
+    return row, res, st.raw[j] if j >= 0 else np.zeros((0,))
+
+
+def _summary(st: _Setup, rows, timings, errors, run_config: dict) -> dict:
+    """exp2a.json's summary: the place and swing NRMSDs, their context and the step timings."""
+    place_err, swing_err, swing_same = errors
+    goal_range_m = (np.nanmax(st.goals_t) - np.nanmin(st.goals_t)) * st.c["goal_y_max"]
     plan = np.array([t["plan_mean_s"] for t in timings]) if timings else np.array([np.nan])
     phys = np.array([t["physics_mean_s"] for t in timings]) if timings else np.array([np.nan])
-    summary = {
-        "network": net_path, "network_epoch": int(net.epoch), "quick": quick, "seed": seed, "iterations": iterations,
-        "scaling": {"lo": lo.tolist(), "hi": hi.tolist()},
-        "window": 100, "lr": 0.1, "steps": steps, "hold_gain": hold_gain, "head_weight": head_weight, "squeeze_offset": off.tolist() if off is not None else None,
+    rc = run_config
+    return {
+        "network": rc["network"], "network_epoch": rc["network_epoch"], "quick": rc["quick"], "seed": rc["seed"],
+        "iterations": rc["iterations"],
+        "scaling": {"lo": st.lo.tolist(), "hi": st.hi.tolist()},
+        "window": 100, "lr": 0.1, "steps": rc["steps"], "hold_gain": rc["hold_gain"], "head_weight": rc["head_weight"],
+        "squeeze_offset": st.off.tolist() if st.off is not None else None,
         "place_nrmsd": float(np.sqrt(np.mean(np.square(place_err))) / goal_range_m) if place_err else None,
         "place_rms_error_m": float(np.sqrt(np.mean(np.square(place_err)))) if place_err else None,
         "goal_range_m": float(goal_range_m),
@@ -222,25 +293,13 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
         # metric (each teaching swing against the closest *other* one: what a perfect copy of
         # the teacher scores at an untrained position).
         "swing_nrmsd_same_position": float(np.mean(swing_same)) if swing_same else None,
-        "swing_nrmsd_teacher_floor": swing_floor(raw[swing_idx], dmin, dmax),
+        "swing_nrmsd_teacher_floor": swing_floor(st.raw[st.swing_idx], st.dmin, st.dmax),
         "timing": {"plan_mean_s": float(plan.mean()), "physics_mean_s": float(phys.mean()),
                    "plan_max_s": float(max(t["plan_max_s"] for t in timings)) if timings else None,
                    "physics_max_s": float(max(t["physics_max_s"] for t in timings)) if timings else None,
                    "period_s": hw.CONTROL_PERIOD},
         "paper": {"place_nrmsd": 0.10053, "swing_nrmsd": 0.01514},
-        "gif": gif_path, "wall_s": time.time() - t_start,
     }
-    hl.write_results(out_dir, "exp2a", rows, summary)
-    np.savez_compressed(os.path.join(out_dir, "exp2a_traces.npz"), **traces)
-    try:
-        _plot(rows, traces, os.path.join(out_dir, "exp2a.png"), c)
-    except Exception as e:  # a figure is a convenience; the numbers are in the JSON
-        print(f"(no figure: {e})")
-    if verbose:
-        print(f"2A: place NRMSD {summary['place_nrmsd']} (paper 0.10053), swing NRMSD {summary['swing_nrmsd']} "
-              f"(paper 0.01514; teacher's floor {summary['swing_nrmsd_teacher_floor']}, vs the teacher at the same "
-              f"positions {summary['swing_nrmsd_same_position']})")
-    return summary
 
 
 def realtime_run(network=None, out_dir: str = "results/exp2a", goal=0.3, object_xy=(0.3, 0.0),
