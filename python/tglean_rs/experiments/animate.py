@@ -54,9 +54,7 @@ def fast_frames(positions: np.ndarray, results: Sequence, goal: Optional[Sequenc
     confidence over time. One figure is drawn once and its artists updated per frame (about 20x
     faster than :func:`episode_frames`)."""
     Image = require("PIL.Image")
-    from matplotlib.patches import Rectangle
-
-    from tglean_rs.experiments.figures import CAT_COLOURS, CAT_NAMES, _plt, _workspace, window_positions
+    from tglean_rs.experiments.figures import _plt
 
     plt = _plt()
     n = len(results)
@@ -64,76 +62,99 @@ def fast_frames(positions: np.ndarray, results: Sequence, goal: Optional[Sequenc
     if idx[-1] != n - 1:
         idx.append(n - 1)
     fig = plt.figure(figsize=(7.2, 3.6), dpi=80)
-    ax = fig.add_axes([0.03, 0.08, 0.44, 0.84])
-    _workspace(ax, title)
-    plan_line, = ax.plot([], [], "-", lw=1, zorder=2)
-    plan_dots, = ax.plot([], [], ".", ms=3, zorder=2)
-    hist_line, = ax.plot([], [], "-", color="0.3", lw=1.6, zorder=3)
-    agent, = ax.plot([], [], "^", color="k", ms=8, zorder=5)
-    distal, = ax.plot([], [], "o", mfc="none", mec="purple", ms=10, zorder=4)
-    if goal is not None and float(goal[1]) == 1.0:
-        ax.plot(goal[0], 0.9, "*", color="orange", ms=11, mec="k", zorder=4)
-    txt = ax.text(0.02, 0.98, "", ha="left", va="top", transform=ax.transAxes, fontsize=8)
-    gtxt = ax.text(0.02, 0.02, "", ha="left", va="bottom", transform=ax.transAxes, fontsize=7)
-    t = np.arange(1, n + 1)
-    axf = fig.add_axes([0.58, 0.57, 0.39, 0.36])
-    ev = np.array([r.evidence_fe for r in results])
-    ex = np.array([r.expected_fe for r in results])
-    axf.plot(t, ev, color="#3f007d", lw=0.5, alpha=0.25)
-    axf.plot(t, ex, color="#74c476", lw=0.5, alpha=0.25)
-    evl, = axf.plot([], [], color="#3f007d", lw=1.2, label="evidence FE")
-    exl, = axf.plot([], [], color="#74c476", lw=1.2, label="expected FE")
-    axf.set_xlim(1, max(n, 2))
-    axf.set_ylim(0, np.nanmax(np.concatenate([ev, ex])) * 1.05 + 1e-9)
-    axf.legend(fontsize=6, frameon=False)
-    axf.set_title("free energy", fontsize=8)
-    axf.tick_params(labelsize=6)
-    axc = fig.add_axes([0.58, 0.1, 0.39, 0.33])
-    probs = np.array([np.asarray(r.category_probs) if r.category_probs is not None else np.full(3, np.nan)
-                      for r in results])
-    cl = []
-    for i, name in enumerate(CAT_NAMES):
-        axc.plot(t, probs[:, i], color=CAT_COLOURS[name], lw=0.5, alpha=0.25)
-        cl.append(axc.plot([], [], color=CAT_COLOURS[name], lw=1.2, label=name)[0])
-    axc.set_xlim(1, max(n, 2))
-    axc.set_ylim(0, 1.05)
-    axc.legend(fontsize=6, frameon=False, ncol=3)
-    axc.set_title("expected goal: category confidence", fontsize=8)
-    axc.tick_params(labelsize=6)
-    vf = axf.axvline(1, color="k", lw=0.8)
-    vc = axc.axvline(1, color="k", lw=0.8)
-    pos = np.asarray(positions)
+    view = _FastView(fig, results, goal, title, observed_only)
     frames = []
     for s in idx:
-        r = results[s]
-        wp = window_positions(r)
-        c = CAT_COLOURS.get(r.category, "k")
-        plan_line.set_data(wp[r.past - 1:, 0], wp[r.past - 1:, 1])
-        plan_dots.set_data(wp[r.past:, 0], wp[r.past:, 1])
-        plan_line.set_color(c)
-        plan_dots.set_color(c)
-        h = pos[: s + 1]
-        hist_line.set_data(h[:, 0], h[:, 1])
-        agent.set_data([h[-1, 0]], [h[-1, 1]])
-        ds = None if r.distal_step is None else int(round(r.distal_step)) - 1 - int(r.window_start)
-        if ds is not None and 0 <= ds < len(wp):
-            distal.set_data([wp[ds, 0]], [wp[ds, 1]])
-        else:
-            distal.set_data([], [])
-        txt.set_text(f"t={r.current}" + ("" if r.distal_step is None else f"  distal {r.distal_step:.1f}"))
-        gtxt.set_text(f"{'inferred' if observed_only else 'expected'} goal: {r.category} "
-                      f"({r.category_confidence:.2f}), x={r.goal_x:.3f}")
-        evl.set_data(t[: s + 1], ev[: s + 1])
-        exl.set_data(t[: s + 1], ex[: s + 1])
-        for i, line in enumerate(cl):
-            line.set_data(t[: s + 1], probs[: s + 1, i])
-        vf.set_xdata([s + 1, s + 1])
-        vc.set_xdata([s + 1, s + 1])
+        view.show(np.asarray(positions), s)
         fig.canvas.draw()
         buf = np.asarray(fig.canvas.buffer_rgba())
         frames.append(Image.fromarray(buf[..., :3].copy()))
     plt.close(fig)
     return frames
+
+
+class _FastView:
+    """The artists of :func:`fast_frames`' figure, drawn once; :meth:`show` sets them to a call."""
+
+    def __init__(self, fig, results: Sequence, goal, title: str, observed_only: bool):
+        from tglean_rs.experiments.figures import _workspace
+
+        self.results, self.observed_only = results, observed_only
+        ax = fig.add_axes([0.03, 0.08, 0.44, 0.84])
+        _workspace(ax, title)
+        self.plan_line, = ax.plot([], [], "-", lw=1, zorder=2)
+        self.plan_dots, = ax.plot([], [], ".", ms=3, zorder=2)
+        self.hist_line, = ax.plot([], [], "-", color="0.3", lw=1.6, zorder=3)
+        self.agent, = ax.plot([], [], "^", color="k", ms=8, zorder=5)
+        self.distal, = ax.plot([], [], "o", mfc="none", mec="purple", ms=10, zorder=4)
+        if goal is not None and float(goal[1]) == 1.0:
+            ax.plot(goal[0], 0.9, "*", color="orange", ms=11, mec="k", zorder=4)
+        self.txt = ax.text(0.02, 0.98, "", ha="left", va="top", transform=ax.transAxes, fontsize=8)
+        self.gtxt = ax.text(0.02, 0.02, "", ha="left", va="bottom", transform=ax.transAxes, fontsize=7)
+        self.t = np.arange(1, len(results) + 1)
+        self._energies(fig.add_axes([0.58, 0.57, 0.39, 0.36]))
+        self._categories(fig.add_axes([0.58, 0.1, 0.39, 0.33]))
+
+    def _energies(self, axf) -> None:
+        n, t, results = len(self.results), self.t, self.results
+        self.ev = np.array([r.evidence_fe for r in results])
+        self.ex = np.array([r.expected_fe for r in results])
+        axf.plot(t, self.ev, color="#3f007d", lw=0.5, alpha=0.25)
+        axf.plot(t, self.ex, color="#74c476", lw=0.5, alpha=0.25)
+        self.evl, = axf.plot([], [], color="#3f007d", lw=1.2, label="evidence FE")
+        self.exl, = axf.plot([], [], color="#74c476", lw=1.2, label="expected FE")
+        axf.set_xlim(1, max(n, 2))
+        axf.set_ylim(0, np.nanmax(np.concatenate([self.ev, self.ex])) * 1.05 + 1e-9)
+        axf.legend(fontsize=6, frameon=False)
+        axf.set_title("free energy", fontsize=8)
+        axf.tick_params(labelsize=6)
+        self.axf = axf
+
+    def _categories(self, axc) -> None:
+        from tglean_rs.experiments.figures import CAT_COLOURS, CAT_NAMES
+
+        n, t = len(self.results), self.t
+        self.probs = np.array([np.asarray(r.category_probs) if r.category_probs is not None else np.full(3, np.nan)
+                               for r in self.results])
+        self.cl = []
+        for i, name in enumerate(CAT_NAMES):
+            axc.plot(t, self.probs[:, i], color=CAT_COLOURS[name], lw=0.5, alpha=0.25)
+            self.cl.append(axc.plot([], [], color=CAT_COLOURS[name], lw=1.2, label=name)[0])
+        axc.set_xlim(1, max(n, 2))
+        axc.set_ylim(0, 1.05)
+        axc.legend(fontsize=6, frameon=False, ncol=3)
+        axc.set_title("expected goal: category confidence", fontsize=8)
+        axc.tick_params(labelsize=6)
+        self.vf = self.axf.axvline(1, color="k", lw=0.8)
+        self.vc = axc.axvline(1, color="k", lw=0.8)
+
+    def show(self, pos: np.ndarray, s: int) -> None:
+        from tglean_rs.experiments.figures import CAT_COLOURS, window_positions
+
+        r, t = self.results[s], self.t
+        wp = window_positions(r)
+        c = CAT_COLOURS.get(r.category, "k")
+        self.plan_line.set_data(wp[r.past - 1:, 0], wp[r.past - 1:, 1])
+        self.plan_dots.set_data(wp[r.past:, 0], wp[r.past:, 1])
+        self.plan_line.set_color(c)
+        self.plan_dots.set_color(c)
+        h = pos[: s + 1]
+        self.hist_line.set_data(h[:, 0], h[:, 1])
+        self.agent.set_data([h[-1, 0]], [h[-1, 1]])
+        ds = None if r.distal_step is None else int(round(r.distal_step)) - 1 - int(r.window_start)
+        if ds is not None and 0 <= ds < len(wp):
+            self.distal.set_data([wp[ds, 0]], [wp[ds, 1]])
+        else:
+            self.distal.set_data([], [])
+        self.txt.set_text(f"t={r.current}" + ("" if r.distal_step is None else f"  distal {r.distal_step:.1f}"))
+        self.gtxt.set_text(f"{'inferred' if self.observed_only else 'expected'} goal: {r.category} "
+                           f"({r.category_confidence:.2f}), x={r.goal_x:.3f}")
+        self.evl.set_data(t[: s + 1], self.ev[: s + 1])
+        self.exl.set_data(t[: s + 1], self.ex[: s + 1])
+        for i, line in enumerate(self.cl):
+            line.set_data(t[: s + 1], self.probs[: s + 1, i])
+        self.vf.set_xdata([s + 1, s + 1])
+        self.vc.set_xdata([s + 1, s + 1])
 
 
 def write_gif(frames: List, path: Path, fps: float = 8.0, mp4: bool = True) -> List[Path]:

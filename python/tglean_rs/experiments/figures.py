@@ -86,13 +86,23 @@ def episode_frame(positions: np.ndarray, results: Sequence, step: int, goal: Opt
     ``observed_only`` (goal inference) labels the plan as the anticipated trajectory."""
     plt = _plt()
     r = results[step]
-    W = np.asarray(r.plan).shape[0]
-    t0 = int(r.window_start)
-    past = int(r.past)
     fig = plt.figure(figsize=(12, 4.4), dpi=90)
     gs = fig.add_gridspec(2, 3, width_ratios=[1.25, 1, 1], height_ratios=[1, 1], hspace=0.45, wspace=0.25,
                           left=0.04, right=0.98, top=0.93, bottom=0.1)
-    ax = fig.add_subplot(gs[:, 0])
+    _frame_workspace(fig.add_subplot(gs[:, 0]), r, positions, step, goal, title, observed_only)
+    _frame_signals(fig, gs, r, positions, results, step, goal, observed_only)
+    _frame_energies(fig, gs, r, results, step)
+    if path is None:
+        return fig
+    fig.savefig(path)
+    plt.close(fig)
+    return None
+
+
+def _frame_workspace(ax, r, positions, step: int, goal, title: str, observed_only: bool) -> None:
+    """Fig. 10's workspace: the plan (or anticipated path), the history, the agent, the goal,
+    the distal step and the expected-goal bars."""
+    W, t0, past = np.asarray(r.plan).shape[0], int(r.window_start), int(r.past)
     _workspace(ax, title or f"step {r.current}")
     wp = window_positions(r)
     cat = r.category
@@ -116,7 +126,11 @@ def episode_frame(positions: np.ndarray, results: Sequence, step: int, goal: Opt
     inset = ax.inset_axes([0.02, 0.03, 0.45, 0.14])
     _goal_bars(inset, r.goal_x, None if r.category_probs is None else np.asarray(r.category_probs))
 
-    # plan and observations over time
+
+def _frame_signals(fig, gs, r, positions, results, step: int, goal, observed_only: bool) -> None:
+    """Fig. 10's middle column: the plan's window over time, and the observations with the goal
+    (or the inferred goal) over time."""
+    W, t0 = np.asarray(r.plan).shape[0], int(r.window_start)
     ts = np.arange(t0 + 1, t0 + W + 1)
     axp = fig.add_subplot(gs[0, 1])
     plan = np.asarray(r.plan)
@@ -148,7 +162,10 @@ def episode_frame(positions: np.ndarray, results: Sequence, step: int, goal: Opt
     axo.legend(fontsize=6, ncol=2, loc="lower right", frameon=False)
     axo.set_xlabel("time step", fontsize=8)
 
-    # free energies and Z information
+
+def _frame_energies(fig, gs, r, results, step: int) -> None:
+    """Fig. 10's right column: evidence and expected free energy, and the Z information per
+    layer (mean KL[q || N(0, 1)] over the observed rows), over the calls."""
     n = len(results)
     allt = np.arange(1, n + 1)
     axf = fig.add_subplot(gs[0, 2])
@@ -172,11 +189,6 @@ def episode_frame(positions: np.ndarray, results: Sequence, step: int, goal: Opt
     axz.legend(fontsize=6, frameon=False)
     axz.set_title("Z information (mean KL[q||N(0,1)] over observed rows)", fontsize=8)
     axz.set_xlabel("time step", fontsize=8)
-    if path is None:
-        return fig
-    fig.savefig(path)
-    plt.close(fig)
-    return None
 
 
 def _observations(positions: np.ndarray, step: int) -> np.ndarray:

@@ -160,50 +160,33 @@ def run_closed_loop(
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
     planner.reset()
     obs = world.observe()
-    J, H, O, G = [obs["joints"]], [obs["head"]], [obs["object_position"]], [obs["grasped"]]
-    T, tp, ts, ds, eg, fe, efe, xfe, plans = [], [], [], [], [], [], [], [], []
-    stopped_at, overruns, clipped = None, 0, 0
-    if frames is not None:
-        frames.append((world.link_poses().copy(), obs))
+    tr = _Trace(frames)
+    tr.observe(world, obs)
     t_next = time.perf_counter()
     for k in range(steps):
         row = sensory_row(obs, lo, hi)
-        clipped += int(np.any(np.abs(sensory_row(obs, lo, hi, clip=False)) > SOFTMAX_LIMIT))
+        tr.clipped += int(np.any(np.abs(sensory_row(obs, lo, hi, clip=False)) > SOFTMAX_LIMIT))
         t0 = time.perf_counter()
         r = planner.step(row, g) if time_budget is None else planner.step(row, g, time_budget=time_budget)
         t1 = time.perf_counter()
-        ds.append(r.distal_step)
-        egw = np.asarray(r.expected_goal)
-        eg.append(egw[max(0, r.past - 1)])
-        fe.append(r.free_energy)
-        efe.append(r.evidence_fe)
-        xfe.append(r.expected_fe)
-        if keep_plans:
-            plans.append(np.asarray(r.plan))
-        if r.stop and stopped_at is None:
-            stopped_at = k
+        tr.call(r, keep_plans)
+        if r.stop and tr.stopped_at is None:
+            tr.stopped_at = k
         if callback is not None and callback(k, r, obs) is False:
             break
         if r.next_sensory is None or (stop_on_distal and r.stop):
-            tp.append(t1 - t0)
-            ts.append(0.0)
+            tr.tp.append(t1 - t0)
+            tr.ts.append(0.0)
             break
-        tgt = unscale_joints(np.asarray(r.next_sensory), lo, hi)
-        if target_offset is not None:
-            tgt = tgt + (target_offset(tgt) if callable(target_offset) else np.asarray(target_offset))
-        if hold_offset is not None and obs["grasped"]:
-            tgt = tgt + np.asarray(hold_offset)
+        tgt = _motor_target(r, obs, (lo, hi), target_offset, hold_offset)
         t2 = time.perf_counter()
         obs = world.step(tgt)
         t3 = time.perf_counter()
-        tp.append(t1 - t0)
-        ts.append(t3 - t2)
-        if (t1 - t0) + (t3 - t2) > world.control_period:
-            overruns += 1
-        T.append(tgt)
-        J.append(obs["joints"]); H.append(obs["head"]); O.append(obs["object_position"]); G.append(obs["grasped"])
-        if frames is not None:
-            frames.append((world.link_poses().copy(), obs))
+        tr.tp.append(t1 - t0)
+        tr.ts.append(t3 - t2)
+        tr.overruns += int((t1 - t0) + (t3 - t2) > world.control_period)
+        tr.T.append(tgt)
+        tr.observe(world, obs)
         if realtime:
             t_next += world.control_period
             rest = t_next - time.perf_counter()
@@ -211,20 +194,60 @@ def run_closed_loop(
                 time.sleep(rest)
             else:
                 t_next = time.perf_counter()
-    last = T[-1] if T else np.asarray(obs["joints"])
+    last = tr.T[-1] if tr.T else np.asarray(obs["joints"])
     for _ in range(settle_steps):
-        obs = world.step(last)
-        J.append(obs["joints"]); H.append(obs["head"]); O.append(obs["object_position"]); G.append(obs["grasped"])
-        if frames is not None:
-            frames.append((world.link_poses().copy(), obs))
-    return LoopResult(
-        joints=np.array(J), head=np.array(H), targets=np.array(T), object_position=np.array(O),
-        grasped=np.array(G, bool), plan_seconds=np.array(tp), physics_seconds=np.array(ts),
-        distal_step=ds, expected_goal=np.array(eg), free_energy=np.array(fe),
-        evidence_fe=np.array(efe), expected_fe=np.array(xfe),
-        plans=np.stack(plans) if keep_plans and plans else None, stopped_at=stopped_at,
-        overruns=overruns, clipped_steps=clipped, period=world.control_period, grasp_events=list(world.grasp_events()),
-    )
+        tr.observe(world, world.step(last))
+    return tr.result(world, keep_plans)
+
+
+def _motor_target(r, obs: dict, scaling, target_offset, hold_offset) -> np.ndarray:
+    """The next joint targets: the plan's next row unscaled, plus the squeeze offset (an array or
+    a function of the targets), plus ``hold_offset`` while the object is grasped."""
+    tgt = unscale_joints(np.asarray(r.next_sensory), *scaling)
+    if target_offset is not None:
+        tgt = tgt + (target_offset(tgt) if callable(target_offset) else np.asarray(target_offset))
+    if hold_offset is not None and obs["grasped"]:
+        tgt = tgt + np.asarray(hold_offset)
+    return tgt
+
+
+class _Trace:
+    """What :func:`run_closed_loop` records: every observation (and with ``frames`` the link
+    poses), every call's readings, the targets sent and the step times."""
+
+    def __init__(self, frames: Optional[list]):
+        self.frames = frames
+        self.J, self.H, self.O, self.G, self.T = [], [], [], [], []
+        self.tp, self.ts, self.ds, self.eg, self.fe, self.efe, self.xfe, self.plans = [], [], [], [], [], [], [], []
+        self.stopped_at, self.overruns, self.clipped = None, 0, 0
+
+    def observe(self, world, obs: dict) -> None:
+        self.J.append(obs["joints"])
+        self.H.append(obs["head"])
+        self.O.append(obs["object_position"])
+        self.G.append(obs["grasped"])
+        if self.frames is not None:
+            self.frames.append((world.link_poses().copy(), obs))
+
+    def call(self, r, keep_plans: bool) -> None:
+        self.ds.append(r.distal_step)
+        self.eg.append(np.asarray(r.expected_goal)[max(0, r.past - 1)])
+        self.fe.append(r.free_energy)
+        self.efe.append(r.evidence_fe)
+        self.xfe.append(r.expected_fe)
+        if keep_plans:
+            self.plans.append(np.asarray(r.plan))
+
+    def result(self, world, keep_plans: bool) -> "LoopResult":
+        return LoopResult(
+            joints=np.array(self.J), head=np.array(self.H), targets=np.array(self.T),
+            object_position=np.array(self.O), grasped=np.array(self.G, bool), plan_seconds=np.array(self.tp),
+            physics_seconds=np.array(self.ts), distal_step=self.ds, expected_goal=np.array(self.eg),
+            free_energy=np.array(self.fe), evidence_fe=np.array(self.efe), expected_fe=np.array(self.xfe),
+            plans=np.stack(self.plans) if keep_plans and self.plans else None, stopped_at=self.stopped_at,
+            overruns=self.overruns, clipped_steps=self.clipped, period=world.control_period,
+            grasp_events=list(world.grasp_events()),
+        )
 
 
 def calibrate_iterations(network, world_factory: Callable[[], "hw.Humanoid"], lo, hi,
