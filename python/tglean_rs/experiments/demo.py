@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Any, Dict, Optional
+from typing import Any, Dict, List, Optional
 
 import numpy as np
 
@@ -40,6 +40,23 @@ def run(out: Path = Path("tglean_demo"), seed: Optional[int] = None, iterations:
     watched = obs_set[seed % len(obs_set)]
     log(f"tglean demo (seed {seed}, {iterations} planning iterations per step): reach to x={gx:.4f}, "
         f"a cw and a ccw cycle, and goal inference on a reach to x={watched[0, 2]:.4f}")
+    done = _episodes(net, gx, watched, seed, iterations, cycle_steps)
+    res.time("episodes_seconds", time.perf_counter() - t_start)
+    for k, (r, dt) in done.items():
+        res.time(f"{k}_seconds", dt)
+    res.summary = _score(done, gx, watched, data)
+    t1 = time.perf_counter()
+    gifs = _figures(done, gx, watched, res, out, animate_every)
+    res.time("figures_seconds", time.perf_counter() - t1)
+    res.summary["total_seconds"] = time.perf_counter() - t_start
+    res.write()
+    _report(res.summary, gifs, out, log)
+    return res.summary
+
+
+def _episodes(net, gx: float, watched: np.ndarray, seed: int, iterations: int, cycle_steps: int) -> Dict[str, tuple]:
+    """The reach, the two cycles and the inference on ``watched``: kind -> (episode or results,
+    seconds)."""
 
     def job(kind: str):
         ts = time.perf_counter()
@@ -53,33 +70,39 @@ def run(out: Path = Path("tglean_demo"), seed: Optional[int] = None, iterations:
         return kind, r, time.perf_counter() - ts
 
     # the two longest first so both workers stay busy
-    done = dict((k, (r, dt)) for k, r, dt in common.parallel(job, [("cw",), ("ccw",), ("reach",), ("infer",)]))
-    res.time("episodes_seconds", time.perf_counter() - t_start)
+    return dict((k, (r, dt)) for k, r, dt in common.parallel(job, [("cw",), ("ccw",), ("reach",), ("infer",)]))
+
+
+def _score(done: Dict[str, tuple], gx: float, watched: np.ndarray, data: np.ndarray) -> Dict[str, Any]:
+    """The reach's error and NRMSD, each cycle's NRMSD and the inference's last reading."""
     reach_ep = done["reach"][0]
     ranges = common.dataset_ranges(data)
     err = float(common.reach_errors(reach_ep.final_position[None], [gx])[0])
-    nr_reach = err / common.GOAL_RANGE
-    nr_cw = common.cycle_nrmsd(done["cw"][0].positions, data[A_CW_ROW], ranges)
-    nr_ccw = common.cycle_nrmsd(done["ccw"][0].positions, data[A_CCW_ROW], ranges)
     inf = done["infer"][0]
-    res.summary = {
+    return {
         "goal_x": gx, "final_position": reach_ep.final_position, "reach_error": err, "reach_steps": len(reach_ep.results),
-        "reach_stopped": reach_ep.stopped, "nrmsd_reach": nr_reach, "nrmsd_cw": nr_cw, "nrmsd_ccw": nr_ccw,
+        "reach_stopped": reach_ep.stopped, "nrmsd_reach": err / common.GOAL_RANGE,
+        "nrmsd_cw": common.cycle_nrmsd(done["cw"][0].positions, data[A_CW_ROW], ranges),
+        "nrmsd_ccw": common.cycle_nrmsd(done["ccw"][0].positions, data[A_CCW_ROW], ranges),
         "inferred_category": inf[-1].category, "inferred_goal_x": inf[-1].goal_x, "true_goal_x": float(watched[0, 2]),
+        "inferred_confidence": inf[-1].category_confidence,
     }
-    for k, (r, dt) in done.items():
-        res.time(f"{k}_seconds", dt)
 
+
+def _figures(done: Dict[str, tuple], gx: float, watched: np.ndarray, res: Results, out: Path,
+             animate_every: int) -> List[Path]:
+    """Fig. 10 per episode and for the inference, the inference timeline, and one GIF (and MP4)
+    of all four; returns the animation files."""
     from tglean_rs.experiments import animate as anim
     from tglean_rs.experiments import figures
 
-    t1 = time.perf_counter()
     frames = []
     for kind, goal in (("reach", (gx, 1.0)), ("cw", (0.0, CW)), ("ccw", (0.0, CCW))):
         ep = done[kind][0]
         figures.episode_frame(ep.positions, ep.results, len(ep.results) - 1, goal, title=f"demo {kind}",
                               path=str(res.file(out / f"demo_{kind}.png")))
         frames += anim.fast_frames(ep.positions, ep.results, goal, title=f"demo {kind}", every=animate_every)
+    inf = done["infer"][0]
     wpos = mobile2d.from_polar(watched[:, :2])
     figures.episode_frame(wpos, inf, len(inf) - 1, None, title="demo goal inference", observed_only=True,
                           path=str(res.file(out / "demo_inference.png")))
@@ -89,14 +112,16 @@ def run(out: Path = Path("tglean_demo"), seed: Optional[int] = None, iterations:
     gifs = anim.write_gif(frames, out / "demo.gif")
     for f in gifs:
         res.file(f)
-    res.time("figures_seconds", time.perf_counter() - t1)
-    res.write()
-    total = time.perf_counter() - t_start
-    log(f"reach  to ({gx:.4f}, 0.9): final ({reach_ep.final_position[0]:.4f}, {reach_ep.final_position[1]:.4f}), "
-        f"error {err:.4f}, NRMSD {nr_reach:.5f} ({len(reach_ep.results)} steps, stopped={reach_ep.stopped})")
-    log(f"cycle  cw : NRMSD {nr_cw:.5f}   ccw: NRMSD {nr_ccw:.5f}   (paper, averaged: reach 0.033241, cycle 0.028158)")
-    log(f"infer  watched a reach to x={watched[0, 2]:.4f}: inferred {inf[-1].category} "
-        f"(confidence {inf[-1].category_confidence:.2f}), goal x {inf[-1].goal_x:.4f}")
-    log(f"wrote {out}/demo_*.png, {', '.join(str(g) for g in gifs)} and demo.json in {total:.1f} s")
-    res.summary["total_seconds"] = total
-    return res.summary
+    return gifs
+
+
+def _report(sm: Dict[str, Any], gifs: List[Path], out: Path, log) -> None:
+    fp = sm["final_position"]
+    log(f"reach  to ({sm['goal_x']:.4f}, 0.9): final ({fp[0]:.4f}, {fp[1]:.4f}), "
+        f"error {sm['reach_error']:.4f}, NRMSD {sm['nrmsd_reach']:.5f} ({sm['reach_steps']} steps, "
+        f"stopped={sm['reach_stopped']})")
+    log(f"cycle  cw : NRMSD {sm['nrmsd_cw']:.5f}   ccw: NRMSD {sm['nrmsd_ccw']:.5f}   (paper, averaged: reach 0.033241, "
+        f"cycle 0.028158)")
+    log(f"infer  watched a reach to x={sm['true_goal_x']:.4f}: inferred {sm['inferred_category']} "
+        f"(confidence {sm['inferred_confidence']:.2f}), goal x {sm['inferred_goal_x']:.4f}")
+    log(f"wrote {out}/demo_*.png, {', '.join(str(g) for g in gifs)} and demo.json in {sm['total_seconds']:.1f} s")

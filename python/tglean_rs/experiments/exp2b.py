@@ -89,8 +89,8 @@ def run(network=None, out_dir: str = "results/exp2b", n_each: int = 5, data_seed
         source: str = "teacher", iterations: int = 100, seed: int = 0, steps: int = 100,
         alpha_tol: float = 0.25, min_stable: int = 5, demos: Optional[dict] = None,
         scaling: Optional[dict] = None, verbose: bool = True, quick: bool = False) -> dict:
-    import tglean_rs
-
+    if source not in ("teacher", "still"):
+        raise ValueError("source must be 'teacher' or 'still'")
     t_start = time.time()
     net, net_path = hl.load_network(network)
     sc = scaling or hl.scaling_for(network) or hl.load_scaling()
@@ -98,48 +98,17 @@ def run(network=None, out_dir: str = "results/exp2b", n_each: int = 5, data_seed
     d = demos or hw.dataset(seed=data_seed, n_place=n_each, n_swing=n_each)
     rows, plan_t, traces = [], [], {}
     for i in range(len(d["goal"])):
-        g = d["goal"][i]
-        kind = "swing" if g is None else "place"
-        if source == "teacher":
-            head = np.asarray(d["raw"])[i, :, 14:16]
-        elif source == "still":
-            head = still_head_angles(np.asarray(d["object_path"])[i])
-        else:
-            raise ValueError("source must be 'teacher' or 'still'")
-        obs = -1.0 + 2.0 * (head - lo[14:16]) / (hi[14:16] - lo[14:16])
-        obs = obs[:steps]
-        gi = tglean_rs.GoalInferencer(net, window=100, iterations=iterations, lr=0.1, seed=seed + i,
-                                      observed_dims=[14, 15], goal_dims=hl.GOAL_DIMS, marker_dim=hl.MARKER_DIM)
-        t0 = time.perf_counter()
-        res = gi.run(obs)
-        el = time.perf_counter() - t0
-        plan_t.append(el / len(res))
-        eg = np.array([np.asarray(r.expected_goal)[max(0, r.past - 1)] for r in res])
-        is_place = eg[:, 1] > eg[:, 2]
-        if kind == "place":
-            correct = is_place & (np.abs(eg[:, 0] - g) <= alpha_tol)
-            cat_ok = is_place
-            ds = d["distal_step"][i]
-            end = int(min(len(res), ds if ds is not None and np.isfinite(ds) else len(res)))
-        else:
-            correct = cat_ok = ~is_place
-            end = len(res)
-        s = stable_from(correct, end)
-        s_cat = stable_from(cat_ok, end)
-        ok = s is not None and s <= end - min_stable
-        rows.append({"kind": kind, "trial": i, "goal": g, "object_x": d["object_start"][i][0],
-                     "object_y": d["object_start"][i][1], "source": source, "motion_end": end,
-                     "stable_from": s, "correct": bool(ok),
-                     "category_stable_from": s_cat,
-                     "category_correct": bool(s_cat is not None and s_cat <= end - min_stable),
-                     "final_g_alpha": float(eg[end - 1, 0]), "final_place": float(eg[end - 1, 1]),
-                     "final_swing": float(eg[end - 1, 2]),
-                     "fe_first": float(res[0].free_energy), "fe_last": float(res[end - 1].free_energy),
-                     "step_s": el / len(res)})
+        obs = _observed_head(d, i, source, (lo, hi))[:steps]
+        row, eg, res = _infer_demo(net, d, i, obs, dict(iterations=iterations, seed=seed + i, alpha_tol=alpha_tol,
+                                                        min_stable=min_stable))
+        row["source"] = source
+        rows.append(row)
+        plan_t.append(row["step_s"])
         if verbose:
-            print(f"{kind} {i}: goal {g} stable from {s} (category from {s_cat}) of end {end} -> "
-                  f"{'OK' if ok else 'no'}; final (a {eg[end - 1, 0]:+.2f}, place {eg[end - 1, 1]:.2f}, swing {eg[end - 1, 2]:.2f})",
-                  flush=True)
+            end = row["motion_end"]
+            print(f"{row['kind']} {i}: goal {row['goal']} stable from {row['stable_from']} (category from "
+                  f"{row['category_stable_from']}) of end {end} -> {'OK' if row['correct'] else 'no'}; final "
+                  f"(a {eg[end - 1, 0]:+.2f}, place {eg[end - 1, 1]:.2f}, swing {eg[end - 1, 2]:.2f})", flush=True)
         traces[f"expected_goal_{i}"] = eg
         traces[f"free_energy_{i}"] = np.array([r.free_energy for r in res])
         traces[f"observed_{i}"] = obs
@@ -162,6 +131,55 @@ def run(network=None, out_dir: str = "results/exp2b", n_each: int = 5, data_seed
     if verbose:
         print(f"2B ({source}): place {np_}/{n_each} (category {summary['place_category_correct']}), swing {ns}/{n_each}")
     return summary
+
+
+def _observed_head(d: dict, i: int, source: str, scaling) -> np.ndarray:
+    """Demonstration ``i``'s head angles, scaled into the softmax range: the teacher's recorded
+    ones, or those of a still robot whose head tracks the object's recorded path."""
+    lo, hi = scaling
+    if source == "teacher":
+        head = np.asarray(d["raw"])[i, :, 14:16]
+    else:
+        head = still_head_angles(np.asarray(d["object_path"])[i])
+    return -1.0 + 2.0 * (head - lo[14:16]) / (hi[14:16] - lo[14:16])
+
+
+def _infer_demo(net, d: dict, i: int, obs: np.ndarray, c: dict):
+    """Goal inference over demonstration ``i``'s observed head angles ``obs``: (CSV row, expected
+    goal per step, the step results). A place is read right when the category reads place and
+    g_alpha is within ``alpha_tol``, from a step at least ``min_stable`` before the motion ends
+    (the distal step) to that end; a swing when the category reads swing."""
+    import tglean_rs
+
+    g = d["goal"][i]
+    kind = "swing" if g is None else "place"
+    gi = tglean_rs.GoalInferencer(net, window=100, iterations=c["iterations"], lr=0.1, seed=c["seed"],
+                                  observed_dims=[14, 15], goal_dims=hl.GOAL_DIMS, marker_dim=hl.MARKER_DIM)
+    t0 = time.perf_counter()
+    res = gi.run(obs)
+    el = time.perf_counter() - t0
+    eg = np.array([np.asarray(r.expected_goal)[max(0, r.past - 1)] for r in res])
+    is_place = eg[:, 1] > eg[:, 2]
+    if kind == "place":
+        correct = is_place & (np.abs(eg[:, 0] - g) <= c["alpha_tol"])
+        cat_ok = is_place
+        ds = d["distal_step"][i]
+        end = int(min(len(res), ds if ds is not None and np.isfinite(ds) else len(res)))
+    else:
+        correct = cat_ok = ~is_place
+        end = len(res)
+    s = stable_from(correct, end)
+    s_cat = stable_from(cat_ok, end)
+    row = {"kind": kind, "trial": i, "goal": g, "object_x": d["object_start"][i][0],
+           "object_y": d["object_start"][i][1], "source": None, "motion_end": end,
+           "stable_from": s, "correct": bool(s is not None and s <= end - c["min_stable"]),
+           "category_stable_from": s_cat,
+           "category_correct": bool(s_cat is not None and s_cat <= end - c["min_stable"]),
+           "final_g_alpha": float(eg[end - 1, 0]), "final_place": float(eg[end - 1, 1]),
+           "final_swing": float(eg[end - 1, 2]),
+           "fe_first": float(res[0].free_energy), "fe_last": float(res[end - 1].free_energy),
+           "step_s": el / len(res)}
+    return row, eg, res
 
 
 def main(argv=None):
