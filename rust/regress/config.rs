@@ -119,6 +119,22 @@ impl RegressConfig {
     }
 
     pub(crate) fn validate(&self, dims: usize) -> Result<()> {
+        self.validate_sizes()?;
+        self.validate_objective(dims)?;
+        if !(0.0..=1.0).contains(&self.distal_threshold) {
+            return Err(Error::InvalidArgument(format!(
+                "distal_threshold = {} must be a probability in [0, 1]",
+                self.distal_threshold
+            )));
+        }
+        if self.threads == 0 {
+            return Err(Error::InvalidArgument("threads must be >= 1".into()));
+        }
+        check_time_budget(self.time_budget)
+    }
+
+    /// The window, past, iterations, samples and restarts.
+    fn validate_sizes(&self) -> Result<()> {
         let bad = |m: String| Err(Error::InvalidArgument(m));
         if self.window < 2 {
             return bad(format!("window = {} must be >= 2", self.window));
@@ -143,6 +159,12 @@ impl RegressConfig {
                 self.restarts, self.samples
             ));
         }
+        Ok(())
+    }
+
+    /// The step size and the objective's settings: kappa, TTM, the marker dim, the dim weights.
+    fn validate_objective(&self, dims: usize) -> Result<()> {
+        let bad = |m: String| Err(Error::InvalidArgument(m));
         if !(self.adam.lr > 0.0 && self.adam.lr.is_finite()) {
             return bad(format!("lr = {} must be > 0", self.adam.lr));
         }
@@ -177,15 +199,6 @@ impl RegressConfig {
                 return bad(format!("dim_weights[{k}] = {v} must be finite and >= 0"));
             }
         }
-        if !(0.0..=1.0).contains(&self.distal_threshold) {
-            return bad(format!(
-                "distal_threshold = {} must be a probability in [0, 1]",
-                self.distal_threshold
-            ));
-        }
-        if self.threads == 0 {
-            return bad("threads must be >= 1".into());
-        }
-        check_time_budget(self.time_budget)
+        Ok(())
     }
 }
