@@ -20,7 +20,7 @@ from __future__ import annotations
 import csv
 import time
 from pathlib import Path
-from typing import Any, Dict, Optional
+from typing import Any, Dict, List, Optional
 
 import numpy as np
 
@@ -77,31 +77,7 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, goal_seed:
                 stopped=ep.stopped, final_x=ep.final_position[0], final_y=ep.final_position[1], error=err,
                 nrmsd=err / common.GOAL_RANGE, arrival_call=arrival + 1,
                 residual_fe=ep.results[arrival].free_energy, last_call_fe=ep.results[-1].free_energy, seconds=dt)
-
-    table = []
-    for ds in datasets:
-        rows = [r for r in res.rows if r["dataset"] == ds]
-        fin = np.array([[r["final_x"], r["final_y"]] for r in rows])
-        gx = [r["goal_x"] for r in rows]
-        per_seed = [common.reach_nrmsd(np.array([[r["final_x"], r["final_y"]] for r in rows if r["seed"] == s]),
-                                       [r["goal_x"] for r in rows if r["seed"] == s]) for s in seeds]
-        fe_seed = [float(np.mean([r["residual_fe"] for r in rows if r["seed"] == s])) for s in seeds]
-        table.append({
-            "dataset": ds,
-            "training_goals": len(mobile2d.dataset(ds)),
-            "networks": len(seeds),
-            "trials": len(rows),
-            "nrmsd": common.reach_nrmsd(fin, gx),
-            "nrmsd_mean_seeds": float(np.mean(per_seed)),
-            "nrmsd_std_seeds": float(np.std(per_seed)),
-            "nrmsd_worst_seed": float(np.max(per_seed)),
-            "residual_fe": float(np.mean([r["residual_fe"] for r in rows])),
-            "residual_fe_std_seeds": float(np.std(fe_seed)),
-            "stopped_fraction": float(np.mean([r["stopped"] for r in rows])),
-        })
-        t = table[-1]
-        log(f"  {ds:4s} ({t['training_goals']:2d} goals): NRMSD {t['nrmsd']:.5f} +- {t['nrmsd_std_seeds']:.5f}, "
-            f"residual FE {t['residual_fe']:.4f}, stopped {t['stopped_fraction']:.2f}")
+    table = [_dataset_row(ds, [r for r in res.rows if r["dataset"] == ds], seeds, log) for ds in datasets]
     with open(res.file(out / "exp1a_table.csv"), "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(table[0]))
         w.writeheader()
@@ -113,3 +89,29 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, goal_seed:
                    "training_rec_err": None}
     res.write()
     return res.summary
+
+
+def _dataset_row(ds: str, rows: List[Dict[str, Any]], seeds: List[int], log) -> Dict[str, Any]:
+    """The 1A table's row for one dataset: NRMSD over all its trials and its spread over the
+    seeds, the residual free energy, the share of episodes the stop rule ended."""
+    fin = np.array([[r["final_x"], r["final_y"]] for r in rows])
+    gx = [r["goal_x"] for r in rows]
+    per_seed = [common.reach_nrmsd(np.array([[r["final_x"], r["final_y"]] for r in rows if r["seed"] == s]),
+                                   [r["goal_x"] for r in rows if r["seed"] == s]) for s in seeds]
+    fe_seed = [float(np.mean([r["residual_fe"] for r in rows if r["seed"] == s])) for s in seeds]
+    t = {
+        "dataset": ds,
+        "training_goals": len(mobile2d.dataset(ds)),
+        "networks": len(seeds),
+        "trials": len(rows),
+        "nrmsd": common.reach_nrmsd(fin, gx),
+        "nrmsd_mean_seeds": float(np.mean(per_seed)),
+        "nrmsd_std_seeds": float(np.std(per_seed)),
+        "nrmsd_worst_seed": float(np.max(per_seed)),
+        "residual_fe": float(np.mean([r["residual_fe"] for r in rows])),
+        "residual_fe_std_seeds": float(np.std(fe_seed)),
+        "stopped_fraction": float(np.mean([r["stopped"] for r in rows])),
+    }
+    log(f"  {ds:4s} ({t['training_goals']:2d} goals): NRMSD {t['nrmsd']:.5f} +- {t['nrmsd_std_seeds']:.5f}, "
+        f"residual FE {t['residual_fe']:.4f}, stopped {t['stopped_fraction']:.2f}")
+    return t
