@@ -13,6 +13,7 @@ import pytest
 
 from tglean_rs import Network, __version__
 from tglean_rs.experiments import common, exp1a, exp1b, exp1c, exp1d
+from tglean_rs.worlds import mobile2d
 
 
 def _json(path: Path) -> dict:
@@ -165,10 +166,29 @@ def test_exp1d_quick(tmp_path):
         for b in (1, 2, 4, 8, 16):
             assert 0 <= float(r[f"p_short_best_of_{b}"]) <= 1
         assert math.isclose(float(r["p_short_best_of_1"]), ps)
+        for k in ("marker_ahead_short", "marker_ahead_long"):
+            assert r[k] == "" or 0 <= float(r[k]) <= 1
     assert np.asarray(s["p_short_with_ttm"]).shape == (4,)
     assert np.asarray(s["best_of"]["8"]["with_ttm_per_goal"]).shape == (4,)
     _png(tmp_path / "fig17_short_path.png")
     _png(tmp_path / "fig17_short_path_best_of_8.png")
+
+
+def test_marker_lead_counts_rows_from_the_marker_peak_to_the_arrival():
+    # a straight path from the start to (0.35, 0.9) in 41 rows, the marker peaking at row 12
+    xy = np.column_stack([np.linspace(0.5, 0.35, 41), np.linspace(0.1, 0.9, 41)])
+    plan = np.zeros((41, 5))
+    plan[:, :2] = mobile2d.to_polar(xy)
+    plan[12, 4] = 0.8
+    arrival = int(np.argmax(np.hypot(xy[:, 0] - 0.35, xy[:, 1] - 0.9) < exp1d.ARRIVAL_RADIUS))
+    assert exp1d.marker_lead(plan, 0.35) == arrival - 12 > exp1d.AHEAD_ROWS
+    plan[12, 4], plan[arrival, 4] = 0.0, 0.8
+    assert exp1d.marker_lead(plan, 0.35) == 0
+    assert exp1d.marker_lead(plan, 0.7) is None  # never within the radius of x = 0.7
+    cls = np.array(["short", "long", "short", "long"])
+    assert exp1d.share_ahead([9, 0, None, 1], cls, "short") == 1.0
+    assert exp1d.share_ahead([9, 0, None, 1], cls, "long") == 0.0
+    assert exp1d.share_ahead([None, 0, None, 1], cls, "short") is None
 
 
 def test_exp1d_on_given_checkpoints(tmp_path, reference_dir):

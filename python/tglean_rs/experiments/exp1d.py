@@ -19,6 +19,11 @@ B-subset is short, averaged over all B-subsets (a U-statistic; its expectation i
 best of B fresh independent samples). B = 1 is ``p_short``. ``SELECT_B`` = 8, the sample count ``tglean exp1c``
 uses, gets its own figure; every B in ``BEST_OF`` is in the CSV and JSON.
 
+Where a plan puts its arrival: ``marker_ahead_short`` / ``marker_ahead_long`` is the share of the
+cell's short / long plans that reach the goal (within ``ARRIVAL_RADIUS``) whose decoded distal
+marker peaks ``AHEAD_ROWS`` or more rows before that arrival: a plan that lowers TTM's gamma by
+moving the marker rather than by arriving sooner (docs/results-exp1.md, 1D, session 20).
+
 Writes exp1d.csv (per network, goal, condition), exp1d.json, fig17_short_path.png,
 fig17_short_path_best_of_8.png and fig15_samples_<cond>.png.
 """
@@ -47,6 +52,11 @@ SELECT_B = 8
 #: (``Planner(prior_init=True)``) instead of A = 0, the spec's (the default).
 FULL = dict(epochs=100000, networks=3, samples=1000, chunks=4, iterations=500, prior_init=False)
 QUICK = dict(epochs=300, networks=1, samples=16, chunks=2, iterations=40, prior_init=False)
+#: A plan "arrives" at its first row within this distance of (goal x, 0.9); its marker is
+#: "ahead" when it peaks at least ``AHEAD_ROWS`` rows before that.
+ARRIVAL_RADIUS = 0.03
+AHEAD_ROWS = 5
+MARKER = 4  # the distal marker's raw dim
 
 
 def enters_box(xy: np.ndarray, box=mobile2d.OBSTACLE) -> bool:
@@ -92,6 +102,23 @@ def labels(routes: Sequence[Tuple[str, bool]], gx: float, through: bool = True) 
 def classify(plans: np.ndarray, gx: float, through: bool = True) -> np.ndarray:
     """:func:`labels` of every plan (samples, W, dims)."""
     return labels([route(p) for p in plans], gx, through)
+
+
+def marker_lead(plan: np.ndarray, gx: float) -> Optional[int]:
+    """Rows from the decoded distal marker's peak (over rows 1.., as the distal softmax) to the
+    plan's arrival, its first row within ``ARRIVAL_RADIUS`` of (gx, 0.9); None when the plan
+    never arrives. Positive: the marker comes first."""
+    plan = np.asarray(plan)
+    d = np.hypot(*(mobile2d.from_polar(plan[:, :2]) - (gx, common.GOAL_Y)).T)
+    if not np.any(d < ARRIVAL_RADIUS):
+        return None
+    return int(np.argmax(d < ARRIVAL_RADIUS)) - (int(np.argmax(plan[1:, MARKER])) + 1)
+
+
+def share_ahead(leads: Sequence[Optional[int]], cls: np.ndarray, label: str) -> Optional[float]:
+    """The share of the ``label`` plans that arrive whose marker is ``AHEAD_ROWS`` or more ahead."""
+    v = [lead for lead, c in zip(leads, cls) if c == label and lead is not None]
+    return float(np.mean([lead >= AHEAD_ROWS for lead in v])) if v else None
 
 
 def best_of_probability(short: np.ndarray, fe: np.ndarray, b: int) -> float:
@@ -149,7 +176,8 @@ def _plan_cells(nets: list, p: Dict[str, Any], goals) -> Dict[tuple, Dict[str, A
     """Every (network, goal, condition) cell's samples: ``p["chunks"]`` planning calls of
     ``samples / chunks`` batched samples from the start, each with its own seed. Returns per
     cell the labels (all, and of the first 40 plans kept for the figure), the plans kept, the
-    free energies, the planning seconds, the goal x and the side rule's P(short) per call."""
+    free energies, the planning seconds, the goal x, the side rule's P(short) per call and every
+    plan's :func:`marker_lead`."""
     start = np.asarray(Mobile2D().observe(), dtype=np.float64)
     per = p["samples"] // p["chunks"]
 
@@ -161,15 +189,17 @@ def _plan_cells(nets: list, p: Dict[str, Any], goals) -> Dict[tuple, Dict[str, A
         plans = np.asarray(r.plans)
         routes = [route(p) for p in plans]  # once, for both rules
         side_short = float(np.mean(labels(routes, g, through=False) == "short"))
+        leads = [marker_lead(p, g) for p in plans]
         return ni, gi, g, ttm, chunk, labels(routes, g), plans[:40], np.asarray(r.free_energies), \
-            time.perf_counter() - ts, side_short
+            time.perf_counter() - ts, side_short, leads
 
     jobs = [(ni, gi, float(g), ttm, c) for ni in range(len(nets)) for gi, g in enumerate(goals)
             for ttm in (0.0, TTM_K) for c in range(p["chunks"])]
     agg: Dict[tuple, Dict[str, Any]] = {}
-    for ni, gi, g, ttm, c, cls, plans, fes, dt, side in common.parallel(one, jobs):
+    for ni, gi, g, ttm, c, cls, plans, fes, dt, side, leads in common.parallel(one, jobs):
         a = agg.setdefault((ni, gi, ttm), {"cls": [], "cls40": [], "plans": [], "fe": [], "sec": 0.0, "g": g,
-                                           "side": []})
+                                           "side": [], "lead": []})
+        a["lead"] += leads
         a["side"].append(side)
         a["cls"].append(cls)
         a["cls40"].append(cls[: len(plans)])
@@ -201,7 +231,9 @@ def _tables(agg, res: Results, p: Dict[str, Any], nets, sizes) -> Tuple[np.ndarr
                 mean_fe=float(np.mean(fe)),
                 mean_fe_short=float(np.mean(fe[cls == "short"])) if np.any(cls == "short") else None,
                 mean_fe_long=float(np.mean(fe[cls == "long"])) if np.any(cls == "long") else None,
-                **{f"p_short_best_of_{b}": v for b, v in best.items()}, seconds=a["sec"])
+                **{f"p_short_best_of_{b}": v for b, v in best.items()},
+                marker_ahead_short=share_ahead(a["lead"], cls, "short"),
+                marker_ahead_long=share_ahead(a["lead"], cls, "long"), seconds=a["sec"])
         log(f"  net {seeds[ni]} goal {gi + 1} (x={a['g']:.4f}) ttm={ttm}: P(short) {ps:.3f} "
             f"long {pl:.3f} through {pt:.3f} none {pn:.3f}; best of B " + " ".join(f"{b}:{v:.3f}" for b, v in best.items())
             + f" ({a['sec']:.1f} s)")
