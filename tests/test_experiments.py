@@ -201,6 +201,10 @@ def test_exp1d_on_given_checkpoints(tmp_path, reference_dir):
     assert doc["config"]["networks_given"] == [authors]
     rows = _csv(tmp_path / "exp1d.csv")
     assert len(rows) == 4 * 2 and {r["network"] for r in rows} == {authors}
+    # where the plans put the marker: the authors' plans reach the goal even at the quick size,
+    # so the shares are there (a cell without arriving plans of a route leaves it empty)
+    ahead = [float(r[k]) for r in rows for k in ("marker_ahead_short", "marker_ahead_long") if r[k] != ""]
+    assert len(ahead) >= 8 and all(0 <= v <= 1 for v in ahead)
     assert not (tmp_path / "networks").exists()  # nothing trained or cached
     with pytest.raises(FileNotFoundError, match="no-such.tgl"):
         common.load_network(tmp_path / "no-such.tgl")

@@ -14,7 +14,14 @@ from typing import List, Optional, Sequence
 import numpy as np
 
 from tglean_rs._extras import require
-from tglean_rs.experiments.figures import episode_frame
+from tglean_rs.experiments.figures import (
+    CAT_COLOURS,
+    CAT_NAMES,
+    _plt,
+    _workspace,
+    episode_frame,
+    window_positions,
+)
 
 
 def _to_image(fig):
@@ -54,8 +61,6 @@ def fast_frames(positions: np.ndarray, results: Sequence, goal: Optional[Sequenc
     confidence over time. One figure is drawn once and its artists updated per frame (about 20x
     faster than :func:`episode_frames`)."""
     Image = require("PIL.Image")
-    from tglean_rs.experiments.figures import _plt
-
     plt = _plt()
     n = len(results)
     idx = list(range(0, n, max(1, every)))
@@ -77,8 +82,6 @@ class _FastView:
     """The artists of :func:`fast_frames`' figure, drawn once; :meth:`show` sets them to a call."""
 
     def __init__(self, fig, results: Sequence, goal, title: str, observed_only: bool):
-        from tglean_rs.experiments.figures import _workspace
-
         self.results, self.observed_only = results, observed_only
         ax = fig.add_axes([0.03, 0.08, 0.44, 0.84])
         _workspace(ax, title)
@@ -111,8 +114,6 @@ class _FastView:
         self.axf = axf
 
     def _categories(self, axc) -> None:
-        from tglean_rs.experiments.figures import CAT_COLOURS, CAT_NAMES
-
         n, t = len(self.results), self.t
         self.probs = np.array([np.asarray(r.category_probs) if r.category_probs is not None else np.full(3, np.nan)
                                for r in self.results])
@@ -129,8 +130,6 @@ class _FastView:
         self.vc = axc.axvline(1, color="k", lw=0.8)
 
     def show(self, pos: np.ndarray, s: int) -> None:
-        from tglean_rs.experiments.figures import CAT_COLOURS, window_positions
-
         r, t = self.results[s], self.t
         wp = window_positions(r)
         c = CAT_COLOURS.get(r.category, "k")

@@ -157,7 +157,7 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, quiet: boo
     t1 = time.perf_counter()
     agg = _plan_cells(nets, p, goals)
     res.time("planning_seconds", time.perf_counter() - t1)
-    P, PB = _tables(agg, res, p, (seeds, given), (len(goals), log))
+    P, PB = _tables(agg, res, seeds, given, len(goals), log)
     _figures(res, out, goals, P, PB, agg)
     res.write()
     return res.summary
@@ -209,13 +209,14 @@ def _plan_cells(nets: list, p: Dict[str, Any], goals) -> Dict[tuple, Dict[str, A
     return agg
 
 
-def _tables(agg, res: Results, p: Dict[str, Any], nets, sizes) -> Tuple[np.ndarray, Dict[int, np.ndarray]]:
+def _tables(agg, res: Results, seeds: list, given: Optional[list], n_goals: int,
+            log) -> Tuple[np.ndarray, Dict[int, np.ndarray]]:
     """One CSV row per cell and the summary; returns P(short) per (condition, network, goal) and
     the same for the best of B, per B."""
-    (seeds, given), (n_goals, log) = nets, sizes
     P = np.zeros((2, len(seeds), n_goals))
     PS = np.zeros((2, len(seeds), n_goals))  # by the side alone
-    bests = [b for b in BEST_OF if b <= p["samples"] // p["chunks"] * p["chunks"]]  # the samples each cell holds
+    n_cell = min(sum(len(c) for c in a["cls"]) for a in agg.values())  # the samples each cell holds
+    bests = [b for b in BEST_OF if b <= n_cell]
     PB = {b: np.zeros((2, len(seeds), n_goals)) for b in bests}
     for (ni, gi, ttm), a in sorted(agg.items()):
         cls, fe = np.concatenate(a["cls"]), np.concatenate(a["fe"])

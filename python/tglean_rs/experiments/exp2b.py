@@ -100,8 +100,7 @@ def run(network=None, out_dir: str = "results/exp2b", n_each: int = 5, data_seed
     for i in range(len(d["goal"])):
         obs = _observed_head(d, i, source, (lo, hi))[:steps]
         row, eg, res = _infer_demo(net, d, i, obs, dict(iterations=iterations, seed=seed + i, alpha_tol=alpha_tol,
-                                                        min_stable=min_stable))
-        row["source"] = source
+                                                        min_stable=min_stable, source=source))
         rows.append(row)
         plan_t.append(row["step_s"])
         if verbose:
@@ -171,7 +170,7 @@ def _infer_demo(net, d: dict, i: int, obs: np.ndarray, c: dict):
     s = stable_from(correct, end)
     s_cat = stable_from(cat_ok, end)
     row = {"kind": kind, "trial": i, "goal": g, "object_x": d["object_start"][i][0],
-           "object_y": d["object_start"][i][1], "source": None, "motion_end": end,
+           "object_y": d["object_start"][i][1], "source": c["source"], "motion_end": end,
            "stable_from": s, "correct": bool(s is not None and s <= end - c["min_stable"]),
            "category_stable_from": s_cat,
            "category_correct": bool(s_cat is not None and s_cat <= end - c["min_stable"]),
