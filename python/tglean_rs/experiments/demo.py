@@ -39,7 +39,7 @@ def run(out: Path = Path("tglean_demo"), seed: Optional[int] = None, iterations:
     obs_set = mobile2d.dataset("gi_reach", seed % 1000)
     watched = obs_set[seed % len(obs_set)]
     log(f"tglean demo (seed {seed}, {iterations} planning iterations per step): reach to x={gx:.4f}, "
-        f"a cw and a ccw cycle, and goal inference on a reach to x={watched[0, 2]:.4f}")
+        f"a cw and a ccw cycle, and goal inference on a reach to x={watched[0, mobile2d.GOAL_X]:.4f}")
     done = _episodes(net, gx, watched, seed, iterations, cycle_steps)
     res.time("episodes_seconds", time.perf_counter() - t_start)
     for k, (r, dt) in done.items():
@@ -84,7 +84,7 @@ def _score(done: Dict[str, tuple], gx: float, watched: np.ndarray, data: np.ndar
         "reach_stopped": reach_ep.stopped, "nrmsd_reach": err / common.GOAL_RANGE,
         "nrmsd_cw": common.cycle_nrmsd(done["cw"][0].positions, data[A_CW_ROW], ranges),
         "nrmsd_ccw": common.cycle_nrmsd(done["ccw"][0].positions, data[A_CCW_ROW], ranges),
-        "inferred_category": inf[-1].category, "inferred_goal_x": inf[-1].goal_x, "true_goal_x": float(watched[0, 2]),
+        "inferred_category": inf[-1].category, "inferred_goal_x": inf[-1].goal_x, "true_goal_x": float(watched[0, mobile2d.GOAL_X]),
         "inferred_confidence": inf[-1].category_confidence,
     }
 
@@ -107,7 +107,7 @@ def _figures(done: Dict[str, tuple], gx: float, watched: np.ndarray, res: Result
     figures.episode_frame(wpos, inf, len(inf) - 1, None, title="demo goal inference", observed_only=True,
                           path=str(res.file(out / "demo_inference.png")))
     figures.inference_timeline(inf, str(res.file(out / "demo_inference_timeline.png")),
-                               truth_cat=["reach"] * len(inf), truth_x=watched[:, 2], title="demo goal inference")
+                               truth_cat=["reach"] * len(inf), truth_x=watched[:, mobile2d.GOAL_X], title="demo goal inference")
     frames += anim.fast_frames(wpos, inf, None, title="demo goal inference", every=animate_every, observed_only=True)
     gifs = anim.write_gif(frames, out / "demo.gif")
     for f in gifs:

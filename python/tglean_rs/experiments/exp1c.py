@@ -87,10 +87,10 @@ def trajectories(seed: int, quick: bool) -> List[Dict[str, Any]]:
     cyc = mobile2d.dataset("gi_cycle", seed)
     comp = mobile2d.dataset("gi_composite", seed)
     for i, seq in enumerate(reach):
-        side = "left" if seq[0, 2] < 0.5 else "right"
+        side = "left" if seq[0, mobile2d.GOAL_X] < 0.5 else "right"
         sets.append({"name": f"reach_{side}", "seq": seq})
     for seq in cyc:
-        sets.append({"name": CAT_OF[float(seq[0, 3])], "seq": seq})
+        sets.append({"name": CAT_OF[float(seq[0, mobile2d.CATEGORY])], "seq": seq})
     sets.append({"name": "composite", "seq": comp[0]})
     if quick:  # shorter: the first 12 steps of a reach and a cycle, the composite's first 40
         return [dict(sets[0], seq=sets[0]["seq"][:12]), dict(sets[2], seq=sets[2]["seq"][:12]),
@@ -135,7 +135,7 @@ def _score(s: Dict[str, Any], results, dt: float, res: Results, log) -> Dict[str
     from which the category is right to the end, for reaches the goal x error and its stable
     step, for the composites each leg's recognition."""
     seq = s["seq"]
-    truth = [CAT_OF[float(c)] for c in seq[:, 3]]
+    truth = [CAT_OF[float(c)] for c in seq[:, mobile2d.CATEGORY]]
     inferred = [r.category for r in results]
     gx = np.array([r.goal_x for r in results])
     for t, r in enumerate(results):
@@ -148,7 +148,7 @@ def _score(s: Dict[str, Any], results, dt: float, res: Results, log) -> Dict[str
                             "category_stable_step": stable_from(ok), "seconds": round(dt, 2),
                             "peak_fe_step": int(np.argmax([r.free_energy for r in results])) + 1}
     if truth[-1] == "reach":
-        err = np.abs(gx - seq[:, 2])
+        err = np.abs(gx - seq[:, mobile2d.GOAL_X])
         item.update(true_goal_x=float(seq[-1, 2]), final_goal_x=float(gx[-1]), goal_x_error=float(err[-1]),
                     goal_x_stable_step=stable_from(list(err <= GX_TOL)))
     if s["name"].startswith("composite"):
@@ -185,7 +185,7 @@ def _figures(by: Dict[str, tuple], res: Results, out: Path, animate_every: Optio
     for name, (s, results) in by.items():
         pos = mobile2d.from_polar(s["seq"][:, :2])
         n = len(results)
-        truth = [CAT_OF[float(c)] for c in s["seq"][:, 3]]
+        truth = [CAT_OF[float(c)] for c in s["seq"][:, mobile2d.CATEGORY]]
         snaps = sorted({0, min(7, n - 1), min(21, n - 1), min(31, n - 1), n - 1}) if n <= 45 else \
             sorted({0, 21, min(36, n - 1), min(60, n - 1), n - 1}) if not name.startswith("composite") else \
             sorted({30, 60, 100, 130, 160, n - 1}) if name == "composite" else \
@@ -193,7 +193,7 @@ def _figures(by: Dict[str, tuple], res: Results, out: Path, animate_every: Optio
         figures.inference_snapshots(pos, results, [k for k in snaps if k < n],
                                     str(res.file(out / f"fig12_13_{name}.png")), title=f"1C {name}")
         figures.inference_timeline(results, str(res.file(out / f"exp1c_timeline_{name}.png")), truth_cat=truth,
-                                   truth_x=s["seq"][:, 2], title=f"1C {name}")
+                                   truth_x=s["seq"][:, mobile2d.GOAL_X], title=f"1C {name}")
         figures.episode_frame(pos, results, n - 1, None, title=f"1C {name}", observed_only=True,
                               path=str(res.file(out / f"fig14_{name}.png")))
     if animate_every is None:

@@ -56,7 +56,6 @@ QUICK = dict(epochs=300, networks=1, samples=16, chunks=2, iterations=40, prior_
 #: "ahead" when it peaks at least ``AHEAD_ROWS`` rows before that.
 ARRIVAL_RADIUS = 0.03
 AHEAD_ROWS = 5
-MARKER = 4  # the distal marker's raw dim
 
 
 def enters_box(xy: np.ndarray, box=mobile2d.OBSTACLE) -> bool:
@@ -112,7 +111,7 @@ def marker_lead(plan: np.ndarray, gx: float) -> Optional[int]:
     d = np.hypot(*(mobile2d.from_polar(plan[:, :2]) - (gx, common.GOAL_Y)).T)
     if not np.any(d < ARRIVAL_RADIUS):
         return None
-    return int(np.argmax(d < ARRIVAL_RADIUS)) - (int(np.argmax(plan[1:, MARKER])) + 1)
+    return int(np.argmax(d < ARRIVAL_RADIUS)) - (int(np.argmax(plan[1:, mobile2d.MARKER])) + 1)
 
 
 def share_ahead(leads: Sequence[Optional[int]], cls: np.ndarray, label: str) -> Optional[float]:

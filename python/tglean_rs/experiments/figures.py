@@ -11,7 +11,7 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 
 from tglean_rs._extras import pyplot
-from tglean_rs.worlds.mobile2d import OBSTACLE, from_polar
+from tglean_rs.worlds.mobile2d import BEARING, DISTANCE, MARKER, OBSTACLE, from_polar
 
 
 _plt = pyplot
@@ -134,9 +134,9 @@ def _frame_signals(fig, gs, r, positions, results, step: int, goal, observed_onl
     ts = np.arange(t0 + 1, t0 + W + 1)
     axp = fig.add_subplot(gs[0, 1])
     plan = np.asarray(r.plan)
-    axp.plot(ts, plan[:, 0], color="tab:purple", lw=1, label="bearing")
-    axp.plot(ts, plan[:, 1], color="tab:olive", lw=1, label="distance")
-    axp.plot(ts, plan[:, 4], color="0.5", lw=0.8, label="distal marker")
+    axp.plot(ts, plan[:, BEARING], color="tab:purple", lw=1, label="bearing")
+    axp.plot(ts, plan[:, DISTANCE], color="tab:olive", lw=1, label="distance")
+    axp.plot(ts, plan[:, MARKER], color="0.5", lw=0.8, label="distal marker")
     axp.axvline(r.current, color="k", lw=1.2)
     axp.set_title("anticipated window" if observed_only else "plan (window)", fontsize=8)
     axp.legend(fontsize=6, ncol=3, loc="upper right", frameon=False)
@@ -144,8 +144,8 @@ def _frame_signals(fig, gs, r, positions, results, step: int, goal, observed_onl
     axo = fig.add_subplot(gs[1, 1])
     obs = np.array([from_polar_obs for from_polar_obs in _observations(positions, step)])
     tt = np.arange(1, len(obs) + 1)
-    axo.plot(tt, obs[:, 0], ":", color="tab:purple", lw=1.2)
-    axo.plot(tt, obs[:, 1], ":", color="tab:olive", lw=1.2)
+    axo.plot(tt, obs[:, BEARING], ":", color="tab:purple", lw=1.2)
+    axo.plot(tt, obs[:, DISTANCE], ":", color="tab:olive", lw=1.2)
     if goal is not None:
         axo.plot(tt, np.full(len(tt), goal[0]), ":", color="tab:orange", lw=1.2, label="goal x")
         axo.plot(tt, np.full(len(tt), goal[1]), ":", color="k", lw=1.2, label="category")

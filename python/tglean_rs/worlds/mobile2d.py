@@ -25,6 +25,11 @@ __all__ = [
     "DATASET_NAMES",
     "REFERENCE",
     "OBSTACLE",
+    "BEARING",
+    "DISTANCE",
+    "GOAL_X",
+    "CATEGORY",
+    "MARKER",
     "dataset",
     "to_polar",
     "from_polar",
@@ -35,6 +40,10 @@ __all__ = [
 REFERENCE = (0.0, 0.5)
 #: The obstacle box as (x_min, y_min, width, height).
 OBSTACLE = (0.35, 0.475, 0.3, 0.05)
+#: The raw dims of a row of Experiment 1's data and plans (spec/planning.md, "Targets and masks"):
+#: exteroception (bearing, distance), the goal (x, category: +1 reach, 0 cw, -1 ccw) and the
+#: distal marker, which is never a target.
+BEARING, DISTANCE, GOAL_X, CATEGORY, MARKER = range(5)
 #: Names of every dataset :func:`dataset` knows.
 DATASET_NAMES: Tuple[str, ...] = tuple(_core.mobile2d_dataset_names())
 
