@@ -174,6 +174,24 @@ def test_exp1d_quick(tmp_path):
     _png(tmp_path / "fig17_short_path_best_of_8.png")
 
 
+def test_an_interrupted_figure_keeps_the_tables(tmp_path, monkeypatch):
+    """Ctrl-C (or any failure) while the figures are drawn leaves the run's tables on disk and
+    names the failure in the JSON; the interrupt goes on to the caller."""
+    from tglean_rs.experiments import figures
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt("drawing")
+
+    monkeypatch.setattr(figures, "short_path_probabilities", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        exp1d.run(tmp_path, quick=True, quiet=True)
+    assert len(_csv(tmp_path / "exp1d.csv")) == 4 * 2
+    doc = json.loads((tmp_path / "exp1d.json").read_text())
+    assert doc["summary"]["figures_error"] == "KeyboardInterrupt: drawing"
+    assert np.asarray(doc["summary"]["p_short_with_ttm"]).shape == (4,)
+    assert not (tmp_path / "fig17_short_path.png").exists()
+
+
 def test_marker_lead_counts_rows_from_the_marker_peak_to_the_arrival():
     # a straight path from the start to (0.35, 0.9) in 41 rows, the marker peaking at row 12
     xy = np.column_stack([np.linspace(0.5, 0.35, 41), np.linspace(0.1, 0.9, 41)])

@@ -67,6 +67,25 @@ class Results:
         self.files.append(Path(path).name)
         return Path(path)
 
+    def write_with_figures(self, draw: Callable[[], Any], timing_key: Optional[str] = None) -> Any:
+        """Writes the tables, then runs ``draw`` (the figures and animations, each registered
+        with :meth:`file`) and writes them again with its files; returns what ``draw`` returns.
+        A figure that fails or is interrupted (Ctrl-C) leaves the tables of the run on disk,
+        the JSON naming the failure as ``figures_error``, and the exception goes on.
+        ``timing_key``: the timing entry for the figures' seconds."""
+        self.write()
+        t0 = time.perf_counter()
+        try:
+            made = draw()
+        except BaseException as err:
+            self.summary["figures_error"] = f"{type(err).__name__}: {err}"
+            self.write()
+            raise
+        if timing_key:
+            self.time(timing_key, time.perf_counter() - t0)
+        self.write()
+        return made
+
     def write(self) -> Path:
         self.timing["total_seconds"] = round(time.perf_counter() - self._t0, 3)
         if self.rows:

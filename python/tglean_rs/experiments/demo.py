@@ -45,9 +45,7 @@ def run(out: Path = Path("tglean_demo"), seed: Optional[int] = None, iterations:
     for k, (r, dt) in done.items():
         res.time(f"{k}_seconds", dt)
     res.summary = _score(done, gx, watched, data)
-    t1 = time.perf_counter()
-    gifs = _figures(done, gx, watched, res, out, animate_every)
-    res.time("figures_seconds", time.perf_counter() - t1)
+    gifs = res.write_with_figures(lambda: _figures(done, gx, watched, res, out, animate_every), "figures_seconds")
     res.summary["total_seconds"] = time.perf_counter() - t_start
     res.write()
     _report(res.summary, gifs, out, log)

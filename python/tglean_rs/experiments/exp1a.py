@@ -82,13 +82,17 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, goal_seed:
         w = csv.DictWriter(fh, fieldnames=list(table[0]))
         w.writeheader()
         w.writerows(table)
+    res.summary = {"table": table, "goals": goals,
+                   "training_rec_err": None}
+    res.write_with_figures(lambda: _figure(table, res, out))
+    return res.summary
+
+
+def _figure(table: List[Dict[str, Any]], res: Results, out: Path) -> None:
+    """Fig. 8: generalisation against the number of training goals."""
     from tglean_rs.experiments import figures
 
     figures.generalisation(table, str(res.file(out / "fig8_generalisation.png")))
-    res.summary = {"table": table, "goals": goals,
-                   "training_rec_err": None}
-    res.write()
-    return res.summary
 
 
 def _dataset_row(ds: str, rows: List[Dict[str, Any]], seeds: List[int], log) -> Dict[str, Any]:

@@ -62,10 +62,8 @@ def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int
     done = _episodes(net, p, goals)
     res.time("episodes_seconds", time.perf_counter() - t1)
     first = _score(done, res, data, goals, log)
-    t2 = time.perf_counter()
-    _figures(first, res, out, p["animate_every"] if animate else None)
-    res.time("figures_seconds", time.perf_counter() - t2)
-    res.write()
+    res.write_with_figures(lambda: _figures(first, res, out, p["animate_every"] if animate else None),
+                           "figures_seconds")
     return res.summary
 
 

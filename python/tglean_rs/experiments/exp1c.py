@@ -122,11 +122,8 @@ def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int
     res.time("inference_seconds", time.perf_counter() - t0)
     summary = {s["name"]: _score(s, results, dt, res, log) for s, results, dt in done}
     res.summary = summary
-    t1 = time.perf_counter()
-    _figures({s["name"]: (s, results) for s, results, _ in done}, res, out,
-             p["animate_every"] if animate else None)
-    res.time("figures_seconds", time.perf_counter() - t1)
-    res.write()
+    res.write_with_figures(lambda: _figures({s["name"]: (s, results) for s, results, _ in done}, res, out,
+                                            p["animate_every"] if animate else None), "figures_seconds")
     return summary
 
 

@@ -157,8 +157,7 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, quiet: boo
     agg = _plan_cells(nets, p, goals)
     res.time("planning_seconds", time.perf_counter() - t1)
     P, PB = _tables(agg, res, seeds, given, len(goals), log)
-    _figures(res, out, goals, P, PB, agg)
-    res.write()
+    res.write_with_figures(lambda: _figures(res, out, goals, P, PB, agg))
     return res.summary
 
 
