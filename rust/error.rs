@@ -47,6 +47,10 @@ pub enum Error {
     /// applying it: the network keeps its state after epoch `epoch - 1`.
     #[error("training diverged at epoch {epoch}: its {what} is not finite; the network keeps its state after epoch {} (a lower train.lr may help)", .epoch - 1)]
     Diverged { epoch: u64, what: &'static str },
+    /// Planning or goal inference diverged: after `iterations` iterations no sample had a finite
+    /// free energy and plan. Every sample's posterior is reset to A = 0 for the next call.
+    #[error("regression diverged: after {iterations} iterations none of the {samples} samples has a finite free energy and plan (a lower lr or ttm may help); every sample starts the next call from A = 0")]
+    RegressionDiverged { iterations: usize, samples: usize },
     /// A long computation was stopped by its observer (e.g. Ctrl-C); the state is consistent.
     #[error("interrupted")]
     Interrupted,

@@ -147,7 +147,7 @@ def test_bad_planner_inputs():
     Planner(net, seed=2**64 - 1)  # every u64 seed
     with pytest.raises(ValueError, match="seed = 18446744073709551616 must be at most"):
         Planner(net, seed=2**64)
-    for kw, least in (("iterations", 1), ("samples", 1), ("seed", 0), ("threads", 1), ("window", 0)):
+    for kw, least in (("iterations", 1), ("samples", 1), ("seed", 0), ("threads", 1), ("window", 2)):
         with pytest.raises(ValueError, match=f"{kw} = -1 must be >= {least}"):
             Planner(net, **{kw: -1})
     with pytest.raises(ValueError, match="restarts = -2 must be >= 0"):
@@ -172,6 +172,27 @@ def test_bad_planner_inputs():
         run_episode(object(), Mobile2D(), goal=(0.4, 1.0))
     with pytest.raises(ValueError, match="goal"):
         run_episode(p, Mobile2D())
+
+
+def test_a_diverging_call_raises_instead_of_returning_nan(our_net):
+    """A step size or TTM weight far too large makes every sample's posterior non-finite: the
+    call raises (never a NaN plan, nor a goal read from one) and the next call starts again at
+    A = 0, so a sane call on the same engine still works."""
+    obs = [-0.6747, 0.6403]
+    for make, call in ((lambda: Planner(our_net, lr=1e30, iterations=3), lambda e: e.step(obs, [0.35, 1.0])),
+                       (lambda: Planner(our_net, ttm=1e300, iterations=3, samples=3), lambda e: e.step(obs, [0.35, 1.0])),
+                       (lambda: GoalInferencer(our_net, lr=1e30, iterations=3), lambda e: e.step(obs))):
+        with pytest.raises(tglean_rs.NonFiniteError, match="diverged.*a lower lr or ttm may help"):
+            call(make())
+    with pytest.raises(tglean_rs.NonFiniteError, match="diverged"):
+        run_episode(Planner(our_net, lr=1e30, iterations=3), Mobile2D(), goal=(0.35, 1.0), max_steps=3)
+    with pytest.raises(tglean_rs.NonFiniteError, match="diverged"):
+        tglean_rs.regress_sequence(our_net, np.tile(obs, (4, 1)), observed_dims=[0, 1], lr=1e30, iterations=3)
+    p = Planner(our_net, lr=1e30, iterations=2)
+    with pytest.raises(tglean_rs.NonFiniteError):
+        p.step(obs, [0.35, 1.0])
+    r = p.step(obs, [0.35, 1.0], iterations=1)  # from A = 0 again: one step of any size is finite
+    assert np.isfinite(r.free_energy) and np.all(np.isfinite(r.plan)) and r.past == 2
 
 
 def test_sizes_that_would_overflow_are_refused():

@@ -150,7 +150,12 @@ class Planner:
         goal: _npt.ArrayLike,
         iterations: Optional[int] = None,
         time_budget: Optional[float] = None,
-    ) -> StepResult: ...
+    ) -> StepResult:
+        """Appends ``observation`` and plans toward ``goal`` (releases the GIL; Ctrl-C ends it
+        with KeyboardInterrupt). A sample whose posterior diverges (a step size or TTM weight
+        too large) starts the next call from A = 0; when every sample diverges the call raises
+        NonFiniteError instead of returning a NaN plan."""
+        ...
     def reset(self) -> None: ...
     @property
     def sensory_dims(self) -> List[int]: ...

@@ -95,12 +95,18 @@ pub fn nonneg(name: &str, v: i128) -> PyResult<usize> {
 /// A count that must be at least 1 (iterations, samples, threads): as [`nonneg`], with a message
 /// that says so for 0 and negative values.
 pub fn positive(name: &str, v: i128) -> PyResult<usize> {
-    match v {
-        ..=0 => Err(to_py(Error::InvalidArgument(format!(
-            "{name} = {v} must be >= 1"
-        )))),
-        _ => nonneg(name, v),
+    at_least(name, v, 1)
+}
+
+/// A count that must be at least `least` (a window: 2): as [`nonneg`], with a message that
+/// names the least value for every value below it.
+pub fn at_least(name: &str, v: i128, least: usize) -> PyResult<usize> {
+    if v < least as i128 {
+        return Err(to_py(Error::InvalidArgument(format!(
+            "{name} = {v} must be >= {least}"
+        ))));
     }
+    nonneg(name, v)
 }
 
 /// A list of raw dims from Python (each an int >= 0), None kept: a negative entry is a

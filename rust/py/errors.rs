@@ -46,7 +46,9 @@ pub fn to_py(err: Error) -> PyErr {
     match err {
         Error::Config(_) => ConfigError::new_err(msg),
         Error::Shape { .. } => ShapeError::new_err(msg),
-        Error::NonFinite { .. } | Error::Diverged { .. } => NonFiniteError::new_err(msg),
+        Error::NonFinite { .. } | Error::Diverged { .. } | Error::RegressionDiverged { .. } => {
+            NonFiniteError::new_err(msg)
+        }
         Error::OutOfRange { .. } => RangeError::new_err(msg),
         Error::InvalidArgument(_) => PyValueError::new_err(msg),
         Error::Io { ref source, .. } if source.kind() == std::io::ErrorKind::NotFound => {

@@ -8,7 +8,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyBool;
 
 use super::convert::{
-    array_f64, dim_list, exclusive, f64_array, nonneg, nonneg_u64, opt_dim, positive,
+    array_f64, at_least, dim_list, exclusive, f64_array, nonneg, nonneg_u64, opt_dim, positive,
 };
 use super::errors::{to_py, IntoPy};
 use super::interrupt;
@@ -316,7 +316,7 @@ impl PyPlanner {
         threads: i128,
         commit: bool,
     ) -> PyResult<Self> {
-        let window = nonneg("window", window)?;
+        let window = at_least("window", window, 2)?;
         let iterations = positive("iterations", iterations)?;
         let samples = positive("samples", samples)?;
         let seed = nonneg_u64("seed", seed)?;
@@ -357,6 +357,8 @@ impl PyPlanner {
     /// 0.1 s) with KeyboardInterrupt.
     /// The planner has then taken the observation and kept the partly optimised window (a
     /// committed planner its choice among the samples so far): `reset()` to start over.
+    /// A sample whose posterior diverges (a step size or TTM weight too large) starts the next
+    /// call from A = 0; when every sample diverges the call raises NonFiniteError.
     #[pyo3(signature = (observation, goal, iterations = None, time_budget = None))]
     fn step(
         slf: &Bound<'_, Self>,
@@ -463,7 +465,7 @@ impl PyGoalInferencer {
         restarts: i128,
         threads: i128,
     ) -> PyResult<Self> {
-        let window = nonneg("window", window)?;
+        let window = at_least("window", window, 2)?;
         let iterations = positive("iterations", iterations)?;
         let samples = positive("samples", samples)?;
         let seed = nonneg_u64("seed", seed)?;
@@ -502,7 +504,8 @@ impl PyGoalInferencer {
 
     /// Appends `observation` (the observed dims) and infers the goal; `iterations` /
     /// `time_budget` (seconds) override the inferencer's for this call. Ctrl-C ends the call
-    /// after its current iteration with KeyboardInterrupt.
+    /// after its current iteration with KeyboardInterrupt. Diverging samples as in
+    /// `Planner.step` (NonFiniteError when every sample diverges).
     #[pyo3(signature = (observation, iterations = None, time_budget = None))]
     fn step(
         slf: &Bound<'_, Self>,

@@ -14,6 +14,7 @@ use rand_chacha::ChaCha8Rng;
 pub use super::config::{Budget, RegressConfig};
 use super::distal::{distal_probs, marker_values, DISTAL_TEMPERATURE};
 use super::objective::{gammas, plan_grad, PlanObjective, Ttm};
+use super::result::best_sample;
 pub use super::result::StepResult;
 use super::window::{slide, WindowPos};
 use crate::error::{check_finite, Error, Result};
@@ -455,9 +456,7 @@ impl WindowEngine {
                 .sum();
             res.free_energy[b] = res.evidence_rec[b] + res.expected_rec[b] + kl + k * res.gamma[b];
         }
-        res.best = (0..res.samples)
-            .min_by(|&a, &b| res.free_energy[a].total_cmp(&res.free_energy[b]))
-            .unwrap_or(0);
+        res.best = best_sample(&res.free_energy);
         res
     }
 

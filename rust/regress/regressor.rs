@@ -8,7 +8,8 @@ use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use super::engine::{Budget, Interrupt, RegressConfig, StepResult, WindowEngine, PART_SAMPLES};
-use crate::error::Result;
+use super::result::{best_sample, fe_rank};
+use crate::error::{Error, Result};
 use crate::pvrnn::{Network, Tape};
 
 /// A regression engine over a trained network (weights frozen), for `cfg.samples` samples.
@@ -199,7 +200,26 @@ impl Regressor {
         }?;
         let joined = join(results);
         self.last_fe.clone_from(&joined.free_energy);
+        self.restart_diverged(&joined)?;
         Ok(joined)
+    }
+
+    /// Samples that diverged in this call ([`StepResult::diverged`]: a step size or TTM weight
+    /// too large for the network) start the next call from A = 0; when every sample diverged,
+    /// the call fails with [`Error::RegressionDiverged`] instead of returning a NaN plan.
+    fn restart_diverged(&mut self, res: &StepResult) -> Result<()> {
+        let bad: Vec<usize> = (0..res.samples).filter(|&b| res.diverged(b)).collect();
+        if bad.is_empty() {
+            return Ok(());
+        }
+        self.restart_samples(&bad);
+        if bad.len() < res.samples {
+            return Ok(());
+        }
+        Err(Error::RegressionDiverged {
+            iterations: res.iterations,
+            samples: res.samples,
+        })
     }
 
     /// Re-initialises the `cfg.restarts` samples with the highest F_plan of the previous call
@@ -209,10 +229,15 @@ impl Regressor {
             return;
         }
         let worst = worst_samples(&self.last_fe, self.cfg.restarts);
+        self.restart_samples(&worst);
+    }
+
+    /// Re-initialises A of the given samples (indices over the whole batch) to 0.
+    fn restart_samples(&mut self, samples: &[usize]) {
         let mut first = 0;
         for part in &mut self.parts {
             let n = part.cfg.samples;
-            let local: Vec<usize> = worst
+            let local: Vec<usize> = samples
                 .iter()
                 .filter(|&&b| (first..first + n).contains(&b))
                 .map(|&b| b - first)
@@ -232,10 +257,10 @@ fn part_sizes(samples: usize) -> Vec<usize> {
         .collect()
 }
 
-/// The `k` samples with the highest free energy (a NaN counts as the highest).
+/// The `k` samples with the highest free energy (a non-finite one counts as the highest).
 fn worst_samples(fe: &[f64], k: usize) -> Vec<usize> {
     let mut order: Vec<usize> = (0..fe.len()).collect();
-    order.sort_by(|&a, &b| fe[b].total_cmp(&fe[a]));
+    order.sort_by(|&a, &b| fe_rank(fe[b]).total_cmp(&fe_rank(fe[a])));
     order.truncate(k);
     order
 }
@@ -283,9 +308,7 @@ fn join(parts: Vec<StepResult>) -> StepResult {
         r.distal_p.extend(p.distal_p);
         r.gamma.extend(p.gamma);
     }
-    r.best = (0..r.samples)
-        .min_by(|&a, &b| r.free_energy[a].total_cmp(&r.free_energy[b]))
-        .unwrap_or(0);
+    r.best = best_sample(&r.free_energy);
     r
 }
 
@@ -346,6 +369,49 @@ mod tests {
         let kept = r.latent_of(0);
         r.restart_worst(); // what the next call does first: must leave the one sample alone
         assert_eq!(r.latent_of(0), kept);
+    }
+
+    #[test]
+    fn a_call_whose_every_sample_diverges_fails_and_restarts_them() {
+        let net = net();
+        let mut cfg = config(PART_SAMPLES + 4, 1); // two parts
+        cfg.adam.lr = 1e30;
+        let mut r = Regressor::new(&net, cfg).unwrap();
+        let err = r.step(&OBS, &GOAL).unwrap_err();
+        assert!(
+            matches!(err, Error::RegressionDiverged { samples, .. } if samples == PART_SAMPLES + 4)
+        );
+        assert!(err.to_string().contains("lower lr"), "{err}");
+        for b in [0, PART_SAMPLES + 3] {
+            assert!(
+                r.latent_of(b).iter().all(|&v| v == 0.0),
+                "sample {b} starts again at A = 0"
+            );
+        }
+        assert_eq!(r.observed(), 1, "the valid observation is kept");
+    }
+
+    #[test]
+    fn diverged_samples_rank_last_and_restart() {
+        let (neg_nan, inf) = (-f64::NAN, f64::INFINITY);
+        assert!(neg_nan.is_sign_negative());
+        assert_eq!(best_sample(&[neg_nan, 0.3, inf, 0.2]), 3);
+        assert_eq!(best_sample(&[f64::NAN, neg_nan]), 0);
+        assert_eq!(worst_samples(&[0.1, neg_nan, 0.5, inf], 2), vec![1, 3]);
+        // one sample of a call diverges: the call returns, that sample starts again at A = 0
+        let net = net();
+        let mut r = Regressor::new(&net, config(3, 1)).unwrap();
+        let mut res = r.step(&OBS, &GOAL).unwrap();
+        assert!((0..3).all(|b| !res.diverged(b)));
+        let kept = r.latent_of(0);
+        res.free_energy[1] = neg_nan;
+        res.plan[2 * res.window * res.dims] = f64::NAN;
+        assert!(res.diverged(1) && res.diverged(2));
+        r.restart_diverged(&res).unwrap();
+        assert_eq!(r.latent_of(0), kept);
+        assert!([1, 2]
+            .iter()
+            .all(|&b| r.latent_of(b).iter().all(|&v| v == 0.0)));
     }
 
     #[test]

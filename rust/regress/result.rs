@@ -29,6 +29,34 @@ pub struct StepResult {
     pub distal_p: Vec<f64>,
     /// TTM gamma per sample (samples,): its expected arrival ramp, 0 with TTM off.
     pub gamma: Vec<f64>,
-    /// The sample with the lowest F_plan.
+    /// The sample with the lowest F_plan (a finite one whenever there is one).
     pub best: usize,
+}
+
+/// A sample's free energy as a sort key: a non-finite one (NaN of either sign, or inf: a
+/// sample whose posterior diverged) ranks above every finite one.
+pub(crate) fn fe_rank(fe: f64) -> f64 {
+    if fe.is_finite() {
+        fe
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// The sample with the lowest free energy by [`fe_rank`] (0 for none).
+pub(crate) fn best_sample(fe: &[f64]) -> usize {
+    (0..fe.len())
+        .min_by(|&a, &b| fe_rank(fe[a]).total_cmp(&fe_rank(fe[b])))
+        .unwrap_or(0)
+}
+
+impl StepResult {
+    /// Whether sample `b` diverged: its free energy or a value of its plan is not finite.
+    pub fn diverged(&self, b: usize) -> bool {
+        let rows = self.window * self.dims;
+        !self.free_energy[b].is_finite()
+            || self.plan[b * rows..(b + 1) * rows]
+                .iter()
+                .any(|v| !v.is_finite())
+    }
 }
