@@ -327,6 +327,31 @@ def test_sizes_from_files_and_data_are_refused_before_they_are_allocated(tmp_pat
         Network(wide, seed=0).train(np.zeros((1, 200_000, 5)), epochs=1)
 
 
+def test_an_authors_checkpoint_with_a_non_finite_posterior_is_refused(tmp_path, reference_dir):
+    import shutil
+
+    shutil.copy(reference_dir / "metadata.toml", tmp_path)  # beside parameters/, as the authors' runs have it
+    lib = tmp_path / "parameters"
+    shutil.copytree(reference_dir / "parameters", lib)
+    with np.load(lib / "layer1" / "A.npz") as z:
+        arrays = {k: z[k].copy() for k in z.files}
+    first = sorted(arrays)[0]
+    arrays[first].flat[0] = np.nan
+    np.savez(lib / "layer1" / "A.npz", **arrays)
+    with pytest.raises(tglean_rs.NonFiniteError, match="checkpoint posterior A"):
+        Network.from_libpvrnn(lib, NetworkConfig.experiment1())
+
+
+def test_a_callback_that_uses_the_network_being_trained_is_told_why():
+    net = Network(small_config(), seed=0)
+    with pytest.raises(RuntimeError, match="the training callback used the Network being trained") as e:
+        net.train(toy_data(), epochs=3, callback=lambda *a: net.epoch, callback_every=1)
+    assert "Already mutably borrowed" in str(e.value.__cause__)
+    assert net.epoch == 1  # the epoch before the callback is kept
+    with pytest.raises(ValueError, match="callback_every = -1 must be >= 1"):
+        net.train(toy_data(), epochs=1, callback=print, callback_every=-1)
+
+
 def test_callback_can_stop_training():
     net = Network(small_config(), seed=0)
     c = net.train(toy_data(), epochs=100, callback=lambda e, r, k: e < 10, callback_every=1)

@@ -139,6 +139,7 @@ pub fn load(dir: &Path, config: NetworkConfig) -> Result<Network> {
     }
     load_output_layer(&mut net, &dir.join("smLayer"))?;
     crate::error::check_finite("checkpoint weights", &net.weights)?;
+    crate::error::check_finite("checkpoint posterior A", &latent)?;
     net.posterior = Some(TrainedLatent {
         n_seq,
         steps,

@@ -172,12 +172,32 @@ pub fn from_bytes(data: &[u8]) -> Result<Network> {
     }
     crate::error::check_finite("checkpoint weights", &net.weights)?;
     if r.meta.contains_key("posterior_sequences") {
-        net.posterior = Some(r.posterior(&net)?);
+        let p = r.posterior(&net)?;
+        crate::error::check_finite("checkpoint posterior A", &p.a)?;
+        net.posterior = Some(p);
     }
     if r.meta.contains_key("adam_weights_t") {
-        net.train_state = Some(r.train_state(&net)?);
+        let ts = r.train_state(&net)?;
+        check_moments(&ts)?;
+        net.train_state = Some(ts);
     }
     Ok(net)
+}
+
+/// Adam's moments as training leaves them: finite, the second ones >= 0 (a negative one would
+/// give the next step a NaN, reported as training diverging).
+fn check_moments(ts: &TrainState) -> Result<()> {
+    for (name, adam) in [("weights", &ts.adam_w), ("latent", &ts.adam_a)] {
+        crate::error::check_finite(&format!("checkpoint adam.{name}.m"), &adam.m)?;
+        crate::error::check_finite(&format!("checkpoint adam.{name}.v"), &adam.v)?;
+        if let Some(i) = adam.v.iter().position(|&v| v < 0.0) {
+            return Err(bad(format!(
+                "adam.{name}.v[{i}] = {} is negative (a second moment is >= 0)",
+                adam.v[i]
+            )));
+        }
+    }
+    Ok(())
 }
 
 fn meta_get<'m>(meta: &'m HashMap<String, String>, k: &str) -> Result<&'m str> {
@@ -321,6 +341,38 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("damaged"));
+    }
+
+    #[test]
+    fn a_non_finite_posterior_or_bad_moments_are_refused() {
+        let mut net = Network::new(NetworkConfig::two_layers([6, 4], [2, 2], 0.01), 3).unwrap();
+        let n = net.arch.latent_len(2);
+        net.posterior = Some(TrainedLatent {
+            n_seq: 1,
+            steps: 2,
+            a: vec![0.0; n],
+        });
+        net.train_state = Some(TrainState {
+            adam_w: Adam::new(net.arch.n_params),
+            adam_a: Adam::new(n),
+        });
+        assert!(from_bytes(&to_bytes(&net).unwrap()).is_ok());
+        let mut bad_a = net.clone();
+        bad_a.posterior.as_mut().unwrap().a[1] = f32::NAN;
+        let err = from_bytes(&to_bytes(&bad_a).unwrap()).unwrap_err();
+        assert!(err.to_string().contains("checkpoint posterior A"), "{err}");
+        let mut bad_v = net.clone();
+        bad_v.train_state.as_mut().unwrap().adam_a.v[0] = -1.0;
+        let err = from_bytes(&to_bytes(&bad_v).unwrap()).unwrap_err();
+        assert!(
+            err.to_string()
+                .contains("adam.latent.v[0] = -1 is negative"),
+            "{err}"
+        );
+        let mut bad_m = net;
+        bad_m.train_state.as_mut().unwrap().adam_w.m[2] = f32::INFINITY;
+        let err = from_bytes(&to_bytes(&bad_m).unwrap()).unwrap_err();
+        assert!(err.to_string().contains("adam.weights.m"), "{err}");
     }
 
     #[test]

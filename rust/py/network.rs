@@ -214,7 +214,7 @@ impl TrainObserver {
                         }
                         Ok(_) => {}
                         Err(e) => {
-                            self.interrupted = Some(e);
+                            self.interrupted = Some(callback_error(py, e));
                             return Control::Stop;
                         }
                     }
@@ -223,6 +223,26 @@ impl TrainObserver {
             Control::Continue
         })
     }
+}
+
+/// The training callback's exception; PyO3's "Already mutably borrowed" (the callback read or
+/// used the Network being trained, which `train` holds until it returns) becomes a
+/// RuntimeError saying so, with PyO3's as its cause.
+fn callback_error(py: Python<'_>, e: PyErr) -> PyErr {
+    let borrow = e.is_instance_of::<pyo3::exceptions::PyRuntimeError>(py)
+        && e.value(py)
+            .str()
+            .is_ok_and(|m| m.to_string_lossy().starts_with("Already mutably borrowed"));
+    if !borrow {
+        return e;
+    }
+    let clear = pyo3::exceptions::PyRuntimeError::new_err(
+        "the training callback used the Network being trained (an attribute, save, parameters, \
+         a Planner on it, ...): train() holds it until it returns; use the callback's \
+         arguments (epoch, rec_err, kld), or return False to stop training and use it after",
+    );
+    clear.set_cause(py, Some(e));
+    clear
 }
 
 fn generation_dict<'py>(
@@ -328,6 +348,11 @@ impl PyNetwork {
         let mut guard = exclusive(slf, "Network")?;
         let this = &mut *guard;
         let epochs = epochs.map(|v| nonneg_u64("epochs", v)).transpose()?;
+        if callback_every < 1 {
+            return Err(to_py(Error::InvalidArgument(format!(
+                "callback_every = {callback_every} must be >= 1"
+            ))));
+        }
         let callback_every = nonneg_u64("callback_every", callback_every)?;
         let save_every = nonneg_u64("save_every", save_every)?;
         interrupt::check_stop()?;
@@ -335,11 +360,6 @@ impl PyNetwork {
         let dataset =
             Dataset::new(raw, [shape[0], shape[1], shape[2]], &this.inner.coding).py_err()?;
         let epochs = epochs.unwrap_or(this.inner.config.train.epochs);
-        if callback_every == 0 {
-            return Err(to_py(Error::InvalidArgument(
-                "callback_every must be >= 1".into(),
-            )));
-        }
         if save_every > 0 && checkpoint.is_none() {
             return Err(to_py(Error::InvalidArgument(format!(
                 "save_every = {save_every} needs a checkpoint path to save to"
