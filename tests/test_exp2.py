@@ -153,6 +153,14 @@ def test_a_network_is_evaluated_with_its_own_scaling(tmp_path):
     other = tmp_path / "other.json"
     other.write_text(json.dumps({"lo": [0.0] * 20, "hi": [1.0] * 20}))
     assert np.array_equal(hl.scaling_for(str(ck), str(other))["hi"], [1.0] * 20)
+    for bad, why in (("{", "not JSON"), ("[]", "want an object"), ('{"lo": [0.0]}', "'lo' must be a list of 20"),
+                     (json.dumps({"lo": [0.0] * 20}), "'hi' must be a list of 20"),
+                     (json.dumps({"lo": [0.0] * 20, "hi": [1.0] * 19 + [0.0]}), r"hi\[19\] = 0.0 must be above lo\[19\]")):
+        other.write_text(bad)
+        with pytest.raises(ValueError, match=f"scaling file {other}: {why}"):
+            hl.scaling_for(str(ck), str(other))
+    with pytest.raises(ValueError, match="every hi must be above its lo"):
+        hw.scale(np.zeros(20), np.zeros(20), np.zeros(20))
     assert hl.dim_weights() is None
     w = hl.dim_weights(4.0)
     assert len(w) == 20 and w[14] == w[15] == 4.0 and sum(w) == 18 + 8

@@ -373,6 +373,18 @@ def test_cli_results_record_config_seed_and_version(tmp_path):
         assert len((tmp_path / f"{name}.csv").read_text().splitlines()) == rows + 1, name
 
 
+def test_cli_names_an_unreadable_npy(tmp_path, capsys):
+    from tglean_rs.cli import main
+
+    empty = tmp_path / "z.npy"
+    empty.write_bytes(b"")
+    for argv in (["train", "--data", str(empty), "--out", str(tmp_path / "o.tgl"), "--epochs", "1"],
+                 ["infer", "--data", str(empty), "--out", str(tmp_path / "inf")]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert f"{empty}: not a readable .npy array" in err and "Traceback" not in err
+
+
 def test_cli_train_that_diverges_writes_its_curve_and_fails(tmp_path, capsys):
     from tglean_rs import NetworkConfig
     from tglean_rs.cli import main

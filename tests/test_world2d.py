@@ -99,6 +99,9 @@ def test_bad_input_raises_clear_errors():
         w.reset(0.5, 0.5)
     with pytest.raises(tglean_rs.RangeError, match="speed"):
         w.step(heading=0.0, speed=-1.0)
+    for speed in (-1.0, 1e300):  # the teacher's controller takes the same speeds
+        with pytest.raises(tglean_rs.RangeError, match="speed"):
+            w.step_goto(0.5, 0.9, speed=speed)
     with pytest.raises(ValueError, match="unknown dataset"):
         mobile2d.dataset("nope")
     with pytest.raises(ValueError, match="give a target"):

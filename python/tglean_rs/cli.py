@@ -89,8 +89,24 @@ def _load_data(spec: str):
     from tglean_rs.worlds import mobile2d
 
     if Path(spec).suffix == ".npy" or Path(spec).exists():
-        return np.load(spec)
+        return _load_npy(spec)
     return mobile2d.dataset(spec)
+
+
+def _load_npy(path: str):
+    """A numeric array from a .npy file; a file numpy cannot read (empty, truncated, not .npy,
+    pickled objects) is a ValueError naming it (OSError for a missing one)."""
+    import pickle
+
+    import numpy as np
+
+    try:
+        data = np.load(path, allow_pickle=False)
+    except (EOFError, ValueError, pickle.UnpicklingError) as err:
+        raise ValueError(f"{path}: not a readable .npy array ({err or type(err).__name__})") from None
+    if not isinstance(data, np.ndarray):  # an .npz archive
+        raise ValueError(f"{path}: an .npz archive, want one .npy array")
+    return data
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -277,7 +293,7 @@ def _infer(args: argparse.Namespace) -> int:
 
     Path(args.out).mkdir(parents=True, exist_ok=True)  # before the inference, not found unwritable after it
     net = _network(args.network)
-    data = np.load(args.data) if args.data else mobile2d.dataset(args.set, args.data_seed)
+    data = _load_npy(args.data) if args.data else mobile2d.dataset(args.set, args.data_seed)
     if data.ndim not in (2, 3) or data.shape[-2] == 0 or data.shape[-1] < 2:
         print(f"tglean: error: --data {args.data}: shape {data.shape}, want (steps, >=2) or (n, steps, >=2) "
               "with at least one step", file=sys.stderr)

@@ -74,7 +74,7 @@ impl PyMobile2D {
         slow_to_stop: bool,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         mobile2d::check_in_workspace("target", [x, y]).py_err()?;
-        crate::error::check_finite("speed", &[speed]).py_err()?;
+        mobile2d::check_speed(speed).py_err()?;
         let s = self.world.state();
         let cmd =
             self.controller

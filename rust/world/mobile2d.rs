@@ -86,6 +86,23 @@ pub fn check_in_workspace(name: &str, p: [f64; 2]) -> Result<()> {
     Ok(())
 }
 
+/// A speed per step for [`Mobile2D::step_heading`] or the teacher's controller: finite, from 0
+/// up to the workspace's diagonal (no longer move fits in it).
+pub fn check_speed(speed: f64) -> Result<()> {
+    crate::error::check_finite("speed", &[speed])?;
+    let max = WORKSPACE * std::f64::consts::SQRT_2;
+    if !(0.0..=max).contains(&speed) {
+        return Err(Error::OutOfRange {
+            name: "speed".into(),
+            value: speed,
+            index: 0,
+            min: 0.0,
+            max,
+        });
+    }
+    Ok(())
+}
+
 /// Kinematic state of the agent: position, heading (radians, 0 = +y, not wrapped) and the speed
 /// of the last step (distance per step).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -210,18 +227,7 @@ impl Mobile2D {
     /// only when the speed is positive (spec: heading updates only while moving).
     pub fn step_heading(&mut self, heading: f64, speed: f64) -> Result<()> {
         crate::error::check_finite("heading", &[heading])?;
-        crate::error::check_finite("speed", &[speed])?;
-        // up to the workspace's diagonal: no longer move fits in it
-        let max = WORKSPACE * std::f64::consts::SQRT_2;
-        if !(0.0..=max).contains(&speed) {
-            return Err(Error::OutOfRange {
-                name: "speed".into(),
-                value: speed,
-                index: 0,
-                min: 0.0,
-                max,
-            });
-        }
+        check_speed(speed)?;
         self.apply_motion(heading, speed);
         Ok(())
     }

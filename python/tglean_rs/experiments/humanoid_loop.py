@@ -32,6 +32,7 @@ import numpy as np
 from tglean_rs.worlds import humanoid as hw
 
 N_SENSORY = 16  # 14 joints + head pan/tilt
+SCALED_DIMS = 20  # a row's dims: sensory, goal (3), distal marker; the scaling's lo/hi per dim
 GOAL_DIMS = [16, 17, 18]
 MARKER_DIM = 19
 
@@ -47,7 +48,7 @@ SOFTMAX_LIMIT = 1.25
 HEAD_DIMS = [14, 15]
 
 
-def dim_weights(head_weight: float = 1.0, dims: int = 20):
+def dim_weights(head_weight: float = 1.0, dims: int = SCALED_DIMS):
     """Per-dim reconstruction weights (``Planner(dim_weights=...)``) with the two head angles
     (the only exteroception: where the object is) weighted ``head_weight`` against 1 for the
     14 joints and the goal; None for 1 (the spec's objective)."""
@@ -298,9 +299,24 @@ def load_scaling(path: Optional[str] = None) -> dict:
     shipped network."""
     import json
 
-    with open(path or SHIPPED_SCALING) as f:
-        s = json.load(f)
-    return {k: np.asarray(v, float) if isinstance(v, list) else v for k, v in s.items()}
+    path = path or SHIPPED_SCALING
+    with open(path) as f:
+        try:
+            s = json.load(f)
+        except json.JSONDecodeError as err:
+            raise ValueError(f"scaling file {path}: not JSON ({err})") from None
+    if not isinstance(s, dict):
+        raise ValueError(f"scaling file {path}: want an object with 'lo' and 'hi', got {type(s).__name__}")
+    out = {k: np.asarray(v, float) if isinstance(v, list) else v for k, v in s.items()}
+    for k in ("lo", "hi"):
+        v = out.get(k)
+        if not isinstance(v, np.ndarray) or v.shape != (SCALED_DIMS,) or not np.all(np.isfinite(v)):
+            raise ValueError(f"scaling file {path}: '{k}' must be a list of {SCALED_DIMS} finite numbers, "
+                             f"got {s.get(k)!r:.80}")
+    if not np.all(out["hi"] > out["lo"]):
+        k = int(np.argmax(~(out["hi"] > out["lo"])))
+        raise ValueError(f"scaling file {path}: hi[{k}] = {out['hi'][k]} must be above lo[{k}] = {out['lo'][k]}")
+    return out
 
 
 def scaling_for(network=None, path: Optional[str] = None) -> Optional[dict]:

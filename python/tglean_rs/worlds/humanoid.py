@@ -127,6 +127,9 @@ def teach(object_xy: Sequence[float], goal: Goal) -> dict:
 
 def scale(raw: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Raw rows -> scaled rows (dims 0-15 affine per dim, 16-19 unchanged)."""
+    lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
+    if not np.all(hi > lo):
+        raise ValueError(f"scale: every hi must be above its lo (lo {lo.tolist()}, hi {hi.tolist()})")
     return -1.0 + 2.0 * (np.asarray(raw) - lo) / (hi - lo)
 
 
