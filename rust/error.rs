@@ -49,7 +49,7 @@ pub enum Error {
     Diverged { epoch: u64, what: &'static str },
     /// Planning or goal inference diverged: after `iterations` iterations no sample had a finite
     /// free energy and plan. Every sample's posterior is reset to A = 0 for the next call.
-    #[error("regression diverged: after {iterations} iterations none of the {samples} samples has a finite free energy and plan (a lower lr or ttm may help); every sample starts the next call from A = 0")]
+    #[error("regression diverged: after {iterations} iterations no sample (of {samples}) has a finite free energy and plan (a lower lr may help, or a lower ttm when planning); the posterior starts again from A = 0")]
     RegressionDiverged { iterations: usize, samples: usize },
     /// A long computation was stopped by its observer (e.g. Ctrl-C); the state is consistent.
     #[error("interrupted")]

@@ -190,6 +190,7 @@ def test_an_interrupted_figure_keeps_the_tables(tmp_path, monkeypatch):
     assert doc["summary"]["figures_error"] == "KeyboardInterrupt: drawing"
     assert np.asarray(doc["summary"]["p_short_with_ttm"]).shape == (4,)
     assert not (tmp_path / "fig17_short_path.png").exists()
+    assert all((tmp_path / f).exists() for f in doc["files"]), "only the figures drawn are listed"
 
 
 def test_marker_lead_counts_rows_from_the_marker_peak_to_the_arrival():

@@ -182,7 +182,7 @@ def test_a_diverging_call_raises_instead_of_returning_nan(our_net):
     for make, call in ((lambda: Planner(our_net, lr=1e30, iterations=3), lambda e: e.step(obs, [0.35, 1.0])),
                        (lambda: Planner(our_net, ttm=1e300, iterations=3, samples=3), lambda e: e.step(obs, [0.35, 1.0])),
                        (lambda: GoalInferencer(our_net, lr=1e30, iterations=3), lambda e: e.step(obs))):
-        with pytest.raises(tglean_rs.NonFiniteError, match="diverged.*a lower lr or ttm may help"):
+        with pytest.raises(tglean_rs.NonFiniteError, match="diverged.*a lower lr may help"):
             call(make())
     with pytest.raises(tglean_rs.NonFiniteError, match="diverged"):
         run_episode(Planner(our_net, lr=1e30, iterations=3), Mobile2D(), goal=(0.35, 1.0), max_steps=3)
@@ -193,6 +193,27 @@ def test_a_diverging_call_raises_instead_of_returning_nan(our_net):
         p.step(obs, [0.35, 1.0])
     r = p.step(obs, [0.35, 1.0], iterations=1)  # from A = 0 again: one step of any size is finite
     assert np.isfinite(r.free_energy) and np.all(np.isfinite(r.plan)) and r.past == 2
+
+
+def test_a_stop_during_a_diverging_call_is_what_it_raises(our_net):
+    """A stop request (Ctrl-C's, from another thread) taken during a call that then diverges is
+    what the call raises, and no later call raises it again."""
+    import threading
+
+    from tglean_rs import _core
+
+    obs = [-0.6747, 0.6403]
+    p = Planner(our_net, lr=1e30, iterations=10**7)  # NaN within a few iterations
+    stopper = threading.Timer(0.5, _core._request_stop, args=(True,))
+    stopper.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            p.step(obs, [0.35, 1.0])
+    finally:
+        stopper.join()
+        _core._request_stop(False)
+    r = p.step(obs, [0.35, 1.0], iterations=1)
+    assert np.isfinite(r.free_energy) and r.past == 2
 
 
 def test_sizes_that_would_overflow_are_refused():

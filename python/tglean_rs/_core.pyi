@@ -205,7 +205,11 @@ class GoalInferencer:
         observation: _npt.ArrayLike,
         iterations: Optional[int] = None,
         time_budget: Optional[float] = None,
-    ) -> StepResult: ...
+    ) -> StepResult:
+        """Appends ``observation`` (the observed dims) and infers the goal (releases the GIL;
+        Ctrl-C ends it with KeyboardInterrupt). Diverging samples as in :meth:`Planner.step`:
+        NonFiniteError when every sample diverges."""
+        ...
     def run(
         self, observations: _npt.ArrayLike, callback: Optional[Callable[[StepResult], Optional[bool]]] = None
     ) -> List[StepResult]:

@@ -42,6 +42,17 @@ pub fn to_bytes(net: &Network) -> Result<Vec<u8>> {
 pub fn to_bytes_with(net: &Network, optimizer: bool, posterior: bool) -> Result<Vec<u8>> {
     // what load would refuse is never written
     crate::error::check_finite("the weights to save", &net.weights)?;
+    if let Some(p) = net.posterior.as_ref().filter(|_| posterior) {
+        crate::error::check_finite("the posterior A to save", &p.a)?;
+    }
+    if let Some(ts) = net.train_state.as_ref().filter(|_| optimizer && posterior) {
+        check_moments(ts)?;
+    }
+    serialize(net, optimizer, posterior)
+}
+
+/// [`to_bytes_with`] without its checks.
+fn serialize(net: &Network, optimizer: bool, posterior: bool) -> Result<Vec<u8>> {
     let mut owned: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::new();
     for (name, range, shape) in net.arch.tensors() {
         owned.push((name, shape, bytes(&net.weights[range])));
@@ -184,15 +195,15 @@ pub fn from_bytes(data: &[u8]) -> Result<Network> {
     Ok(net)
 }
 
-/// Adam's moments as training leaves them: finite, the second ones >= 0 (a negative one would
+/// Adam's moments as training can leave them: the first finite, the second >= 0 (+inf, from a
+/// squared gradient past f32's range, only freezes its parameter; NaN or a negative one would
 /// give the next step a NaN, reported as training diverging).
 fn check_moments(ts: &TrainState) -> Result<()> {
     for (name, adam) in [("weights", &ts.adam_w), ("latent", &ts.adam_a)] {
         crate::error::check_finite(&format!("checkpoint adam.{name}.m"), &adam.m)?;
-        crate::error::check_finite(&format!("checkpoint adam.{name}.v"), &adam.v)?;
-        if let Some(i) = adam.v.iter().position(|&v| v < 0.0) {
+        if let Some(i) = adam.v.iter().position(|&v| v.is_nan() || v < 0.0) {
             return Err(bad(format!(
-                "adam.{name}.v[{i}] = {} is negative (a second moment is >= 0)",
+                "adam.{name}.v[{i}] = {} must be >= 0 (a second moment)",
                 adam.v[i]
             )));
         }
@@ -357,22 +368,28 @@ mod tests {
             adam_a: Adam::new(n),
         });
         assert!(from_bytes(&to_bytes(&net).unwrap()).is_ok());
+        // +inf in v (a squared gradient past f32's range) only freezes its parameter
+        let mut inf_v = net.clone();
+        inf_v.train_state.as_mut().unwrap().adam_w.v[0] = f32::INFINITY;
+        assert!(from_bytes(&to_bytes(&inf_v).unwrap()).is_ok());
+        // each refused at load (written unchecked, as a damaged file without a crc could be)
+        // and at save, so that no checkpoint written can be refused later
         let mut bad_a = net.clone();
         bad_a.posterior.as_mut().unwrap().a[1] = f32::NAN;
-        let err = from_bytes(&to_bytes(&bad_a).unwrap()).unwrap_err();
-        assert!(err.to_string().contains("checkpoint posterior A"), "{err}");
         let mut bad_v = net.clone();
         bad_v.train_state.as_mut().unwrap().adam_a.v[0] = -1.0;
-        let err = from_bytes(&to_bytes(&bad_v).unwrap()).unwrap_err();
-        assert!(
-            err.to_string()
-                .contains("adam.latent.v[0] = -1 is negative"),
-            "{err}"
-        );
         let mut bad_m = net;
         bad_m.train_state.as_mut().unwrap().adam_w.m[2] = f32::INFINITY;
-        let err = from_bytes(&to_bytes(&bad_m).unwrap()).unwrap_err();
-        assert!(err.to_string().contains("adam.weights.m"), "{err}");
+        for (bad, why) in [
+            (bad_a, "posterior A"),
+            (bad_v, "adam.latent.v[0] = -1 must be >= 0"),
+            (bad_m, "adam.weights.m"),
+        ] {
+            let err = from_bytes(&serialize(&bad, true, true).unwrap()).unwrap_err();
+            assert!(err.to_string().contains(why), "{err}");
+            let err = to_bytes(&bad).unwrap_err();
+            assert!(err.to_string().contains(why), "{err}");
+        }
     }
 
     #[test]

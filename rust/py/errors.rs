@@ -25,7 +25,7 @@ pyo3::create_exception!(
     _core,
     NonFiniteError,
     PyValueError,
-    "An input holding NaN or infinity."
+    "An input holding NaN or infinity, or training or a planning/inference call that diverged."
 );
 pyo3::create_exception!(
     _core,

@@ -7,7 +7,7 @@ use super::convert::{dim_list, f64_array, nonneg_u64, opt_dim, positive};
 use super::errors::{to_py, IntoPy};
 use super::interrupt;
 use super::network::PyNetwork;
-use super::regress::{adam_lr, raise_if_set, result_to_py, signal_poll, PyStepResult};
+use super::regress::{adam_lr, outcome, result_to_py, signal_poll, PyStepResult};
 use crate::error::Error;
 use crate::regress::modes::{check_dims, Roles};
 use crate::regress::offline;
@@ -87,10 +87,10 @@ fn regress_sequence(
     };
     interrupt::check_stop()?;
     let (poll, slot) = signal_poll();
-    let s = py
-        .detach(|| offline::regress_sequence(net, cfg, &rows, Some(poll)))
-        .py_err()?;
-    raise_if_set(&slot)?;
+    let s = outcome(
+        &slot,
+        py.detach(|| offline::regress_sequence(net, cfg, &rows, Some(poll))),
+    )?;
     let roles = Roles {
         sensory: observed.clone(),
         goal,

@@ -53,6 +53,14 @@ pub(super) fn raise_if_set(slot: &Interrupted) -> PyResult<()> {
     }
 }
 
+/// A call's outcome with the interrupt its poll took first: a Ctrl-C taken during the call is
+/// raised even when the call then failed (a diverged regression), and never left in the slot
+/// to be raised by a later call.
+pub(super) fn outcome<T>(slot: &Interrupted, r: crate::error::Result<T>) -> PyResult<T> {
+    raise_if_set(slot)?;
+    r.py_err()
+}
+
 /// One planning or inference call's outcome (arrays are numpy; those of sample `best` unless
 /// plural: `plans`, `free_energies`).
 #[pyclass(name = "StepResult", module = "tglean_rs._core", get_all)]
@@ -379,8 +387,10 @@ impl PyPlanner {
             time: time_budget,
         };
         let inner = &mut this.inner;
-        let s = py.detach(|| inner.step_with(&obs, &g, budget)).py_err()?;
-        raise_if_set(&this.interrupted)?;
+        let s = outcome(
+            &this.interrupted,
+            py.detach(|| inner.step_with(&obs, &g, budget)),
+        )?;
         result_to_py(py, s, &this.inner.roles)
     }
 
@@ -524,8 +534,10 @@ impl PyGoalInferencer {
             time: time_budget,
         };
         let inner = &mut this.inner;
-        let s = py.detach(|| inner.step_with(&obs, budget)).py_err()?;
-        raise_if_set(&this.interrupted)?;
+        let s = outcome(
+            &this.interrupted,
+            py.detach(|| inner.step_with(&obs, budget)),
+        )?;
         result_to_py(py, s, &this.inner.roles)
     }
 
@@ -558,8 +570,7 @@ impl PyGoalInferencer {
                 return Err(e); // Ctrl-C, or a stop request on a worker thread
             }
             let inner = &mut this.inner;
-            let s = py.detach(|| inner.step(row)).py_err()?;
-            raise_if_set(&this.interrupted)?;
+            let s = outcome(&this.interrupted, py.detach(|| inner.step(row)))?;
             let r = Py::new(py, result_to_py(py, s, &this.inner.roles)?)?;
             out.push(r.clone_ref(py));
             if let Some(cb) = &callback {

@@ -14,7 +14,6 @@ use rand_chacha::ChaCha8Rng;
 pub use super::config::{Budget, RegressConfig};
 use super::distal::{distal_probs, marker_values, DISTAL_TEMPERATURE};
 use super::objective::{gammas, plan_grad, PlanObjective, Ttm};
-use super::result::best_sample;
 pub use super::result::StepResult;
 use super::window::{slide, WindowPos};
 use crate::error::{check_finite, Error, Result};
@@ -456,7 +455,7 @@ impl WindowEngine {
                 .sum();
             res.free_energy[b] = res.evidence_rec[b] + res.expected_rec[b] + kl + k * res.gamma[b];
         }
-        res.best = best_sample(&res.free_energy);
+        res.best = res.lowest_fe_sample();
         res
     }
 

@@ -8,7 +8,7 @@ use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use super::engine::{Budget, Interrupt, RegressConfig, StepResult, WindowEngine, PART_SAMPLES};
-use super::result::{best_sample, fe_rank};
+use super::result::fe_rank;
 use crate::error::{Error, Result};
 use crate::pvrnn::{Network, Tape};
 
@@ -308,7 +308,7 @@ fn join(parts: Vec<StepResult>) -> StepResult {
         r.distal_p.extend(p.distal_p);
         r.gamma.extend(p.gamma);
     }
-    r.best = best_sample(&r.free_energy);
+    r.best = r.lowest_fe_sample();
     r
 }
 
@@ -395,21 +395,27 @@ mod tests {
     fn diverged_samples_rank_last_and_restart() {
         let (neg_nan, inf) = (-f64::NAN, f64::INFINITY);
         assert!(neg_nan.is_sign_negative());
-        assert_eq!(best_sample(&[neg_nan, 0.3, inf, 0.2]), 3);
-        assert_eq!(best_sample(&[f64::NAN, neg_nan]), 0);
         assert_eq!(worst_samples(&[0.1, neg_nan, 0.5, inf], 2), vec![1, 3]);
         // one sample of a call diverges: the call returns, that sample starts again at A = 0
         let net = net();
-        let mut r = Regressor::new(&net, config(3, 1)).unwrap();
+        let mut r = Regressor::new(&net, config(4, 1)).unwrap();
         let mut res = r.step(&OBS, &GOAL).unwrap();
-        assert!((0..3).all(|b| !res.diverged(b)));
+        assert!((0..4).all(|b| !res.diverged(b)));
         let kept = r.latent_of(0);
-        res.free_energy[1] = neg_nan;
-        res.plan[2 * res.window * res.dims] = f64::NAN;
-        assert!(res.diverged(1) && res.diverged(2));
+        res.free_energy = vec![1.0, neg_nan, 0.1, inf];
+        res.plan[2 * res.window * res.dims] = f64::NAN; // a finite F, a NaN plan
+        assert!(res.diverged(1) && res.diverged(2) && res.diverged(3) && !res.diverged(0));
+        assert_eq!(
+            res.lowest_fe_sample(),
+            0,
+            "diverged samples rank last, -NaN too"
+        );
+        res.free_energy[3] = 0.5;
+        assert_eq!(res.lowest_fe_sample(), 3);
+        res.free_energy[3] = inf;
         r.restart_diverged(&res).unwrap();
         assert_eq!(r.latent_of(0), kept);
-        assert!([1, 2]
+        assert!([1, 2, 3]
             .iter()
             .all(|&b| r.latent_of(b).iter().all(|&v| v == 0.0)));
     }

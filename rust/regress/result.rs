@@ -29,7 +29,8 @@ pub struct StepResult {
     pub distal_p: Vec<f64>,
     /// TTM gamma per sample (samples,): its expected arrival ramp, 0 with TTM off.
     pub gamma: Vec<f64>,
-    /// The sample with the lowest F_plan (a finite one whenever there is one).
+    /// The sample with the lowest F_plan that has not diverged, when there is one
+    /// ([`StepResult::lowest_fe_sample`]).
     pub best: usize,
 }
 
@@ -43,14 +44,22 @@ pub(crate) fn fe_rank(fe: f64) -> f64 {
     }
 }
 
-/// The sample with the lowest free energy by [`fe_rank`] (0 for none).
-pub(crate) fn best_sample(fe: &[f64]) -> usize {
-    (0..fe.len())
-        .min_by(|&a, &b| fe_rank(fe[a]).total_cmp(&fe_rank(fe[b])))
-        .unwrap_or(0)
-}
-
 impl StepResult {
+    /// The sample with the lowest free energy among those that have not diverged (ranked by
+    /// [`fe_rank`], a diverged one as infinite; 0 for none).
+    pub fn lowest_fe_sample(&self) -> usize {
+        let rank = |b: usize| {
+            if self.diverged(b) {
+                f64::INFINITY
+            } else {
+                fe_rank(self.free_energy[b])
+            }
+        };
+        (0..self.samples)
+            .min_by(|&a, &b| rank(a).total_cmp(&rank(b)))
+            .unwrap_or(0)
+    }
+
     /// Whether sample `b` diverged: its free energy or a value of its plan is not finite.
     pub fn diverged(&self, b: usize) -> bool {
         let rows = self.window * self.dims;

@@ -79,6 +79,7 @@ class Results:
             made = draw()
         except BaseException as err:
             self.summary["figures_error"] = f"{type(err).__name__}: {err}"
+            self.files = [f for f in self.files if (self.out / f).exists()]  # those drawn
             self.write()
             raise
         if timing_key:
@@ -87,6 +88,7 @@ class Results:
         return made
 
     def write(self) -> Path:
+        self.timing.pop("total_seconds", None)  # always the last key
         self.timing["total_seconds"] = round(time.perf_counter() - self._t0, 3)
         if self.rows:
             keys: List[str] = []

@@ -136,7 +136,7 @@ def _score(s: Dict[str, Any], results, dt: float, res: Results, log) -> Dict[str
     inferred = [r.category for r in results]
     gx = np.array([r.goal_x for r in results])
     for t, r in enumerate(results):
-        res.add(trajectory=s["name"], step=t + 1, true_category=truth[t], true_goal_x=seq[t, 2],
+        res.add(trajectory=s["name"], step=t + 1, true_category=truth[t], true_goal_x=seq[t, mobile2d.GOAL_X],
                 category=r.category, confidence=r.category_confidence, goal_x=r.goal_x,
                 free_energy=r.free_energy, evidence_fe=r.evidence_fe, expected_fe=r.expected_fe)
     ok = [a == b for a, b in zip(inferred, truth)]
@@ -146,7 +146,7 @@ def _score(s: Dict[str, Any], results, dt: float, res: Results, log) -> Dict[str
                             "peak_fe_step": int(np.argmax([r.free_energy for r in results])) + 1}
     if truth[-1] == "reach":
         err = np.abs(gx - seq[:, mobile2d.GOAL_X])
-        item.update(true_goal_x=float(seq[-1, 2]), final_goal_x=float(gx[-1]), goal_x_error=float(err[-1]),
+        item.update(true_goal_x=float(seq[-1, mobile2d.GOAL_X]), final_goal_x=float(gx[-1]), goal_x_error=float(err[-1]),
                     goal_x_stable_step=stable_from(list(err <= GX_TOL)))
     if s["name"].startswith("composite"):
         item["segments"] = _legs(truth, ok)
@@ -154,7 +154,7 @@ def _score(s: Dict[str, Any], results, dt: float, res: Results, log) -> Dict[str
     item["stable_before_end"] = held(item["category_stable_step"], len(results))
     log(f"  {s['name']:12s}: final {inferred[-1]} (truth {truth[-1]}), stable from step "
         f"{item['category_stable_step']} of {len(results)}"
-        + (f", goal x {gx[-1]:.4f} vs {seq[-1, 2]:.4f} (stable within {GX_TOL} from step {item['goal_x_stable_step']})"
+        + (f", goal x {gx[-1]:.4f} vs {seq[-1, mobile2d.GOAL_X]:.4f} (stable within {GX_TOL} from step {item['goal_x_stable_step']})"
            if truth[-1] == "reach" else "")
         + (f", segments {[(x['category'], x['start'], x['recognised_step']) for x in item['segments']]}"
            if "segments" in item else "") + f" ({dt:.1f} s)")
