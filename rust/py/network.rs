@@ -8,7 +8,9 @@ use pyo3::exceptions::PyKeyboardInterrupt;
 use pyo3::prelude::*;
 use pyo3::types::{IntoPyDict, PyDict};
 
-use super::convert::{array_f32, array_f64, dict, exclusive, f64_array, nonneg, nonneg_u64};
+use super::convert::{
+    array_f32, array_f64, dict, exclusive, f64_array, nonneg, nonneg_u64, positive,
+};
 use super::errors::{to_py, IntoPy};
 use super::interrupt;
 use crate::checkpoint::{self, libpvrnn};
@@ -348,12 +350,7 @@ impl PyNetwork {
         let mut guard = exclusive(slf, "Network")?;
         let this = &mut *guard;
         let epochs = epochs.map(|v| nonneg_u64("epochs", v)).transpose()?;
-        if callback_every < 1 {
-            return Err(to_py(Error::InvalidArgument(format!(
-                "callback_every = {callback_every} must be >= 1"
-            ))));
-        }
-        let callback_every = nonneg_u64("callback_every", callback_every)?;
+        let callback_every = positive("callback_every", callback_every)? as u64;
         let save_every = nonneg_u64("save_every", save_every)?;
         interrupt::check_stop()?;
         let (raw, shape) = f64_array(data, "data", Some(3))?;

@@ -45,18 +45,20 @@ pub(crate) fn fe_rank(fe: f64) -> f64 {
 }
 
 impl StepResult {
-    /// The sample with the lowest free energy among those that have not diverged (ranked by
-    /// [`fe_rank`], a diverged one as infinite; 0 for none).
+    /// The sample with the lowest free energy among those that have not diverged (a diverged
+    /// one ranks as infinite; 0 for none). Each sample is looked at once.
     pub fn lowest_fe_sample(&self) -> usize {
-        let rank = |b: usize| {
-            if self.diverged(b) {
-                f64::INFINITY
-            } else {
-                fe_rank(self.free_energy[b])
-            }
-        };
+        let rank: Vec<f64> = (0..self.samples)
+            .map(|b| {
+                if self.diverged(b) {
+                    f64::INFINITY
+                } else {
+                    self.free_energy[b]
+                }
+            })
+            .collect();
         (0..self.samples)
-            .min_by(|&a, &b| rank(a).total_cmp(&rank(b)))
+            .min_by(|&a, &b| rank[a].total_cmp(&rank[b]))
             .unwrap_or(0)
     }
 
