@@ -287,12 +287,30 @@ impl WindowEngine {
     ) -> Result<StepResult> {
         budget.validate()?;
         self.check_rows(observed, goal)?;
+        self.take_observation(observed);
+        self.begin_call(goal);
+        let n_iter = budget.iterations.unwrap_or(self.cfg.iterations);
+        let deadline = budget
+            .time
+            .or(self.cfg.time_budget)
+            .map(|t| Instant::now() + Duration::from_secs_f64(t));
+        Ok(self.iterate(n_iter, deadline, interrupt))
+    }
+
+    /// Appends an observed row to the history, sliding the window (and A) when its past part
+    /// is full (spec/planning.md "One call", step 1).
+    fn take_observation(&mut self, observed: &[Option<f64>]) {
         self.history.push(observed.to_vec());
         if self.pos.past > 0 && self.pos.advance() {
             slide(&self.arch, &mut self.tape, &mut self.latent);
         } else if self.pos.past == 0 {
             self.pos.advance();
         }
+    }
+
+    /// The call's targets toward `goal`, the first call's prior start (`prior_init`) and a
+    /// fresh Adam on A (steps 1-2).
+    fn begin_call(&mut self, goal: &[Option<f64>]) {
         self.build_targets(goal);
         if self.cfg.prior_init && !self.started {
             self.init_from_prior();
@@ -300,17 +318,29 @@ impl WindowEngine {
         self.started = true;
         self.tape.initial = self.pos.initial();
         self.adam.reset();
+    }
+
+    /// The call's weights of F_plan (eq. 12, + k gamma of eq. 14): kappa (1/W by default) on
+    /// the complexity term, and the TTM term when `ttm > 0`.
+    fn plan_weights(&self) -> (f32, Option<Ttm>) {
         let kappa = self.cfg.kappa.unwrap_or(1.0 / self.cfg.window as f64) as f32;
         let ttm = (self.cfg.ttm > 0.0).then(|| Ttm {
             k: self.cfg.ttm,
             marker_dim: self.cfg.marker_dim.unwrap_or(0),
         });
-        let n_iter = budget.iterations.unwrap_or(self.cfg.iterations);
-        let deadline = budget
-            .time
-            .or(self.cfg.time_budget)
-            .map(|t| Instant::now() + Duration::from_secs_f64(t));
-        let mut result = None;
+        (kappa, ttm)
+    }
+
+    /// Step 3: forward with fresh noise -> F_plan -> BPTT into A -> Adam, for `n_iter`
+    /// iterations or until `deadline` or `interrupt`; the last forward pass is scored and
+    /// decoded (it also takes its Adam step, so the next call starts from it).
+    fn iterate(
+        &mut self,
+        n_iter: usize,
+        deadline: Option<Instant>,
+        interrupt: &mut Interrupt<'_>,
+    ) -> StepResult {
+        let (kappa, ttm) = self.plan_weights();
         for it in 0..n_iter {
             let last = it + 1 == n_iter
                 || deadline.is_some_and(|d| Instant::now() >= d)
@@ -330,9 +360,7 @@ impl WindowEngine {
                 },
                 ttm,
             };
-            if last {
-                result = Some(self.collect(&po, it + 1));
-            }
+            let result = last.then(|| self.collect(&po, it + 1));
             plan_grad(
                 &self.arch,
                 &self.coding,
@@ -345,11 +373,11 @@ impl WindowEngine {
                 &mut self.scratch_m,
             );
             self.adam.step(&self.cfg.adam, &mut self.latent, &self.grad);
-            if last {
-                break;
+            if let Some(result) = result {
+                return result;
             }
         }
-        Ok(result.expect("iterations >= 1"))
+        unreachable!("Budget::validate requires iterations >= 1")
     }
 
     /// Sets A of every sample and row to the prior along one prior sample path (eq. 4; row 0 of
