@@ -409,6 +409,9 @@ def test_bad_inputs_raise_named_errors(tmp_path):
         net.posterior()
     with pytest.raises(ValueError, match="eps_scale"):
         net.prior(5, eps_scale=float("nan"))
+    # A finite but huge noise scale overflows f32: a clear error, not NaN outputs.
+    with pytest.raises(tglean_rs.NonFiniteError, match="generated at eps_scale = 1e300"):
+        net.prior(5, eps_scale=1e300)
     # Sizes that would not fit in memory are refused, not left to abort the process.
     with pytest.raises(tglean_rs.ConfigError, match="parameters; the limit"):
         NetworkConfig.from_toml_str("[layers]\nd=[100000000]\nz=[1]\ntau=[1.0]\nw=[0.1]\n[output]\ndims=1\n")

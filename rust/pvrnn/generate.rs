@@ -13,7 +13,7 @@ use super::forward::{forward_posterior, forward_prior};
 use super::network::Network;
 use super::real::Real;
 use super::tape::Tape;
-use crate::error::{Error, Result};
+use crate::error::{check_finite, Error, Result};
 
 /// One layer's trace, batch-major arrays (batch, steps, n).
 #[derive(Debug, Clone)]
@@ -65,7 +65,7 @@ pub fn posterior(net: &Network, eps_scale: f64, seed: u64) -> Result<Generation>
     let mut tape = Tape::<f32>::try_new(&net.arch, p.steps, p.n_seq, &what)?;
     tape.fill_noise(&mut rng(seed), eps_scale);
     forward_posterior(&net.arch, &transposed(net), &p.a, &mut tape);
-    Ok(collect(net, &tape, true))
+    finite(collect(net, &tape, true), eps_scale)
 }
 
 /// Free generation of `steps` steps from the prior for `batch` independent samples.
@@ -86,7 +86,16 @@ pub fn prior(
     let mut tape = Tape::<f32>::try_new(&net.arch, steps, batch, &what)?;
     tape.fill_noise(&mut rng(seed), eps_scale);
     forward_prior(&net.arch, &transposed(net), &mut tape);
-    Ok(collect(net, &tape, false))
+    finite(collect(net, &tape, false), eps_scale)
+}
+
+/// The generation, unless its output overflowed f32 (a huge `eps_scale` makes z infinite).
+fn finite(g: Generation, eps_scale: f64) -> Result<Generation> {
+    check_finite(
+        &format!("the output generated at eps_scale = {eps_scale:?}"),
+        &g.x,
+    )?;
+    Ok(g)
 }
 
 fn transposed(net: &Network) -> Vec<f32> {

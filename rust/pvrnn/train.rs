@@ -169,7 +169,9 @@ impl Trainer {
             kl_scale: 1.0 / n,
         };
         let (rec_err, kld) = logged_figures(&net.arch, tape, &obj, rec);
-        let epoch = net.epoch + 1;
+        let epoch = net.epoch.checked_add(1).ok_or_else(|| {
+            Error::InvalidArgument(format!("the epoch count {} cannot grow", net.epoch))
+        })?;
         if !(rec_err.is_finite() && kld.iter().all(|k| k.is_finite())) {
             return Err(Error::Diverged {
                 epoch,
@@ -315,5 +317,22 @@ mod tests {
         assert_eq!(bits(&a.weights), bits(&b.weights));
         let (pa, pb) = (a.posterior.as_ref().unwrap(), b.posterior.as_ref().unwrap());
         assert_eq!(bits(&pa.a), bits(&pb.a));
+    }
+
+    /// An epoch count at its largest ends training with an error, not a wrap to epoch 0 (which
+    /// would replay epoch 0's noise and mislabel the checkpoint).
+    #[test]
+    fn the_epoch_count_does_not_wrap() {
+        let cfg = NetworkConfig::experiment1();
+        let raw: Vec<f64> = (0..2 * 4 * 5).map(|i| 0.1 * (i % 7) as f64).collect();
+        let mut net = Network::new(cfg, 1).unwrap();
+        let d = Dataset::new(raw, [2, 4, 5], &net.coding).unwrap();
+        let mut t = Trainer::new(&mut net, &d).unwrap();
+        net.epoch = u64::MAX - 1;
+        assert_eq!(t.epoch(&mut net).unwrap().epoch, u64::MAX);
+        let w = net.weights.clone();
+        let err = t.epoch(&mut net).unwrap_err().to_string();
+        assert!(err.contains("cannot grow"), "{err}");
+        assert_eq!((net.epoch, &net.weights), (u64::MAX, &w));
     }
 }
