@@ -312,6 +312,30 @@ def test_run_episode_can_ignore_the_stop_rule(our_net):
     assert len(ep2.results) == len(ep.results) + 3 and ep2.stopped
 
 
+def test_an_episode_that_fails_keeps_what_it_did(our_net):
+    """An exception mid-episode carries the episode so far: a driven agent that goes into the
+    bottom-left corner observes a bearing outside the network's range (RangeError), and a
+    Ctrl-C (here raised by the callback) keeps the calls made before it."""
+    w = Mobile2D()
+    corner = np.linspace(w.position, [0.02, 0.05], 12)
+    with pytest.raises(tglean_rs.RangeError, match="outside the allowed range") as info:
+        run_episode(GoalInferencer(our_net, iterations=3), w, trajectory=corner)
+    ep = info.value.episode
+    n = len(ep.results)
+    assert 1 <= n < len(corner) - 1
+    assert ep.observations.shape == (n + 1, 2) and abs(ep.observations[-1, 0]) > 1.25
+    assert ep.positions.shape == (n + 1, 2) and np.allclose(ep.positions, corner[: n + 1], atol=1e-6)
+    assert any("partial Episode" in note for note in getattr(info.value, "__notes__", ["partial Episode"]))
+
+    def interrupt(step, r):
+        if step == 2:
+            raise KeyboardInterrupt
+    with pytest.raises(KeyboardInterrupt) as info:
+        run_episode(Planner(our_net, iterations=5), Mobile2D(), goal=(0.35, 1.0), callback=interrupt)
+    ep = info.value.episode
+    assert len(ep.results) == 3 and ep.positions.shape == (3, 2) and ep.observations.shape == (3, 2)
+
+
 def test_ttm_episode_reaches_the_goal_with_the_stop_rule_off(our_net):
     # The README's TTM line: the stop rule is off (TTM's plans fire it early), the step limit ends
     # the episode, and the agent is then at the goal.

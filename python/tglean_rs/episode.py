@@ -85,6 +85,11 @@ def run_episode(
     still tells whether the rule fired. Use it for a Planner with ``ttm > 0`` too: TTM's plans
     raise the distal marker ahead of the arrival, so the stop rule fires before the goal
     (measured on four networks: docs/results-exp1.md, 1D, session 20).
+
+    An exception from a call (a RangeError when the world's observation leaves the network's
+    range, NonFiniteError, KeyboardInterrupt on Ctrl-C, or one from ``callback``) propagates
+    with the episode so far as its ``.episode`` attribute: the results of the calls that
+    returned, the positions reached and every observation taken, the failing call's included.
     """
     from tglean_rs.worlds.mobile2d import from_polar
 
@@ -106,36 +111,43 @@ def run_episode(
         raise ValueError("max_steps must be >= 1")
     agent.reset()
     world.reset()
+    ep = Episode(positions=np.empty((0, 2)), observations=np.empty((0, 0)))
     positions = [np.asarray(world.position, dtype=np.float64)]
-    observations, results = [], []
-    stopped = False
-    for step in range(steps):
-        obs = np.asarray(world.observe(), dtype=np.float64)
-        observations.append(obs)
-        if isinstance(agent, Planner):
-            r = agent.step(obs, goal)
-        else:
-            r = agent.step(obs)
-        results.append(r)
-        if callback is not None and callback(step, r) is False:
-            break
-        if isinstance(agent, Planner):
-            if r.stop:
-                stopped = True
-                if stop:
+    observations: List[np.ndarray] = []
+    try:
+        for step in range(steps):
+            obs = np.asarray(world.observe(), dtype=np.float64)
+            observations.append(obs)
+            r = agent.step(obs, goal) if isinstance(agent, Planner) else agent.step(obs)
+            ep.results.append(r)
+            if callback is not None and callback(step, r) is False:
+                break
+            if isinstance(agent, Planner):
+                if r.stop:
+                    ep.stopped = True
+                    if stop:
+                        break
+                if r.next_sensory is None:
                     break
-            if r.next_sensory is None:
-                break
-            target = from_polar(r.next_sensory)
-        else:
-            if step + 1 >= len(trajectory):
-                break
-            target = trajectory[step + 1]
-        world.step_toward(float(target[0]), float(target[1]), step_size if isinstance(agent, Planner) else 1.0)
-        positions.append(np.asarray(world.position, dtype=np.float64))
-    return Episode(
-        positions=np.array(positions),
-        observations=np.array(observations),
-        results=results,
-        stopped=stopped,
-    )
+                target = from_polar(r.next_sensory)
+            else:
+                if step + 1 >= len(trajectory):
+                    break
+                target = trajectory[step + 1]
+            world.step_toward(float(target[0]), float(target[1]), step_size if isinstance(agent, Planner) else 1.0)
+            positions.append(np.asarray(world.position, dtype=np.float64))
+    except BaseException as e:  # Ctrl-C too: the calls made so far are kept on the exception
+        _finish(ep, positions, observations)
+        e.episode = ep  # type: ignore[attr-defined]
+        if hasattr(e, "add_note"):
+            e.add_note(f"run_episode: {len(ep.results)} calls were made before this; "
+                       "the partial Episode is this exception's .episode")
+        raise
+    return _finish(ep, positions, observations)
+
+
+def _finish(ep: Episode, positions: list, observations: list) -> Episode:
+    """Fills ``ep``'s arrays from the lists gathered so far."""
+    ep.positions = np.array(positions)
+    ep.observations = np.array(observations)
+    return ep
