@@ -487,6 +487,53 @@ def test_cli_plan_and_train(tmp_path):
     assert Network.load(tmp_path / "n.tgl").epoch == 20
 
 
+def test_cli_stop_rule_timing_until_and_names(tmp_path):
+    """plan: the stop rule is off by default for cycling and --no-stop turns it off for a
+    reach; the JSON's total time covers the episode. train --until: up to an epoch count.
+    Shipped names and the authors' run directory work wherever a network is asked for; the
+    curve's epochs are integers; generate makes the output's directory; exp1c's default
+    restarts fit one sample."""
+    import csv
+    import json
+
+    from tglean_rs.cli import main
+
+    run = tmp_path / "run"
+    for cat, flag, rule in (("cw", [], False), ("reach", ["--no-stop"], False), ("reach", [], True)):
+        assert main(["plan", "--category", cat, "--iterations", "5", "--steps", "3", "--network", "1a",
+                     "--out", str(run)] + flag) == 0
+        doc = json.loads((run / f"plan_{cat}.json").read_text())
+        assert doc["config"]["stop_rule"] is rule and doc["config"]["network_epoch"] > 0, (cat, flag)
+        assert doc["timing"]["total_seconds"] >= doc["timing"]["episode_seconds"]
+    ck, curve = tmp_path / "n.tgl", tmp_path / "c.csv"
+    assert main(["train", "--data", "lr8", "--epochs", "3", "--quiet", "--out", str(ck)]) == 0
+    assert main(["train", "--data", "lr8", "--resume", str(ck), "--until", "5", "--quiet", "--out", str(ck),
+                 "--curve", str(curve)]) == 0
+    assert Network.load(ck).epoch == 5
+    assert [r["epoch"] for r in csv.DictReader(curve.open())] == ["4", "5"]
+    assert main(["train", "--data", "lr8", "--resume", str(ck), "--until", "4", "--quiet", "--out", str(ck)]) == 0
+    assert Network.load(ck).epoch == 5  # already past it: nothing to run
+    assert main(["train", "--data", "lr8", "--epochs", "2", "--until", "4", "--out", str(ck)]) == 2
+    assert main(["generate", "lr8", "--out", str(tmp_path / "new" / "dir" / "lr8.npy")]) == 0
+    assert np.load(tmp_path / "new" / "dir" / "lr8.npy").shape == (4, 70, 5)
+    assert main(["exp1c", "--quick", "--samples", "1", "--out", str(tmp_path / "c")]) == 0
+    assert json.loads((tmp_path / "c" / "exp1c.json").read_text())["config"]["restarts"] == 0
+
+
+def test_an_authors_run_directory_loads_as_its_parameters(tmp_path, reference_dir):
+    """The authors' run directory (metadata.toml beside parameters/) loads as parameters/ does,
+    in the API and the CLI; Network.load of a directory says to use from_libpvrnn."""
+    from tglean_rs.cli import main
+
+    a, b = Network.from_libpvrnn(reference_dir), Network.from_libpvrnn(reference_dir / "parameters")
+    assert all(np.array_equal(a.parameters()[k], v) for k, v in b.parameters().items())
+    assert common.load_network(reference_dir).config.dims == 5
+    assert main(["plan", "--network", str(reference_dir), "--iterations", "5", "--steps", "2",
+                 "--out", str(tmp_path)]) == 0
+    with pytest.raises(IsADirectoryError, match="from_libpvrnn"):
+        Network.load(reference_dir)
+
+
 def test_best_of_probability_is_exact():
     from itertools import combinations
 

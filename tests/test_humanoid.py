@@ -65,6 +65,10 @@ def test_dataset_layout_determinism_and_replay():
     assert d["raw"].shape == (3, 100, 20) and d["scaled"].shape == (3, 100, 20)
     assert np.all(np.abs(d["scaled"]) <= 1.0)
     assert np.allclose(humanoid.unscale(d["scaled"], d["lo"], d["hi"]), d["raw"])
+    lo, hi = d["lo"].tolist(), d["hi"].tolist()  # plain lists work as well
+    assert np.allclose(humanoid.unscale(d["scaled"][0].tolist(), lo, hi), d["raw"][0])
+    with pytest.raises(ValueError, match="unscale: every hi must be above its lo"):
+        humanoid.unscale(d["scaled"][0], hi, lo)
     assert d["goal"][2] is None and d["raw"][2, :, 19].max() == 0.0
     assert all(d["success"]), d["report"]
     d2 = humanoid.dataset(seed=5, n_place=2, n_swing=1, threads=1)
@@ -89,3 +93,7 @@ def test_render_png_and_gif(tmp_path):
     gif = tmp_path / "place.gif"
     paths = humanoid.render_frames(humanoid.replay(d, 0), str(tmp_path), every=33, gif=str(gif))
     assert len(paths) == 4 and gif.stat().st_size > 1000
+    with pytest.raises(ValueError, match="every = 0"):
+        humanoid.render_frames(humanoid.replay(d, 0), str(tmp_path), every=0)
+    with pytest.raises(ValueError, match="no frames"):
+        humanoid.render_frames([], str(tmp_path), gif=str(tmp_path / "none.gif"))

@@ -180,6 +180,50 @@ def test_periodic_checkpoints(tmp_path):
     assert seen[3] == 4 and seen[7] == 8 and Network.load(path).epoch == 10
 
 
+def test_the_configs_save_every_is_the_default_period(tmp_path):
+    """train.save_every in the config saves periodically when the call gives no period; the
+    call's own save_every (0 included) wins."""
+    path = tmp_path / "ck.tgl"
+    cfg = small_config().with_train(save_every=3)
+    for given, saved_at_4 in ((None, 3), (0, None), (2, 4)):
+        if path.exists():
+            path.unlink()
+        net, seen = Network(cfg, seed=1), []
+        net.train(toy_data(), epochs=5, checkpoint=path, save_every=given, callback_every=1,
+                  callback=lambda e, r, k: seen.append(Network.load(path).epoch if path.exists() else None))
+        assert seen[3] == saved_at_4 and Network.load(path).epoch == 5, given
+    Network(cfg, seed=1).train(toy_data(), epochs=2)  # no checkpoint: the config's period is moot
+    with pytest.raises(ValueError, match="save_every = 2 needs a checkpoint"):
+        Network(cfg, seed=1).train(toy_data(), epochs=2, save_every=2)
+
+
+def test_training_settings_change_for_fine_tuning(tmp_path):
+    """with_train copies a config with new [train] settings; setting a network's config
+    changes its training settings, which the next epochs use and its checkpoint keeps; bad
+    values name the key, and the layers and output cannot change."""
+    base = small_config()
+    assert base.train == {"lr": 0.001, "beta1": 0.9, "beta2": 0.999, "adam_eps": 1e-4, "epochs": 100000,
+                          "save_every": 0}
+    assert base.with_train(lr=0.01, epochs=7).train == dict(base.train, lr=0.01, epochs=7)
+    assert base.with_train() == base and base.with_train(lr=0.01) != base
+    a, b = Network(base, seed=2), Network(base, seed=2)
+    a.train(toy_data(), epochs=3)
+    b.train(toy_data(), epochs=3)
+    b.config = b.config.with_train(lr=0.01)
+    ca, cb = a.train(toy_data(), epochs=3), b.train(toy_data(), epochs=3)
+    assert not np.array_equal(a.parameters()["layer1.W_dd"], b.parameters()["layer1.W_dd"])
+    assert ca["rec_err"][0] == cb["rec_err"][0]  # the same state before the first new update
+    b.save(tmp_path / "b.tgl")
+    assert Network.load(tmp_path / "b.tgl").config.train["lr"] == 0.01
+    with pytest.raises(tglean_rs.ConfigError, match="train.lr"):
+        b.config = b.config.with_train(lr=0.0)
+    with pytest.raises(tglean_rs.ConfigError, match="train.beta2"):
+        base.with_train(beta2=1.0)
+    with pytest.raises(tglean_rs.ConfigError, match=r"only the \[train\] settings"):
+        b.config = NetworkConfig.experiment1()
+    assert b.config.train["lr"] == 0.01  # a refused change leaves it as it was
+
+
 def test_killed_save_leaves_previous_checkpoint(tmp_path):
     path = tmp_path / "ck.tgl"
     net = Network(NetworkConfig.experiment1(), seed=0)

@@ -163,6 +163,12 @@ def test_bad_planner_inputs():
             Planner(net, distal_threshold=t)
     with pytest.raises(ValueError, match="must not be empty"):
         GoalInferencer(net, observed_dims=[])
+    # a network without Experiment 1's layout: the message names each class's own argument
+    other = Network(NetworkConfig.from_toml_str("[layers]\nd=[4]\nz=[1]\ntau=[1.0]\nw=[0.1]\n[output]\ndims=3\n"))
+    with pytest.raises(ValueError, match="3-dim network needs observed_dims and goal_dims"):
+        GoalInferencer(other)
+    with pytest.raises(ValueError, match="3-dim network needs sensory_dims and goal_dims"):
+        Planner(other)
     with pytest.raises(ValueError, match="iterations = -3 must be >= 1"):
         p.step([0.1, 0.2], [0.4, 1.0], iterations=-3)
     gi = GoalInferencer(net, iterations=2)

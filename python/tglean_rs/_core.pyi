@@ -47,6 +47,19 @@ class NetworkConfig:
     def bins(self) -> int: ...
     @property
     def raw_range(self) -> Tuple[float, float]: ...
+    @property
+    def train(self) -> Dict[str, Any]:
+        """{"lr", "beta1", "beta2", "adam_eps", "epochs", "save_every"}."""
+    def with_train(
+        self,
+        lr: Optional[float] = None,
+        beta1: Optional[float] = None,
+        beta2: Optional[float] = None,
+        adam_eps: Optional[float] = None,
+        epochs: Optional[int] = None,
+        save_every: Optional[int] = None,
+    ) -> NetworkConfig:
+        """A copy with the given ``[train]`` settings changed."""
 
 class Network:
     """A PV-RNN: train, generate, save/load, import of LibPvrnn checkpoints."""
@@ -65,7 +78,7 @@ class Network:
         callback_every: int = 100,
         progress: bool = False,
         checkpoint: Optional[_Path] = None,
-        save_every: int = 0,
+        save_every: Optional[int] = None,
     ) -> Dict[str, Any]:
         """Returns {"epoch": list[int], "rec_err": (epochs,), "kld": (epochs, layers)}."""
     def posterior(self, eps_scale: float = 1.0, seed: int = 0) -> Dict[str, Any]:
@@ -76,6 +89,9 @@ class Network:
     def latent(self) -> List[Tuple[_F32, _F32]]: ...
     @property
     def config(self) -> NetworkConfig: ...
+    @config.setter
+    def config(self, config: NetworkConfig) -> None:
+        """Changes the training settings only (``net.config = net.config.with_train(lr=1e-4)``)."""
     @property
     def epoch(self) -> int: ...
     @property
@@ -246,8 +262,9 @@ def regress_sequence(
     window covering it, every row observed in ``observed_dims`` (default: every dim), no goal
     (the spec's whole-sequence regression; evidence free energy of eq. 13). The result's window
     is the sequence (``past`` = steps, ``expected_fe`` 0): ``plan`` its reconstruction,
-    ``expected_goal`` the goal per row, ``goal_x`` / ``category`` at the last row. Ctrl-C ends it
-    with KeyboardInterrupt."""
+    ``expected_goal`` the goal per row, ``goal_x`` / ``category`` at the last row (NaN / None when the
+    network has no goal dims: ``goal_dims`` defaults to Experiment 1's on a 5-dim network,
+    else none). Ctrl-C ends it with KeyboardInterrupt."""
     ...
 
 # --- 2D mobile agent world (rust/py/world2d.rs) ---

@@ -34,6 +34,8 @@ def arena_x(text: str) -> float:
 
 
 def _generate(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     import numpy as np
 
     from tglean_rs.worlds import mobile2d
@@ -43,6 +45,7 @@ def _generate(args: argparse.Namespace) -> int:
         print(f"tglean: error: --out {out} is a directory (give the file to write)", file=sys.stderr)
         return 2
     data = mobile2d.dataset(args.set, seed=args.seed)
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
     with open(out, "wb") as fh:  # the name as given (np.save on a name would append ".npy")
         np.save(fh, data)
     print(f"wrote {out}: {data.shape} {data.dtype}")
@@ -124,6 +127,16 @@ def _train(args: argparse.Namespace) -> int:
     cfg = NetworkConfig.from_toml(args.config) if args.config else NetworkConfig.experiment1()
     data = _load_data(args.data)
     net = Network.load(args.resume) if args.resume else Network(cfg, seed=args.seed or 0)
+    epochs = args.epochs
+    if args.until is not None:
+        if args.epochs is not None:
+            print("tglean: error: give --epochs (how many more) or --until (up to which epoch), not both",
+                  file=sys.stderr)
+            return 2
+        epochs = max(0, args.until - net.epoch)
+    save_every = args.save_every
+    if save_every is None:
+        save_every = net.config.train["save_every"] or 1000
     for f in (args.out, args.curve):  # made before the epochs, not found missing after them
         if f and Path(f).is_dir():
             print(f"tglean: error: {f} is a directory (give the file to write)", file=sys.stderr)
@@ -138,8 +151,8 @@ def _train(args: argparse.Namespace) -> int:
     # has none), and the core has written the checkpoint of the state it kept
     none_ran = {"epoch": [], "rec_err": [], "kld": np.zeros((0, 1))}
     try:
-        curve = net.train(data, epochs=args.epochs, progress=not args.quiet, checkpoint=args.out,
-                          save_every=args.save_every)
+        curve = net.train(data, epochs=epochs, progress=not args.quiet, checkpoint=args.out,
+                          save_every=save_every)
     except KeyboardInterrupt as stop:
         curve, interrupted = getattr(stop, "curve", None) or none_ran, True
     except NonFiniteError as stop:
@@ -158,7 +171,7 @@ def _train(args: argparse.Namespace) -> int:
     if args.curve:
         np.savetxt(args.curve, np.column_stack([curve["epoch"], curve["rec_err"], curve["kld"]]), delimiter=",",
                    header="epoch,rec_err," + ",".join(f"kld_layer{i + 1}" for i in range(curve["kld"].shape[1])),
-                   comments="", fmt="%.6e")
+                   comments="", fmt=["%d"] + ["%.6e"] * (1 + curve["kld"].shape[1]))
         side = _sidecar(args.curve, {"command": "train", "data": args.data, "checkpoint": args.out,
                                      "resume": args.resume, "seed": net.seed, "epochs_run": n,
                                      "network_config": net.config.to_toml(), "seconds": round(dt, 3),
@@ -175,13 +188,20 @@ def add_train(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("train", help="train a network (config from a TOML file, default Experiment 1)")
     p.add_argument("--data", required=True, help="dataset name (a, ar, lr, lr2, lr4, lr8) or a .npy file")
     p.add_argument("--config", default=None, help="network config TOML (default: NetworkConfig.experiment1())")
-    p.add_argument("--epochs", type=positive_int, default=None, help="epochs (default: the config's)")
+    p.add_argument("--epochs", type=positive_int, default=None,
+                   help="epochs to run (default: the config's train.epochs, 100,000 for Experiment 1); "
+                        "with --resume, on top of the checkpoint's")
+    p.add_argument("--until", type=nonnegative_int, default=None, metavar="EPOCH",
+                   help="instead of --epochs: train until the network's epoch count is EPOCH "
+                        "(with --resume, the epochs still to run)")
     p.add_argument("--seed", type=nonnegative_int, default=None,
                    help="seed of the initial weights and the noise (default 0; not with --resume)")
     p.add_argument("--out", required=True, help="checkpoint to write")
     p.add_argument("--resume", default=None,
                    help="continue training this checkpoint (its network, settings and seed; --out may be the same file)")
-    p.add_argument("--save-every", type=nonnegative_int, default=1000, help="periodic checkpoint every N epochs (0: off)")
+    p.add_argument("--save-every", type=nonnegative_int, default=None,
+                   help="periodic checkpoint every N epochs (0: only at the end; default: the config's "
+                        "train.save_every, or 1000 when it is 0)")
     p.add_argument("--curve", default=None, help="write the learning curve CSV here")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train)
@@ -195,11 +215,9 @@ CATEGORIES = {"reach": 1.0, "cw": 0.0, "ccw": -1.0}
 def _network(spec: Optional[str]):
     from tglean_rs.experiments import common
 
-    if spec in (None, "1b", "exp1b"):
-        return common.load_shipped("exp1b")
-    if spec in ("1a", "exp1a"):
-        return common.load_shipped("exp1a")
-    return common.load_network(spec)
+    return common.load_network(spec or "exp1b")
+
+
 
 
 def _plan(args: argparse.Namespace) -> int:
@@ -219,20 +237,23 @@ def _plan(args: argparse.Namespace) -> int:
     planner = Planner(net, iterations=args.iterations, seed=args.seed, ttm=args.ttm, samples=args.samples,
                       commit=args.commit, smooth=args.smooth, calibrated_decode=args.calibrated)
     steps = args.steps if args.steps is not None else (70 if cat == 1.0 else 69)
+    stop = args.stop if args.stop is not None else cat == 1.0  # cycling has no distal step
+    res = common.Results(Path(args.out), f"plan_{args.category}", {
+        "command": "plan", "network": args.network or "exp1b (shipped)", "category": args.category, "goal_x": gx,
+        "iterations": args.iterations, "samples": args.samples, "commit": args.commit, "ttm": args.ttm,
+        "smooth": args.smooth, "calibrated_decode": args.calibrated, "max_steps": steps, "stop_rule": stop,
+        "seed": args.seed, "network_epoch": net.epoch})
     t0 = time.perf_counter()
-    ep = run_episode(planner, Mobile2D(), goal=(gx, cat), max_steps=steps)
+    ep = run_episode(planner, Mobile2D(), goal=(gx, cat), max_steps=steps, stop=stop)
     dt = time.perf_counter() - t0
     fp = ep.final_position
     msg = f"{args.category}: {len(ep.results)} steps in {dt:.1f} s, final position ({fp[0]:.4f}, {fp[1]:.4f})"
     err = float("nan")
     if cat == 1.0:
         err = float(np.hypot(fp[0] - gx, fp[1] - 0.9))
-        msg += f", error to ({gx:.4f}, 0.9) {err:.4f} (NRMSD {err / 0.6:.5f}), stopped={ep.stopped}"
-    print(msg)
-    res = common.Results(Path(args.out), f"plan_{args.category}", {
-        "command": "plan", "network": args.network or "exp1b (shipped)", "category": args.category, "goal_x": gx,
-        "iterations": args.iterations, "samples": args.samples, "commit": args.commit, "ttm": args.ttm,
-        "smooth": args.smooth, "calibrated_decode": args.calibrated, "max_steps": steps, "seed": args.seed})
+        msg += f", error to ({gx:.4f}, 0.9) {err:.4f} (NRMSD {err / 0.6:.5f})"
+    rule = "on" if stop else "off"
+    print(f"{msg}, stop rule {rule}: {'fired' if ep.stopped else 'did not fire'}")
     for i, ((x, y), r) in enumerate(zip(ep.positions, ep.results)):
         res.add(step=i + 1, x=x, y=y, goal_x=r.goal_x, category=r.category, distal_step=r.distal_step,
                 free_energy=r.free_energy)
@@ -275,6 +296,9 @@ def add_plan(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--calibrated-decode", dest="calibrated", action="store_true",
                    help="decode plans through the inverse of the softmax expectation's bias towards the centre")
     p.add_argument("--steps", type=positive_int, default=None, help="max calls (default 70 reach, 69 cycling)")
+    p.add_argument("--stop", action=argparse.BooleanOptionalAction, default=None,
+                   help="end the episode when the stop rule fires (default: on for reach, off for cw/ccw, "
+                        "which have no distal step; use --no-stop with --ttm, whose plans fire it early)")
     p.add_argument("--seed", type=nonnegative_int, default=0)
     p.add_argument("--out", default="tglean_plan")
     p.add_argument("--gif", action="store_true", help="also write an animation")
@@ -303,6 +327,11 @@ def _infer(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return 2
     seq = data[args.index] if data.ndim == 3 else data
+    res = common.Results(Path(args.out), "infer", {
+        "command": "infer", "network": args.network or "exp1b (shipped)",
+        "data": args.data or f"{args.set} (seed {args.data_seed})", "index": args.index,
+        "iterations": args.iterations, "samples": args.samples, "restarts": args.restarts, "seed": args.seed,
+        "network_epoch": net.epoch})
     t0 = time.perf_counter()
     inferencer = GoalInferencer(net, iterations=args.iterations, seed=args.seed, samples=args.samples,
                                 restarts=args.restarts)
@@ -320,10 +349,6 @@ def _infer(args: argparse.Namespace) -> int:
         truth = f" (observed goal: category {seq[-1, 3]:+.0f}, x {seq[-1, 2]:.4f})"
     print(f"inferred after {len(results)} steps in {dt:.1f} s: {last.category} (confidence "
           f"{last.category_confidence:.2f}), goal x {last.goal_x:.4f}{truth}")
-    res = common.Results(Path(args.out), "infer", {
-        "command": "infer", "network": args.network or "exp1b (shipped)",
-        "data": args.data or f"{args.set} (seed {args.data_seed})", "index": args.index,
-        "iterations": args.iterations, "samples": args.samples, "restarts": args.restarts, "seed": args.seed})
     for r in results:
         res.add(step=r.current, category=r.category, category_confidence=r.category_confidence, goal_x=r.goal_x,
                 free_energy=r.free_energy, evidence_fe=r.evidence_fe, expected_fe=r.expected_fe)
@@ -523,7 +548,9 @@ def add_demo(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default="tglean_demo")
     p.add_argument("--seed", type=nonnegative_int, default=None, help="seed of the random untrained goal (default: random)")
     p.add_argument("--iterations", type=positive_int, default=300, help="planning iterations per step (paper: 500)")
-    p.add_argument("--network", default=None, help="another checkpoint instead of the shipped one")
+    p.add_argument("--network", default=None,
+                   help="instead of the shipped 1B network: a .tgl checkpoint, a directory of the authors' "
+                        "library, or a shipped name (1b, 1a)")
     p.set_defaults(func=_demo)
 
 

@@ -93,7 +93,8 @@ fn read_metadata(dir: &Path) -> Result<DataBlock> {
     Ok(m.data)
 }
 
-/// Loads a LibPvrnn checkpoint directory into a [`Network`] with the given config.
+/// Loads a LibPvrnn checkpoint directory into a [`Network`] with the given config. `dir` may
+/// also be the run directory that holds it as `parameters/`.
 pub fn load(dir: &Path, config: NetworkConfig) -> Result<Network> {
     if !dir.is_dir() {
         return Err(Error::io(
@@ -104,6 +105,12 @@ pub fn load(dir: &Path, config: NetworkConfig) -> Result<Network> {
             ),
         ));
     }
+    let params = dir.join("parameters");
+    let dir = if !dir.join("layer1").exists() && params.join("layer1").is_dir() {
+        params.as_path() // the authors' run directory: metadata.toml beside parameters/
+    } else {
+        dir
+    };
     let meta = read_metadata(dir)?;
     let o = &config.output;
     if meta.raw_dim != o.dims || meta.raw_min != o.raw_min || meta.raw_max != o.raw_max {

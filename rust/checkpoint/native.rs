@@ -152,6 +152,15 @@ pub fn save_with(net: &Network, path: &Path, optimizer: bool, posterior: bool) -
 
 /// Reads a checkpoint written by [`save`].
 pub fn load(path: &Path) -> Result<Network> {
+    if path.is_dir() {
+        return Err(Error::io(
+            path,
+            std::io::Error::new(
+                std::io::ErrorKind::IsADirectory,
+                "a directory, not a checkpoint file (a directory of the authors' library loads with from_libpvrnn)",
+            ),
+        ));
+    }
     let data = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     from_bytes(&data).map_err(|e| match e {
         Error::Format { reason, .. } | Error::Config(reason) => Error::format(path, reason),

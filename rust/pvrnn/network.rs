@@ -4,7 +4,7 @@
 use super::adam::{Adam, AdamConfig};
 use super::params::Arch;
 use super::softmax::Coding;
-use crate::config::NetworkConfig;
+use crate::config::{NetworkConfig, TrainConfig};
 use crate::error::{Error, Result};
 
 /// The posterior adaptive variables A of the training sequences (eq. 5).
@@ -56,6 +56,19 @@ impl Network {
             seed,
             epoch: 0,
         })
+    }
+
+    /// Changes the training settings (`[train]`: Adam's, the default epochs, the checkpoint
+    /// period) for later training, e.g. a lower lr to fine-tune; Adam's moments carry on. The
+    /// layers and the output coding are the network's and cannot change.
+    pub fn set_train(&mut self, train: TrainConfig) -> Result<()> {
+        let config = NetworkConfig {
+            train,
+            ..self.config.clone()
+        };
+        config.validate()?;
+        self.config = config;
+        Ok(())
     }
 
     /// Adam settings of the config's training section.

@@ -4,7 +4,9 @@
 //! missing files `FileNotFoundError`, malformed files `CheckpointError` (a `ValueError`),
 //! interruption `KeyboardInterrupt`.
 
-use pyo3::exceptions::{PyFileNotFoundError, PyIOError, PyKeyboardInterrupt, PyValueError};
+use pyo3::exceptions::{
+    PyFileNotFoundError, PyIOError, PyIsADirectoryError, PyKeyboardInterrupt, PyValueError,
+};
 use pyo3::prelude::*;
 
 use crate::error::Error;
@@ -53,6 +55,9 @@ pub fn to_py(err: Error) -> PyErr {
         Error::InvalidArgument(_) => PyValueError::new_err(msg),
         Error::Io { ref source, .. } if source.kind() == std::io::ErrorKind::NotFound => {
             PyFileNotFoundError::new_err(msg)
+        }
+        Error::Io { ref source, .. } if source.kind() == std::io::ErrorKind::IsADirectory => {
+            PyIsADirectoryError::new_err(msg)
         }
         Error::Io { .. } => PyIOError::new_err(msg),
         Error::Format { .. } => CheckpointError::new_err(msg),

@@ -14,7 +14,7 @@ use super::convert::{
 use super::errors::{to_py, IntoPy};
 use super::interrupt;
 use crate::checkpoint::{self, libpvrnn};
-use crate::config::NetworkConfig;
+use crate::config::{NetworkConfig, TrainConfig};
 use crate::error::Error;
 use crate::pvrnn::data::Dataset;
 use crate::pvrnn::generate::{self, Generation};
@@ -108,6 +108,37 @@ impl PyNetworkConfig {
         (self.inner.output.raw_min, self.inner.output.raw_max)
     }
 
+    /// The `[train]` settings: {"lr", "beta1", "beta2", "adam_eps", "epochs", "save_every"}.
+    #[getter]
+    fn train<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        train_dict(py, &self.inner.train)
+    }
+
+    /// A copy with the given `[train]` settings changed (the others kept); bad values raise
+    /// ConfigError naming the key.
+    #[pyo3(signature = (lr = None, beta1 = None, beta2 = None, adam_eps = None, epochs = None, save_every = None))]
+    fn with_train(
+        &self,
+        lr: Option<f64>,
+        beta1: Option<f64>,
+        beta2: Option<f64>,
+        adam_eps: Option<f64>,
+        epochs: Option<i128>,
+        save_every: Option<i128>,
+    ) -> PyResult<Self> {
+        let train = changed_train(
+            &self.inner.train,
+            (lr, beta1, beta2, adam_eps),
+            (epochs, save_every),
+        )?;
+        let inner = NetworkConfig {
+            train,
+            ..self.inner.clone()
+        };
+        inner.validate().py_err()?;
+        Ok(Self { inner })
+    }
+
     fn __eq__(&self, other: &Self) -> bool {
         self.inner == other.inner
     }
@@ -119,6 +150,43 @@ impl PyNetworkConfig {
             l.d, l.z, l.tau, l.w, l.w1, self.inner.output.dims, self.inner.output.bins
         )
     }
+}
+
+/// A `[train]` block as a dict.
+fn train_dict<'py>(py: Python<'py>, t: &TrainConfig) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for (k, v) in [
+        ("lr", t.lr),
+        ("beta1", t.beta1),
+        ("beta2", t.beta2),
+        ("adam_eps", t.adam_eps),
+    ] {
+        d.set_item(k, v)?;
+    }
+    d.set_item("epochs", t.epochs)?;
+    d.set_item("save_every", t.save_every)?;
+    Ok(d)
+}
+
+/// `base` with the given (lr, beta1, beta2, adam_eps) and (epochs, save_every) changed.
+fn changed_train(
+    base: &TrainConfig,
+    adam: (Option<f64>, Option<f64>, Option<f64>, Option<f64>),
+    counts: (Option<i128>, Option<i128>),
+) -> PyResult<TrainConfig> {
+    let mut t = base.clone();
+    let (lr, beta1, beta2, eps) = adam;
+    t.lr = lr.unwrap_or(t.lr);
+    t.beta1 = beta1.unwrap_or(t.beta1);
+    t.beta2 = beta2.unwrap_or(t.beta2);
+    t.adam_eps = eps.unwrap_or(t.adam_eps);
+    if let Some(e) = counts.0 {
+        t.epochs = nonneg_u64("epochs", e)?;
+    }
+    if let Some(e) = counts.1 {
+        t.save_every = nonneg_u64("save_every", e)?;
+    }
+    Ok(t)
 }
 
 /// (A_mu, A_sigma) of one layer.
@@ -331,10 +399,11 @@ impl PyNetwork {
     /// every few seconds). Ctrl-C stops after the current epoch with the trained state kept (and
     /// saved, with `checkpoint`), then raises KeyboardInterrupt, whose `curve` holds the epochs
     /// that ran. With `checkpoint` (its directory must exist: checked before the first epoch),
-    /// saves every `save_every` epochs and at the end. A non-finite loss or gradient stops it
+    /// saves every `save_every` epochs (default: the config's `train.save_every`; 0: only at
+    /// the end) and at the end. A non-finite loss or gradient stops it
     /// with NonFiniteError before that epoch's update: the network (and the checkpoint) keeps
     /// the last finite state, and the error's `curve` holds the epochs that ran.
-    #[pyo3(signature = (data, epochs = None, callback = None, callback_every = 100, progress = false, checkpoint = None, save_every = 0))]
+    #[pyo3(signature = (data, epochs = None, callback = None, callback_every = 100, progress = false, checkpoint = None, save_every = None))]
     #[allow(clippy::too_many_arguments)]
     fn train<'py>(
         slf: &Bound<'py, Self>,
@@ -345,23 +414,26 @@ impl PyNetwork {
         callback_every: i128,
         progress: bool,
         checkpoint: Option<PathBuf>,
-        save_every: i128,
+        save_every: Option<i128>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let mut guard = exclusive(slf, "Network")?;
         let this = &mut *guard;
         let epochs = epochs.map(|v| nonneg_u64("epochs", v)).transpose()?;
         let callback_every = positive("callback_every", callback_every)? as u64;
-        let save_every = nonneg_u64("save_every", save_every)?;
+        let given_every = save_every
+            .map(|v| nonneg_u64("save_every", v))
+            .transpose()?;
         interrupt::check_stop()?;
         let (raw, shape) = f64_array(data, "data", Some(3))?;
         let dataset =
             Dataset::new(raw, [shape[0], shape[1], shape[2]], &this.inner.coding).py_err()?;
         let epochs = epochs.unwrap_or(this.inner.config.train.epochs);
-        if save_every > 0 && checkpoint.is_none() {
+        if let Some(n) = given_every.filter(|&n| n > 0 && checkpoint.is_none()) {
             return Err(to_py(Error::InvalidArgument(format!(
-                "save_every = {save_every} needs a checkpoint path to save to"
+                "save_every = {n} needs a checkpoint path to save to"
             ))));
         }
+        let save_every = given_every.unwrap_or(this.inner.config.train.save_every);
         let bar = match progress {
             true => Some(progress_bar(py, epochs)?),
             false => None,
@@ -456,12 +528,28 @@ impl PyNetwork {
             .collect()
     }
 
-    /// The network's configuration.
+    /// The network's configuration. Setting it changes the training settings for later
+    /// training (`net.config = net.config.with_train(lr=1e-4)` to fine-tune; Adam's moments
+    /// carry on, and the checkpoint keeps them); its layers and output coding must be the
+    /// network's (ConfigError otherwise).
     #[getter]
     fn config(&self) -> PyNetworkConfig {
         PyNetworkConfig {
             inner: self.inner.config.clone(),
         }
+    }
+    #[setter(config)]
+    fn set_config(slf: &Bound<'_, Self>, config: PyNetworkConfig) -> PyResult<()> {
+        let mut guard = exclusive(slf, "Network")?;
+        let (now, new) = (&guard.inner.config, &config.inner);
+        if now.layers != new.layers || now.output != new.output {
+            return Err(to_py(Error::Config(
+                "only the [train] settings of a network's config can change: its [layers] and \
+                 [output] are the network's"
+                    .into(),
+            )));
+        }
+        guard.inner.set_train(config.inner.train).py_err()
     }
     /// Training epochs run so far (over every `train` call and resume).
     #[getter]

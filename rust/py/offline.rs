@@ -18,8 +18,9 @@ use crate::regress::RegressConfig;
 /// offline whole-sequence regression (the evidence free energy of eq. 13 over the sequence).
 /// Returns one result whose window is the sequence (`past` = steps, so `expected_fe` is 0):
 /// `plan` its reconstruction, `expected_goal` the goal read off each row, `goal_x` and
-/// `category` at the last row. `goal_dims` / `marker_dim` default to Experiment 1's for a
-/// 5-dim network (else none). Releases the GIL; Ctrl-C ends it after the current iteration
+/// `category` at the last row (NaN and None without goal dims). `goal_dims` / `marker_dim`
+/// default to Experiment 1's for a 5-dim network (else none: unlike the online modes, an
+/// offline regression needs no goal). Releases the GIL; Ctrl-C ends it after the current iteration
 /// with KeyboardInterrupt.
 #[pyfunction]
 #[pyo3(signature = (network, sequence, observed_dims = None, goal_dims = None, marker_dim = None, iterations = 500, lr = 0.04, samples = 1, seed = 0, kappa = None, distal_threshold = 0.5, time_budget = None, calibrated_decode = false, dim_weights = None, prior_init = false, threads = 1))]

@@ -256,8 +256,11 @@ pub(super) fn adam_lr(lr: f64) -> AdamConfig {
     }
 }
 
+/// The dims' roles; `sensory_arg` names the caller's argument for the sensory dims in the
+/// error for a network without Experiment 1's layout.
 fn roles_for(
     net: &PyNetwork,
+    sensory_arg: &str,
     sensory: Option<Vec<usize>>,
     goal: Option<Vec<usize>>,
     marker: Option<usize>,
@@ -268,7 +271,7 @@ fn roles_for(
         5 => Roles::experiment1(),
         _ if sensory.is_none() || goal.is_none() => {
             return Err(to_py(Error::InvalidArgument(format!(
-                "a {dims}-dim network needs sensory_dims and goal_dims (the defaults are Experiment 1's 5-dim layout)"
+                "a {dims}-dim network needs {sensory_arg} and goal_dims (the defaults are Experiment 1's 5-dim layout)"
             ))))
         }
         _ => Roles { sensory: vec![], goal: vec![], marker: None, inferred_from: vec![] },
@@ -332,7 +335,14 @@ impl PyPlanner {
         let sensory_dims = dim_list("sensory_dims", sensory_dims)?;
         let goal_dims = dim_list("goal_dims", goal_dims)?;
         let marker_dim = opt_dim("marker_dim", marker_dim)?;
-        let roles = roles_for(network, sensory_dims, goal_dims, marker_dim, None)?;
+        let roles = roles_for(
+            network,
+            "sensory_dims",
+            sensory_dims,
+            goal_dims,
+            marker_dim,
+            None,
+        )?;
         // the rest (no restarts, the marker from the roles) as the engine's defaults
         let cfg = RegressConfig {
             window,
@@ -486,6 +496,7 @@ impl PyGoalInferencer {
         let marker_dim = opt_dim("marker_dim", marker_dim)?;
         let roles = roles_for(
             network,
+            "observed_dims",
             observed_dims.clone(),
             goal_dims,
             marker_dim,

@@ -29,7 +29,7 @@ impl PyMobile2D {
     }
 
     /// Puts the agent at (x, y) with `heading`, at rest; clears the history and the controller.
-    #[pyo3(signature = (x = mobile2d::START[0], y = mobile2d::START[1], heading = 0.0))]
+    #[pyo3(signature = (x = mobile2d::START[0], y = mobile2d::START[1], heading = 0.0), text_signature = "($self, x=0.5, y=0.1, heading=0.0)")]
     fn reset(&mut self, x: f64, y: f64, heading: f64) -> PyResult<()> {
         self.world.reset([x, y], heading).py_err()?;
         self.controller = Controller::new();
@@ -50,7 +50,7 @@ impl PyMobile2D {
 
     /// Plan-following mode: straight toward (x, y) by at most `max_step` (the target may lie
     /// past a wall: the walls stop the agent); returns the observation.
-    #[pyo3(signature = (x, y, max_step = CRUISE))]
+    #[pyo3(signature = (x, y, max_step = CRUISE), text_signature = "($self, x, y, max_step=0.025)")]
     fn step_toward<'py>(
         &mut self,
         py: Python<'py>,
@@ -64,7 +64,7 @@ impl PyMobile2D {
 
     /// One step of the teacher's PI controller toward (x, y) at requested `speed`; with
     /// `slow_to_stop` the speed is divided by 1.4. Returns the observation.
-    #[pyo3(signature = (x, y, speed = CRUISE, slow_to_stop = false))]
+    #[pyo3(signature = (x, y, speed = CRUISE, slow_to_stop = false), text_signature = "($self, x, y, speed=0.025, slow_to_stop=False)")]
     fn step_goto<'py>(
         &mut self,
         py: Python<'py>,

@@ -191,12 +191,24 @@ def trained_goal_xs(data: np.ndarray) -> np.ndarray:
 
 # -------------------------------------------------------------------------------- networks
 
-def load_network(path) -> Network:
-    """A checkpoint given by the user: a ``.tgl`` file (``Network.load``) or a directory of the
-    authors' library (``Network.from_libpvrnn``)."""
-    path = Path(path)
+#: Names of the shipped networks a user may give where a checkpoint is asked for.
+SHIPPED_NAMES = {"1b": "exp1b", "exp1b": "exp1b", "1a": "exp1a", "exp1a": "exp1a", "exp2": "exp2"}
+
+
+def load_network(spec) -> Network:
+    """A network given by the user: a shipped name (``1b``/``exp1b``, ``1a``/``exp1a``,
+    ``exp2``), a ``.tgl`` file (``Network.load``) or a directory of the authors' library
+    (``Network.from_libpvrnn``: its ``parameters/`` or the run directory holding it). A path
+    wins over a name when both exist."""
+    if isinstance(spec, Network):
+        return spec
+    path = Path(spec)
+    if str(spec) in SHIPPED_NAMES and not path.exists():
+        return shipped.shipped_network(SHIPPED_NAMES[str(spec)])
     if not path.exists():
-        raise FileNotFoundError(f"network {path}: no such file or directory")
+        raise FileNotFoundError(f"network {path}: no such file or directory (give a .tgl checkpoint, a "
+                                f"directory of the authors' library, or a shipped name: "
+                                f"{', '.join(SHIPPED_NAMES)})")
     return Network.from_libpvrnn(path) if path.is_dir() else Network.load(path)
 
 

@@ -104,6 +104,8 @@ def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int
     log = common.log_to_stdout(quiet)
     p = dict(QUICK if quick else FULL)
     p.update({k: v for k, v in overrides.items() if v is not None})
+    if overrides.get("restarts") is None:  # the default fits any sample count (restarts < samples)
+        p["restarts"] = min(p["restarts"], p["samples"] - 1)
     out = Path(out)
     res = Results(out, "exp1c", dict(p, seed=seed, network=network or "shipped exp1b_a.tgl", quick=quick))
     net = common.load_network(network) if network else common.load_shipped("exp1b")

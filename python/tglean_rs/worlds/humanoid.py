@@ -61,7 +61,7 @@ class Humanoid:
         self._world = None
         self.reset(object_xy, goal)
 
-    def reset(self, object_xy: Sequence[float], goal: Goal) -> dict:
+    def reset(self, object_xy: Sequence[float] = (0.3, 0.0), goal: Goal = 0.0) -> dict:
         """A fresh scene: the object at ``object_xy``, the task ``goal``; returns the observation."""
         xy = [float(v) for v in object_xy]
         self._world = _core.HumanoidWorld(xy, _goal_arg(goal), self.tracking_noise, self.noise_seed)
@@ -87,7 +87,8 @@ class Humanoid:
         return self._world.link_poses()
 
     def joint_angles(self) -> np.ndarray:
-        """The 14 joint angles now (radians)."""
+        """All 16 measured joint angles now (radians): the 14 commanded joints, then head pan
+        and tilt."""
         return self._world.joint_angles()
 
     @property
@@ -125,17 +126,24 @@ def teach(object_xy: Sequence[float], goal: Goal) -> dict:
     return _core.humanoid_teach([float(v) for v in object_xy], _goal_arg(goal))
 
 
-def scale(raw: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Raw rows -> scaled rows (dims 0-15 affine per dim, 16-19 unchanged)."""
+def _bounds(name: str, lo, hi):
+    """``lo``, ``hi`` as float arrays, every hi above its lo (else a ValueError naming ``name``)."""
     lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
     if not np.all(hi > lo):
-        raise ValueError(f"scale: every hi must be above its lo (lo {lo.tolist()}, hi {hi.tolist()})")
-    return -1.0 + 2.0 * (np.asarray(raw) - lo) / (hi - lo)
+        raise ValueError(f"{name}: every hi must be above its lo (lo {lo.tolist()}, hi {hi.tolist()})")
+    return lo, hi
+
+
+def scale(raw: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Raw rows -> scaled rows (dims 0-15 affine per dim, 16-19 unchanged)."""
+    lo, hi = _bounds("scale", lo, hi)
+    return -1.0 + 2.0 * (np.asarray(raw, dtype=np.float64) - lo) / (hi - lo)
 
 
 def unscale(scaled: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Scaled rows -> raw rows (e.g. a predicted row -> joint targets = ``[..., :14]``)."""
-    return lo + (np.asarray(scaled) + 1.0) * 0.5 * (hi - lo)
+    lo, hi = _bounds("unscale", lo, hi)
+    return lo + (np.asarray(scaled, dtype=np.float64) + 1.0) * 0.5 * (hi - lo)
 
 
 def replay(data: dict, index: int):
@@ -241,6 +249,8 @@ def render_frames(frames, out_dir: str, every: int = 5, gif: Optional[str] = Non
     optionally a GIF (Pillow). Returns the PNG paths."""
     from tglean_rs._extras import pyplot, require
 
+    if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
+        raise ValueError(f"render_frames: every = {every!r} must be a whole number >= 1")
     plt = pyplot()
 
     os.makedirs(out_dir, exist_ok=True)
@@ -255,6 +265,8 @@ def render_frames(frames, out_dir: str, every: int = 5, gif: Optional[str] = Non
         fig.savefig(p, dpi=80)
         paths.append(p)
     plt.close(fig)
+    if gif and not paths:
+        raise ValueError("render_frames: no frames to write to the GIF (frames was empty)")
     if gif:
         Image = require("PIL.Image")
 
