@@ -24,3 +24,7 @@ pub use error::{Error, Result};
 
 /// The package version, recorded in every checkpoint and results file.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
+/// The git commit this build was made from (12 hex digits; "unknown" outside a git checkout),
+/// recorded beside [`VERSION`]: the version alone does not change between commits.
+pub const BUILD: &str = env!("TGLEAN_BUILD");

@@ -113,7 +113,7 @@ def test_exp2a_quick_writes_results(net, small_data, tmp_path):
     s = exp2a.run(net, str(tmp_path), n_place=1, n_swing=1, iterations=3, steps=99, gif=True,
                   data=small_data, verbose=False)
     doc = json.loads((tmp_path / "exp2a.json").read_text())
-    assert doc["package_version"] == tglean_rs.__version__
+    assert doc["package_version"] == tglean_rs.__version__ and doc["package_build"] == tglean_rs.__build__
     assert doc["network_epoch"] == net.epoch and doc["quick"] is False
     assert len(doc["trials"]) == 2 and (tmp_path / "exp2a.csv").exists()
     assert np.isfinite(s["place_nrmsd"]) and s["place_nrmsd"] >= 0

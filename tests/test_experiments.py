@@ -11,14 +11,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tglean_rs import Network, __version__
+from tglean_rs import Network, __build__, __version__
 from tglean_rs.experiments import common, exp1a, exp1b, exp1c, exp1d
 from tglean_rs.worlds import mobile2d
 
 
 def _json(path: Path) -> dict:
     doc = json.loads(path.read_text())
-    assert doc["package_version"] == __version__
+    assert doc["package_version"] == __version__ and doc["package_build"] == __build__
     assert doc["timing"]["total_seconds"] > 0
     assert "config" in doc
     for f in doc["files"]:
@@ -369,7 +369,7 @@ def test_cli_results_record_config_seed_and_version(tmp_path):
                  "--out", str(tmp_path / "n.tgl")]) == 0
     for name, seed, rows in (("plan_reach", 4, 3), ("infer", 5, 6), ("curve", 6, 3)):
         doc = json.loads((tmp_path / f"{name}.json").read_text())
-        assert doc["package_version"] == __version__, name
+        assert doc["package_version"] == __version__ and doc["package_build"] == __build__, name
         assert (doc.get("config") or doc)["seed"] == seed, name
         assert len((tmp_path / f"{name}.csv").read_text().splitlines()) == rows + 1, name
 
@@ -455,7 +455,22 @@ def test_cli_version_is_the_package_version(capsys):
     with pytest.raises(SystemExit) as e:
         cli.main(["--version"])
     assert e.value.code == 0
-    assert capsys.readouterr().out.strip() == f"tglean {__version__}"
+    assert capsys.readouterr().out.strip() == f"tglean {__version__} (build {__build__})"
+
+
+def test_the_build_is_a_commit_of_this_repository():
+    """__build__ names the git commit the extension was built from (in a checkout: one that
+    exists in this repository), and checkpoints record it."""
+    import re
+    import shutil
+    import subprocess
+
+    root = Path(__file__).resolve().parent.parent
+    assert __build__ == "unknown" or re.fullmatch(r"[0-9a-f]{12}", __build__), __build__
+    if shutil.which("git") and (root / ".git").exists():
+        assert __build__ != "unknown"
+        ok = subprocess.run(["git", "-C", str(root), "cat-file", "-e", f"{__build__}^{{commit}}"])
+        assert ok.returncode == 0, f"{__build__} is not a commit of {root}"
 
 
 def _short_reach(tmp_path):

@@ -8,6 +8,7 @@ worlds).
 """
 
 from tglean_rs._core import (
+    __build__,
     __version__,
     CheckpointError,
     ConfigError,
@@ -25,6 +26,7 @@ from tglean_rs.episode import Episode, run_episode
 from tglean_rs.shipped import shipped_network
 
 __all__ = [
+    "__build__",
     "__version__",
     "CheckpointError",
     "ConfigError",

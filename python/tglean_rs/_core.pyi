@@ -1,6 +1,7 @@
 """Type stubs of the extension module tglean_rs._core (hand-maintained)."""
 
 __version__: str
+__build__: str  # the git commit built from (12 hex digits) or "unknown"
 
 class ConfigError(ValueError): ...
 class ShapeError(ValueError): ...

@@ -80,7 +80,8 @@ def _sidecar(path: str, record: dict) -> str:
     side = p.with_suffix(".json")
     if side == p:
         side = p.with_name(p.name + ".meta.json")
-    doc = {"package_version": tglean_rs.__version__, "python": platform.python_version(), **record}
+    doc = {"package_version": tglean_rs.__version__, "package_build": tglean_rs.__build__,
+           "python": platform.python_version(), **record}
     side.write_text(json.dumps(doc, indent=2, default=str))
     return str(side)
 
@@ -564,7 +565,7 @@ def build_parser() -> argparse.ArgumentParser:
     import tglean_rs
 
     parser = argparse.ArgumentParser(prog="tglean", description="T-GLean tools")
-    parser.add_argument("--version", action="version", version=f"tglean {tglean_rs.__version__}")
+    parser.add_argument("--version", action="version", version=f"tglean {tglean_rs.__version__} (build {tglean_rs.__build__})")
     sub = parser.add_subparsers(dest="command", required=True)
     for add in COMMANDS:
         add(sub)

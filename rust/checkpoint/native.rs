@@ -61,6 +61,7 @@ fn serialize(net: &Network, optimizer: bool, posterior: bool) -> Result<Vec<u8>>
     meta.insert("format".to_string(), FORMAT.to_string());
     meta.insert("format_version".to_string(), FORMAT_VERSION.to_string());
     meta.insert("package_version".to_string(), crate::VERSION.to_string());
+    meta.insert("package_build".to_string(), crate::BUILD.to_string());
     meta.insert("config".to_string(), net.config.to_toml());
     meta.insert("seed".to_string(), net.seed.to_string());
     meta.insert("epoch".to_string(), net.epoch.to_string());
@@ -341,6 +342,20 @@ mod tests {
         let net = Network::new(NetworkConfig::two_layers([6, 4], [2, 2], 0.01), 3).unwrap();
         let b = to_bytes(&net).unwrap();
         (net, b)
+    }
+
+    #[test]
+    fn a_checkpoint_names_its_version_and_build() {
+        let (_, b) = bytes_of_a_net();
+        let (_, header) = SafeTensors::read_metadata(&b).unwrap();
+        let meta = header.metadata().clone().unwrap();
+        assert_eq!(meta["package_version"], crate::VERSION);
+        assert_eq!(meta["package_build"], crate::BUILD);
+        assert!(
+            crate::BUILD == "unknown" || crate::BUILD.len() == 12,
+            "{}",
+            crate::BUILD
+        );
     }
 
     #[test]

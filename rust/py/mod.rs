@@ -16,6 +16,7 @@ mod world2d;
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", crate::VERSION)?;
+    m.add("__build__", crate::BUILD)?;
     convert::init(m.py());
     interrupt::init(m.py())?;
     interrupt::register(m)?;

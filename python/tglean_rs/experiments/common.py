@@ -102,6 +102,7 @@ class Results:
         doc = {
             "experiment": self.name,
             "package_version": tglean_rs.__version__,
+            "package_build": tglean_rs.__build__,
             "python": platform.python_version(),
             "machine": platform.machine(),
             "cpus": os.cpu_count(),

@@ -383,7 +383,7 @@ def write_results(out_dir: str, name: str, rows: List[dict], summary: dict) -> d
             w.writeheader()
             for r in rows:
                 w.writerow({k: r.get(k) for k in keys})
-    doc = {"experiment": name, "package_version": tglean_rs.__version__,
+    doc = {"experiment": name, "package_version": tglean_rs.__version__, "package_build": tglean_rs.__build__,
            "python": platform.python_version(), "machine": platform.machine(),
            "time": time.strftime("%Y-%m-%d %H:%M:%S"), **summary, "trials": rows}
 
