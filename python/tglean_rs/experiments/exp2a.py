@@ -149,6 +149,11 @@ def _setup(net, network, data, scaling, *, iterations, head_weight, steps, offse
         hold=hold_gain * hl.squeeze_offset_from_data(data) if hold_gain else None)
 
 
+#: The quick size's teaching set (place, swing trajectories of seed 0): the object positions'
+#: range and the swings a trial is compared with.
+QUICK_TEACHING = (12, 8)
+
+
 def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing: int = 3,
         seed: int = 0, iterations: int = 100, steps: int = 99, offset: bool = True,
         hold_gain: float = 0.0, head_weight: float = 1.0,
@@ -195,6 +200,7 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
                   f"held {row['held_through_swing']} events {res.grasp_events}", flush=True)
     summary = _summary(st, rows, timings, (place_err, swing_err, swing_same),
                        dict(network=net_path, network_epoch=int(net.epoch), quick=quick, seed=seed,
+                            teaching_trajectories=len(data["goal"]),
                             iterations=iterations, steps=steps, hold_gain=hold_gain, head_weight=head_weight))
     summary.update(gif=gif_path, wall_s=time.time() - t_start)
     hl.write_results(out_dir, "exp2a", rows, summary)
@@ -278,7 +284,7 @@ def _summary(st: _Setup, rows, timings, errors, run_config: dict) -> dict:
     rc = run_config
     return {
         "network": rc["network"], "network_epoch": rc["network_epoch"], "quick": rc["quick"], "seed": rc["seed"],
-        "iterations": rc["iterations"],
+        "iterations": rc["iterations"], "teaching_trajectories": rc["teaching_trajectories"],
         "scaling": {"lo": st.lo.tolist(), "hi": st.hi.tolist()},
         "window": 100, "lr": 0.1, "steps": rc["steps"], "hold_gain": rc["hold_gain"], "head_weight": rc["head_weight"],
         "squeeze_offset": st.off.tolist() if st.off is not None else None,
@@ -362,16 +368,19 @@ def main(argv=None):
                     help="weight of the two head angles' reconstruction error against 1 for each "
                          "joint (Planner dim_weights; 1 = the spec's objective)")
     ap.add_argument("--no-gif", action="store_true")
-    ap.add_argument("--quick", action="store_true", help="1 place + 1 swing, 20 iterations")
+    ap.add_argument("--quick", action="store_true",
+                    help="1 place + 1 swing, 20 iterations, a teaching set of 12 place + 8 swing (seconds)")
     ap.add_argument("--realtime", action="store_true", help="also one wall-clock-paced episode")
     a = ap.parse_args(argv)
-    if a.quick:
+    data = None
+    if a.quick:  # the full teaching set takes about a minute to regenerate: a small one will do
         a.n_place, a.n_swing, a.iterations = 1, 1, 20
+        data = hw.dataset(seed=0, n_place=QUICK_TEACHING[0], n_swing=QUICK_TEACHING[1])
     if a.realtime:
         realtime_run(a.network, a.out, seed=a.seed)
     run(a.network, a.out, n_place=a.n_place, n_swing=a.n_swing, seed=a.seed, iterations=a.iterations,
         steps=a.steps, offset=not a.no_offset, scaling=hl.scaling_for(a.network, a.scaling), hold_gain=a.hold_gain, head_weight=a.head_weight,
-        gif=not a.no_gif, quick=a.quick)
+        gif=not a.no_gif, quick=a.quick, data=data)
 
 
 if __name__ == "__main__":
