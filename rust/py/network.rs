@@ -354,8 +354,9 @@ impl PyNetwork {
         })
     }
 
-    /// Imports a checkpoint directory of the authors' library (LibPvrnn); tau and w are not
-    /// stored there and come from `config` (default: Experiment 1's).
+    /// Imports a checkpoint directory of the authors' library (LibPvrnn): its `parameters/`
+    /// or the run directory holding it. tau, w and the epochs trained are not stored there:
+    /// tau and w come from `config` (default: Experiment 1's), and `epoch` starts at 0.
     #[staticmethod]
     #[pyo3(signature = (directory, config = None))]
     fn from_libpvrnn(directory: PathBuf, config: Option<PyNetworkConfig>) -> PyResult<Self> {
