@@ -57,6 +57,7 @@ def main() -> None:
     table = {e: {"median_rec_err": float(med[e - 1]), "reference": ref.get(e)} for e in marks}
     summary = {
         "package_version": tglean_rs.__version__,
+        "package_build": tglean_rs.__build__,
         "config": cfg.to_toml(),
         "data": str(args.data),
         "seeds": args.seeds,

@@ -131,6 +131,7 @@ def main(argv=None) -> int:
     net.save(ck)
     info = {
         "version": tglean_rs.__version__,
+        "build": tglean_rs.__build__,
         "config_toml": cfg.to_toml(),
         "seed": args.seed, "data_seed": args.data_seed, "init": args.init,
         "n_place": args.n_place, "n_swing": args.n_swing,

@@ -144,6 +144,12 @@ def test_cli_has_exp2_subcommands(capsys):
 def test_a_network_is_evaluated_with_its_own_scaling(tmp_path):
     shipped = hl.scaling_for(None)
     assert np.array_equal(shipped["lo"], hl.load_scaling(hl.SHIPPED_SCALING)["lo"])
+    assert np.array_equal(hl.scaling_for("exp2")["lo"], shipped["lo"])  # the shipped name too
+    from pathlib import Path
+
+    for name in (None, "exp2", hl.SHIPPED_NET, Path(hl.SHIPPED_NET)):  # names, str and Path
+        net, what = hl.load_network(name)
+        assert isinstance(net, tglean_rs.Network) and net.config.dims == 20 and what, name
     ck = tmp_path / "net.tgl"
     ck.write_bytes(b"")  # only the directory matters here
     assert hl.scaling_for(str(ck)) is None  # nothing beside it: the caller's fallback

@@ -465,12 +465,16 @@ def test_the_build_is_a_commit_of_this_repository():
     import shutil
     import subprocess
 
+    import tglean_rs
+
     root = Path(__file__).resolve().parent.parent
-    assert __build__ == "unknown" or re.fullmatch(r"[0-9a-f]{12}", __build__), __build__
-    if shutil.which("git") and (root / ".git").exists():
+    assert __build__ == "unknown" or re.fullmatch(r"[0-9a-f]{12}(\+dirty)?", __build__), __build__
+    built_here = Path(tglean_rs._core.__file__).resolve().is_relative_to(root)  # develop / editable
+    if shutil.which("git") and (root / ".git").exists() and built_here:
         assert __build__ != "unknown"
-        ok = subprocess.run(["git", "-C", str(root), "cat-file", "-e", f"{__build__}^{{commit}}"])
-        assert ok.returncode == 0, f"{__build__} is not a commit of {root}"
+        commit = __build__.removesuffix("+dirty")
+        ok = subprocess.run(["git", "-C", str(root), "cat-file", "-e", f"{commit}^{{commit}}"])
+        assert ok.returncode == 0, f"{commit} is not a commit of {root}"
 
 
 def _short_reach(tmp_path):
@@ -502,7 +506,7 @@ def test_cli_plan_and_train(tmp_path):
     assert Network.load(tmp_path / "n.tgl").epoch == 20
 
 
-def test_cli_stop_rule_timing_until_and_names(tmp_path):
+def test_cli_stop_rule_timing_until_and_names(tmp_path, monkeypatch, capsys):
     """plan: the stop rule is off by default for cycling and --no-stop turns it off for a
     reach; the JSON's total time covers the episode. train --until: up to an epoch count.
     Shipped names and the authors' run directory work wherever a network is asked for; the
@@ -514,7 +518,8 @@ def test_cli_stop_rule_timing_until_and_names(tmp_path):
     from tglean_rs.cli import main
 
     run = tmp_path / "run"
-    for cat, flag, rule in (("cw", [], False), ("reach", ["--no-stop"], False), ("reach", [], True)):
+    for cat, flag, rule in (("cw", [], False), ("reach", ["--no-stop"], False), ("reach", [], True),
+                            ("reach", ["--ttm", "0.1"], False), ("reach", ["--ttm", "0.1", "--stop"], True)):
         assert main(["plan", "--category", cat, "--iterations", "5", "--steps", "3", "--network", "1a",
                      "--out", str(run)] + flag) == 0
         doc = json.loads((run / f"plan_{cat}.json").read_text())
@@ -526,11 +531,17 @@ def test_cli_stop_rule_timing_until_and_names(tmp_path):
                  "--curve", str(curve)]) == 0
     assert Network.load(ck).epoch == 5
     assert [r["epoch"] for r in csv.DictReader(curve.open())] == ["4", "5"]
+    capsys.readouterr()
     assert main(["train", "--data", "lr8", "--resume", str(ck), "--until", "4", "--quiet", "--out", str(ck)]) == 0
-    assert Network.load(ck).epoch == 5  # already past it: nothing to run
+    assert "nothing to train: the network is at epoch 5, at or past --until 4" in capsys.readouterr().out
+    assert Network.load(ck).epoch == 5
     assert main(["train", "--data", "lr8", "--epochs", "2", "--until", "4", "--out", str(ck)]) == 2
     assert main(["generate", "lr8", "--out", str(tmp_path / "new" / "dir" / "lr8.npy")]) == 0
     assert np.load(tmp_path / "new" / "dir" / "lr8.npy").shape == (4, 70, 5)
+    # no --network: the shipped network, whatever the working directory holds
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "exp1b").mkdir()
+    assert main(["plan", "--iterations", "2", "--steps", "2", "--out", str(run)]) == 0
     assert main(["exp1c", "--quick", "--samples", "1", "--out", str(tmp_path / "c")]) == 0
     assert json.loads((tmp_path / "c" / "exp1c.json").read_text())["config"]["restarts"] == 0
 

@@ -20,6 +20,12 @@ def test_reset_step_observe():
     assert h.link_poses().shape == (16, 7)
     o = h.reset((0.2, -0.1), "swing")
     assert h.steps == 0 and abs(o["object_position"][1] + 0.1) < 1e-3
+    h.step(home)
+    o = h.reset()  # the current scene again
+    assert h.steps == 0 and abs(o["object_position"][1] + 0.1) < 1e-3 and h.goal == "swing"
+    with pytest.raises(RangeError):
+        h.reset((1.0, 0.0))
+    assert h.object_xy == (0.2, -0.1)  # a refused scene leaves the current one
 
 
 def test_bad_input_raises_python_exceptions():

@@ -341,6 +341,16 @@ def test_an_episode_that_fails_keeps_what_it_did(our_net):
     ep = info.value.episode
     assert len(ep.results) == 3 and ep.positions.shape == (3, 2) and ep.observations.shape == (3, 2)
 
+    class Blind(Mobile2D):  # fails before the first call: empty arrays of the right shapes
+        def observe(self):
+            raise RuntimeError("no sensor")
+    with pytest.raises(RuntimeError) as info:
+        run_episode(Planner(our_net, iterations=2), Blind(), goal=(0.35, 1.0))
+    ep = info.value.episode
+    assert ep.results == [] and ep.positions.shape == (1, 2) and ep.observations.shape == (0, 2)
+    ep = run_episode(GoalInferencer(our_net, iterations=2), Mobile2D(), trajectory=np.zeros((0, 2)))
+    assert ep.observations.shape == (0, 2) and ep.positions.shape == (1, 2)
+
 
 def test_ttm_episode_reaches_the_goal_with_the_stop_rule_off(our_net):
     # The README's TTM line: the stop rule is off (TTM's plans fire it early), the step limit ends

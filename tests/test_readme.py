@@ -1,5 +1,6 @@
 """The README's Usage block runs as written, at small sizes: fewer epochs and iterations, and
-the authors' checkpoint from ../shared in place of "path/to/parameters"."""
+the authors' checkpoint from ../shared in place of "path/to/parameters" (where it is absent,
+as in a user's fresh clone, the shipped network stands in for it)."""
 
 import re
 from pathlib import Path
@@ -27,10 +28,16 @@ def capped(cls, most: int):
     return make
 
 
-def test_the_readme_usage_block_runs(reference_dir, tmp_path, monkeypatch):
+def test_the_readme_usage_block_runs(tmp_path, monkeypatch):
+    from conftest import REFERENCE
+
     code = usage_block()
-    assert "path/to/parameters" in code and "epochs=10_000" in code
-    code = code.replace("path/to/parameters", str(reference_dir / "parameters"))
+    import_line = 'Network.from_libpvrnn("path/to/parameters", NetworkConfig.experiment1())'
+    assert import_line in code and "epochs=10_000" in code
+    if REFERENCE.is_dir():
+        code = code.replace("path/to/parameters", str(REFERENCE / "parameters"))
+    else:
+        code = code.replace(import_line, 'tglean_rs.shipped_network("exp1b")')
     code = re.sub(r"epochs=[0-9_]+", "epochs=3", code)
     code = code.replace("iterations=200)", "iterations=2)")  # the per-call override
     monkeypatch.chdir(tmp_path)  # the checkpoint it writes

@@ -73,14 +73,11 @@ def test_stub_signatures_match_the_module():
                 if any((isinstance(d, ast.Name) and d.id == "property")
                        or (isinstance(d, ast.Attribute) and d.attr == "setter") for d in item.decorator_list):
                     continue  # properties: no signature
-                target = cls if item.name == "__init__" else getattr(cls, item.name)
-                targets.append((item, target))
+                targets.append((item, getattr(cls, item.name)))
         init = next((i for i in node.body if isinstance(i, ast.FunctionDef) and i.name == "__init__"), None)
         if init is not None:
             targets.append((init, cls))
     for fn, obj in targets:
-        if fn.name == "__init__" and not isinstance(obj, type):
-            continue
         try:
             runtime = _runtime_params(obj)
         except (ValueError, TypeError):

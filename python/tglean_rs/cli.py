@@ -134,7 +134,11 @@ def _train(args: argparse.Namespace) -> int:
             print("tglean: error: give --epochs (how many more) or --until (up to which epoch), not both",
                   file=sys.stderr)
             return 2
-        epochs = max(0, args.until - net.epoch)
+        if args.until <= net.epoch:
+            print(f"nothing to train: the network is at epoch {net.epoch}, at or past --until {args.until}; "
+                  f"{args.out} is left as it is")
+            return 0
+        epochs = args.until - net.epoch
     save_every = args.save_every
     if save_every is None:
         save_every = net.config.train["save_every"] or 1000
@@ -216,7 +220,7 @@ CATEGORIES = {"reach": 1.0, "cw": 0.0, "ccw": -1.0}
 def _network(spec: Optional[str]):
     from tglean_rs.experiments import common
 
-    return common.load_network(spec or "exp1b")
+    return common.load_shipped("exp1b") if spec is None else common.load_network(spec)
 
 
 
@@ -238,7 +242,8 @@ def _plan(args: argparse.Namespace) -> int:
     planner = Planner(net, iterations=args.iterations, seed=args.seed, ttm=args.ttm, samples=args.samples,
                       commit=args.commit, smooth=args.smooth, calibrated_decode=args.calibrated)
     steps = args.steps if args.steps is not None else (70 if cat == 1.0 else 69)
-    stop = args.stop if args.stop is not None else cat == 1.0  # cycling has no distal step
+    # cycling has no distal step, and TTM's plans fire the rule early
+    stop = args.stop if args.stop is not None else (cat == 1.0 and args.ttm == 0)
     res = common.Results(Path(args.out), f"plan_{args.category}", {
         "command": "plan", "network": args.network or "exp1b (shipped)", "category": args.category, "goal_x": gx,
         "iterations": args.iterations, "samples": args.samples, "commit": args.commit, "ttm": args.ttm,
@@ -298,8 +303,8 @@ def add_plan(subparsers: argparse._SubParsersAction) -> None:
                    help="decode plans through the inverse of the softmax expectation's bias towards the centre")
     p.add_argument("--steps", type=positive_int, default=None, help="max calls (default 70 reach, 69 cycling)")
     p.add_argument("--stop", action=argparse.BooleanOptionalAction, default=None,
-                   help="end the episode when the stop rule fires (default: on for reach, off for cw/ccw, "
-                        "which have no distal step; use --no-stop with --ttm, whose plans fire it early)")
+                   help="end the episode when the stop rule fires (default: on for a reach without --ttm; "
+                        "off for cw/ccw, which have no distal step, and with --ttm, whose plans fire it early)")
     p.add_argument("--seed", type=nonnegative_int, default=0)
     p.add_argument("--out", default="tglean_plan")
     p.add_argument("--gif", action="store_true", help="also write an animation")

@@ -114,6 +114,7 @@ def run_episode(
     ep = Episode(positions=np.empty((0, 2)), observations=np.empty((0, 0)))
     positions = [np.asarray(world.position, dtype=np.float64)]
     observations: List[np.ndarray] = []
+    dims = len(agent.sensory_dims if isinstance(agent, Planner) else agent.observed_dims)
     try:
         for step in range(steps):
             obs = np.asarray(world.observe(), dtype=np.float64)
@@ -137,17 +138,18 @@ def run_episode(
             world.step_toward(float(target[0]), float(target[1]), step_size if isinstance(agent, Planner) else 1.0)
             positions.append(np.asarray(world.position, dtype=np.float64))
     except BaseException as e:  # Ctrl-C too: the calls made so far are kept on the exception
-        _finish(ep, positions, observations)
+        _finish(ep, positions, observations, dims)
         e.episode = ep  # type: ignore[attr-defined]
         if hasattr(e, "add_note"):
             e.add_note(f"run_episode: {len(ep.results)} calls were made before this; "
                        "the partial Episode is this exception's .episode")
         raise
-    return _finish(ep, positions, observations)
+    return _finish(ep, positions, observations, dims)
 
 
-def _finish(ep: Episode, positions: list, observations: list) -> Episode:
-    """Fills ``ep``'s arrays from the lists gathered so far."""
-    ep.positions = np.array(positions)
-    ep.observations = np.array(observations)
+def _finish(ep: Episode, positions: list, observations: list, dims: int) -> Episode:
+    """Fills ``ep``'s arrays from the lists gathered so far (observations (calls, ``dims``),
+    also when there are none)."""
+    ep.positions = np.array(positions).reshape(len(positions), 2)
+    ep.observations = np.array(observations, dtype=np.float64).reshape(len(observations), dims)
     return ep

@@ -351,11 +351,9 @@ mod tests {
         let meta = header.metadata().clone().unwrap();
         assert_eq!(meta["package_version"], crate::VERSION);
         assert_eq!(meta["package_build"], crate::BUILD);
-        assert!(
-            crate::BUILD == "unknown" || crate::BUILD.len() == 12,
-            "{}",
-            crate::BUILD
-        );
+        let commit = crate::BUILD.trim_end_matches("+dirty");
+        let hex = commit.len() == 12 && commit.chars().all(|c| c.is_ascii_hexdigit());
+        assert!(crate::BUILD == "unknown" || hex, "{}", crate::BUILD);
     }
 
     #[test]

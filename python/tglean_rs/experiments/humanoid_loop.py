@@ -282,15 +282,26 @@ SHIPPED_NET = str(SHIPPED["exp2"])
 SHIPPED_SCALING = str(DATA_DIR / "exp2_scaling.json")
 
 
-def load_network(network=None):
-    """(network, path): ``network`` itself when it is a Network (path None), else the checkpoint
-    at that path, or the shipped Experiment 2 network when None."""
-    import tglean_rs
+def is_shipped(network) -> bool:
+    """Whether ``network`` names the shipped Experiment 2 network: None, or the name ``exp2``
+    (when no such file is in the way)."""
+    import os
 
-    if network is None or isinstance(network, str):
-        path = network or SHIPPED_NET
-        return tglean_rs.Network.load(path), path
-    return network, None
+    return network is None or (isinstance(network, str) and network == "exp2" and not os.path.exists(network))
+
+
+def load_network(network=None):
+    """(network, what to record): ``network`` itself when it is a Network (None recorded); the
+    shipped Experiment 2 network for None or ``"exp2"``; else what
+    :func:`tglean_rs.experiments.common.load_network` takes (a ``.tgl`` path, str or Path)."""
+    import tglean_rs
+    from tglean_rs.experiments import common
+
+    if isinstance(network, tglean_rs.Network):
+        return network, None
+    if is_shipped(network):
+        return tglean_rs.Network.load(SHIPPED_NET), SHIPPED_NET
+    return common.load_network(network), str(network)
 
 
 def load_scaling(path: Optional[str] = None) -> dict:
@@ -321,7 +332,7 @@ def load_scaling(path: Optional[str] = None) -> dict:
 
 def scaling_for(network=None, path: Optional[str] = None) -> Optional[dict]:
     """The scaling that belongs with ``network``: the file at ``path`` if given; the shipped
-    scaling for the shipped network (``network`` None); else ``scaling.json`` next to the
+    scaling for the shipped network (``network`` None or ``"exp2"``); else ``scaling.json`` next to the
     checkpoint (``scripts/train_exp2.py`` writes it beside ``net.tgl``) if it exists; else None
     (the caller falls back to its teaching data's ``lo``/``hi``). A network sees its inputs
     through the scaling it was trained with, so evaluating it with another one shifts every
@@ -330,9 +341,9 @@ def scaling_for(network=None, path: Optional[str] = None) -> Optional[dict]:
 
     if path:
         return load_scaling(path)
-    if network is None:
+    if is_shipped(network):
         return load_scaling(SHIPPED_SCALING)
-    if isinstance(network, str):
+    if isinstance(network, (str, os.PathLike)):
         p = os.path.join(os.path.dirname(os.path.abspath(network)), "scaling.json")
         if os.path.exists(p):
             return load_scaling(p)

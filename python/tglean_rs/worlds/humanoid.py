@@ -59,13 +59,16 @@ class Humanoid:
         self.tracking_noise = float(tracking_noise)
         self.noise_seed = int(noise_seed)
         self._world = None
+        self.object_xy, self.goal = tuple(object_xy), goal
         self.reset(object_xy, goal)
 
-    def reset(self, object_xy: Sequence[float] = (0.3, 0.0), goal: Goal = 0.0) -> dict:
-        """A fresh scene: the object at ``object_xy``, the task ``goal``; returns the observation."""
-        xy = [float(v) for v in object_xy]
+    def reset(self, object_xy: Optional[Sequence[float]] = None, goal: Optional[Goal] = None) -> dict:
+        """A fresh scene: the object at ``object_xy``, the task ``goal`` (each left out: the
+        current scene's); returns the observation."""
+        xy = [float(v) for v in (self.object_xy if object_xy is None else object_xy)]
+        goal = self.goal if goal is None else goal
         self._world = _core.HumanoidWorld(xy, _goal_arg(goal), self.tracking_noise, self.noise_seed)
-        self.goal = goal
+        self.object_xy, self.goal = tuple(xy), goal  # a refused scene leaves the current one
         return self.observe()
 
     def step(self, targets: Sequence[float]) -> dict:
