@@ -43,7 +43,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=7)
     args = ap.parse_args()
     r = args.repeats
-    print(f"# tglean_rs {tglean_rs.__version__}")
+    print(f"# tglean_rs {tglean_rs.__version__} (build {tglean_rs.__build__})")
     for n_seq in (27, 54, 108):
         net = Network(NetworkConfig.experiment1(), seed=0)
         d = toy_data(n_seq, 70)
