@@ -538,6 +538,9 @@ def test_cli_stop_rule_timing_until_and_names(tmp_path, monkeypatch, capsys):
     assert main(["train", "--data", "lr8", "--epochs", "2", "--until", "4", "--out", str(ck)]) == 2
     assert main(["generate", "lr8", "--out", str(tmp_path / "new" / "dir" / "lr8.npy")]) == 0
     assert np.load(tmp_path / "new" / "dir" / "lr8.npy").shape == (4, 70, 5)
+    for cmd in ("plan", "infer"):  # the 2D agent's commands refuse the humanoid's network
+        assert main([cmd, "--network", "exp2", "--out", str(run)]) == 2
+        assert f"tglean {cmd} is for the 2D agent's 5-dim networks; this one has 20 dims" in capsys.readouterr().err
     # no --network: the shipped network, whatever the working directory holds
     monkeypatch.chdir(tmp_path)
     (tmp_path / "exp1b").mkdir()

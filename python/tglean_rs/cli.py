@@ -223,6 +223,16 @@ def _network(spec: Optional[str]):
     return common.load_shipped("exp1b") if spec is None else common.load_network(spec)
 
 
+def _not_2d(net, command: str) -> bool:
+    """Whether ``net`` lacks the 2D agent's 5-dim layout (and says so: ``plan`` and ``infer``
+    are the 2D agent's commands)."""
+    if net.config.dims == 5:
+        return False
+    print(f"tglean: error: tglean {command} is for the 2D agent's 5-dim networks; this one has "
+          f"{net.config.dims} dims (the humanoid's: tglean exp2a / exp2b)", file=sys.stderr)
+    return True
+
+
 
 
 def _plan(args: argparse.Namespace) -> int:
@@ -237,6 +247,8 @@ def _plan(args: argparse.Namespace) -> int:
 
     Path(args.out).mkdir(parents=True, exist_ok=True)  # before the episode, not found unwritable after it
     net = _network(args.network)
+    if _not_2d(net, "plan"):
+        return 2
     cat = CATEGORIES[args.category]
     gx = args.goal_x if cat == 1.0 else 0.0
     planner = Planner(net, iterations=args.iterations, seed=args.seed, ttm=args.ttm, samples=args.samples,
@@ -323,6 +335,8 @@ def _infer(args: argparse.Namespace) -> int:
 
     Path(args.out).mkdir(parents=True, exist_ok=True)  # before the inference, not found unwritable after it
     net = _network(args.network)
+    if _not_2d(net, "infer"):
+        return 2
     data = _load_npy(args.data) if args.data else mobile2d.dataset(args.set, args.data_seed)
     if data.ndim not in (2, 3) or data.shape[-2] == 0 or data.shape[-1] < 2:
         print(f"tglean: error: --data {args.data}: shape {data.shape}, want (steps, >=2) or (n, steps, >=2) "
