@@ -110,8 +110,9 @@ def test_still_head_angles_match_world_tracking():
 
 
 def test_exp2a_quick_writes_results(net, small_data, tmp_path):
-    s = exp2a.run(net, str(tmp_path), n_place=1, n_swing=1, iterations=3, steps=99, gif=True,
-                  data=small_data, verbose=False)
+    with pytest.warns(UserWarning, match="no input scaling for network"):  # a Network given, no scaling
+        s = exp2a.run(net, str(tmp_path), n_place=1, n_swing=1, iterations=3, steps=99, gif=True,
+                      data=small_data, verbose=False)
     doc = json.loads((tmp_path / "exp2a.json").read_text())
     assert doc["package_version"] == tglean_rs.__version__ and doc["package_build"] == tglean_rs.__build__
     assert doc["network_epoch"] == net.epoch and doc["quick"] is False
@@ -150,6 +151,7 @@ def test_a_network_is_evaluated_with_its_own_scaling(tmp_path):
     for name in (None, "exp2", hl.SHIPPED_NET, Path(hl.SHIPPED_NET)):  # names, str and Path
         net, what = hl.load_network(name)
         assert isinstance(net, tglean_rs.Network) and net.config.dims == 20 and what, name
+        assert np.array_equal(hl.scaling_for(name)["lo"], shipped["lo"]), name  # its own scaling
     ck = tmp_path / "net.tgl"
     ck.write_bytes(b"")  # only the directory matters here
     assert hl.scaling_for(str(ck)) is None  # nothing beside it: the caller's fallback

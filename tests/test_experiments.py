@@ -536,6 +536,11 @@ def test_cli_stop_rule_timing_until_and_names(tmp_path, monkeypatch, capsys):
     assert "nothing to train: the network is at epoch 5, at or past --until 4" in capsys.readouterr().out
     assert Network.load(ck).epoch == 5
     assert main(["train", "--data", "lr8", "--epochs", "2", "--until", "4", "--out", str(ck)]) == 2
+    copy = tmp_path / "copy.tgl"  # past the epoch, to another file: written as it is
+    assert main(["train", "--data", "lr8", "--resume", str(ck), "--until", "4", "--quiet", "--out", str(copy)]) == 0
+    assert Network.load(copy).epoch == 5 and f"wrote it to {copy}" in capsys.readouterr().out
+    assert main(["train", "--data", "lr8", "--epochs", "3", "--quiet", "--out", str(tmp_path / "d") + "/"]) == 2
+    assert "is not a file path" in capsys.readouterr().err and not (tmp_path / "d").exists()
     assert main(["generate", "lr8", "--out", str(tmp_path / "new" / "dir" / "lr8.npy")]) == 0
     assert np.load(tmp_path / "new" / "dir" / "lr8.npy").shape == (4, 70, 5)
     for cmd in ("plan", "infer"):  # the 2D agent's commands refuse the humanoid's network
@@ -561,6 +566,8 @@ def test_an_authors_run_directory_loads_as_its_parameters(tmp_path, reference_di
                  "--out", str(tmp_path)]) == 0
     with pytest.raises(IsADirectoryError, match="from_libpvrnn"):
         Network.load(reference_dir)
+    with pytest.raises(NotADirectoryError, match="a file, not a checkpoint directory"):
+        Network.from_libpvrnn(reference_dir / "metadata.toml")
 
 
 def test_best_of_probability_is_exact():

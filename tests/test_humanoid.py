@@ -26,6 +26,11 @@ def test_reset_step_observe():
     with pytest.raises(RangeError):
         h.reset((1.0, 0.0))
     assert h.object_xy == (0.2, -0.1)  # a refused scene leaves the current one
+    h.reset((0.3, 0.0), 0.4)
+    h.reset((0.3, 0.0), None)  # None is a swing, as everywhere else
+    assert h.goal is None
+    h.reset()
+    assert h.goal is None
 
 
 def test_bad_input_raises_python_exceptions():

@@ -197,6 +197,13 @@ def test_the_configs_save_every_is_the_default_period(tmp_path):
         Network(cfg, seed=1).train(toy_data(), epochs=2, save_every=2)
 
 
+def test_a_checkpoint_path_ending_in_a_separator_is_refused_before_training(tmp_path):
+    net = Network(small_config(), seed=0)
+    with pytest.raises(ValueError, match="is not a file path"):
+        net.train(toy_data(), epochs=5, checkpoint=f"{tmp_path}/not-yet/", save_every=2)
+    assert net.epoch == 0
+
+
 def test_training_settings_change_for_fine_tuning(tmp_path):
     """with_train copies a config with new [train] settings; setting a network's config
     changes its training settings, which the next epochs use and its checkpoint keeps; bad
@@ -219,6 +226,9 @@ def test_training_settings_change_for_fine_tuning(tmp_path):
         b.config = b.config.with_train(lr=0.0)
     with pytest.raises(tglean_rs.ConfigError, match="train.beta2"):
         base.with_train(beta2=1.0)
+    with pytest.raises(tglean_rs.ConfigError, match=r"train.epochs = -1 must be a whole number"):
+        base.with_train(epochs=-1)
+    assert "lr=0.01" in repr(base.with_train(lr=0.01))  # configs that differ print differently
     with pytest.raises(tglean_rs.ConfigError, match=r"only the \[train\] settings"):
         b.config = NetworkConfig.experiment1()
     assert b.config.train["lr"] == 0.01  # a refused change leaves it as it was
@@ -390,8 +400,12 @@ def test_a_callback_that_uses_the_network_being_trained_is_told_why():
     net = Network(small_config(), seed=0)
     with pytest.raises(RuntimeError, match="the training callback used the Network being trained") as e:
         net.train(toy_data(), epochs=3, callback=lambda *a: net.epoch, callback_every=1)
-    assert "Already mutably borrowed" in str(e.value.__cause__)
+    assert "this Network is in use by another call" in str(e.value.__cause__)
     assert net.epoch == 1  # the epoch before the callback is kept
+    for touch in (lambda: net.config, lambda: repr(net), lambda: net.parameters(),
+                  lambda: setattr(net, "config", net.config)):
+        with pytest.raises(RuntimeError, match="the training callback used the Network being trained"):
+            net.train(toy_data(), epochs=2, callback=lambda *a: touch(), callback_every=1)
     with pytest.raises(ValueError, match="callback_every = -1 must be >= 1"):
         net.train(toy_data(), epochs=1, callback=print, callback_every=-1)
 

@@ -348,8 +348,16 @@ def test_an_episode_that_fails_keeps_what_it_did(our_net):
         run_episode(Planner(our_net, iterations=2), Blind(), goal=(0.35, 1.0))
     ep = info.value.episode
     assert ep.results == [] and ep.positions.shape == (1, 2) and ep.observations.shape == (0, 2)
+    assert ep.plans.shape == (0, 0, 0)
     ep = run_episode(GoalInferencer(our_net, iterations=2), Mobile2D(), trajectory=np.zeros((0, 2)))
     assert ep.observations.shape == (0, 2) and ep.positions.shape == (1, 2)
+
+    class Wrong(Mobile2D):  # observes 3 values: the Planner's ShapeError is what propagates
+        def observe(self):
+            return np.zeros(3)
+    with pytest.raises(tglean_rs.ShapeError) as info:
+        run_episode(Planner(our_net, iterations=2), Wrong(), goal=(0.35, 1.0))
+    assert len(info.value.episode.observations) == 1 and info.value.episode.observations[0].shape == (3,)
 
 
 def test_ttm_episode_reaches_the_goal_with_the_stop_rule_off(our_net):

@@ -135,8 +135,12 @@ def _train(args: argparse.Namespace) -> int:
                   file=sys.stderr)
             return 2
         if args.until <= net.epoch:
+            same = args.resume and Path(args.out).exists() and Path(args.out).samefile(args.resume)
+            if not same:
+                Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+                net.save(args.out)
             print(f"nothing to train: the network is at epoch {net.epoch}, at or past --until {args.until}; "
-                  f"{args.out} is left as it is")
+                  + (f"{args.out} is left as it is" if same else f"wrote it to {args.out} as it is"))
             return 0
         epochs = args.until - net.epoch
     save_every = args.save_every
@@ -245,10 +249,10 @@ def _plan(args: argparse.Namespace) -> int:
     from tglean_rs.experiments import common, figures
     from tglean_rs.worlds import Mobile2D
 
-    Path(args.out).mkdir(parents=True, exist_ok=True)  # before the episode, not found unwritable after it
     net = _network(args.network)
     if _not_2d(net, "plan"):
         return 2
+    Path(args.out).mkdir(parents=True, exist_ok=True)  # before the episode, not found unwritable after it
     cat = CATEGORIES[args.category]
     gx = args.goal_x if cat == 1.0 else 0.0
     planner = Planner(net, iterations=args.iterations, seed=args.seed, ttm=args.ttm, samples=args.samples,
@@ -333,10 +337,10 @@ def _infer(args: argparse.Namespace) -> int:
     from tglean_rs.experiments import common, figures
     from tglean_rs.worlds import mobile2d
 
-    Path(args.out).mkdir(parents=True, exist_ok=True)  # before the inference, not found unwritable after it
     net = _network(args.network)
     if _not_2d(net, "infer"):
         return 2
+    Path(args.out).mkdir(parents=True, exist_ok=True)  # before the inference, not found unwritable after it
     data = _load_npy(args.data) if args.data else mobile2d.dataset(args.set, args.data_seed)
     if data.ndim not in (2, 3) or data.shape[-2] == 0 or data.shape[-1] < 2:
         print(f"tglean: error: --data {args.data}: shape {data.shape}, want (steps, >=2) or (n, steps, >=2) "

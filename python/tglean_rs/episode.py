@@ -52,8 +52,9 @@ class Episode:
 
     @property
     def plans(self) -> np.ndarray:
-        """Each call's decoded window of the executed sample: (calls, W, dims)."""
-        return np.stack([r.plan for r in self.results])
+        """Each call's decoded window of the executed sample: (calls, W, dims); (0, 0, 0) when
+        no call returned."""
+        return np.stack([r.plan for r in self.results]) if self.results else np.zeros((0, 0, 0))
 
     @property
     def final_position(self) -> np.ndarray:
@@ -148,8 +149,14 @@ def run_episode(
 
 
 def _finish(ep: Episode, positions: list, observations: list, dims: int) -> Episode:
-    """Fills ``ep``'s arrays from the lists gathered so far (observations (calls, ``dims``),
-    also when there are none)."""
+    """Fills ``ep``'s arrays from the lists gathered so far: observations (calls, ``dims``),
+    also when there are none; a list of them as taken when one has another shape (the failing
+    call's, from a world that observes wrongly), so that the error that ends an episode is
+    never replaced by one from here."""
     ep.positions = np.array(positions).reshape(len(positions), 2)
-    ep.observations = np.array(observations, dtype=np.float64).reshape(len(observations), dims)
+    rows = [np.asarray(o, dtype=np.float64) for o in observations]
+    if all(r.shape == (dims,) for r in rows):
+        ep.observations = np.array(rows).reshape(len(rows), dims)
+    else:
+        ep.observations = rows  # type: ignore[assignment]
     return ep

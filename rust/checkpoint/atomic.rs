@@ -19,8 +19,13 @@ pub fn check_target(path: &Path) -> Result<()> {
 /// The directory (".", for a bare name) and file name of `path`, once [`check_target`]'s
 /// checks pass.
 fn target(path: &Path) -> Result<(PathBuf, &OsStr)> {
+    // "out/" names a directory even before it exists (file_name() would give "out")
+    let dir_like = path
+        .as_os_str()
+        .to_string_lossy()
+        .ends_with(std::path::is_separator);
     let name = match path.file_name() {
-        Some(name) if !path.is_dir() => name,
+        Some(name) if !path.is_dir() && !dir_like => name,
         _ => {
             return Err(Error::InvalidArgument(format!(
                 "{} is not a file path",
@@ -82,6 +87,10 @@ mod tests {
             check_target(&std::env::temp_dir()).is_err(),
             "a directory is no file path"
         );
+        // nor is a path ending in a separator, existing or not
+        let not_yet = format!("{}/tglean-not-yet/", std::env::temp_dir().display());
+        let err = check_target(Path::new(&not_yet)).unwrap_err().to_string();
+        assert!(err.contains("is not a file path"), "{err}");
     }
 
     #[test]

@@ -97,13 +97,17 @@ fn read_metadata(dir: &Path) -> Result<DataBlock> {
 /// also be the run directory that holds it as `parameters/`.
 pub fn load(dir: &Path, config: NetworkConfig) -> Result<Network> {
     if !dir.is_dir() {
-        return Err(Error::io(
-            dir,
-            std::io::Error::new(
+        let (kind, why) = match dir.exists() {
+            true => (
+                std::io::ErrorKind::NotADirectory,
+                "a file, not a checkpoint directory (a .tgl file loads with Network.load)",
+            ),
+            false => (
                 std::io::ErrorKind::NotFound,
                 "checkpoint directory not found",
             ),
-        ));
+        };
+        return Err(Error::io(dir, std::io::Error::new(kind, why)));
     }
     let params = dir.join("parameters");
     let dir = if !dir.join("layer1").exists() && params.join("layer1").is_dir() {

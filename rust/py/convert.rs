@@ -72,12 +72,21 @@ pub fn exclusive<'py, T: PyClass<Frozen = pyo3::pyclass::boolean_struct::False>>
     slf: &Bound<'py, T>,
     what: &str,
 ) -> PyResult<PyRefMut<'py, T>> {
-    slf.try_borrow_mut().map_err(|_| {
-        PyRuntimeError::new_err(format!(
-            "this {what} is in use by another call (another thread, or a callback inside its own \
-             call): use one {what} per thread"
-        ))
-    })
+    slf.try_borrow_mut().map_err(|_| busy(what))
+}
+
+/// `slf` borrowed to read, or the error saying that a call (another thread's, or the one
+/// whose callback this is) has it: [`exclusive`]'s message, not PyO3's "Already mutably
+/// borrowed".
+pub fn shared<'py, T: PyClass>(slf: &Bound<'py, T>, what: &str) -> PyResult<PyRef<'py, T>> {
+    slf.try_borrow().map_err(|_| busy(what))
+}
+
+fn busy(what: &str) -> PyErr {
+    PyRuntimeError::new_err(format!(
+        "this {what} is in use by another call (another thread, or a callback inside its own \
+         call): use one {what} per thread"
+    ))
 }
 
 /// A new dict.

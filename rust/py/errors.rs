@@ -5,7 +5,8 @@
 //! interruption `KeyboardInterrupt`.
 
 use pyo3::exceptions::{
-    PyFileNotFoundError, PyIOError, PyIsADirectoryError, PyKeyboardInterrupt, PyValueError,
+    PyFileNotFoundError, PyIOError, PyIsADirectoryError, PyKeyboardInterrupt, PyNotADirectoryError,
+    PyValueError,
 };
 use pyo3::prelude::*;
 
@@ -58,6 +59,9 @@ pub fn to_py(err: Error) -> PyErr {
         }
         Error::Io { ref source, .. } if source.kind() == std::io::ErrorKind::IsADirectory => {
             PyIsADirectoryError::new_err(msg)
+        }
+        Error::Io { ref source, .. } if source.kind() == std::io::ErrorKind::NotADirectory => {
+            PyNotADirectoryError::new_err(msg)
         }
         Error::Io { .. } => PyIOError::new_err(msg),
         Error::Format { .. } => CheckpointError::new_err(msg),

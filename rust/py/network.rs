@@ -9,7 +9,7 @@ use pyo3::prelude::*;
 use pyo3::types::{IntoPyDict, PyDict};
 
 use super::convert::{
-    array_f32, array_f64, dict, exclusive, f64_array, nonneg, nonneg_u64, positive,
+    array_f32, array_f64, dict, exclusive, f64_array, nonneg, nonneg_u64, positive, shared,
 };
 use super::errors::{to_py, IntoPy};
 use super::interrupt;
@@ -144,10 +144,10 @@ impl PyNetworkConfig {
     }
 
     fn __repr__(&self) -> String {
-        let l = &self.inner.layers;
+        let (l, t) = (&self.inner.layers, &self.inner.train);
         format!(
-            "NetworkConfig(d={:?}, z={:?}, tau={:?}, w={:?}, w1={}, dims={}, bins={})",
-            l.d, l.z, l.tau, l.w, l.w1, self.inner.output.dims, self.inner.output.bins
+            "NetworkConfig(d={:?}, z={:?}, tau={:?}, w={:?}, w1={}, dims={}, bins={}, lr={}, epochs={})",
+            l.d, l.z, l.tau, l.w, l.w1, self.inner.output.dims, self.inner.output.bins, t.lr, t.epochs
         )
     }
 }
@@ -180,11 +180,19 @@ fn changed_train(
     t.beta1 = beta1.unwrap_or(t.beta1);
     t.beta2 = beta2.unwrap_or(t.beta2);
     t.adam_eps = eps.unwrap_or(t.adam_eps);
+    let count = |key: &str, v: i128| {
+        u64::try_from(v).map_err(|_| {
+            to_py(Error::Config(format!(
+                "train.{key} = {v} must be a whole number in [0, {}]",
+                u64::MAX
+            )))
+        })
+    };
     if let Some(e) = counts.0 {
-        t.epochs = nonneg_u64("epochs", e)?;
+        t.epochs = count("epochs", e)?;
     }
     if let Some(e) = counts.1 {
-        t.save_every = nonneg_u64("save_every", e)?;
+        t.save_every = count("save_every", e)?;
     }
     Ok(t)
 }
@@ -299,10 +307,12 @@ impl TrainObserver {
 /// used the Network being trained, which `train` holds until it returns) becomes a
 /// RuntimeError saying so, with PyO3's as its cause.
 fn callback_error(py: Python<'_>, e: PyErr) -> PyErr {
+    // PyO3's own borrow error, or ours from a method that reads the network (`shared`)
     let borrow = e.is_instance_of::<pyo3::exceptions::PyRuntimeError>(py)
-        && e.value(py)
-            .str()
-            .is_ok_and(|m| m.to_string_lossy().starts_with("Already mutably borrowed"));
+        && e.value(py).str().is_ok_and(|m| {
+            let m = m.to_string_lossy();
+            m.starts_with("Already mutably borrowed") || m.contains("is in use by another call")
+        });
     if !borrow {
         return e;
     }
@@ -374,13 +384,14 @@ impl PyNetwork {
     /// network loaded from it starts new A and moments, on any data, from its epoch count).
     #[pyo3(signature = (path, optimizer = true, posterior = true))]
     fn save(
-        &self,
+        slf: &Bound<'_, Self>,
         py: Python<'_>,
         path: PathBuf,
         optimizer: bool,
         posterior: bool,
     ) -> PyResult<()> {
-        let net = &self.inner;
+        let this = shared(slf, "Network")?;
+        let net = &this.inner;
         py.detach(|| checkpoint::native::save_with(net, &path, optimizer, posterior))
             .py_err()
     }
@@ -471,13 +482,14 @@ impl PyNetwork {
     /// first]}, arrays (sequences, steps, ...). `eps_scale=0` gives z = mu.
     #[pyo3(signature = (eps_scale = 1.0, seed = 0))]
     fn posterior<'py>(
-        &self,
+        slf: &Bound<'py, Self>,
         py: Python<'py>,
         eps_scale: f64,
         seed: i128,
     ) -> PyResult<Bound<'py, PyDict>> {
         let seed = nonneg_u64("seed", seed)?;
-        let net = &self.inner;
+        let this = shared(slf, "Network")?;
+        let net = &this.inner;
         let g = py
             .detach(|| generate::posterior(net, eps_scale, seed))
             .py_err()?;
@@ -488,7 +500,7 @@ impl PyNetwork {
     /// "layers": [{"d", "mu_p", "sigma_p"}]}, arrays (samples, steps, ...).
     #[pyo3(signature = (steps, eps_scale = 1.0, seed = 0, samples = 1))]
     fn prior<'py>(
-        &self,
+        slf: &Bound<'py, Self>,
         py: Python<'py>,
         steps: i128,
         eps_scale: f64,
@@ -498,7 +510,8 @@ impl PyNetwork {
         let steps = nonneg("steps", steps)?;
         let seed = nonneg_u64("seed", seed)?;
         let samples = nonneg("samples", samples)?;
-        let net = &self.inner;
+        let this = shared(slf, "Network")?;
+        let net = &this.inner;
         let g = py
             .detach(|| generate::prior(net, steps, samples, eps_scale, seed))
             .py_err()?;
@@ -506,24 +519,27 @@ impl PyNetwork {
     }
 
     /// Every weight tensor by name ("layer1.W_dd", ..., "out.W", "out.b"), as float32 copies.
-    fn parameters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+    fn parameters<'py>(slf: &Bound<'py, Self>, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let this = shared(slf, "Network")?;
         let out = dict(py);
-        for (name, range, shape) in self.inner.arch.tensors() {
+        for (name, range, shape) in this.inner.arch.tensors() {
             out.set_item(
                 name,
-                array_f32(py, self.inner.weights[range].to_vec(), &shape)?,
+                array_f32(py, this.inner.weights[range].to_vec(), &shape)?,
             )?;
         }
         Ok(out)
     }
 
     /// The trained posterior A per layer: [(A_mu, A_sigma)] each (sequences, steps, z).
-    fn latent<'py>(&self, py: Python<'py>) -> PyResult<Vec<LatentPair<'py>>> {
-        let p = self.inner.trained_posterior().py_err()?;
-        (0..self.inner.arch.n_layers())
+    fn latent<'py>(slf: &Bound<'py, Self>, py: Python<'py>) -> PyResult<Vec<LatentPair<'py>>> {
+        let this = shared(slf, "Network")?;
+        let net = &this.inner;
+        let p = net.trained_posterior().py_err()?;
+        (0..net.arch.n_layers())
             .map(|l| {
-                let (mu, sg) = self.inner.latent_arrays(l).py_err()?;
-                let shape = [p.n_seq, p.steps, self.inner.arch.layers[l].z];
+                let (mu, sg) = net.latent_arrays(l).py_err()?;
+                let shape = [p.n_seq, p.steps, net.arch.layers[l].z];
                 Ok((array_f32(py, mu, &shape)?, array_f32(py, sg, &shape)?))
             })
             .collect()
@@ -534,10 +550,10 @@ impl PyNetwork {
     /// carry on, and the checkpoint keeps them); its layers and output coding must be the
     /// network's (ConfigError otherwise).
     #[getter]
-    fn config(&self) -> PyNetworkConfig {
-        PyNetworkConfig {
-            inner: self.inner.config.clone(),
-        }
+    fn config(slf: &Bound<'_, Self>) -> PyResult<PyNetworkConfig> {
+        Ok(PyNetworkConfig {
+            inner: shared(slf, "Network")?.inner.config.clone(),
+        })
     }
     #[setter(config)]
     fn set_config(slf: &Bound<'_, Self>, config: PyNetworkConfig) -> PyResult<()> {
@@ -554,28 +570,26 @@ impl PyNetwork {
     }
     /// Training epochs run so far (over every `train` call and resume).
     #[getter]
-    fn epoch(&self) -> u64 {
-        self.inner.epoch
+    fn epoch(slf: &Bound<'_, Self>) -> PyResult<u64> {
+        Ok(shared(slf, "Network")?.inner.epoch)
     }
     /// The seed of its initial weights and training noise.
     #[getter]
-    fn seed(&self) -> u64 {
-        self.inner.seed
+    fn seed(slf: &Bound<'_, Self>) -> PyResult<u64> {
+        Ok(shared(slf, "Network")?.inner.seed)
     }
     /// Weights and biases.
     #[getter]
-    fn n_params(&self) -> usize {
-        self.inner.arch.n_params
+    fn n_params(slf: &Bound<'_, Self>) -> PyResult<usize> {
+        Ok(shared(slf, "Network")?.inner.arch.n_params)
     }
 
-    fn __repr__(&self) -> String {
-        format!(
+    fn __repr__(slf: &Bound<'_, Self>) -> PyResult<String> {
+        let net = &shared(slf, "Network")?.inner;
+        Ok(format!(
             "Network(d={:?}, z={:?}, epoch={}, seed={})",
-            self.inner.config.layers.d,
-            self.inner.config.layers.z,
-            self.inner.epoch,
-            self.inner.seed
-        )
+            net.config.layers.d, net.config.layers.z, net.epoch, net.seed
+        ))
     }
 }
 

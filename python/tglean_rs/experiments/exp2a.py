@@ -139,6 +139,12 @@ class _Setup:
 def _setup(net, network, data, scaling, *, iterations, head_weight, steps, offset, hold_gain) -> _Setup:
     raw = np.asarray(data["raw"])
     scaling = scaling or hl.scaling_for(network)
+    if not scaling:
+        import warnings
+
+        warnings.warn(f"exp2a: no input scaling for network {network!r} (none given, no scaling.json beside "
+                      "it): using the teaching data's lo/hi, right only for a network trained on this "
+                      "teaching set", stacklevel=3)
     lo, hi = (np.asarray(scaling["lo"]), np.asarray(scaling["hi"])) if scaling else (np.asarray(data["lo"]), np.asarray(data["hi"]))
     goals_t = np.array([np.nan if g is None else g for g in data["goal"]], float)
     return _Setup(

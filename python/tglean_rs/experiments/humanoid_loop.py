@@ -287,7 +287,12 @@ def is_shipped(network) -> bool:
     (when no such file is in the way)."""
     import os
 
-    return network is None or (isinstance(network, str) and network == "exp2" and not os.path.exists(network))
+    if network is None or (isinstance(network, str) and network == "exp2" and not os.path.exists(network)):
+        return True
+    try:  # the shipped file itself, by any path to it
+        return isinstance(network, (str, os.PathLike)) and os.path.samefile(network, SHIPPED_NET)
+    except OSError:
+        return False
 
 
 def load_network(network=None):

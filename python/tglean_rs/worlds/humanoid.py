@@ -41,6 +41,10 @@ def constants() -> dict:
     return _core.humanoid_constants()
 
 
+#: ``Humanoid.reset``'s default goal: the current scene's (None already means a swing).
+KEEP = object()
+
+
 class Humanoid:
     """The simulated robot and scene.
 
@@ -62,11 +66,12 @@ class Humanoid:
         self.object_xy, self.goal = tuple(object_xy), goal
         self.reset(object_xy, goal)
 
-    def reset(self, object_xy: Optional[Sequence[float]] = None, goal: Optional[Goal] = None) -> dict:
-        """A fresh scene: the object at ``object_xy``, the task ``goal`` (each left out: the
-        current scene's); returns the observation."""
+    def reset(self, object_xy: Optional[Sequence[float]] = None, goal=KEEP) -> dict:
+        """A fresh scene: the object at ``object_xy``, the task ``goal`` (a place position,
+        ``"swing"``, or None for a swing as elsewhere); each left out: the current scene's.
+        Returns the observation."""
         xy = [float(v) for v in (self.object_xy if object_xy is None else object_xy)]
-        goal = self.goal if goal is None else goal
+        goal = self.goal if goal is KEEP else goal
         self._world = _core.HumanoidWorld(xy, _goal_arg(goal), self.tracking_noise, self.noise_seed)
         self.object_xy, self.goal = tuple(xy), goal  # a refused scene leaves the current one
         return self.observe()
