@@ -568,6 +568,12 @@ def test_an_authors_run_directory_loads_as_its_parameters(tmp_path, reference_di
         Network.load(reference_dir)
     with pytest.raises(NotADirectoryError, match="a file, not a checkpoint directory"):
         Network.from_libpvrnn(reference_dir / "metadata.toml")
+    from tglean_rs import CheckpointError
+
+    with pytest.raises(CheckpointError, match="not a checkpoint directory of the authors' library"):
+        Network.from_libpvrnn(tmp_path)
+    with pytest.raises(ValueError, match="an empty name"):
+        common.load_network("")
 
 
 def test_best_of_probability_is_exact():

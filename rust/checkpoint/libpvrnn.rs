@@ -115,6 +115,12 @@ pub fn load(dir: &Path, config: NetworkConfig) -> Result<Network> {
     } else {
         dir
     };
+    if !dir.join("layer1").is_dir() {
+        return Err(Error::format(
+            dir,
+            "not a checkpoint directory of the authors' library (no layer1/, nor parameters/layer1/)",
+        ));
+    }
     let meta = read_metadata(dir)?;
     let o = &config.output;
     if meta.raw_dim != o.dims || meta.raw_min != o.raw_min || meta.raw_max != o.raw_max {

@@ -203,6 +203,9 @@ def load_network(spec) -> Network:
     wins over a name when both exist."""
     if isinstance(spec, Network):
         return spec
+    if str(spec) == "":
+        raise ValueError("network: an empty name (give a .tgl checkpoint, a directory of the authors' "
+                         "library, or a shipped name)")
     path = Path(spec)
     if str(spec) in SHIPPED_NAMES and not path.exists():
         return shipped.shipped_network(SHIPPED_NAMES[str(spec)])
