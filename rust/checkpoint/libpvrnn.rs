@@ -4,7 +4,7 @@
 
 use std::fs::File;
 use std::io::Read;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use crate::config::NetworkConfig;
 use crate::error::{Error, Result};
@@ -93,9 +93,9 @@ fn read_metadata(dir: &Path) -> Result<DataBlock> {
     Ok(m.data)
 }
 
-/// Loads a LibPvrnn checkpoint directory into a [`Network`] with the given config. `dir` may
-/// also be the run directory that holds it as `parameters/`.
-pub fn load(dir: &Path, config: NetworkConfig) -> Result<Network> {
+/// The directory holding `layer1/`: `dir`, or its `parameters/` (the authors' run directory:
+/// metadata.toml beside `parameters/`); an error when `dir` is a file or missing.
+fn checkpoint_dir(dir: &Path) -> Result<PathBuf> {
     if !dir.is_dir() {
         let (kind, why) = match dir.exists() {
             true => (
@@ -110,18 +110,29 @@ pub fn load(dir: &Path, config: NetworkConfig) -> Result<Network> {
         return Err(Error::io(dir, std::io::Error::new(kind, why)));
     }
     let params = dir.join("parameters");
-    let dir = if !dir.join("layer1").exists() && params.join("layer1").is_dir() {
-        params.as_path() // the authors' run directory: metadata.toml beside parameters/
-    } else {
-        dir
-    };
-    if !dir.join("layer1").is_dir() {
-        return Err(Error::format(
+    Ok(
+        match !dir.join("layer1").exists() && params.join("layer1").is_dir() {
+            true => params,
+            false => dir.to_path_buf(),
+        },
+    )
+}
+
+/// Loads a LibPvrnn checkpoint directory into a [`Network`] with the given config. `dir` may
+/// also be the run directory that holds it as `parameters/`.
+pub fn load(dir: &Path, config: NetworkConfig) -> Result<Network> {
+    let dir = checkpoint_dir(dir)?;
+    let dir = dir.as_path();
+    let not_one = || {
+        Error::format(
             dir,
             "not a checkpoint directory of the authors' library (no layer1/, nor parameters/layer1/)",
-        ));
-    }
-    let meta = read_metadata(dir)?;
+        )
+    };
+    let meta = match read_metadata(dir) {
+        Err(Error::Io { .. }) if !dir.join("layer1").is_dir() => return Err(not_one()),
+        meta => meta?,
+    };
     let o = &config.output;
     if meta.raw_dim != o.dims || meta.raw_min != o.raw_min || meta.raw_max != o.raw_max {
         return Err(Error::Config(format!(
@@ -136,6 +147,9 @@ pub fn load(dir: &Path, config: NetworkConfig) -> Result<Network> {
     let what = format!("nSeq x seqLen = {n_seq} x {steps}");
     Tape::<f32>::check_size(&net.arch, steps, n_seq, &what)
         .map_err(|e| Error::format(dir.join("metadata.toml"), e.to_string()))?;
+    if !dir.join("layer1").is_dir() {
+        return Err(not_one());
+    }
     let rows = n_seq * steps;
     let mut latent = vec![0.0f32; net.arch.latent_len(rows)];
     for l in 0..net.arch.n_layers() {
