@@ -462,7 +462,38 @@ def test_a_call_into_a_busy_inferencer_says_why(our_net):
         gi.run(obs, callback=lambda r: gi.step(obs[0]))
     with pytest.raises(RuntimeError, match="this GoalInferencer is in use by another call"):
         gi.run(obs, callback=lambda r: gi.reset())
+    with pytest.raises(RuntimeError, match="this GoalInferencer is in use by another call"):
+        gi.run(obs, callback=lambda r: gi.observed_dims)  # its attributes too
     assert len(gi.run(obs)) == 3  # and it works on
+    # a Planner's attributes read from another thread during its call (ended by a stop request
+    # once seen)
+    import threading
+    import time
+
+    from tglean_rs import _core
+
+    p, seen = Planner(our_net, iterations=10**6), []
+
+    def call():
+        try:
+            p.step([-0.6747, 0.6403], [0.35, 1.0])
+        except KeyboardInterrupt:
+            pass
+    t = threading.Thread(target=call)
+    t.start()
+    try:
+        while t.is_alive() and not seen:
+            try:
+                p.window
+            except RuntimeError as e:
+                seen.append(str(e))
+            time.sleep(0.005)
+    finally:
+        _core._request_stop(True)
+        t.join()
+        _core._request_stop(False)
+    assert seen and "this Planner is in use by another call" in seen[0], seen
+    assert p.window == 70
 
 
 def test_ctrl_c_ends_a_long_planning_call():

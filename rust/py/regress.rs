@@ -9,6 +9,7 @@ use pyo3::types::PyBool;
 
 use super::convert::{
     array_f64, at_least, dim_list, exclusive, f64_array, nonneg, nonneg_u64, opt_dim, positive,
+    shared,
 };
 use super::errors::{to_py, IntoPy};
 use super::interrupt;
@@ -412,44 +413,46 @@ impl PyPlanner {
 
     /// The raw dims an observation gives, in its order.
     #[getter]
-    fn sensory_dims(&self) -> Vec<usize> {
-        self.inner.roles.sensory.clone()
+    fn sensory_dims(slf: &Bound<'_, Self>) -> PyResult<Vec<usize>> {
+        Ok(shared(slf, "Planner")?.inner.roles.sensory.clone())
     }
     /// The raw dims a goal gives, in its order.
     #[getter]
-    fn goal_dims(&self) -> Vec<usize> {
-        self.inner.roles.goal.clone()
+    fn goal_dims(slf: &Bound<'_, Self>) -> PyResult<Vec<usize>> {
+        Ok(shared(slf, "Planner")?.inner.roles.goal.clone())
     }
     /// Window length W.
     #[getter]
-    fn window(&self) -> usize {
-        self.inner.engine.cfg().window
+    fn window(slf: &Bound<'_, Self>) -> PyResult<usize> {
+        Ok(shared(slf, "Planner")?.inner.engine.cfg().window)
     }
     /// Whether results carry the smoothed plan (`smoothed`).
     #[getter]
-    fn smooth(&self) -> bool {
-        self.inner.smoother.is_some()
+    fn smooth(slf: &Bound<'_, Self>) -> PyResult<bool> {
+        Ok(shared(slf, "Planner")?.inner.smoother.is_some())
     }
     /// Whether the planner commits to the first call's best sample (`commit=True`).
     #[getter]
-    fn commit(&self) -> bool {
-        self.inner.commitment.is_some()
+    fn commit(slf: &Bound<'_, Self>) -> PyResult<bool> {
+        Ok(shared(slf, "Planner")?.inner.commitment.is_some())
     }
     /// Whether plans and goals are decoded through the inverse of the expectation's bias.
     #[getter]
-    fn calibrated_decode(&self) -> bool {
-        self.inner.engine.cfg().calibrated_decode
+    fn calibrated_decode(slf: &Bound<'_, Self>) -> PyResult<bool> {
+        let this = shared(slf, "Planner")?;
+        Ok(this.inner.engine.cfg().calibrated_decode)
     }
 
     /// The per-dim reconstruction weights (None: all 1).
     #[getter]
-    fn dim_weights(&self) -> Option<Vec<f64>> {
-        self.inner.engine.cfg().dim_weights.clone()
+    fn dim_weights(slf: &Bound<'_, Self>) -> PyResult<Option<Vec<f64>>> {
+        let this = shared(slf, "Planner")?;
+        Ok(this.inner.engine.cfg().dim_weights.clone())
     }
     /// Observations taken in this episode.
     #[getter]
-    fn observed(&self) -> usize {
-        self.inner.engine.observed()
+    fn observed(slf: &Bound<'_, Self>) -> PyResult<usize> {
+        Ok(shared(slf, "Planner")?.inner.engine.observed())
     }
 }
 
@@ -602,19 +605,25 @@ impl PyGoalInferencer {
 
     /// The raw dims an observation gives, in its order.
     #[getter]
-    fn observed_dims(&self) -> Vec<usize> {
-        self.inner.roles.inferred_from.clone()
+    fn observed_dims(slf: &Bound<'_, Self>) -> PyResult<Vec<usize>> {
+        Ok(shared(slf, "GoalInferencer")?
+            .inner
+            .roles
+            .inferred_from
+            .clone())
     }
     /// Whether plans and goals are decoded through the inverse of the expectation's bias.
     #[getter]
-    fn calibrated_decode(&self) -> bool {
-        self.inner.engine.cfg().calibrated_decode
+    fn calibrated_decode(slf: &Bound<'_, Self>) -> PyResult<bool> {
+        let this = shared(slf, "GoalInferencer")?;
+        Ok(this.inner.engine.cfg().calibrated_decode)
     }
 
     /// The per-dim reconstruction weights (None: all 1).
     #[getter]
-    fn dim_weights(&self) -> Option<Vec<f64>> {
-        self.inner.engine.cfg().dim_weights.clone()
+    fn dim_weights(slf: &Bound<'_, Self>) -> PyResult<Option<Vec<f64>>> {
+        let this = shared(slf, "GoalInferencer")?;
+        Ok(this.inner.engine.cfg().dim_weights.clone())
     }
 }
 
