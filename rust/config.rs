@@ -196,6 +196,16 @@ impl NetworkConfig {
         (0..d.len()).map(layer).sum::<f64>() + units * (d[0] as f64 + 1.0)
     }
 
+    /// This config with `train` as its `[train]` settings, checked.
+    pub fn with_train(&self, train: TrainConfig) -> Result<NetworkConfig> {
+        let config = NetworkConfig {
+            train,
+            ..self.clone()
+        };
+        config.validate()?;
+        Ok(config)
+    }
+
     /// Checks every value, naming the offending key.
     pub fn validate(&self) -> Result<()> {
         self.validate_layers()?;

@@ -6,11 +6,13 @@ from __future__ import annotations
 import csv
 import json
 import math
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+import tglean_rs
 from tglean_rs import Network, __build__, __version__
 from tglean_rs.experiments import common, exp1a, exp1b, exp1c, exp1d
 from tglean_rs.worlds import mobile2d
@@ -518,13 +520,21 @@ def test_cli_stop_rule_timing_until_and_names(tmp_path, monkeypatch, capsys):
     from tglean_rs.cli import main
 
     run = tmp_path / "run"
+    real_episode = tglean_rs.run_episode
+
+    def slow_episode(*a, **k):  # longer than the figures: a total timed from after it is shorter
+        time.sleep(0.6)
+        return real_episode(*a, **k)
+    monkeypatch.setattr(tglean_rs, "run_episode", slow_episode)
     for cat, flag, rule in (("cw", [], False), ("reach", ["--no-stop"], False), ("reach", [], True),
                             ("reach", ["--ttm", "0.1"], False), ("reach", ["--ttm", "0.1", "--stop"], True)):
         assert main(["plan", "--category", cat, "--iterations", "5", "--steps", "3", "--network", "1a",
                      "--out", str(run)] + flag) == 0
         doc = json.loads((run / f"plan_{cat}.json").read_text())
         assert doc["config"]["stop_rule"] is rule and doc["config"]["network_epoch"] > 0, (cat, flag)
+        assert doc["timing"]["episode_seconds"] >= 0.6
         assert doc["timing"]["total_seconds"] >= doc["timing"]["episode_seconds"]
+    monkeypatch.setattr(tglean_rs, "run_episode", real_episode)
     ck, curve = tmp_path / "n.tgl", tmp_path / "c.csv"
     assert main(["train", "--data", "lr8", "--epochs", "3", "--quiet", "--out", str(ck)]) == 0
     assert main(["train", "--data", "lr8", "--resume", str(ck), "--until", "5", "--quiet", "--out", str(ck),

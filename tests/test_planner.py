@@ -1,6 +1,7 @@
 """The regression engine through the Python API: closed-loop reaching and goal inference with
 the authors' network and with a network trained by this project, batched samples, bad input."""
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -331,7 +332,8 @@ def test_an_episode_that_fails_keeps_what_it_did(our_net):
     assert 1 <= n < len(corner) - 1
     assert ep.observations.shape == (n + 1, 2) and abs(ep.observations[-1, 0]) > 1.25
     assert ep.positions.shape == (n + 1, 2) and np.allclose(ep.positions, corner[: n + 1], atol=1e-6)
-    assert any("partial Episode" in note for note in getattr(info.value, "__notes__", ["partial Episode"]))
+    if sys.version_info >= (3, 11):  # add_note
+        assert any("partial Episode" in note for note in info.value.__notes__)
 
     def interrupt(step, r):
         if step == 2:

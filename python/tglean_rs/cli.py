@@ -237,8 +237,6 @@ def _not_2d(net, command: str) -> bool:
     return True
 
 
-
-
 def _plan(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path

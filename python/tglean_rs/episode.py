@@ -112,21 +112,22 @@ def run_episode(
         raise ValueError("max_steps must be >= 1")
     agent.reset()
     world.reset()
-    ep = Episode(positions=np.empty((0, 2)), observations=np.empty((0, 0)))
     positions = [np.asarray(world.position, dtype=np.float64)]
     observations: List[np.ndarray] = []
+    results: List[StepResult] = []
+    stopped = False
     dims = len(agent.sensory_dims if isinstance(agent, Planner) else agent.observed_dims)
     try:
         for step in range(steps):
             obs = np.asarray(world.observe(), dtype=np.float64)
             observations.append(obs)
             r = agent.step(obs, goal) if isinstance(agent, Planner) else agent.step(obs)
-            ep.results.append(r)
+            results.append(r)
             if callback is not None and callback(step, r) is False:
                 break
             if isinstance(agent, Planner):
                 if r.stop:
-                    ep.stopped = True
+                    stopped = True
                     if stop:
                         break
                 if r.next_sensory is None:
@@ -139,24 +140,21 @@ def run_episode(
             world.step_toward(float(target[0]), float(target[1]), step_size if isinstance(agent, Planner) else 1.0)
             positions.append(np.asarray(world.position, dtype=np.float64))
     except BaseException as e:  # Ctrl-C too: the calls made so far are kept on the exception
-        _finish(ep, positions, observations, dims)
-        e.episode = ep  # type: ignore[attr-defined]
+        e.episode = _episode(positions, observations, results, stopped, dims)  # type: ignore[attr-defined]
         if hasattr(e, "add_note"):
-            e.add_note(f"run_episode: {len(ep.results)} calls were made before this; "
+            e.add_note(f"run_episode: {len(results)} calls were made before this; "
                        "the partial Episode is this exception's .episode")
         raise
-    return _finish(ep, positions, observations, dims)
+    return _episode(positions, observations, results, stopped, dims)
 
 
-def _finish(ep: Episode, positions: list, observations: list, dims: int) -> Episode:
-    """Fills ``ep``'s arrays from the lists gathered so far: observations (calls, ``dims``),
-    also when there are none; a list of them as taken when one has another shape (the failing
-    call's, from a world that observes wrongly), so that the error that ends an episode is
-    never replaced by one from here."""
-    ep.positions = np.array(positions).reshape(len(positions), 2)
-    rows = [np.asarray(o, dtype=np.float64) for o in observations]
-    if all(r.shape == (dims,) for r in rows):
-        ep.observations = np.array(rows).reshape(len(rows), dims)
-    else:
-        ep.observations = rows  # type: ignore[assignment]
-    return ep
+def _episode(positions: list, observations: list, results: list, stopped: bool, dims: int) -> Episode:
+    """The episode of what was gathered: observations (calls, ``dims``), also when there are
+    none; the list as taken when one has another shape (the failing call's, from a world that
+    observes wrongly), so that the error that ends an episode is never replaced by one from
+    here."""
+    obs = observations
+    if all(o.shape == (dims,) for o in observations):
+        obs = np.array(observations).reshape(len(observations), dims)
+    return Episode(positions=np.array(positions).reshape(len(positions), 2), observations=obs,
+                   results=results, stopped=stopped)

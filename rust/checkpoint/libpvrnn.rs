@@ -129,8 +129,9 @@ pub fn load(dir: &Path, config: NetworkConfig) -> Result<Network> {
             "not a checkpoint directory of the authors' library (no layer1/, nor parameters/layer1/)",
         )
     };
+    let has_layers = dir.join("layer1").is_dir();
     let meta = match read_metadata(dir) {
-        Err(Error::Io { .. }) if !dir.join("layer1").is_dir() => return Err(not_one()),
+        Err(Error::Io { .. }) if !has_layers => return Err(not_one()),
         meta => meta?,
     };
     let o = &config.output;
@@ -147,7 +148,7 @@ pub fn load(dir: &Path, config: NetworkConfig) -> Result<Network> {
     let what = format!("nSeq x seqLen = {n_seq} x {steps}");
     Tape::<f32>::check_size(&net.arch, steps, n_seq, &what)
         .map_err(|e| Error::format(dir.join("metadata.toml"), e.to_string()))?;
-    if !dir.join("layer1").is_dir() {
+    if !has_layers {
         return Err(not_one());
     }
     let rows = n_seq * steps;

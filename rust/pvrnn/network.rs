@@ -4,7 +4,7 @@
 use super::adam::{Adam, AdamConfig};
 use super::params::Arch;
 use super::softmax::Coding;
-use crate::config::{NetworkConfig, TrainConfig};
+use crate::config::NetworkConfig;
 use crate::error::{Error, Result};
 
 /// The posterior adaptive variables A of the training sequences (eq. 5).
@@ -58,16 +58,18 @@ impl Network {
         })
     }
 
-    /// Changes the training settings (`[train]`: Adam's, the default epochs, the checkpoint
-    /// period) for later training, e.g. a lower lr to fine-tune; Adam's moments carry on. The
-    /// layers and the output coding are the network's and cannot change.
-    pub fn set_train(&mut self, train: TrainConfig) -> Result<()> {
-        let config = NetworkConfig {
-            train,
-            ..self.config.clone()
-        };
-        config.validate()?;
-        self.config = config;
+    /// Takes `config`'s training settings (`[train]`: Adam's, the default epochs, the
+    /// checkpoint period) for later training, e.g. a lower lr to fine-tune; Adam's moments
+    /// carry on. Its layers and output coding must be the network's.
+    pub fn set_config(&mut self, config: &NetworkConfig) -> Result<()> {
+        if config.layers != self.config.layers || config.output != self.config.output {
+            return Err(Error::Config(
+                "only the [train] settings of a network's config can change: its [layers] and \
+                 [output] are the network's"
+                    .into(),
+            ));
+        }
+        self.config = self.config.with_train(config.train.clone())?;
         Ok(())
     }
 

@@ -82,10 +82,14 @@ pub fn shared<'py, T: PyClass>(slf: &Bound<'py, T>, what: &str) -> PyResult<PyRe
     slf.try_borrow().map_err(|_| busy(what))
 }
 
+/// What [`exclusive`] and [`shared`] say of an object in use (and how a training callback's
+/// error is recognised as one).
+pub const BUSY: &str = "is in use by another call";
+
 fn busy(what: &str) -> PyErr {
     PyRuntimeError::new_err(format!(
-        "this {what} is in use by another call (another thread, or a callback inside its own \
-         call): use one {what} per thread"
+        "this {what} {BUSY} (another thread, or a callback inside its own call): use one {what} \
+         per thread"
     ))
 }
 

@@ -9,7 +9,7 @@ use pyo3::prelude::*;
 use pyo3::types::{IntoPyDict, PyDict};
 
 use super::convert::{
-    array_f32, array_f64, dict, exclusive, f64_array, nonneg, nonneg_u64, positive, shared,
+    array_f32, array_f64, dict, exclusive, f64_array, nonneg, nonneg_u64, positive, shared, BUSY,
 };
 use super::errors::{to_py, IntoPy};
 use super::interrupt;
@@ -131,12 +131,9 @@ impl PyNetworkConfig {
             (lr, beta1, beta2, adam_eps),
             (epochs, save_every),
         )?;
-        let inner = NetworkConfig {
-            train,
-            ..self.inner.clone()
-        };
-        inner.validate().py_err()?;
-        Ok(Self { inner })
+        Ok(Self {
+            inner: self.inner.with_train(train).py_err()?,
+        })
     }
 
     fn __eq__(&self, other: &Self) -> bool {
@@ -311,7 +308,7 @@ fn callback_error(py: Python<'_>, e: PyErr) -> PyErr {
     let borrow = e.is_instance_of::<pyo3::exceptions::PyRuntimeError>(py)
         && e.value(py).str().is_ok_and(|m| {
             let m = m.to_string_lossy();
-            m.starts_with("Already mutably borrowed") || m.contains("is in use by another call")
+            m.starts_with("Already mutably borrowed") || m.contains(BUSY)
         });
     if !borrow {
         return e;
@@ -557,16 +554,10 @@ impl PyNetwork {
     }
     #[setter(config)]
     fn set_config(slf: &Bound<'_, Self>, config: PyNetworkConfig) -> PyResult<()> {
-        let mut guard = exclusive(slf, "Network")?;
-        let (now, new) = (&guard.inner.config, &config.inner);
-        if now.layers != new.layers || now.output != new.output {
-            return Err(to_py(Error::Config(
-                "only the [train] settings of a network's config can change: its [layers] and \
-                 [output] are the network's"
-                    .into(),
-            )));
-        }
-        guard.inner.set_train(config.inner.train).py_err()
+        exclusive(slf, "Network")?
+            .inner
+            .set_config(&config.inner)
+            .py_err()
     }
     /// Training epochs run so far (over every `train` call and resume).
     #[getter]

@@ -287,7 +287,10 @@ def is_shipped(network) -> bool:
     (when no such file is in the way)."""
     import os
 
-    if network is None or (isinstance(network, str) and network == "exp2" and not os.path.exists(network)):
+    from tglean_rs.experiments.common import SHIPPED_NAMES
+
+    named = isinstance(network, str) and SHIPPED_NAMES.get(network) == "exp2" and not os.path.exists(network)
+    if network is None or named:
         return True
     try:  # the shipped file itself, by any path to it
         return isinstance(network, (str, os.PathLike)) and os.path.samefile(network, SHIPPED_NET)
@@ -305,7 +308,7 @@ def load_network(network=None):
     if isinstance(network, tglean_rs.Network):
         return network, None
     if is_shipped(network):
-        return tglean_rs.Network.load(SHIPPED_NET), SHIPPED_NET
+        return common.load_shipped("exp2"), SHIPPED_NET
     return common.load_network(network), str(network)
 
 
