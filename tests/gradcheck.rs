@@ -15,6 +15,8 @@ struct Case {
     targets: Vec<f64>,
     mask: Vec<f64>,
     ylogy: Vec<f64>,
+    /// Per row KL weight (the rows after a sequence's end: 0), when the case has one.
+    row_weight: Option<Vec<f64>>,
     rec_scale: f64,
     kl_scale: f64,
 }
@@ -67,6 +69,7 @@ impl Case {
             targets,
             mask,
             ylogy,
+            row_weight: None,
             rec_scale: 0.37,
             kl_scale: 0.9,
         }
@@ -80,6 +83,7 @@ impl Case {
             targets: &self.targets,
             mask: &self.mask,
             ylogy: &self.ylogy,
+            row_weight: self.row_weight.as_deref(),
             rec_scale: self.rec_scale,
             kl_scale: self.kl_scale,
         };
@@ -93,6 +97,7 @@ impl Case {
             targets: &self.targets,
             mask: &self.mask,
             ylogy: &self.ylogy,
+            row_weight: self.row_weight.as_deref(),
             rec_scale: self.rec_scale,
             kl_scale: self.kl_scale,
         };
@@ -188,4 +193,42 @@ fn small_three_layer_network_sliding_window_start_state() {
 fn experiment1_sizes() {
     let mut case = Case::new(&NetworkConfig::experiment1(), 8, 2, true, 3);
     check(&mut case, 40, 1e-6);
+}
+
+/// Sequences of different lengths (rows after a sequence's end: mask 0 and KL weight 0): the
+/// gradient is checked as above, and the rows past each end neither change F nor get gradient.
+#[test]
+fn sequences_of_different_lengths() {
+    let (steps, batch) = (6, 3);
+    let lengths = [6, 4, 2];
+    let mut case = Case::new(&small_cfg(), steps, batch, true, 4);
+    let ended = |r: usize| r / batch >= lengths[r % batch];
+    let dims = case.arch.dims;
+    for r in (0..steps * batch).filter(|&r| ended(r)) {
+        case.mask[r * dims..(r + 1) * dims].fill(0.0);
+    }
+    case.row_weight = Some(
+        (0..steps * batch)
+            .map(|r| if ended(r) { 0.0 } else { 1.0 })
+            .collect(),
+    );
+    check(&mut case, usize::MAX, 1e-6);
+    let (_, gl) = case.grads();
+    let (w, latent) = (case.w.clone(), case.latent.clone());
+    let f0 = case.f(&w, &latent);
+    let rows = steps * batch;
+    for l in 0..case.arch.n_layers() {
+        let z = case.arch.layers[l].z;
+        let (m, s) = case.arch.latent_slots(rows, l);
+        for slot in [m, s] {
+            for r in (0..rows).filter(|&r| ended(r)) {
+                for i in slot.start + r * z..slot.start + (r + 1) * z {
+                    assert_eq!(gl[i], 0.0, "layer {l} row {r}: gradient past the end");
+                    let mut lp = latent.clone();
+                    lp[i] += 0.5;
+                    assert_eq!(case.f(&w, &lp), f0, "layer {l} row {r}: F depends on it");
+                }
+            }
+        }
+    }
 }

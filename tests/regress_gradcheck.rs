@@ -28,6 +28,7 @@ fn plan_objective<'a, F: Real>(
             targets,
             mask,
             ylogy,
+            row_weight: None,
             rec_scale: F::one(),
             kl_scale: F::c(1.0 / steps as f64),
         },

@@ -508,6 +508,39 @@ def test_cli_plan_and_train(tmp_path):
     assert Network.load(tmp_path / "n.tgl").epoch == 20
 
 
+def test_cli_train_on_sequences_of_different_lengths(tmp_path, capsys):
+    """tglean train --lengths: NaN padding after each end trains, the curve's sidecar records the
+    lengths; lengths from a file give the same network; bad lengths exit 2 naming them."""
+    import json
+
+    from tglean_rs import NetworkConfig
+    from tglean_rs.cli import main
+    from tglean_rs.worlds import mobile2d
+
+    data = mobile2d.dataset("lr8")[:3, :50].copy()
+    data[1, 40:] = np.nan
+    data[2, 45:] = np.nan
+    np.save(tmp_path / "ragged.npy", data)
+    np.savetxt(tmp_path / "lengths.txt", [50, 40, 45], fmt="%d")
+    cfg = tmp_path / "net.toml"
+    cfg.write_text(NetworkConfig.experiment1().to_toml())
+    common = ["train", "--data", str(tmp_path / "ragged.npy"), "--config", str(cfg), "--epochs", "6", "--quiet"]
+    assert main(common + ["--lengths", "50,40,45", "--out", str(tmp_path / "a.tgl"),
+                          "--curve", str(tmp_path / "a.csv")]) == 0
+    side = json.loads((tmp_path / "a.json").read_text())
+    assert side["lengths"] == [50, 40, 45]
+    assert main(common + ["--lengths", str(tmp_path / "lengths.txt"), "--out", str(tmp_path / "b.tgl")]) == 0
+    a, b = Network.load(tmp_path / "a.tgl"), Network.load(tmp_path / "b.tgl")
+    assert np.array_equal(a.parameters()["layer1.W_dd"], b.parameters()["layer1.W_dd"])
+    capsys.readouterr()
+    for bad, says in (("50,40", "lengths"), ("50,41.5,45", "whole numbers"), ("50,x,45", "comma-separated"),
+                      ("50,0,45", r"lengths[1] = 0"), ("50,41,45", "data")):
+        assert main(common + ["--lengths", bad, "--out", str(tmp_path / "c.tgl")]) == 2, bad
+        assert says in capsys.readouterr().err, bad
+    assert main(common + ["--out", str(tmp_path / "c.tgl")]) == 2  # NaN without lengths
+    assert "data" in capsys.readouterr().err
+
+
 def test_cli_stop_rule_timing_until_and_names(tmp_path, monkeypatch, capsys):
     """plan: the stop rule is off by default for cycling and --no-stop turns it off for a
     reach; the JSON's total time covers the episode. train --until: up to an epoch count.

@@ -204,6 +204,58 @@ def test_a_checkpoint_path_ending_in_a_separator_is_refused_before_training(tmp_
     assert net.epoch == 0
 
 
+def test_sequences_of_different_lengths_train_on_their_own_rows_only():
+    """With lengths, what the rows after each end hold (NaN, junk, the last row) changes no bit
+    of training; without them the padding is learned. Bad lengths name the problem."""
+    data = toy_data(n=3, steps=15)
+    lengths = [15, 9, 4]
+    padded = {}
+    for name in ("nan", "junk", "hold"):
+        d = data.copy()
+        for s, n in enumerate(lengths):
+            d[s, n:] = {"nan": np.nan, "junk": -0.5, "hold": d[s, n - 1]}[name]
+        padded[name] = d
+    runs = {}
+    for name, d in padded.items():
+        net = Network(small_config(), seed=1)
+        curve = net.train(d, epochs=20, lengths=lengths)
+        runs[name] = (curve["rec_err"], net.parameters()["layer1.W_dd"])
+    for name in ("junk", "hold"):
+        assert np.array_equal(runs[name][0], runs["nan"][0]), name
+        assert np.array_equal(runs[name][1], runs["nan"][1]), name
+    assert np.isfinite(runs["nan"][0]).all()
+    unmasked = Network(small_config(), seed=1)
+    unmasked.train(padded["junk"], epochs=20)
+    assert not np.array_equal(unmasked.parameters()["layer1.W_dd"], runs["junk"][1])
+    net = Network(small_config(), seed=1)
+    for bad, says in [([15, 9], r"lengths"), ([15, 9, 0], r"lengths\[2\] = 0"),
+                      ([15, 16, 4], r"lengths\[1\] = 16: .* from 1 to 15"), ([15, -2, 4], r"lengths\[1\] = -2")]:
+        with pytest.raises(ValueError, match=says):
+            net.train(padded["hold"], epochs=1, lengths=bad)
+    with pytest.raises(ValueError, match="data"):  # NaN inside a sequence is still refused
+        net.train(padded["nan"], epochs=1, lengths=[15, 10, 4])
+    assert net.epoch == 0
+
+
+def test_a_run_on_sequences_of_different_lengths_resumes_from_its_checkpoint(tmp_path):
+    """The checkpoint keeps the lengths: resumed with them, training follows the path of a run
+    that never stopped; with other lengths, or none, it is refused with the lengths named."""
+    data = toy_data(n=3, steps=15)
+    data[1, 9:] = np.nan
+    lengths = [15, 9, 15]
+    whole = Network(small_config(), seed=3)
+    whole.train(data, epochs=12, lengths=lengths)
+    part = Network(small_config(), seed=3)
+    part.train(data, epochs=5, lengths=lengths, checkpoint=tmp_path / "p.tgl")
+    resumed = Network.load(tmp_path / "p.tgl")
+    resumed.train(data, epochs=7, lengths=lengths)
+    assert np.array_equal(resumed.parameters()["layer1.W_dd"], whole.parameters()["layer1.W_dd"])
+    for bad, says in (([15, 10, 15], r"trained on sequences of lengths \[15, 9, 15\], not of lengths \[15, 10, 15\]"),
+                      (None, r"not all of length 15")):
+        with pytest.raises(ValueError, match=says):
+            Network.load(tmp_path / "p.tgl").train(np.nan_to_num(data), epochs=1, lengths=bad)
+
+
 def test_training_settings_change_for_fine_tuning(tmp_path):
     """with_train copies a config with new [train] settings; setting a network's config
     changes its training settings, which the next epochs use and its checkpoint keeps; bad

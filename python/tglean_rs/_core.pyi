@@ -82,8 +82,11 @@ class Network:
         progress: bool = False,
         checkpoint: Optional[_Path] = None,
         save_every: Optional[int] = None,
+        lengths: Optional[Sequence[int]] = None,
     ) -> Dict[str, Any]:
-        """Returns {"epoch": list[int], "rec_err": (epochs,), "kld": (epochs, layers)}."""
+        """Returns {"epoch": list[int], "rec_err": (epochs,), "kld": (epochs, layers)}.
+        ``lengths``: each sequence's length; the rows after its end are padding (NaN allowed)
+        left out of the free energy."""
     def posterior(self, eps_scale: float = 1.0, seed: int = 0) -> Dict[str, Any]:
         """{"x", "softmax", "layers": [{"d", "mu_p", "sigma_p", "mu_q", "sigma_q", "kl"}]}."""
     def prior(self, steps: int, eps_scale: float = 1.0, seed: int = 0, samples: int = 1) -> Dict[str, Any]:

@@ -113,6 +113,25 @@ def _load_npy(path: str):
     return data
 
 
+def _load_lengths(spec: str):
+    """Sequence lengths from a comma-separated list (``40,45,38``) or a .npy / text file of ints."""
+    from pathlib import Path
+
+    import numpy as np
+
+    if Path(spec).exists():
+        values = _load_npy(spec) if spec.endswith(".npy") else np.loadtxt(spec, delimiter=",", ndmin=1)
+    else:
+        try:
+            values = np.array([float(v) for v in spec.split(",")])
+        except ValueError:
+            raise ValueError(f"--lengths {spec!r}: not a file, nor a comma-separated list of ints") from None
+    values = np.asarray(values).ravel()
+    if values.size and not (np.isfinite(values).all() and (values == np.round(values)).all()):
+        raise ValueError(f"--lengths {spec}: want whole numbers, got {values.tolist()}")
+    return [int(v) for v in values]
+
+
 def _train(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
@@ -127,6 +146,7 @@ def _train(args: argparse.Namespace) -> int:
         return 2
     cfg = NetworkConfig.from_toml(args.config) if args.config else NetworkConfig.experiment1()
     data = _load_data(args.data)
+    lengths = _load_lengths(args.lengths) if args.lengths else None
     net = Network.load(args.resume) if args.resume else Network(cfg, seed=args.seed or 0)
     epochs = args.epochs
     if args.until is not None:
@@ -161,7 +181,7 @@ def _train(args: argparse.Namespace) -> int:
     none_ran = {"epoch": [], "rec_err": [], "kld": np.zeros((0, 1))}
     try:
         curve = net.train(data, epochs=epochs, progress=not args.quiet, checkpoint=args.out,
-                          save_every=save_every)
+                          save_every=save_every, lengths=lengths)
     except KeyboardInterrupt as stop:
         curve, interrupted = getattr(stop, "curve", None) or none_ran, True
     except NonFiniteError as stop:
@@ -183,6 +203,7 @@ def _train(args: argparse.Namespace) -> int:
                    comments="", fmt=["%d"] + ["%.6e"] * (1 + curve["kld"].shape[1]))
         side = _sidecar(args.curve, {"command": "train", "data": args.data, "checkpoint": args.out,
                                      "resume": args.resume, "seed": net.seed, "epochs_run": n,
+                                     "lengths": lengths,
                                      "network_config": net.config.to_toml(), "seconds": round(dt, 3),
                                      "interrupted": interrupted, "diverged": str(diverged) if diverged else None})
         print(f"wrote {args.curve} and {side}")
@@ -212,6 +233,9 @@ def add_train(subparsers: argparse._SubParsersAction) -> None:
                    help="periodic checkpoint every N epochs (0: only at the end; default: the config's "
                         "train.save_every, or 1000 when it is 0)")
     p.add_argument("--curve", default=None, help="write the learning curve CSV here")
+    p.add_argument("--lengths", default=None, metavar="LIST_OR_FILE",
+                   help="each sequence's length (comma-separated, or a .npy / text file of ints) for data "
+                        "padded to a common length; the rows after an end may be NaN")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train)
 

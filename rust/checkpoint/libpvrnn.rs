@@ -175,6 +175,7 @@ pub fn load(dir: &Path, config: NetworkConfig) -> Result<Network> {
     net.posterior = Some(TrainedLatent {
         n_seq,
         steps,
+        lengths: None,
         a: latent,
     });
     Ok(net)

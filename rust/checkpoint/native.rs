@@ -68,6 +68,10 @@ fn serialize(net: &Network, optimizer: bool, posterior: bool) -> Result<Vec<u8>>
     if let Some(p) = net.posterior.as_ref().filter(|_| posterior) {
         meta.insert("posterior_sequences".to_string(), p.n_seq.to_string());
         meta.insert("posterior_steps".to_string(), p.steps.to_string());
+        if let Some(l) = &p.lengths {
+            let list: Vec<String> = l.iter().map(|n| n.to_string()).collect();
+            meta.insert("posterior_lengths".to_string(), list.join(","));
+        }
         for l in 0..net.arch.n_layers() {
             let (mu, sg) = net.latent_arrays(l)?;
             let shape = vec![p.n_seq, p.steps, net.arch.layers[l].z];
@@ -311,7 +315,31 @@ impl Reader<'_> {
             a[rm].copy_from_slice(&to_time_major(&mu, steps, n_seq, z));
             a[rs].copy_from_slice(&to_time_major(&sg, steps, n_seq, z));
         }
-        Ok(TrainedLatent { n_seq, steps, a })
+        let lengths = self.lengths(n_seq, steps)?;
+        Ok(TrainedLatent {
+            n_seq,
+            steps,
+            lengths,
+            a,
+        })
+    }
+
+    /// The posterior's sequence lengths, when the network trained on sequences of several.
+    fn lengths(&self, n_seq: usize, steps: usize) -> Result<Option<Vec<usize>>> {
+        let Some(list) = self.meta.get("posterior_lengths") else {
+            return Ok(None);
+        };
+        let l: Vec<usize> = list
+            .split(',')
+            .map(|v| v.parse().ok().filter(|&n| (1..=steps).contains(&n)))
+            .collect::<Option<_>>()
+            .filter(|l: &Vec<usize>| l.len() == n_seq)
+            .ok_or_else(|| {
+                bad(format!(
+                    "metadata posterior_lengths {list:?} does not fit {n_seq} x {steps}"
+                ))
+            })?;
+        Ok(Some(l))
     }
 
     /// Adam's moments and step counts for the weights and the posterior.
@@ -383,6 +411,7 @@ mod tests {
         net.posterior = Some(TrainedLatent {
             n_seq: 1,
             steps: 2,
+            lengths: None,
             a: vec![0.0; n],
         });
         net.train_state = Some(TrainState {
@@ -411,6 +440,28 @@ mod tests {
             assert!(err.to_string().contains(why), "{err}");
             let err = to_bytes(&bad).unwrap_err();
             assert!(err.to_string().contains(why), "{err}");
+        }
+    }
+
+    #[test]
+    fn the_posterior_keeps_its_sequence_lengths() {
+        let mut net = Network::new(NetworkConfig::two_layers([6, 4], [2, 2], 0.01), 3).unwrap();
+        let n = net.arch.latent_len(4);
+        net.posterior = Some(TrainedLatent {
+            n_seq: 2,
+            steps: 2,
+            lengths: Some(vec![2, 1]),
+            a: vec![0.0; n],
+        });
+        let back = from_bytes(&to_bytes(&net).unwrap()).unwrap();
+        assert_eq!(back.posterior.unwrap().lengths, Some(vec![2, 1]));
+        for bad in [vec![2, 3], vec![2], vec![0, 1]] {
+            net.posterior.as_mut().unwrap().lengths = Some(bad.clone());
+            let err = from_bytes(&serialize(&net, true, true).unwrap()).unwrap_err();
+            assert!(
+                err.to_string().contains("posterior_lengths"),
+                "{bad:?}: {err}"
+            );
         }
     }
 

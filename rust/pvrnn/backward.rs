@@ -59,6 +59,9 @@ pub fn backward<F: Real>(
         let (lower, upper) = tape.layers.split_at_mut(l + 1);
         let lt = &mut lower[l];
         kl_grads(arch, l, rows, batch, initial, obj.kl_scale, lt);
+        if let Some(rw) = obj.row_weight {
+            weigh_kl_rows(arch.layers[l].z, rw, lt);
+        }
         let pl = tape.padded.as_ref().map(|p| &p.layers[l]);
         prior_error(arch, l, w, pl, rows, batch, lt, g_w.as_deref_mut());
         recursion_back(arch, l, w, pl, tape.steps, batch, lt);
@@ -213,6 +216,24 @@ fn kl_grads<F: Real>(
             &mut lt.dpre_mu[j.clone()],
             &mut lt.dpre_s[j],
         );
+    }
+}
+
+/// Scales each row's KL derivatives by its row weight (the rows after a sequence's end get 0).
+fn weigh_kl_rows<F: Real>(z: usize, row_weight: &[F], lt: &mut LayerTape<F>) {
+    for (r, &rw) in row_weight.iter().enumerate() {
+        if rw == F::one() {
+            continue;
+        }
+        let j = r * z..(r + 1) * z;
+        for g in [
+            &mut lt.dmu_q[j.clone()],
+            &mut lt.ds_q[j.clone()],
+            &mut lt.dpre_mu[j.clone()],
+            &mut lt.dpre_s[j.clone()],
+        ] {
+            g.iter_mut().for_each(|v| *v *= rw);
+        }
     }
 }
 

@@ -12,6 +12,9 @@ use crate::error::{Error, Result};
 pub struct TrainedLatent {
     pub n_seq: usize,
     pub steps: usize,
+    /// The sequences' lengths when some were shorter than `steps` (the rows after an end are
+    /// padding); `None`: all of length `steps`.
+    pub lengths: Option<Vec<usize>>,
     /// Flat latent vector, time-major rows (t * n_seq + s), see [`Arch::latent_slots`].
     pub a: Vec<f32>,
 }

@@ -18,6 +18,9 @@ pub struct Objective<'a, F> {
     pub mask: &'a [F],
     /// sum_bins y log y of each (row, dim) block (rows x dims), see [`neg_entropy`].
     pub ylogy: &'a [F],
+    /// Per row weight of the complexity term (0 on the rows after a sequence's end, see
+    /// [`super::data::Dataset::with_lengths`]); `None`: 1 on every row.
+    pub row_weight: Option<&'a [F]>,
     pub rec_scale: F,
     pub kl_scale: F,
 }
@@ -91,7 +94,10 @@ pub fn energy<F: Real>(arch: &Arch, tape: &Tape<F>, obj: &Objective<F>) -> Energ
                 .kl
                 .iter()
                 .enumerate()
-                .map(|(r, k)| kl_coeff(arch, l, r, tape.batch, tape.initial) * k.f64())
+                .map(|(r, k)| {
+                    let rw = obj.row_weight.map_or(1.0, |w| w[r].f64());
+                    rw * kl_coeff(arch, l, r, tape.batch, tape.initial) * k.f64()
+                })
                 .collect()
         })
         .collect();

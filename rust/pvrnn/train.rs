@@ -58,6 +58,8 @@ pub struct Trainer {
     tape: Tape<f32>,
     targets: Vec<f32>,
     mask: Vec<f32>,
+    /// The complexity's weight per row (0 after a sequence's end), for ragged data only.
+    row_weight: Option<Vec<f32>>,
     ylogy: Vec<f32>,
     g_w: Vec<f32>,
     g_a: Vec<f32>,
@@ -81,25 +83,7 @@ impl Trainer {
         let what = format!("training on {} x {} steps", data.n_seq, data.steps);
         Tape::<f32>::check_size(&net.arch, data.steps, data.n_seq, &what)?;
         let rows = data.n_seq * data.steps;
-        let fits = net
-            .posterior
-            .as_ref()
-            .is_some_and(|p| p.n_seq == data.n_seq && p.steps == data.steps);
-        if !fits {
-            if let Some(p) = net.posterior.as_ref().filter(|_| net.epoch > 0) {
-                return Err(Error::shape(
-                    "data (this network was trained on other data)",
-                    [p.n_seq, p.steps, net.arch.dims],
-                    [data.n_seq, data.steps, data.dims],
-                ));
-            }
-            net.posterior = Some(TrainedLatent {
-                n_seq: data.n_seq,
-                steps: data.steps,
-                a: vec![0.0; net.arch.latent_len(rows)],
-            });
-            net.train_state = None;
-        }
+        fit_posterior(net, data)?;
         if net.train_state.is_none() {
             net.train_state = Some(TrainState {
                 adam_w: Adam::new(net.arch.n_params),
@@ -114,9 +98,15 @@ impl Trainer {
         net.arch.transpose_weights(&net.weights, &mut wt);
         let mut tape = Tape::new(&net.arch, data.steps, data.n_seq);
         tape.use_padded_weights(&net.arch, &net.weights, &wt);
+        let counts = |r: usize| if data.row_counts(r) { 1.0 } else { 0.0 };
+        let mask = (0..rows * net.arch.dims)
+            .map(|i| counts(i / net.arch.dims))
+            .collect();
+        let row_weight = data.is_ragged().then(|| (0..rows).map(counts).collect());
         Ok(Trainer {
             tape,
-            mask: vec![1.0; rows * net.arch.dims],
+            mask,
+            row_weight,
             ylogy,
             targets,
             g_w: vec![0.0; net.arch.n_params],
@@ -142,6 +132,7 @@ impl Trainer {
             tape,
             targets,
             mask,
+            row_weight,
             ylogy,
             g_w,
             g_a,
@@ -165,6 +156,7 @@ impl Trainer {
             targets,
             mask,
             ylogy,
+            row_weight: row_weight.as_deref(),
             rec_scale: 1.0 / n,
             kl_scale: 1.0 / n,
         };
@@ -200,20 +192,72 @@ impl Trainer {
     }
 }
 
-/// rec_err and per-layer kld of a forward pass, as the reference logs them.
+/// Gives `net` a posterior A for `data`: its trained one when it trained on data of this shape
+/// and these lengths (resume), a fresh one (A = 0, Adam fresh) when it has not trained yet;
+/// other data after training is an error.
+fn fit_posterior(net: &mut Network, data: &Dataset) -> Result<()> {
+    let rows = data.n_seq * data.steps;
+    let lengths = data.is_ragged().then(|| data.lengths.clone());
+    let shaped = net
+        .posterior
+        .as_ref()
+        .is_some_and(|p| p.n_seq == data.n_seq && p.steps == data.steps);
+    let fits = shaped && net.posterior.as_ref().is_some_and(|p| p.lengths == lengths);
+    if let Some(p) = net.posterior.as_ref().filter(|_| !fits && net.epoch > 0) {
+        if !shaped {
+            return Err(Error::shape(
+                "data (this network was trained on other data)",
+                [p.n_seq, p.steps, net.arch.dims],
+                [data.n_seq, data.steps, data.dims],
+            ));
+        }
+        let say = |l: &Option<Vec<usize>>| match l {
+            Some(l) => format!("of lengths {l:?}"),
+            None => format!("all of length {}", data.steps),
+        };
+        return Err(Error::InvalidArgument(format!(
+            "this network was trained on sequences {}, not {} (give the lengths it trained on \
+             to resume)",
+            say(&p.lengths),
+            say(&lengths)
+        )));
+    }
+    if !fits {
+        net.posterior = Some(TrainedLatent {
+            n_seq: data.n_seq,
+            steps: data.steps,
+            lengths,
+            a: vec![0.0; net.arch.latent_len(rows)],
+        });
+        net.train_state = None;
+    }
+    Ok(())
+}
+
+/// rec_err and per-layer kld of a forward pass, as the reference logs them (over the rows inside
+/// their sequences, for ragged data).
 fn logged_figures(
     arch: &Arch,
     tape: &Tape<f32>,
     obj: &Objective<f32>,
     rec: &mut [f64],
 ) -> (f64, Vec<f64>) {
-    let cells = tape.rows() as f64;
+    let weight = |r: usize| obj.row_weight.map_or(1.0, |w| w[r] as f64);
+    let cells: f64 = (0..tape.rows()).map(weight).sum();
     rec_rows(arch, tape, obj, rec);
     let kld = arch
         .layers
         .iter()
         .zip(&tape.layers)
-        .map(|(la, lt)| la.w * lt.kl.iter().map(|&k| k as f64).sum::<f64>() / (la.z as f64 * cells))
+        .map(|(la, lt)| {
+            let kl: f64 = lt
+                .kl
+                .iter()
+                .enumerate()
+                .map(|(r, &k)| weight(r) * k as f64)
+                .sum();
+            la.w * kl / (la.z as f64 * cells)
+        })
         .collect();
     (rec.iter().sum::<f64>() / cells, kld)
 }
@@ -317,6 +361,55 @@ mod tests {
         assert_eq!(bits(&a.weights), bits(&b.weights));
         let (pa, pb) = (a.posterior.as_ref().unwrap(), b.posterior.as_ref().unwrap());
         assert_eq!(bits(&pa.a), bits(&pb.a));
+    }
+
+    /// Ragged data: what the rows past each sequence's end hold changes no bit of training
+    /// (weights, A of the rows inside, the logged figures), and the rows past the end get no
+    /// update of their A.
+    #[test]
+    fn rows_past_a_sequence_end_change_nothing() {
+        let (n_seq, steps, dims) = (3, 12, 5);
+        let lengths = vec![12, 7, 3];
+        let raw: Vec<f64> = (0..n_seq * steps * dims)
+            .map(|i| 0.9 * ((i % 5) as f64 + 0.07 * (i / 5) as f64).sin())
+            .collect();
+        let mut other = raw.clone();
+        for (s, &len) in lengths.iter().enumerate() {
+            for v in &mut other[(s * steps + len) * dims..(s + 1) * steps * dims] {
+                *v = -*v * 0.5 + 0.1;
+            }
+        }
+        let run = |raw: Vec<f64>| {
+            let mut net = Network::new(NetworkConfig::experiment1(), 5).unwrap();
+            let d = Dataset::with_lengths(
+                raw,
+                [n_seq, steps, dims],
+                Some(lengths.clone()),
+                &net.coding,
+            )
+            .unwrap();
+            let mut t = Trainer::new(&mut net, &d).unwrap();
+            let logs: Vec<EpochLog> = (0..10).map(|_| t.epoch(&mut net).unwrap()).collect();
+            (net, logs)
+        };
+        let ((a, la), (b, lb)) = (run(raw.clone()), run(other));
+        assert_eq!(la, lb);
+        assert_eq!(a.weights, b.weights);
+        let (pa, pb) = (a.posterior.unwrap(), b.posterior.unwrap());
+        assert_eq!(pa.a, pb.a);
+        // the A of a row past its end stays at its start (0)
+        let d = Dataset::with_lengths(raw, [n_seq, steps, dims], Some(lengths), &a.coding).unwrap();
+        let rows = n_seq * steps;
+        for l in 0..a.arch.n_layers() {
+            let z = a.arch.layers[l].z;
+            let (m, _) = a.arch.latent_slots(rows, l);
+            for r in 0..rows {
+                let moved = pa.a[m.start + r * z..m.start + (r + 1) * z]
+                    .iter()
+                    .any(|&v| v != 0.0);
+                assert_eq!(moved, d.row_counts(r), "layer {l} row {r}");
+            }
+        }
     }
 
     /// An epoch count at its largest ends training with an error, not a wrap to epoch 0 (which

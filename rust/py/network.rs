@@ -412,7 +412,11 @@ impl PyNetwork {
     /// the end) and at the end. A non-finite loss or gradient stops it
     /// with NonFiniteError before that epoch's update: the network (and the checkpoint) keeps
     /// the last finite state, and the error's `curve` holds the epochs that ran.
-    #[pyo3(signature = (data, epochs = None, callback = None, callback_every = 100, progress = false, checkpoint = None, save_every = None))]
+    ///
+    /// `lengths` (one int per sequence, each 1..=steps) trains on sequences of different
+    /// lengths padded to a common one: the rows after each end may hold anything (NaN too)
+    /// and are left out of the free energy. Give the same lengths when resuming.
+    #[pyo3(signature = (data, epochs = None, callback = None, callback_every = 100, progress = false, checkpoint = None, save_every = None, lengths = None))]
     #[allow(clippy::too_many_arguments)]
     fn train<'py>(
         slf: &Bound<'py, Self>,
@@ -424,6 +428,7 @@ impl PyNetwork {
         progress: bool,
         checkpoint: Option<PathBuf>,
         save_every: Option<i128>,
+        lengths: Option<Vec<i128>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let mut guard = exclusive(slf, "Network")?;
         let this = &mut *guard;
@@ -434,8 +439,21 @@ impl PyNetwork {
             .transpose()?;
         interrupt::check_stop()?;
         let (raw, shape) = f64_array(data, "data", Some(3))?;
-        let dataset =
-            Dataset::new(raw, [shape[0], shape[1], shape[2]], &this.inner.coding).py_err()?;
+        let lengths = lengths
+            .map(|v| {
+                v.into_iter()
+                    .enumerate()
+                    .map(|(i, n)| positive(&format!("lengths[{i}]"), n))
+                    .collect::<PyResult<Vec<usize>>>()
+            })
+            .transpose()?;
+        let dataset = Dataset::with_lengths(
+            raw,
+            [shape[0], shape[1], shape[2]],
+            lengths,
+            &this.inner.coding,
+        )
+        .py_err()?;
         let epochs = epochs.unwrap_or(this.inner.config.train.epochs);
         if let Some(n) = given_every.filter(|&n| n > 0 && checkpoint.is_none()) {
             return Err(to_py(Error::InvalidArgument(format!(

@@ -355,6 +355,7 @@ impl WindowEngine {
                     targets: &self.targets,
                     mask: &self.mask,
                     ylogy: &self.ylogy,
+                    row_weight: None,
                     rec_scale: 1.0,
                     kl_scale: kappa,
                 },
