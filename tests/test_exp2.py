@@ -130,6 +130,8 @@ def test_exp2b_quick_writes_results(net, small_data, tmp_path):
         assert 0 <= s["place_correct"] <= 2 and 0 <= s["swing_correct"] <= 2
         doc = json.loads((tmp_path / f"exp2b_{source}.json").read_text())
         assert len(doc["trials"]) == 4
+    with pytest.warns(UserWarning, match="exp2b: no input scaling for network"):  # a Network, no scaling
+        exp2b.run(net, str(tmp_path), n_each=1, iterations=2, steps=10, demos=small_data, verbose=False)
 
 
 def test_cli_has_exp2_subcommands(capsys):

@@ -93,7 +93,14 @@ def run(network=None, out_dir: str = "results/exp2b", n_each: int = 5, data_seed
         raise ValueError("source must be 'teacher' or 'still'")
     t_start = time.time()
     net, net_path = hl.load_network(network)
-    sc = scaling or hl.scaling_for(network) or hl.load_scaling()
+    sc = scaling or hl.scaling_for(network)
+    if not sc:
+        import warnings
+
+        warnings.warn(f"exp2b: no input scaling for network {network!r} (none given, no scaling.json beside "
+                      "it): using the shipped network's, right only for a network trained on the default "
+                      "teaching set", stacklevel=2)
+        sc = hl.load_scaling()
     lo, hi = np.asarray(sc["lo"]), np.asarray(sc["hi"])
     d = demos or hw.dataset(seed=data_seed, n_place=n_each, n_swing=n_each)
     rows, plan_t, traces = [], [], {}
