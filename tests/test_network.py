@@ -248,6 +248,7 @@ def test_a_run_on_sequences_of_different_lengths_resumes_from_its_checkpoint(tmp
     part = Network(small_config(), seed=3)
     part.train(data, epochs=5, lengths=lengths, checkpoint=tmp_path / "p.tgl")
     resumed = Network.load(tmp_path / "p.tgl")
+    assert resumed.trained_lengths == lengths and Network(small_config()).trained_lengths is None
     resumed.train(data, epochs=7, lengths=lengths)
     assert np.array_equal(resumed.parameters()["layer1.W_dd"], whole.parameters()["layer1.W_dd"])
     for bad, says in (([15, 10, 15], r"trained on sequences of lengths \[15, 9, 15\], not of lengths \[15, 10, 15\]"),

@@ -101,6 +101,9 @@ class Network:
     @property
     def epoch(self) -> int: ...
     @property
+    def trained_lengths(self) -> Optional[List[int]]:
+        """The lengths its posterior was trained on when some were shorter (else None)."""
+    @property
     def seed(self) -> int: ...
     @property
     def n_params(self) -> int: ...

@@ -582,6 +582,17 @@ impl PyNetwork {
     fn epoch(slf: &Bound<'_, Self>) -> PyResult<u64> {
         Ok(shared(slf, "Network")?.inner.epoch)
     }
+    /// The lengths of the sequences its posterior A was trained on, when some were shorter than
+    /// the data's steps (`train(lengths=...)`); None otherwise.
+    #[getter]
+    fn trained_lengths(slf: &Bound<'_, Self>) -> PyResult<Option<Vec<usize>>> {
+        let this = shared(slf, "Network")?;
+        Ok(this
+            .inner
+            .posterior
+            .as_ref()
+            .and_then(|p| p.lengths.clone()))
+    }
     /// The seed of its initial weights and training noise.
     #[getter]
     fn seed(slf: &Bound<'_, Self>) -> PyResult<u64> {
