@@ -533,12 +533,21 @@ def test_cli_train_on_sequences_of_different_lengths(tmp_path, capsys):
     a, b = Network.load(tmp_path / "a.tgl"), Network.load(tmp_path / "b.tgl")
     assert np.array_equal(a.parameters()["layer1.W_dd"], b.parameters()["layer1.W_dd"])
     capsys.readouterr()
+    (tmp_path / "header.txt").write_text("lengths\n50\n40\n45\n")
+    np.save(tmp_path / "flags.npy", np.array([True, True, True]))
     for bad, says in (("50,40", "lengths"), ("50,41.5,45", "whole numbers"), ("50,x,45", "comma-separated"),
-                      ("50,0,45", r"lengths[1] = 0"), ("50,41,45", "data")):
+                      ("50,0,45", r"lengths[1] = 0"), ("50,41,45", "data[1, 40, 0] contains"), ("", "is empty"),
+                      ("1e300,40,45", "lengths[0] = 1e300 must be a whole number below"),
+                      (str(tmp_path / "header.txt"), "'lengths' is not a number"),
+                      (str(tmp_path / "flags.npy"), "dtype bool"), (str(tmp_path / "no.npy"), "no such file")):
         assert main(common + ["--lengths", bad, "--out", str(tmp_path / "c.tgl")]) == 2, bad
         assert says in capsys.readouterr().err, bad
     assert main(common + ["--out", str(tmp_path / "c.tgl")]) == 2  # NaN without lengths
-    assert "data" in capsys.readouterr().err
+    assert "give the lengths" in capsys.readouterr().err
+    # a resume takes the checkpoint's lengths unless given
+    assert main(["train", "--data", str(tmp_path / "ragged.npy"), "--resume", str(tmp_path / "a.tgl"),
+                 "--epochs", "2", "--quiet", "--out", str(tmp_path / "a2.tgl")]) == 0
+    assert Network.load(tmp_path / "a2.tgl").trained_lengths == [50, 40, 45]
 
 
 def test_cli_stop_rule_timing_until_and_names(tmp_path, monkeypatch, capsys):

@@ -232,9 +232,39 @@ def test_sequences_of_different_lengths_train_on_their_own_rows_only():
                       ([15, 16, 4], r"lengths\[1\] = 16: .* from 1 to 15"), ([15, -2, 4], r"lengths\[1\] = -2")]:
         with pytest.raises(ValueError, match=says):
             net.train(padded["hold"], epochs=1, lengths=bad)
-    with pytest.raises(ValueError, match="data"):  # NaN inside a sequence is still refused
+    for bad, says in [([15, True, 4], r"lengths\[1\] = True: want an int, not a bool"),
+                      ([15, 2**200, 4], r"lengths\[1\] = .* must be a whole number below"),
+                      ([15, 9.5, 4], r"lengths\[1\] = 9.5 must be a whole number"),
+                      ("15,9,4", r"lengths must be a sequence of ints, not str"),
+                      (b"\x0f\x09\x04", r"not bytes"), (7, r"not int"), ([15, "9", 4], r"lengths\[1\]: want an int")]:
+        with pytest.raises(ValueError, match=says):
+            net.train(padded["hold"], epochs=1, lengths=bad)
+    # NaN inside a sequence is still refused, named by its place; without lengths, with a hint
+    with pytest.raises(ValueError, match=r"data\[1, 9, 0\] contains"):
         net.train(padded["nan"], epochs=1, lengths=[15, 10, 4])
+    with pytest.raises(ValueError, match=r"data\[1, 9, 0\] \(padding .* give the lengths\)"):
+        net.train(padded["nan"], epochs=1)
     assert net.epoch == 0
+    # whole floats (np.loadtxt's) and numpy ints are lengths too
+    a, b = Network(small_config(), seed=1), Network(small_config(), seed=1)
+    a.train(padded["nan"], epochs=3, lengths=np.array([15.0, 9.0, 4.0]))
+    b.train(padded["nan"], epochs=3, lengths=np.array(lengths, dtype=np.int32))
+    assert np.array_equal(a.parameters()["layer1.W_dd"], b.parameters()["layer1.W_dd"])
+
+
+def test_an_imported_posterior_is_kept_when_lengths_are_given(reference_dir):
+    """The authors' checkpoint holds its trained A (epoch 0 here): training it on lengths keeps
+    that A for the rows inside the sequences instead of starting again from A = 0."""
+    from tglean_rs.worlds import mobile2d
+
+    data = mobile2d.dataset("a")
+    lengths = [70] * 26 + [60]
+    first = {}
+    for name, ln in (("none", None), ("lengths", lengths)):
+        net = Network.from_libpvrnn(reference_dir / "parameters", NetworkConfig.experiment1())
+        first[name] = net.train(data, epochs=1, lengths=ln)["rec_err"][0]
+        assert net.trained_lengths == ln
+    assert first["none"] < 1e-3 and abs(first["lengths"] - first["none"]) < 0.1 * first["none"], first
 
 
 def test_a_run_on_sequences_of_different_lengths_resumes_from_its_checkpoint(tmp_path):

@@ -113,22 +113,45 @@ def _load_npy(path: str):
     return data
 
 
-def _load_lengths(spec: str):
-    """Sequence lengths from a comma-separated list (``40,45,38``) or a .npy / text file of ints."""
+def _load_lengths(spec: str) -> List[int]:
+    """Sequence lengths from a comma-separated list (``40,45,38``) or a file of whole numbers: a
+    .npy array, or text with the numbers separated by commas, spaces or lines (``#`` comments)."""
+    import re
     from pathlib import Path
 
     import numpy as np
 
-    if Path(spec).exists():
-        values = _load_npy(spec) if spec.endswith(".npy") else np.loadtxt(spec, delimiter=",", ndmin=1)
-    else:
+    what = f"--lengths {spec!r}"
+    number = r"\s*[-+]?\d+(\.\d*)?([eE][-+]?\d+)?\s*"
+    if not spec.strip():
+        raise ValueError(f"{what} is empty: give one length per sequence (e.g. 50,40,45) or a file of them")
+    if re.fullmatch(f"{number}(,{number})*,?\\s*", spec):
+        values = [float(v) for v in spec.split(",") if v.strip()]
+    elif Path(spec).is_file():
         try:
-            values = np.array([float(v) for v in spec.split(",")])
-        except ValueError:
-            raise ValueError(f"--lengths {spec!r}: not a file, nor a comma-separated list of ints") from None
-    values = np.asarray(values).ravel()
-    if values.size and not (np.isfinite(values).all() and (values == np.round(values)).all()):
-        raise ValueError(f"--lengths {spec}: want whole numbers, got {values.tolist()}")
+            if spec.lower().endswith(".npy"):
+                arr = _load_npy(spec)
+                if arr.dtype.kind not in "iuf":
+                    raise ValueError(f"want an array of whole numbers, got dtype {arr.dtype}")
+                values = arr.ravel().tolist()
+            else:
+                text = Path(spec).read_text()
+                tokens = re.sub(r"#.*", " ", text).replace(",", " ").split()
+                values = []
+                for tok in tokens:
+                    try:
+                        values.append(float(tok))
+                    except ValueError:
+                        raise ValueError(f"{tok!r} is not a number") from None
+        except (ValueError, UnicodeDecodeError) as err:
+            raise ValueError(f"{what}: {err}") from None
+    elif Path(spec).suffix or "/" in spec or os.sep in spec:
+        raise FileNotFoundError(f"{what}: no such file")
+    else:
+        raise ValueError(f"{what}: not a comma-separated list of whole numbers, nor a file")
+    bad = [v for v in values if not (np.isfinite(v) and v == round(v))]
+    if bad:
+        raise ValueError(f"{what}: want whole numbers, got {bad[0]}")
     return [int(v) for v in values]
 
 
@@ -146,8 +169,10 @@ def _train(args: argparse.Namespace) -> int:
         return 2
     cfg = NetworkConfig.from_toml(args.config) if args.config else NetworkConfig.experiment1()
     data = _load_data(args.data)
-    lengths = _load_lengths(args.lengths) if args.lengths else None
+    lengths = _load_lengths(args.lengths) if args.lengths is not None else None
     net = Network.load(args.resume) if args.resume else Network(cfg, seed=args.seed or 0)
+    if lengths is None and args.resume:
+        lengths = net.trained_lengths  # the checkpoint's (None: sequences of equal length)
     epochs = args.epochs
     if args.until is not None:
         if args.epochs is not None:
@@ -235,7 +260,8 @@ def add_train(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--curve", default=None, help="write the learning curve CSV here")
     p.add_argument("--lengths", default=None, metavar="LIST_OR_FILE",
                    help="each sequence's length (comma-separated, or a .npy / text file of ints) for data "
-                        "padded to a common length; the rows after an end may be NaN")
+                        "padded to a common length; the rows after an end may be NaN (default with --resume: "
+                        "the checkpoint's)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train)
 

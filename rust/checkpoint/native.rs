@@ -20,6 +20,10 @@ use crate::pvrnn::Tape;
 pub const FORMAT: &str = "tglean_rs-checkpoint";
 /// Version of the layout below.
 pub const FORMAT_VERSION: &str = "1";
+/// The version of a checkpoint whose posterior was trained on sequences of several lengths
+/// (`posterior_lengths`): builds that read only version 1 refuse it instead of resuming
+/// without the lengths (and learning the padding).
+pub const FORMAT_VERSION_RAGGED: &str = "2";
 
 fn bytes(v: &[f32]) -> Vec<u8> {
     v.iter().flat_map(|x| x.to_le_bytes()).collect()
@@ -59,7 +63,13 @@ fn serialize(net: &Network, optimizer: bool, posterior: bool) -> Result<Vec<u8>>
     }
     let mut meta = HashMap::new();
     meta.insert("format".to_string(), FORMAT.to_string());
-    meta.insert("format_version".to_string(), FORMAT_VERSION.to_string());
+    let ragged = posterior && net.posterior.as_ref().is_some_and(|p| p.lengths.is_some());
+    let version = if ragged {
+        FORMAT_VERSION_RAGGED
+    } else {
+        FORMAT_VERSION
+    };
+    meta.insert("format_version".to_string(), version.to_string());
     meta.insert("package_version".to_string(), crate::VERSION.to_string());
     meta.insert("package_build".to_string(), crate::BUILD.to_string());
     meta.insert("config".to_string(), net.config.to_toml());
@@ -237,7 +247,7 @@ fn check_format(meta: &HashMap<String, String>) -> Result<()> {
         return Err(bad("not a tglean_rs checkpoint (format key)"));
     }
     let version = meta_get(meta, "format_version")?;
-    if version != FORMAT_VERSION {
+    if version != FORMAT_VERSION && version != FORMAT_VERSION_RAGGED {
         return Err(bad(format!("unsupported format_version {version}")));
     }
     Ok(())
@@ -339,7 +349,8 @@ impl Reader<'_> {
                     "metadata posterior_lengths {list:?} does not fit {n_seq} x {steps}"
                 ))
             })?;
-        Ok(Some(l))
+        // all full: as if none were stored (a resume without lengths fits)
+        Ok(Some(l).filter(|l| l.iter().any(|&n| n < steps)))
     }
 
     /// Adam's moments and step counts for the weights and the posterior.
@@ -453,8 +464,14 @@ mod tests {
             lengths: Some(vec![2, 1]),
             a: vec![0.0; n],
         });
-        let back = from_bytes(&to_bytes(&net).unwrap()).unwrap();
+        let b = to_bytes(&net).unwrap();
+        let (_, header) = SafeTensors::read_metadata(&b).unwrap();
+        assert_eq!(header.metadata().as_ref().unwrap()["format_version"], "2");
+        let back = from_bytes(&b).unwrap();
         assert_eq!(back.posterior.unwrap().lengths, Some(vec![2, 1]));
+        net.posterior.as_mut().unwrap().lengths = Some(vec![2, 2]);
+        let full = from_bytes(&to_bytes(&net).unwrap()).unwrap();
+        assert_eq!(full.posterior.unwrap().lengths, None);
         for bad in [vec![2, 3], vec![2], vec![0, 1]] {
             net.posterior.as_mut().unwrap().lengths = Some(bad.clone());
             let err = from_bytes(&serialize(&net, true, true).unwrap()).unwrap_err();

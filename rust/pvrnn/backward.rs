@@ -232,7 +232,11 @@ fn weigh_kl_rows<F: Real>(z: usize, row_weight: &[F], lt: &mut LayerTape<F>) {
             &mut lt.dpre_mu[j.clone()],
             &mut lt.dpre_s[j.clone()],
         ] {
-            g.iter_mut().for_each(|v| *v *= rw);
+            // a row left out gets exactly 0 (not 0 x its value, NaN for an infinite one)
+            match rw == F::zero() {
+                true => g.fill(F::zero()),
+                false => g.iter_mut().for_each(|v| *v *= rw),
+            }
         }
     }
 }

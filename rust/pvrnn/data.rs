@@ -51,6 +51,7 @@ impl Dataset {
         if raw.len() != n_seq * steps * dims {
             return Err(Error::shape("data", n_seq * steps * dims, raw.len()));
         }
+        let given = lengths.is_some();
         let lengths = match lengths {
             Some(l) => check_lengths(l, n_seq, steps)?,
             None => vec![steps; n_seq],
@@ -61,6 +62,17 @@ impl Dataset {
             let last = &kept[(len - 1) * dims..];
             pad.chunks_exact_mut(dims)
                 .for_each(|row| row.copy_from_slice(last));
+        }
+        if let Some(i) = raw.iter().position(|v| !v.is_finite()) {
+            let (s, t, k) = (i / (steps * dims), (i / dims) % steps, i % dims);
+            let hint = match given {
+                true => "",
+                false => " (padding after a shorter sequence's end? give the lengths)",
+            };
+            return Err(Error::NonFinite {
+                name: format!("data[{s}, {t}, {k}]{hint}"),
+                index: i,
+            });
         }
         coding.check_raw("data", &raw)?;
         Ok(Dataset {
@@ -175,9 +187,17 @@ mod tests {
         // time-major rows: t * n_seq + s
         let counts: Vec<bool> = (0..n_seq * steps).map(|r| d.row_counts(r)).collect();
         assert_eq!(counts, [true, true, true, true, true, false, true, false]);
-        // inside a sequence, NaN is still refused
-        let e = Dataset::with_lengths(raw, [n_seq, steps, dims], Some(vec![4, 4]), &coding());
-        assert!(e.unwrap_err().to_string().contains("data"));
+        // inside a sequence, NaN is still refused, named by its place; without lengths, with a hint
+        let e = Dataset::with_lengths(
+            raw.clone(),
+            [n_seq, steps, dims],
+            Some(vec![4, 4]),
+            &coding(),
+        );
+        let e = e.unwrap_err().to_string();
+        assert!(e.contains("data[1, 3, 0] contains"), "{e}");
+        let e = Dataset::new(raw, [n_seq, steps, dims], &coding()).unwrap_err();
+        assert!(e.to_string().contains("give the lengths"), "{e}");
     }
 
     #[test]

@@ -48,6 +48,16 @@ pub fn kl_coeff(arch: &Arch, l: usize, row: usize, batch: usize, initial: bool) 
     c / la.z as f64
 }
 
+/// `weight * value`, exactly 0 for weight 0 (a row left out, whatever its value, inf too).
+#[inline]
+pub fn weighted(weight: f64, value: f64) -> f64 {
+    if weight == 0.0 {
+        0.0
+    } else {
+        weight * value
+    }
+}
+
 /// Masked reconstruction KL[y || x] of each row, divided by the softmax units.
 pub fn rec_rows<F: Real>(arch: &Arch, tape: &Tape<F>, obj: &Objective<F>, out: &mut [f64]) {
     let (units, bins) = (arch.units(), arch.bins);
@@ -95,8 +105,8 @@ pub fn energy<F: Real>(arch: &Arch, tape: &Tape<F>, obj: &Objective<F>) -> Energ
                 .iter()
                 .enumerate()
                 .map(|(r, k)| {
-                    let rw = obj.row_weight.map_or(1.0, |w| w[r].f64());
-                    rw * kl_coeff(arch, l, r, tape.batch, tape.initial) * k.f64()
+                    let c = kl_coeff(arch, l, r, tape.batch, tape.initial);
+                    weighted(obj.row_weight.map_or(1.0, |w| w[r].f64()), c * k.f64())
                 })
                 .collect()
         })

@@ -14,7 +14,7 @@ use super::backward::backward;
 use super::data::Dataset;
 use super::forward::forward_posterior;
 use super::network::{Network, TrainState, TrainedLatent};
-use super::objective::{neg_entropy, rec_rows, Objective};
+use super::objective::{neg_entropy, rec_rows, weighted, Objective};
 use super::params::Arch;
 use super::tape::Tape;
 use crate::error::{Error, Result};
@@ -25,9 +25,10 @@ use crate::error::{Error, Result};
 pub struct EpochLog {
     /// The epoch number after this update (1-based).
     pub epoch: u64,
-    /// sum y log(y/x) / (units * steps * sequences).
+    /// sum y log(y/x) / (units * steps * sequences); for sequences of several lengths, the
+    /// rows inside them in place of steps * sequences.
     pub rec_err: f64,
-    /// Per layer (bottom first): w_l * sum KL / (z_l * steps * sequences).
+    /// Per layer (bottom first): w_l * sum KL / (z_l * steps * sequences), rows likewise.
     pub kld: Vec<f64>,
 }
 
@@ -192,9 +193,9 @@ impl Trainer {
     }
 }
 
-/// Gives `net` a posterior A for `data`: its trained one when it trained on data of this shape
-/// and these lengths (resume), a fresh one (A = 0, Adam fresh) when it has not trained yet;
-/// other data after training is an error.
+/// Gives `net` a posterior A for `data`: its own when it has one of this shape (trained on these
+/// lengths, or not trained yet, e.g. imported), else a fresh one (A = 0, Adam fresh) when it has
+/// not trained yet; other data after training is an error.
 fn fit_posterior(net: &mut Network, data: &Dataset) -> Result<()> {
     let rows = data.n_seq * data.steps;
     let lengths = data.is_ragged().then(|| data.lengths.clone());
@@ -222,7 +223,10 @@ fn fit_posterior(net: &mut Network, data: &Dataset) -> Result<()> {
             say(&lengths)
         )));
     }
-    if !fits {
+    if let Some(p) = net.posterior.as_mut().filter(|_| shaped && !fits) {
+        // not trained yet (e.g. imported with its A): keep A, train it on these lengths
+        p.lengths = lengths;
+    } else if !fits {
         net.posterior = Some(TrainedLatent {
             n_seq: data.n_seq,
             steps: data.steps,
@@ -254,7 +258,7 @@ fn logged_figures(
                 .kl
                 .iter()
                 .enumerate()
-                .map(|(r, &k)| weight(r) * k as f64)
+                .map(|(r, &k)| weighted(weight(r), k as f64))
                 .sum();
             la.w * kl / (la.z as f64 * cells)
         })
@@ -409,6 +413,51 @@ mod tests {
                     .any(|&v| v != 0.0);
                 assert_eq!(moved, d.row_counts(r), "layer {l} row {r}");
             }
+        }
+    }
+
+    /// The logged figures of ragged data average over the rows inside the sequences: a tape
+    /// whose every row reconstructs at ln(bins) per dim and whose KL grows by row.
+    #[test]
+    fn the_logged_figures_average_over_the_rows_inside() {
+        let net = Network::new(NetworkConfig::experiment1(), 0).unwrap();
+        let arch = &net.arch;
+        let (steps, batch, lengths) = (4, 2, [4, 1]);
+        let rows = steps * batch;
+        let mut tape = Tape::<f32>::new(arch, steps, batch);
+        tape.logits.fill(0.0);
+        tape.lse.fill((arch.bins as f32).ln());
+        for lt in tape.layers.iter_mut() {
+            for (r, k) in lt.kl.iter_mut().enumerate() {
+                *k = (r + 1) as f32;
+            }
+        }
+        let mut targets = vec![0.0f32; rows * arch.units()];
+        targets.chunks_exact_mut(arch.bins).for_each(|b| b[0] = 1.0);
+        let ylogy = neg_entropy(arch.bins, &targets);
+        let inside: Vec<usize> = (0..rows)
+            .filter(|r| r / batch < lengths[r % batch])
+            .collect();
+        let mut row_weight = vec![0.0f32; rows];
+        inside.iter().for_each(|&r| row_weight[r] = 1.0);
+        let mask: Vec<f32> = (0..rows * arch.dims)
+            .map(|i| row_weight[i / arch.dims])
+            .collect();
+        let obj = Objective {
+            targets: &targets,
+            mask: &mask,
+            ylogy: &ylogy,
+            row_weight: Some(&row_weight),
+            rec_scale: 1.0,
+            kl_scale: 1.0,
+        };
+        let (rec_err, kld) = logged_figures(arch, &tape, &obj, &mut vec![0.0; rows]);
+        let per_row = (arch.bins as f64).ln() * arch.dims as f64 / arch.units() as f64;
+        assert!((rec_err - per_row).abs() < 1e-6, "{rec_err} vs {per_row}");
+        let kl_inside: f64 = inside.iter().map(|&r| (r + 1) as f64).sum();
+        for (la, k) in arch.layers.iter().zip(&kld) {
+            let want = la.w * kl_inside / (la.z as f64 * inside.len() as f64);
+            assert!((k - want).abs() < 1e-9 * want, "{k} vs {want}");
         }
     }
 

@@ -122,6 +122,56 @@ pub fn at_least(name: &str, v: i128, least: usize) -> PyResult<usize> {
     nonneg(name, v)
 }
 
+/// A list of counts (each >= 1) from any iterable of whole numbers: ints, numpy ints, whole
+/// floats (np.loadtxt's). Bools, strings and bytes are refused; each error names `name[i]`.
+pub fn count_list(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Vec<usize>> {
+    let kind = obj.get_type().name()?.to_string();
+    let invalid = |what: String| to_py(Error::InvalidArgument(what));
+    if ["str", "bytes", "bytearray"].contains(&kind.as_str()) {
+        return Err(invalid(format!(
+            "{name} must be a sequence of ints, not {kind}"
+        )));
+    }
+    let items = obj
+        .try_iter()
+        .map_err(|_| invalid(format!("{name} must be a sequence of ints, not {kind}")))?;
+    let mut out = Vec::new();
+    for (i, item) in items.enumerate() {
+        out.push(count_entry(&format!("{name}[{i}]"), &item?)?);
+    }
+    Ok(out)
+}
+
+/// One entry of [`count_list`].
+fn count_entry(entry: &str, item: &Bound<'_, PyAny>) -> PyResult<usize> {
+    let kind = item.get_type().name()?.to_string();
+    let invalid = |what: String| to_py(Error::InvalidArgument(what));
+    if kind == "bool" || kind == "bool_" {
+        return Err(invalid(format!(
+            "{entry} = {item}: want an int, not a bool"
+        )));
+    }
+    if let Ok(v) = item.extract::<i128>() {
+        return positive(entry, v);
+    }
+    match item.extract::<f64>() {
+        // whole floats up to 2^53 are exact
+        Ok(f) if f.fract() == 0.0 && f.abs() <= 9.007_199_254_740_992e15 => {
+            positive(entry, f as i128)
+        }
+        Ok(f) => {
+            let shown = match f.abs() < 1e15 {
+                true => format!("{f}"),
+                false => format!("{f:e}"),
+            };
+            Err(invalid(format!(
+                "{entry} = {shown} must be a whole number below 2^53"
+            )))
+        }
+        Err(_) => Err(invalid(format!("{entry}: want an int, got {kind}"))),
+    }
+}
+
 /// A list of raw dims from Python (each an int >= 0), None kept: a negative entry is a
 /// ValueError naming `name[i]` (PyO3's conversion to usize raises an OverflowError naming
 /// nothing).

@@ -9,7 +9,8 @@ use pyo3::prelude::*;
 use pyo3::types::{IntoPyDict, PyDict};
 
 use super::convert::{
-    array_f32, array_f64, dict, exclusive, f64_array, nonneg, nonneg_u64, positive, shared, BUSY,
+    array_f32, array_f64, count_list, dict, exclusive, f64_array, nonneg, nonneg_u64, positive,
+    shared, BUSY,
 };
 use super::errors::{to_py, IntoPy};
 use super::interrupt;
@@ -428,7 +429,7 @@ impl PyNetwork {
         progress: bool,
         checkpoint: Option<PathBuf>,
         save_every: Option<i128>,
-        lengths: Option<Vec<i128>>,
+        lengths: Option<Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let mut guard = exclusive(slf, "Network")?;
         let this = &mut *guard;
@@ -439,14 +440,7 @@ impl PyNetwork {
             .transpose()?;
         interrupt::check_stop()?;
         let (raw, shape) = f64_array(data, "data", Some(3))?;
-        let lengths = lengths
-            .map(|v| {
-                v.into_iter()
-                    .enumerate()
-                    .map(|(i, n)| positive(&format!("lengths[{i}]"), n))
-                    .collect::<PyResult<Vec<usize>>>()
-            })
-            .transpose()?;
+        let lengths = lengths.map(|v| count_list("lengths", &v)).transpose()?;
         let dataset = Dataset::with_lengths(
             raw,
             [shape[0], shape[1], shape[2]],
