@@ -86,6 +86,15 @@ impl Error {
     }
 }
 
+/// A number for a message: plain, or in exponent form when plain would run to many digits
+/// (1e300, not three hundred zeros).
+pub fn show(v: f64) -> String {
+    match v != 0.0 && !(1e-4..1e15).contains(&v.abs()) {
+        true => format!("{v:e}"),
+        false => format!("{v}"),
+    }
+}
+
 /// Fails with [`Error::NonFinite`] when `values` holds NaN or inf.
 pub fn check_finite<F: num_traits::Float>(name: &str, values: &[F]) -> Result<()> {
     match values.iter().position(|v| !v.is_finite()) {

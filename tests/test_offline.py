@@ -66,10 +66,10 @@ def test_bad_sequences_raise(net):
         regress_sequence(net, seq[:, 0], observed_dims=[0])
     bad = seq.copy()
     bad[7, 1] = np.nan
-    with pytest.raises(tglean_rs.NonFiniteError, match="observation"):
+    with pytest.raises(tglean_rs.NonFiniteError, match=r"sequence\[7, 1\] contains"):
         regress_sequence(net, bad)
     bad[7, 1] = 3.0
-    with pytest.raises(tglean_rs.RangeError):
+    with pytest.raises(tglean_rs.RangeError, match=r"sequence\[7, 1\] \(softmax range\) value 3"):
         regress_sequence(net, bad)
     with pytest.raises(ValueError, match="at least 2"):
         regress_sequence(net, seq[:1])

@@ -202,6 +202,36 @@ def test_a_diverging_call_raises_instead_of_returning_nan(our_net):
     assert np.isfinite(r.free_energy) and np.all(np.isfinite(r.plan)) and r.past == 2
 
 
+def test_a_bad_observation_is_named_where_the_caller_put_it(our_net):
+    """A sequence is checked whole before any step, its bad entry named [row, col]; a single
+    observation's index is the caller's order, not the network's dims."""
+    seq = np.tile([-0.5, 0.6], (10, 1))
+    seq[6, 1] = 3.0
+    gi, calls = GoalInferencer(our_net, iterations=2), []
+    with pytest.raises(tglean_rs.RangeError, match=r"observations\[6, 1\] \(softmax range\) value 3"):
+        gi.run(seq, callback=calls.append)
+    assert calls == []  # no step ran
+    seq[6, 1] = np.nan
+    with pytest.raises(tglean_rs.NonFiniteError, match=r"sequence\[6, 1\] contains"):
+        tglean_rs.regress_sequence(our_net, seq, observed_dims=[0, 1], iterations=2)
+    with pytest.raises(tglean_rs.RangeError, match=r"observation \(softmax range\) value 5 at flat index 1"):
+        Planner(our_net, sensory_dims=[1, 0], iterations=2).step([0.0, 5.0], (0.35, 1.0))
+    with pytest.raises(tglean_rs.RangeError, match=r"goal \(softmax range\) value 2 at flat index 0"):
+        Planner(our_net, iterations=2).step([0.0, 0.5], (2.0, 1.0))
+
+
+def test_z_information_stays_finite_where_sigma_underflows(our_net):
+    """A large step drives some log sigma_q so low that sigma_q is 0 in f32: the Z information
+    KL[q || N(0, 1)] is taken from log sigma_q, so it stays finite (and large) like the KL terms."""
+    obs = [-0.5, 0.6]
+    for e, call in ((Planner(our_net, iterations=200, lr=10.0), lambda e: e.step(obs, (0.35, 1.0))),
+                    (GoalInferencer(our_net, iterations=200, lr=30.0), lambda e: e.step(obs))):
+        r = call(e)
+        z = np.asarray(r.z_info)
+        assert np.isfinite(r.free_energy) and np.all(np.isfinite(z)), type(e).__name__
+        assert z.max() > 50  # such a posterior is far from N(0, 1): the value is not clipped away
+
+
 def test_a_stop_during_a_diverging_call_is_what_it_raises(our_net):
     """A stop request (Ctrl-C's, from another thread) taken during a call that then diverges is
     what the call raises, and no later call raises it again."""
@@ -353,6 +383,12 @@ def test_an_episode_that_fails_keeps_what_it_did(our_net):
     assert ep.plans.shape == (0, 0, 0)
     ep = run_episode(GoalInferencer(our_net, iterations=2), Mobile2D(), trajectory=np.zeros((0, 2)))
     assert ep.observations.shape == (0, 2) and ep.positions.shape == (1, 2)
+    # the observed agent starts where its trajectory does (not at the world's default start)
+    path = np.linspace([0.2, 0.2], [0.25, 0.3], 4)
+    ep = run_episode(GoalInferencer(our_net, iterations=2), Mobile2D(), trajectory=path)
+    there = Mobile2D()
+    there.reset(x=0.2, y=0.2)
+    assert np.allclose(ep.positions, path, atol=1e-6) and np.allclose(ep.observations[0], there.observe())
 
     class Wrong(Mobile2D):  # observes 3 values: the Planner's ShapeError is what propagates
         def observe(self):
@@ -423,6 +459,16 @@ def test_dim_weights_scale_each_dims_reconstruction_error(our_net):
             Planner(our_net, dim_weights=bad)
     with pytest.raises(ValueError, match="dim_weights"):
         GoalInferencer(our_net, dim_weights=[1.0])
+    # a dim in two roles names both (the 5-dim default marker_dim is 4)
+    with pytest.raises(ValueError, match=r"dim 4 is in both goal_dims \[2, 3, 4\] and marker_dim \[4\]"):
+        Planner(our_net, goal_dims=[2, 3, 4])
+    with pytest.raises(ValueError, match=r"dim 2 is in both observed_dims \[2\] and goal_dims \[2, 3\]"):
+        GoalInferencer(our_net, observed_dims=[2])
+    # weights the engine's f32 cannot hold are refused when built, not reported as a divergence
+    with pytest.raises(ValueError, match=r"dim_weights\[0\] = 1e39 must be >= 0 and finite in f32"):
+        Planner(our_net, dim_weights=[1e39] * 5)
+    with pytest.raises(ValueError, match=r"kappa = 1e300 must be >= 0 and finite in f32"):
+        GoalInferencer(our_net, kappa=1e300)
 
 
 def test_restarts_let_goal_inference_leave_the_reaching_basin(our_net):

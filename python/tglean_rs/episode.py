@@ -78,7 +78,8 @@ def run_episode(
       and the agent moves ``step_size`` straight toward the plan's next position (the reference's
       plan-following mode), until the stop rule fires or ``max_steps`` calls.
     - A :class:`GoalInferencer` observes an agent that someone else drives: ``trajectory`` (steps,
-      2) gives the positions it moves through (the world resolves contact); one call per step.
+      2) gives the positions it moves through, from ``trajectory[0]`` (the world is reset
+      there, heading north; it resolves contact); one call per step.
 
     ``callback(step, result)`` runs after every call; it may return False to stop.
     ``stop=False`` ignores the stop rule (cycling goals have no distal step, but a spurious
@@ -111,7 +112,10 @@ def run_episode(
     if max_steps < 1:
         raise ValueError("max_steps must be >= 1")
     agent.reset()
-    world.reset()
+    if trajectory is None or len(trajectory) == 0:
+        world.reset()
+    else:  # the observed agent starts where its trajectory does
+        world.reset(x=float(trajectory[0, 0]), y=float(trajectory[0, 1]))
     positions = [np.asarray(world.position, dtype=np.float64)]
     observations: List[np.ndarray] = []
     results: List[StepResult] = []

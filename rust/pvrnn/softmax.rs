@@ -85,6 +85,26 @@ impl Coding {
         Ok(())
     }
 
+    /// [`Coding::check_raw`] for a table of rows of `cols` values (a sequence of observations),
+    /// naming the bad entry as `what[row, col]`.
+    pub fn check_table(&self, what: &str, raw: &[f64], cols: usize) -> Result<()> {
+        let bad = |v: f64| !v.is_finite() || v < self.raw_min || v > self.raw_max;
+        let Some(i) = raw.iter().position(|&v| bad(v)) else {
+            return Ok(());
+        };
+        let name = format!("{what}[{}, {}]", i / cols.max(1), i % cols.max(1));
+        if !raw[i].is_finite() {
+            return Err(Error::NonFinite { name, index: i });
+        }
+        Err(Error::OutOfRange {
+            name: format!("{name} (softmax range)"),
+            value: raw[i],
+            index: i,
+            min: self.raw_min,
+            max: self.raw_max,
+        })
+    }
+
     /// Encodes rows of `dims` raw values into rows of `dims * bins` targets.
     pub fn encode_rows(&self, raw: &[f64]) -> Vec<f64> {
         let mut out = vec![0.0; raw.len() * self.bins];
@@ -185,6 +205,20 @@ mod tests {
     #[test]
     fn out_of_range_is_named() {
         let c = Coding::new(&NetworkConfig::experiment1().output);
+        let e = c
+            .check_table("seq", &[0.0, 0.1, 0.2, 1.3], 2)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("seq[1, 1] (softmax range) value 1.3 at flat index 3"),
+            "{e}"
+        );
+        let e = c
+            .check_table("seq", &[0.0, 0.1, f64::NAN, 0.3], 2)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("seq[1, 0] contains a non-finite value"), "{e}");
+        assert!(c.check_table("seq", &[0.0, 1.25, -1.25], 3).is_ok());
         let e = c.check_raw("data", &[0.0, 1.3]).unwrap_err().to_string();
         assert!(e.contains("data") && e.contains("1.3"), "{e}");
         assert!(c.check_raw("data", &[0.0, f64::NAN]).is_err());

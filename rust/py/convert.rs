@@ -159,15 +159,10 @@ fn count_entry(entry: &str, item: &Bound<'_, PyAny>) -> PyResult<usize> {
         Ok(f) if f.fract() == 0.0 && f.abs() <= 9.007_199_254_740_992e15 => {
             positive(entry, f as i128)
         }
-        Ok(f) => {
-            let shown = match f.abs() < 1e15 {
-                true => format!("{f}"),
-                false => format!("{f:e}"),
-            };
-            Err(invalid(format!(
-                "{entry} = {shown} must be a whole number below 2^53"
-            )))
-        }
+        Ok(f) => Err(invalid(format!(
+            "{entry} = {} must be a whole number below 2^53",
+            crate::error::show(f)
+        ))),
         Err(_) => Err(invalid(format!("{entry}: want an int, got {kind}"))),
     }
 }

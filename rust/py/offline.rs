@@ -59,6 +59,9 @@ fn regress_sequence(
         let want = format!("(steps, {})", observed.len());
         return Err(to_py(Error::shape("sequence", want, &shape)));
     }
+    net.coding
+        .check_table("sequence", &seq, observed.len())
+        .py_err()?;
     let rows: Vec<Vec<Option<f64>>> = seq
         .chunks_exact(observed.len())
         .map(|vals| {

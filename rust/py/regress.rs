@@ -279,12 +279,14 @@ fn roles_for(
     };
     let sensory = sensory.unwrap_or(base.sensory);
     let inferred_from = observed.unwrap_or_else(|| sensory.clone());
-    Ok(Roles {
+    let roles = Roles {
         sensory,
         goal: goal.unwrap_or(base.goal),
         marker: marker.or(base.marker),
         inferred_from,
-    })
+    };
+    roles.check_overlap(sensory_arg).py_err()?;
+    Ok(roles)
 }
 
 /// Online goal-directed planning (paper Sec. 3.3) over a trained network. `prior_init`: start
@@ -577,6 +579,8 @@ impl PyGoalInferencer {
                 &shape,
             )));
         }
+        // every row before any step runs, named by [row, col]
+        this.inner.check_sequence("observations", &obs).py_err()?;
         this.inner.reset();
         let mut out = Vec::with_capacity(shape[0]);
         for row in obs.chunks_exact(n) {

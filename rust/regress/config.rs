@@ -168,9 +168,14 @@ impl RegressConfig {
         if !(self.adam.lr > 0.0 && self.adam.lr.is_finite()) {
             return bad(format!("lr = {} must be > 0", self.adam.lr));
         }
+        // the engine weighs its terms in f32: a weight past f32's range would be inf there
+        let fits = |v: f64| v >= 0.0 && (v as f32).is_finite();
         if let Some(k) = self.kappa {
-            if !(k >= 0.0 && k.is_finite()) {
-                return bad(format!("kappa = {k} must be finite and >= 0"));
+            if !fits(k) {
+                let k = crate::error::show(k);
+                return bad(format!(
+                    "kappa = {k} must be >= 0 and finite in f32 (< 3.4e38)"
+                ));
             }
         }
         if !(self.ttm >= 0.0 && self.ttm.is_finite()) {
@@ -191,12 +196,11 @@ impl RegressConfig {
                     w.len()
                 ));
             }
-            if let Some((k, v)) = w
-                .iter()
-                .enumerate()
-                .find(|(_, v)| !(**v >= 0.0 && v.is_finite()))
-            {
-                return bad(format!("dim_weights[{k}] = {v} must be finite and >= 0"));
+            if let Some((k, v)) = w.iter().enumerate().find(|(_, v)| !fits(**v)) {
+                let v = crate::error::show(*v);
+                return bad(format!(
+                    "dim_weights[{k}] = {v} must be >= 0 and finite in f32 (< 3.4e38)"
+                ));
             }
         }
         Ok(())

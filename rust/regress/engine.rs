@@ -214,6 +214,10 @@ impl WindowEngine {
     }
 
     /// Raw dims of a row.
+    pub fn coding(&self) -> &Coding {
+        &self.coding
+    }
+
     pub fn dims(&self) -> usize {
         self.arch.dims
     }
@@ -527,6 +531,9 @@ impl WindowEngine {
         let mut rec = vec![0.0; w * batch];
         rec_rows(&self.arch, tape, &po.obj, &mut rec);
         let kappa = po.obj.kl_scale as f64;
+        let log_sigma: Vec<&[f32]> = (0..nl)
+            .map(|l| &self.latent[self.arch.latent_slots(w * batch, l).1])
+            .collect();
         let mut decoded = crate::pvrnn::generate::decode_rows_with(&self.coding, &tape.x);
         if let Some(cal) = &self.calibration {
             decoded.iter_mut().for_each(|v| *v = cal.apply(*v));
@@ -547,10 +554,11 @@ impl WindowEngine {
                     let c = kappa * kl_coeff(&self.arch, l, r, batch, tape.initial);
                     kl_slot[b * nl + l] += c * lt.kl[r] as f64;
                     let z = self.arch.layers[l].z;
+                    // from log sigma_q (A_sigma), finite where sigma_q underflows f32
                     let zi: f64 = (r * z..(r + 1) * z)
                         .map(|j| {
-                            let (m, s) = (lt.mu_q[j] as f64, lt.sigma_q[j] as f64);
-                            -s.ln() + 0.5 * (m * m + s * s) - 0.5
+                            let (m, ls) = (lt.mu_q[j] as f64, log_sigma[l][j] as f64);
+                            -ls + 0.5 * (m * m + (2.0 * ls).exp()) - 0.5
                         })
                         .sum();
                     res.z_info[(b * nl + l) * w + t] = zi;

@@ -7,6 +7,7 @@ use super::engine::{Budget, RegressConfig, StepResult};
 use super::regressor::Regressor;
 use super::smoothing::PlanSmoother;
 use crate::error::{Error, Result};
+use crate::pvrnn::softmax::Coding;
 use crate::pvrnn::Network;
 
 /// Which raw dims of a row play which role.
@@ -34,6 +35,7 @@ impl Roles {
     }
 
     fn validate(&self, dims: usize) -> Result<()> {
+        self.check_overlap("sensory_dims")?;
         let all: Vec<usize> = self
             .sensory
             .iter()
@@ -53,8 +55,31 @@ impl Roles {
             .find(|d| !self.sensory.contains(d))
         {
             return Err(Error::InvalidArgument(format!(
-                "inferred_from dim {d} is not a sensory dim"
+                "observed dim {d} (observed_dims) is not one of the sensory dims {:?}",
+                self.sensory
             )));
+        }
+        Ok(())
+    }
+
+    /// A dim in two roles, named by both (the marker defaults to dim 4 on a 5-dim network);
+    /// `sensory` is what the caller calls the sensory dims.
+    pub fn check_overlap(&self, sensory: &str) -> Result<()> {
+        let marker: Vec<usize> = self.marker.into_iter().collect();
+        let roles = [
+            (sensory, &self.sensory),
+            ("goal_dims", &self.goal),
+            ("marker_dim", &marker),
+        ];
+        for (i, (a, la)) in roles.iter().enumerate() {
+            for (b, lb) in &roles[i + 1..] {
+                if let Some(d) = la.iter().find(|d| lb.contains(d)) {
+                    return Err(Error::InvalidArgument(format!(
+                        "dim {d} is in both {a} {la:?} and {b} {lb:?} (a 5-dim network's \
+                         marker_dim defaults to 4)"
+                    )));
+                }
+            }
         }
         Ok(())
     }
@@ -207,8 +232,9 @@ impl Planner {
         budget: Budget,
     ) -> Result<ModeStep> {
         let dims = self.engine.dims();
-        check_len("observation", observation, self.roles.sensory.len())?;
-        check_len("goal", goal, self.roles.goal.len())?;
+        let coding = self.engine.coding();
+        check_values(coding, "observation", observation, self.roles.sensory.len())?;
+        check_values(coding, "goal", goal, self.roles.goal.len())?;
         let mut obs = vec![None; dims];
         let mut g = vec![None; dims];
         for (&d, &v) in self.roles.sensory.iter().zip(observation) {
@@ -275,7 +301,8 @@ impl GoalInferencer {
 
     /// [`GoalInferencer::step`] with this call's iteration count and time budget overridden.
     pub fn step_with(&mut self, observation: &[f64], budget: Budget) -> Result<ModeStep> {
-        check_len("observation", observation, self.roles.inferred_from.len())?;
+        let n = self.roles.inferred_from.len();
+        check_values(self.engine.coding(), "observation", observation, n)?;
         let dims = self.engine.dims();
         let mut obs = vec![None; dims];
         for (&d, &v) in self.roles.inferred_from.iter().zip(observation) {
@@ -286,17 +313,26 @@ impl GoalInferencer {
         Ok(finish(&self.engine, &mut self.tracker, threshold, result))
     }
 
+    /// Checks a whole sequence of observations (rows of the `inferred_from` dims) before any
+    /// step runs, naming a bad entry as `name[row, col]`.
+    pub fn check_sequence(&self, name: &str, rows: &[f64]) -> Result<()> {
+        let n = self.roles.inferred_from.len();
+        self.engine.coding().check_table(name, rows, n)
+    }
+
     pub fn reset(&mut self) {
         self.engine.reset();
         self.tracker = DistalTracker::default();
     }
 }
 
-fn check_len(name: &str, v: &[f64], n: usize) -> Result<()> {
+/// Length, finiteness and the softmax range of a call's values, in the caller's order (the
+/// index an error names is the caller's, not the network's dim order).
+fn check_values(coding: &Coding, name: &str, v: &[f64], n: usize) -> Result<()> {
     if v.len() != n {
         return Err(Error::shape(name, n, v.len()));
     }
-    Ok(())
+    coding.check_raw(name, v)
 }
 
 /// The categories of Experiment 1's goal dim: +1 reach, 0 clockwise, -1 counter-clockwise.

@@ -4,6 +4,7 @@
 //! call's work (its samples never interact with another part's), so the parts need no
 //! synchronisation within a call; the restarts are chosen over the whole batch.
 
+use crate::pvrnn::softmax::Coding;
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
@@ -69,6 +70,11 @@ impl Regressor {
     /// ([`Regressor::narrow_to`]) the same for one sample.
     pub fn cfg(&self) -> &RegressConfig {
         &self.cfg
+    }
+
+    /// The network's softmax coding (its raw range).
+    pub fn coding(&self) -> &Coding {
+        self.parts[0].coding()
     }
 
     /// Raw dims of a row.

@@ -62,12 +62,15 @@ impl StepResult {
             .unwrap_or(0)
     }
 
-    /// Whether sample `b` diverged: its free energy or a value of its plan is not finite.
+    /// Whether sample `b` diverged: its free energy, a value of its plan or of its Z information
+    /// is not finite.
     pub fn diverged(&self, b: usize) -> bool {
         let rows = self.window * self.dims;
+        let zi = self.layers * self.window;
         !self.free_energy[b].is_finite()
             || self.plan[b * rows..(b + 1) * rows]
                 .iter()
+                .chain(&self.z_info[b * zi..(b + 1) * zi])
                 .any(|v| !v.is_finite())
     }
 }
