@@ -462,6 +462,8 @@ def test_dim_weights_scale_each_dims_reconstruction_error(our_net):
     # a dim in two roles names both (the 5-dim default marker_dim is 4)
     with pytest.raises(ValueError, match=r"dim 4 is in both goal_dims \[2, 3, 4\] and marker_dim \[4\]"):
         Planner(our_net, goal_dims=[2, 3, 4])
+    with pytest.raises(ValueError, match=r"dim 1 is in both sensory_dims \[0, 1\] and goal_dims \[1, 2\]$"):
+        Planner(our_net, goal_dims=[1, 2])  # no marker in it: no marker hint
     with pytest.raises(ValueError, match=r"dim 2 is in both observed_dims \[2\] and goal_dims \[2, 3\]"):
         GoalInferencer(our_net, observed_dims=[2])
     # weights the engine's f32 cannot hold are refused when built, not reported as a divergence

@@ -213,11 +213,12 @@ impl WindowEngine {
         one
     }
 
-    /// Raw dims of a row.
+    /// The network's softmax coding (its raw range).
     pub fn coding(&self) -> &Coding {
         &self.coding
     }
 
+    /// Raw dims of a row.
     pub fn dims(&self) -> usize {
         self.arch.dims
     }

@@ -74,9 +74,12 @@ impl Roles {
         for (i, (a, la)) in roles.iter().enumerate() {
             for (b, lb) in &roles[i + 1..] {
                 if let Some(d) = la.iter().find(|d| lb.contains(d)) {
+                    let hint = match *b == "marker_dim" {
+                        true => " (a 5-dim network's marker_dim defaults to 4)",
+                        false => "",
+                    };
                     return Err(Error::InvalidArgument(format!(
-                        "dim {d} is in both {a} {la:?} and {b} {lb:?} (a 5-dim network's \
-                         marker_dim defaults to 4)"
+                        "dim {d} is in both {a} {la:?} and {b} {lb:?}{hint}"
                     )));
                 }
             }
