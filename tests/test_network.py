@@ -220,6 +220,10 @@ def test_sequences_of_different_lengths_train_on_their_own_rows_only():
         net = Network(small_config(), seed=1)
         curve = net.train(d, epochs=20, lengths=lengths)
         runs[name] = (curve["rec_err"], net.parameters()["layer1.W_dd"])
+        for a_mu, a_sigma in net.latent():  # the rows past each end are never updated: A = 0
+            for s, n in enumerate(lengths):
+                assert np.all(a_mu[s, n:] == 0) and np.all(a_sigma[s, n:] == 0), (name, s)
+                assert np.any(a_mu[s, :n] != 0), (name, s)
     for name in ("junk", "hold"):
         assert np.array_equal(runs[name][0], runs["nan"][0]), name
         assert np.array_equal(runs[name][1], runs["nan"][1]), name

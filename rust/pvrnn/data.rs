@@ -63,18 +63,14 @@ impl Dataset {
             pad.chunks_exact_mut(dims)
                 .for_each(|row| row.copy_from_slice(last));
         }
-        if let Some(i) = raw.iter().position(|v| !v.is_finite()) {
+        coding.check_each(&raw, |i| {
             let (s, t, k) = (i / (steps * dims), (i / dims) % steps, i % dims);
-            let hint = match given {
+            let hint = match given || raw[i].is_finite() {
                 true => "",
                 false => " (padding after a shorter sequence's end? give the lengths)",
             };
-            return Err(Error::NonFinite {
-                name: format!("data[{s}, {t}, {k}]{hint}"),
-                index: i,
-            });
-        }
-        coding.check_raw("data", &raw)?;
+            format!("data[{s}, {t}, {k}]{hint}")
+        })?;
         Ok(Dataset {
             n_seq,
             steps,
@@ -196,8 +192,11 @@ mod tests {
         );
         let e = e.unwrap_err().to_string();
         assert!(e.contains("data[1, 3, 0] contains"), "{e}");
-        let e = Dataset::new(raw, [n_seq, steps, dims], &coding()).unwrap_err();
+        let e = Dataset::new(raw.clone(), [n_seq, steps, dims], &coding()).unwrap_err();
         assert!(e.to_string().contains("give the lengths"), "{e}");
+        let e = Dataset::with_lengths(raw, [n_seq, steps, dims], Some(vec![4, 3]), &coding());
+        let e = e.unwrap_err().to_string();
+        assert!(e.contains("data[1, 2, 0] (softmax range) value 7"), "{e}");
     }
 
     #[test]

@@ -69,13 +69,31 @@ impl Coding {
 
     /// Fails when any raw value is non-finite or outside [raw_min, raw_max]; names `what`.
     pub fn check_raw(&self, what: &str, raw: &[f64]) -> Result<()> {
-        crate::error::check_finite(what, raw)?;
+        self.check_each(raw, |_| what.to_string())
+    }
+
+    /// [`Coding::check_raw`] for a table of rows of `cols` values (a sequence of observations),
+    /// naming the bad entry as `what[row, col]`.
+    pub fn check_table(&self, what: &str, raw: &[f64], cols: usize) -> Result<()> {
+        let cols = cols.max(1);
+        self.check_each(raw, |i| format!("{what}[{}, {}]", i / cols, i % cols))
+    }
+
+    /// The first non-finite value, else the first outside [raw_min, raw_max], as an error whose
+    /// name is `name(flat index)`.
+    pub fn check_each(&self, raw: &[f64], name: impl Fn(usize) -> String) -> Result<()> {
+        if let Some(index) = raw.iter().position(|v| !v.is_finite()) {
+            return Err(Error::NonFinite {
+                name: name(index),
+                index,
+            });
+        }
         if let Some(index) = raw
             .iter()
             .position(|&v| v < self.raw_min || v > self.raw_max)
         {
             return Err(Error::OutOfRange {
-                name: format!("{what} (softmax range)"),
+                name: format!("{} (softmax range)", name(index)),
                 value: raw[index],
                 index,
                 min: self.raw_min,
@@ -83,26 +101,6 @@ impl Coding {
             });
         }
         Ok(())
-    }
-
-    /// [`Coding::check_raw`] for a table of rows of `cols` values (a sequence of observations),
-    /// naming the bad entry as `what[row, col]`.
-    pub fn check_table(&self, what: &str, raw: &[f64], cols: usize) -> Result<()> {
-        let bad = |v: f64| !v.is_finite() || v < self.raw_min || v > self.raw_max;
-        let Some(i) = raw.iter().position(|&v| bad(v)) else {
-            return Ok(());
-        };
-        let name = format!("{what}[{}, {}]", i / cols.max(1), i % cols.max(1));
-        if !raw[i].is_finite() {
-            return Err(Error::NonFinite { name, index: i });
-        }
-        Err(Error::OutOfRange {
-            name: format!("{name} (softmax range)"),
-            value: raw[i],
-            index: i,
-            min: self.raw_min,
-            max: self.raw_max,
-        })
     }
 
     /// Encodes rows of `dims` raw values into rows of `dims * bins` targets.

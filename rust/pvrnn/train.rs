@@ -199,11 +199,10 @@ impl Trainer {
 fn fit_posterior(net: &mut Network, data: &Dataset) -> Result<()> {
     let rows = data.n_seq * data.steps;
     let lengths = data.is_ragged().then(|| data.lengths.clone());
-    let shaped = net
-        .posterior
-        .as_ref()
-        .is_some_and(|p| p.n_seq == data.n_seq && p.steps == data.steps);
-    let fits = shaped && net.posterior.as_ref().is_some_and(|p| p.lengths == lengths);
+    let (shaped, fits) = match &net.posterior {
+        Some(p) if p.n_seq == data.n_seq && p.steps == data.steps => (true, p.lengths == lengths),
+        _ => (false, false),
+    };
     if let Some(p) = net.posterior.as_ref().filter(|_| !fits && net.epoch > 0) {
         if !shaped {
             return Err(Error::shape(
