@@ -5,6 +5,7 @@
 //! [`PART_SAMPLES`] independent samples (own noise, same targets) run together as the batch of
 //! one forward pass; [`Regressor`](super::regressor::Regressor) runs larger batches as parts.
 
+use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
@@ -47,8 +48,10 @@ pub struct WindowEngine {
     gx: Vec<f32>,
     scratch_p: Vec<f64>,
     scratch_m: Vec<f64>,
-    /// Observed raw rows so far (per dim: Some(value) or not observed).
-    history: Vec<Vec<Option<f64>>>,
+    /// The window's observed rows (per dim: Some(value) or not observed), oldest first: as
+    /// many as its past part (`pos.past`), so a controller that runs for hours holds 35 rows,
+    /// not every row it has seen.
+    history: VecDeque<Vec<Option<f64>>>,
     /// Whether the episode has had a call that optimised (`prior_init` acts at its first).
     started: bool,
     rng: ChaCha8Rng,
@@ -160,7 +163,7 @@ impl WindowEngine {
             coding,
             calibration,
             pos: WindowPos::with_past(steps, cfg.max_past()),
-            history: Vec::new(),
+            history: VecDeque::new(),
             started: false,
             rng: noise_rng(cfg.seed, stream),
             stream,
@@ -265,7 +268,7 @@ impl WindowEngine {
                 self.pos.max_past() - 1
             )));
         }
-        self.history.push(observed.to_vec());
+        self.history.push_back(observed.to_vec());
         self.pos.advance();
         Ok(())
     }
@@ -305,12 +308,14 @@ impl WindowEngine {
     /// Appends an observed row to the history, sliding the window (and A) when its past part
     /// is full (spec/planning.md "One call", step 1).
     fn take_observation(&mut self, observed: &[Option<f64>]) {
-        self.history.push(observed.to_vec());
+        self.history.push_back(observed.to_vec());
         if self.pos.past > 0 && self.pos.advance() {
             slide(&self.arch, &mut self.tape, &mut self.latent);
+            self.history.pop_front();
         } else if self.pos.past == 0 {
             self.pos.advance();
         }
+        debug_assert_eq!(self.history.len(), self.pos.past);
     }
 
     /// The call's targets toward `goal`, the first call's prior start (`prior_init`) and a
@@ -445,7 +450,7 @@ impl WindowEngine {
         let batch = self.cfg.samples;
         let mut block = vec![0.0; bins];
         for t in 0..self.cfg.window {
-            let hist = (t < self.pos.past).then(|| &self.history[self.pos.start + t]);
+            let hist = (t < self.pos.past).then(|| &self.history[t]);
             for k in 0..dims {
                 let v = hist.and_then(|h| h[k]).or(goal[k]);
                 if let Some(v) = v {
@@ -616,8 +621,8 @@ mod tests {
     }
 
     /// With distinct observations: each call's observed rows are the targets of the history
-    /// from the window's start (before and after slides), and a slide moves A up one row and
-    /// makes the state after the dropped row the start state.
+    /// from the window's start (before and after slides), only those rows are kept, and a slide
+    /// moves A up one row and makes the state after the dropped row the start state.
     #[test]
     fn a_sliding_window_targets_its_own_history_and_shifts_a() {
         let mut e = engine(6, 2);
@@ -643,6 +648,8 @@ mod tests {
                     assert_eq!(e.mask[(t * 2 + b) * dims], 1.0);
                 }
             }
+            // the engine keeps the window's observed rows only, not the episode's
+            assert_eq!(e.history.len(), r.past, "call {k}");
             if k >= 3 {
                 // this call slid: A up one row per layer slot, the start state from slot 1
                 for l in 0..e.arch.n_layers() {
