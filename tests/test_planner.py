@@ -253,6 +253,42 @@ def test_a_stop_during_a_diverging_call_is_what_it_raises(our_net):
     assert np.isfinite(r.free_energy) and r.past == 2
 
 
+def test_bools_are_refused_where_numbers_are_taken():
+    """`samples=True` ran one sample and `lr=True` planned with a step of 1: PyO3's own int and
+    float conversions take a bool as 1. Every numeric argument now refuses bools (numpy's too)
+    with a TypeError that PyO3 notes with the argument's name; numpy numbers still pass."""
+    net = small_net()
+    obs, goal = [-0.6747, 0.6403], [0.4, 1.0]
+    calls = {
+        "samples": lambda v: Planner(net, samples=v),
+        "iterations": lambda v: Planner(net, iterations=v),
+        "window": lambda v: GoalInferencer(net, window=v),
+        "seed": lambda v: Network(NetworkConfig.experiment1(), seed=v),
+        "restarts": lambda v: GoalInferencer(net, samples=2, restarts=v),
+        "threads": lambda v: tglean_rs.regress_sequence(net, np.zeros((3, 2)), threads=v),
+        "lr": lambda v: Planner(net, lr=v),
+        "kappa": lambda v: Planner(net, kappa=v),
+        "ttm": lambda v: Planner(net, ttm=v),
+        "time_budget": lambda v: Planner(net, iterations=2).step(obs, goal, time_budget=v),
+        "sensory_dims": lambda v: Planner(net, sensory_dims=[v, 0]),
+        "marker_dim": lambda v: GoalInferencer(net, marker_dim=v),
+        "dim_weights": lambda v: Planner(net, dim_weights=[1.0, v]),
+        "epochs": lambda v: NetworkConfig.experiment1().with_train(epochs=v),
+        "beta1": lambda v: NetworkConfig.experiment1().with_train(beta1=v),
+        "steps": lambda v: net.prior(v),
+        "eps_scale": lambda v: net.posterior(eps_scale=v),
+        "max_step": lambda v: Mobile2D().step_toward(0.5, 0.5, max_step=v),
+    }
+    for arg, call in calls.items():
+        for v in (True, np.bool_(True)):
+            with pytest.raises(TypeError, match="not a bool") as e:
+                call(v)
+            if sys.version_info >= (3, 11):  # exception notes
+                assert e.value.__notes__ == [f"while processing '{arg}'"], arg
+    assert Planner(net, iterations=np.int64(2), samples=np.int32(2), lr=np.float32(0.04),
+                   kappa=1, sensory_dims=[np.int64(0), 1]).step(obs, goal).iterations == 2
+
+
 def test_sizes_that_would_overflow_are_refused():
     """A time budget beyond the clock's range (1e300 s raised a PanicException), and a batch
     whose parts' weight copies alone outgrow the working-memory limit (it aborted)."""

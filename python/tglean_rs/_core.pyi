@@ -145,7 +145,9 @@ class Planner:
     call's best sample is executed throughout and, from the second call on, optimised alone
     (results then hold one sample); ``reset`` brings the whole batch back. With ``ttm > 0`` the
     stop rule fires early in the closed loop (the distal marker moves ahead of the arrival):
-    run such episodes with ``run_episode(..., stop=False)``."""
+    run such episodes with ``run_episode(..., stop=False)``. A planner holds a copy of the
+    network's weights taken when it is built: after training the network further, build a new
+    one. It keeps only the window's observed rows, so it can run for as long as a robot does."""
 
     def __init__(
         self,
@@ -204,7 +206,8 @@ class GoalInferencer:
     observation and returns the inferred goal; ``run(observations)`` does a whole recorded
     trajectory from a fresh episode; ``reset()`` starts a new episode (A = 0, the seed's
     noise). ``samples`` posterior samples, the lowest-free-energy one reported; ``restarts``
-    of them (the previous step's worst) re-initialised at each step."""
+    of them (the previous step's worst) re-initialised at each step. Like a Planner, it holds
+    a copy of the network's weights taken when it is built."""
 
     def __init__(
         self,

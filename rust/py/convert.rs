@@ -2,10 +2,10 @@
 
 use numpy::prelude::*;
 use numpy::{PyArray1, PyArrayDyn, PyReadonlyArrayDyn};
-use pyo3::exceptions::PyRuntimeError;
+use pyo3::exceptions::{PyRuntimeError, PyTypeError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use pyo3::PyClass;
+use pyo3::{Borrowed, PyClass};
 
 use super::errors::to_py;
 use crate::error::Error;
@@ -98,22 +98,93 @@ pub fn dict(py: Python<'_>) -> Bound<'_, PyDict> {
     PyDict::new(py)
 }
 
+/// An int argument from Python: an int or a numpy int, not a bool. PyO3's own conversion takes
+/// `True` as 1, so `samples=True` would run one sample; this one raises a TypeError, which PyO3
+/// prefixes with the argument's name. Counts, seeds and dims are taken as `Int`, then checked by
+/// [`nonneg`], [`positive`] or [`at_least`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Int(pub i128);
+
+impl<'a, 'py> FromPyObject<'a, 'py> for Int {
+    type Error = PyErr;
+
+    fn extract(obj: Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
+        refuse_bool(&obj, "an int")?;
+        obj.extract::<i128>().map(Int)
+    }
+}
+
+impl From<Int> for i128 {
+    fn from(v: Int) -> i128 {
+        v.0
+    }
+}
+
+/// A float argument from Python: a float, an int or a numpy number, not a bool (`lr=True` would
+/// be a step size of 1). A bool raises a TypeError, prefixed by PyO3 with the argument's name.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Real(pub f64);
+
+impl<'a, 'py> FromPyObject<'a, 'py> for Real {
+    type Error = PyErr;
+
+    fn extract(obj: Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
+        refuse_bool(&obj, "a number")?;
+        obj.extract::<f64>().map(Real)
+    }
+}
+
+/// An int argument with a default (`#[pyo3(from_py_with = int_arg)] seed: i128`): [`Int`]'s
+/// check, for arguments whose default must stay a literal so that `help()` shows it.
+pub fn int_arg(obj: &Bound<'_, PyAny>) -> PyResult<i128> {
+    obj.extract::<Int>().map(|v| v.0)
+}
+
+/// A float argument with a default, as [`int_arg`]: [`Real`]'s check.
+pub fn real_arg(obj: &Bound<'_, PyAny>) -> PyResult<f64> {
+    obj.extract::<Real>().map(|v| v.0)
+}
+
+/// The floats of an optional list of [`Real`]s.
+pub fn reals(v: Option<Vec<Real>>) -> Option<Vec<f64>> {
+    v.map(|v| v.into_iter().map(|r| r.0).collect())
+}
+
+/// A TypeError for a Python bool or numpy bool where `want` (an int, a number) is expected.
+fn refuse_bool(obj: &Borrowed<'_, '_, PyAny>, want: &str) -> PyResult<()> {
+    if is_bool(obj.as_any())? {
+        return Err(PyTypeError::new_err(format!(
+            "want {want}, not a bool ({})",
+            obj.as_any()
+        )));
+    }
+    Ok(())
+}
+
+/// Whether `obj` is a Python bool or a numpy bool (`numpy.bool_`, named `bool` in numpy 2).
+fn is_bool(obj: &Bound<'_, PyAny>) -> PyResult<bool> {
+    let kind = obj.get_type().name()?.to_string();
+    Ok(kind == "bool" || kind == "bool_")
+}
+
 /// A count or seed from Python (an int >= 0). The bindings take these as i128: a negative or
 /// too large one is then a ValueError naming `name`, where PyO3's conversion to an unsigned
 /// type raises an OverflowError that names nothing.
-pub fn nonneg(name: &str, v: i128) -> PyResult<usize> {
+pub fn nonneg(name: &str, v: impl Into<i128>) -> PyResult<usize> {
+    let v = v.into();
     usize::try_from(v).map_err(|_| out_of_range(name, v, usize::MAX as u128))
 }
 
 /// A count that must be at least 1 (iterations, samples, threads): as [`nonneg`], with a message
 /// that says so for 0 and negative values.
-pub fn positive(name: &str, v: i128) -> PyResult<usize> {
+pub fn positive(name: &str, v: impl Into<i128>) -> PyResult<usize> {
     at_least(name, v, 1)
 }
 
 /// A count that must be at least `least` (a window: 2): as [`nonneg`], with a message that
 /// names the least value for every value below it.
-pub fn at_least(name: &str, v: i128, least: usize) -> PyResult<usize> {
+pub fn at_least(name: &str, v: impl Into<i128>, least: usize) -> PyResult<usize> {
+    let v = v.into();
     if v < least as i128 {
         return Err(to_py(Error::InvalidArgument(format!(
             "{name} = {v} must be >= {least}"
@@ -146,7 +217,7 @@ pub fn count_list(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Vec<usize>> {
 fn count_entry(entry: &str, item: &Bound<'_, PyAny>) -> PyResult<usize> {
     let kind = item.get_type().name()?.to_string();
     let invalid = |what: String| to_py(Error::InvalidArgument(what));
-    if kind == "bool" || kind == "bool_" {
+    if is_bool(item)? {
         return Err(invalid(format!(
             "{entry} = {item}: want an int, not a bool"
         )));
@@ -170,7 +241,7 @@ fn count_entry(entry: &str, item: &Bound<'_, PyAny>) -> PyResult<usize> {
 /// A list of raw dims from Python (each an int >= 0), None kept: a negative entry is a
 /// ValueError naming `name[i]` (PyO3's conversion to usize raises an OverflowError naming
 /// nothing).
-pub fn dim_list(name: &str, v: Option<Vec<i128>>) -> PyResult<Option<Vec<usize>>> {
+pub fn dim_list(name: &str, v: Option<Vec<Int>>) -> PyResult<Option<Vec<usize>>> {
     v.map(|v| {
         v.into_iter()
             .enumerate()
@@ -181,12 +252,13 @@ pub fn dim_list(name: &str, v: Option<Vec<i128>>) -> PyResult<Option<Vec<usize>>
 }
 
 /// One optional raw dim from Python: None kept, a negative value a ValueError naming `name`.
-pub fn opt_dim(name: &str, v: Option<i128>) -> PyResult<Option<usize>> {
+pub fn opt_dim(name: &str, v: Option<Int>) -> PyResult<Option<usize>> {
     v.map(|d| nonneg(name, d)).transpose()
 }
 
 /// [`nonneg`] as u64 (seeds, epochs: up to 2^64 - 1).
-pub fn nonneg_u64(name: &str, v: i128) -> PyResult<u64> {
+pub fn nonneg_u64(name: &str, v: impl Into<i128>) -> PyResult<u64> {
+    let v = v.into();
     u64::try_from(v).map_err(|_| out_of_range(name, v, u64::MAX as u128))
 }
 

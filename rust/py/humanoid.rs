@@ -5,7 +5,7 @@ use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use super::convert::{nonneg, nonneg_u64};
+use super::convert::{int_arg, nonneg, nonneg_u64, real_arg, Real};
 use super::errors::IntoPy;
 use super::interrupt;
 use crate::error::Error;
@@ -42,11 +42,13 @@ impl PyHumanoidWorld {
     #[new]
     #[pyo3(signature = (object_xy, goal=None, tracking_noise=0.0, noise_seed=0))]
     fn new(
-        object_xy: Vec<f64>,
-        goal: Option<f64>,
-        tracking_noise: f64,
-        noise_seed: i128,
+        object_xy: Vec<Real>,
+        goal: Option<Real>,
+        #[pyo3(from_py_with = real_arg)] tracking_noise: f64,
+        #[pyo3(from_py_with = int_arg)] noise_seed: i128,
     ) -> PyResult<Self> {
+        let object_xy: Vec<f64> = object_xy.into_iter().map(|v| v.0).collect();
+        let goal = goal.map(|v| v.0);
         let noise_seed = nonneg_u64("noise_seed", noise_seed)?;
         if !tracking_noise.is_finite() || tracking_noise < 0.0 {
             return Err(Error::Config(format!(
@@ -146,9 +148,11 @@ fn targets_and_paths<'a>(trajs: impl IntoIterator<Item = &'a Trajectory>) -> (Ve
 #[pyo3(signature = (object_xy, goal=None))]
 fn humanoid_teach<'py>(
     py: Python<'py>,
-    object_xy: Vec<f64>,
-    goal: Option<f64>,
+    object_xy: Vec<Real>,
+    goal: Option<Real>,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let object_xy: Vec<f64> = object_xy.into_iter().map(|v| v.0).collect();
+    let goal = goal.map(|v| v.0);
     let (at, goal) = (xy(&object_xy)?, goal_of(goal));
     let t = py
         .detach(|| teach(&WorldConfig::default(), at, goal, 0))
@@ -180,11 +184,11 @@ fn humanoid_teach<'py>(
 #[pyo3(signature = (seed=0, n_place=120, n_swing=80, threads=2, tracking_noise=0.0))]
 fn humanoid_dataset<'py>(
     py: Python<'py>,
-    seed: i128,
-    n_place: i128,
-    n_swing: i128,
-    threads: i128,
-    tracking_noise: f64,
+    #[pyo3(from_py_with = int_arg)] seed: i128,
+    #[pyo3(from_py_with = int_arg)] n_place: i128,
+    #[pyo3(from_py_with = int_arg)] n_swing: i128,
+    #[pyo3(from_py_with = int_arg)] threads: i128,
+    #[pyo3(from_py_with = real_arg)] tracking_noise: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
     let cfg = dataset_config(seed, n_place, n_swing, threads, tracking_noise)?;
     let ds = generate_interruptibly(py, &cfg)?;

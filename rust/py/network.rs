@@ -9,8 +9,8 @@ use pyo3::prelude::*;
 use pyo3::types::{IntoPyDict, PyDict};
 
 use super::convert::{
-    array_f32, array_f64, count_list, dict, exclusive, f64_array, nonneg, nonneg_u64, positive,
-    shared, BUSY,
+    array_f32, array_f64, count_list, dict, exclusive, f64_array, int_arg, nonneg, nonneg_u64,
+    positive, real_arg, shared, Int, Real, BUSY,
 };
 use super::errors::{to_py, IntoPy};
 use super::interrupt;
@@ -120,13 +120,17 @@ impl PyNetworkConfig {
     #[pyo3(signature = (lr = None, beta1 = None, beta2 = None, adam_eps = None, epochs = None, save_every = None))]
     fn with_train(
         &self,
-        lr: Option<f64>,
-        beta1: Option<f64>,
-        beta2: Option<f64>,
-        adam_eps: Option<f64>,
-        epochs: Option<i128>,
-        save_every: Option<i128>,
+        lr: Option<Real>,
+        beta1: Option<Real>,
+        beta2: Option<Real>,
+        adam_eps: Option<Real>,
+        epochs: Option<Int>,
+        save_every: Option<Int>,
     ) -> PyResult<Self> {
+        let lr = lr.map(|v| v.0);
+        let beta1 = beta1.map(|v| v.0);
+        let beta2 = beta2.map(|v| v.0);
+        let adam_eps = adam_eps.map(|v| v.0);
         let train = changed_train(
             &self.inner.train,
             (lr, beta1, beta2, adam_eps),
@@ -170,7 +174,7 @@ fn train_dict<'py>(py: Python<'py>, t: &TrainConfig) -> PyResult<Bound<'py, PyDi
 fn changed_train(
     base: &TrainConfig,
     adam: (Option<f64>, Option<f64>, Option<f64>, Option<f64>),
-    counts: (Option<i128>, Option<i128>),
+    counts: (Option<Int>, Option<Int>),
 ) -> PyResult<TrainConfig> {
     let mut t = base.clone();
     let (lr, beta1, beta2, eps) = adam;
@@ -178,7 +182,7 @@ fn changed_train(
     t.beta1 = beta1.unwrap_or(t.beta1);
     t.beta2 = beta2.unwrap_or(t.beta2);
     t.adam_eps = eps.unwrap_or(t.adam_eps);
-    let count = |key: &str, v: i128| {
+    let count = |key: &str, Int(v): Int| {
         u64::try_from(v).map_err(|_| {
             to_py(Error::Config(format!(
                 "train.{key} = {v} must be a whole number in [0, {}]",
@@ -355,7 +359,7 @@ impl PyNetwork {
     /// A freshly initialised network (Glorot-normal weights, zero biases).
     #[new]
     #[pyo3(signature = (config, seed = 0))]
-    fn new(config: &PyNetworkConfig, seed: i128) -> PyResult<Self> {
+    fn new(config: &PyNetworkConfig, #[pyo3(from_py_with = int_arg)] seed: i128) -> PyResult<Self> {
         let seed = nonneg_u64("seed", seed)?;
         Ok(Self {
             inner: Network::new(config.inner.clone(), seed).py_err()?,
@@ -423,12 +427,12 @@ impl PyNetwork {
         slf: &Bound<'py, Self>,
         py: Python<'py>,
         data: &Bound<'py, PyAny>,
-        epochs: Option<i128>,
+        epochs: Option<Int>,
         callback: Option<Py<PyAny>>,
-        callback_every: i128,
+        #[pyo3(from_py_with = int_arg)] callback_every: i128,
         progress: bool,
         checkpoint: Option<PathBuf>,
-        save_every: Option<i128>,
+        save_every: Option<Int>,
         lengths: Option<Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let mut guard = exclusive(slf, "Network")?;
@@ -493,8 +497,8 @@ impl PyNetwork {
     fn posterior<'py>(
         slf: &Bound<'py, Self>,
         py: Python<'py>,
-        eps_scale: f64,
-        seed: i128,
+        #[pyo3(from_py_with = real_arg)] eps_scale: f64,
+        #[pyo3(from_py_with = int_arg)] seed: i128,
     ) -> PyResult<Bound<'py, PyDict>> {
         let seed = nonneg_u64("seed", seed)?;
         let this = shared(slf, "Network")?;
@@ -511,10 +515,10 @@ impl PyNetwork {
     fn prior<'py>(
         slf: &Bound<'py, Self>,
         py: Python<'py>,
-        steps: i128,
-        eps_scale: f64,
-        seed: i128,
-        samples: i128,
+        #[pyo3(from_py_with = int_arg)] steps: i128,
+        #[pyo3(from_py_with = real_arg)] eps_scale: f64,
+        #[pyo3(from_py_with = int_arg)] seed: i128,
+        #[pyo3(from_py_with = int_arg)] samples: i128,
     ) -> PyResult<Bound<'py, PyDict>> {
         let steps = nonneg("steps", steps)?;
         let seed = nonneg_u64("seed", seed)?;

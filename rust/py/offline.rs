@@ -3,7 +3,9 @@
 
 use pyo3::prelude::*;
 
-use super::convert::{dim_list, f64_array, nonneg_u64, opt_dim, positive};
+use super::convert::{
+    dim_list, f64_array, int_arg, nonneg_u64, opt_dim, positive, real_arg, reals, Int, Real,
+};
 use super::errors::{to_py, IntoPy};
 use super::interrupt;
 use super::network::PyNetwork;
@@ -29,21 +31,24 @@ fn regress_sequence(
     py: Python<'_>,
     network: &PyNetwork,
     sequence: &Bound<'_, PyAny>,
-    observed_dims: Option<Vec<i128>>,
-    goal_dims: Option<Vec<i128>>,
-    marker_dim: Option<i128>,
-    iterations: i128,
-    lr: f64,
-    samples: i128,
-    seed: i128,
-    kappa: Option<f64>,
-    distal_threshold: f64,
-    time_budget: Option<f64>,
+    observed_dims: Option<Vec<Int>>,
+    goal_dims: Option<Vec<Int>>,
+    marker_dim: Option<Int>,
+    #[pyo3(from_py_with = int_arg)] iterations: i128,
+    #[pyo3(from_py_with = real_arg)] lr: f64,
+    #[pyo3(from_py_with = int_arg)] samples: i128,
+    #[pyo3(from_py_with = int_arg)] seed: i128,
+    kappa: Option<Real>,
+    #[pyo3(from_py_with = real_arg)] distal_threshold: f64,
+    time_budget: Option<Real>,
     calibrated_decode: bool,
-    dim_weights: Option<Vec<f64>>,
+    dim_weights: Option<Vec<Real>>,
     prior_init: bool,
-    threads: i128,
+    #[pyo3(from_py_with = int_arg)] threads: i128,
 ) -> PyResult<PyStepResult> {
+    let kappa = kappa.map(|v| v.0);
+    let time_budget = time_budget.map(|v| v.0);
+    let dim_weights = reals(dim_weights);
     let net = &network.inner;
     let dims = net.arch.dims;
     let observed = dim_list("observed_dims", observed_dims)?.unwrap_or_else(|| (0..dims).collect());

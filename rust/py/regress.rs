@@ -8,8 +8,8 @@ use pyo3::prelude::*;
 use pyo3::types::PyBool;
 
 use super::convert::{
-    array_f64, at_least, dim_list, exclusive, f64_array, nonneg, nonneg_u64, opt_dim, positive,
-    shared,
+    array_f64, at_least, dim_list, exclusive, f64_array, int_arg, nonneg, nonneg_u64, opt_dim,
+    positive, real_arg, reals, shared, Int, Real,
 };
 use super::errors::{to_py, IntoPy};
 use super::interrupt;
@@ -298,6 +298,8 @@ fn roles_for(
 /// optimises all and returns its own best). `ttm` > 0 (eq. 14) is for plan generation, as in
 /// Experiment 1D: executed in the closed loop, its plans fire the stop rule early (the distal
 /// marker moves ahead of the arrival), so run such episodes with `run_episode(..., stop=False)`.
+/// A planner holds a copy of the network's weights taken when it is built (train further, then
+/// build a new one), and only the window's observed rows (it can run without end).
 #[pyclass(name = "Planner", module = "tglean_rs._core")]
 pub struct PyPlanner {
     inner: Planner,
@@ -311,25 +313,28 @@ impl PyPlanner {
     #[allow(clippy::too_many_arguments)]
     fn new(
         network: &PyNetwork,
-        window: i128,
-        iterations: i128,
-        lr: f64,
-        samples: i128,
-        ttm: f64,
-        seed: i128,
-        kappa: Option<f64>,
-        distal_threshold: f64,
-        sensory_dims: Option<Vec<i128>>,
-        goal_dims: Option<Vec<i128>>,
-        marker_dim: Option<i128>,
+        #[pyo3(from_py_with = int_arg)] window: i128,
+        #[pyo3(from_py_with = int_arg)] iterations: i128,
+        #[pyo3(from_py_with = real_arg)] lr: f64,
+        #[pyo3(from_py_with = int_arg)] samples: i128,
+        #[pyo3(from_py_with = real_arg)] ttm: f64,
+        #[pyo3(from_py_with = int_arg)] seed: i128,
+        kappa: Option<Real>,
+        #[pyo3(from_py_with = real_arg)] distal_threshold: f64,
+        sensory_dims: Option<Vec<Int>>,
+        goal_dims: Option<Vec<Int>>,
+        marker_dim: Option<Int>,
         smooth: bool,
-        time_budget: Option<f64>,
+        time_budget: Option<Real>,
         calibrated_decode: bool,
-        dim_weights: Option<Vec<f64>>,
+        dim_weights: Option<Vec<Real>>,
         prior_init: bool,
-        threads: i128,
+        #[pyo3(from_py_with = int_arg)] threads: i128,
         commit: bool,
     ) -> PyResult<Self> {
+        let kappa = kappa.map(|v| v.0);
+        let time_budget = time_budget.map(|v| v.0);
+        let dim_weights = reals(dim_weights);
         let window = at_least("window", window, 2)?;
         let iterations = positive("iterations", iterations)?;
         let samples = positive("samples", samples)?;
@@ -386,9 +391,10 @@ impl PyPlanner {
         py: Python<'_>,
         observation: &Bound<'_, PyAny>,
         goal: &Bound<'_, PyAny>,
-        iterations: Option<i128>,
-        time_budget: Option<f64>,
+        iterations: Option<Int>,
+        time_budget: Option<Real>,
     ) -> PyResult<PyStepResult> {
+        let time_budget = time_budget.map(|v| v.0);
         let mut guard = exclusive(slf, "Planner")?;
         let this = &mut *guard;
         let iterations = iterations.map(|v| positive("iterations", v)).transpose()?;
@@ -460,7 +466,7 @@ impl PyPlanner {
 
 /// Goal inference from observed sensory dims only (paper Sec. 3.4). `restarts` samples (the
 /// previous step's worst by free energy, never its best) start each step afresh from A = 0.
-/// `threads` as for `Planner`.
+/// `threads` as for `Planner`; like it, it holds a copy of the weights taken when it is built.
 #[pyclass(name = "GoalInferencer", module = "tglean_rs._core")]
 pub struct PyGoalInferencer {
     inner: GoalInferencer,
@@ -474,22 +480,25 @@ impl PyGoalInferencer {
     #[allow(clippy::too_many_arguments)]
     fn new(
         network: &PyNetwork,
-        window: i128,
-        iterations: i128,
-        lr: f64,
-        samples: i128,
-        seed: i128,
-        kappa: Option<f64>,
-        distal_threshold: f64,
-        observed_dims: Option<Vec<i128>>,
-        goal_dims: Option<Vec<i128>>,
-        marker_dim: Option<i128>,
-        time_budget: Option<f64>,
+        #[pyo3(from_py_with = int_arg)] window: i128,
+        #[pyo3(from_py_with = int_arg)] iterations: i128,
+        #[pyo3(from_py_with = real_arg)] lr: f64,
+        #[pyo3(from_py_with = int_arg)] samples: i128,
+        #[pyo3(from_py_with = int_arg)] seed: i128,
+        kappa: Option<Real>,
+        #[pyo3(from_py_with = real_arg)] distal_threshold: f64,
+        observed_dims: Option<Vec<Int>>,
+        goal_dims: Option<Vec<Int>>,
+        marker_dim: Option<Int>,
+        time_budget: Option<Real>,
         calibrated_decode: bool,
-        dim_weights: Option<Vec<f64>>,
-        restarts: i128,
-        threads: i128,
+        dim_weights: Option<Vec<Real>>,
+        #[pyo3(from_py_with = int_arg)] restarts: i128,
+        #[pyo3(from_py_with = int_arg)] threads: i128,
     ) -> PyResult<Self> {
+        let kappa = kappa.map(|v| v.0);
+        let time_budget = time_budget.map(|v| v.0);
+        let dim_weights = reals(dim_weights);
         let window = at_least("window", window, 2)?;
         let iterations = positive("iterations", iterations)?;
         let samples = positive("samples", samples)?;
@@ -537,9 +546,10 @@ impl PyGoalInferencer {
         slf: &Bound<'_, Self>,
         py: Python<'_>,
         observation: &Bound<'_, PyAny>,
-        iterations: Option<i128>,
-        time_budget: Option<f64>,
+        iterations: Option<Int>,
+        time_budget: Option<Real>,
     ) -> PyResult<PyStepResult> {
+        let time_budget = time_budget.map(|v| v.0);
         let mut guard = exclusive(slf, "GoalInferencer")?;
         let this = &mut *guard;
         let iterations = iterations.map(|v| positive("iterations", v)).transpose()?;

@@ -5,7 +5,7 @@ use numpy::prelude::*;
 use numpy::{PyArray1, PyArray2, PyArray3};
 use pyo3::prelude::*;
 
-use super::convert::nonneg_u64;
+use super::convert::{int_arg, nonneg_u64, real_arg};
 use super::errors::IntoPy;
 use crate::world::mobile2d::{self, Mobile2D};
 use crate::world::mobile2d_controller::{Controller, CRUISE};
@@ -41,8 +41,8 @@ impl PyMobile2D {
     fn step_heading<'py>(
         &mut self,
         py: Python<'py>,
-        heading: f64,
-        speed: f64,
+        #[pyo3(from_py_with = real_arg)] heading: f64,
+        #[pyo3(from_py_with = real_arg)] speed: f64,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         self.world.step_heading(heading, speed).py_err()?;
         Ok(self.observe(py))
@@ -54,9 +54,9 @@ impl PyMobile2D {
     fn step_toward<'py>(
         &mut self,
         py: Python<'py>,
-        x: f64,
-        y: f64,
-        max_step: f64,
+        #[pyo3(from_py_with = real_arg)] x: f64,
+        #[pyo3(from_py_with = real_arg)] y: f64,
+        #[pyo3(from_py_with = real_arg)] max_step: f64,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         self.world.step_toward([x, y], max_step).py_err()?;
         Ok(self.observe(py))
@@ -68,9 +68,9 @@ impl PyMobile2D {
     fn step_goto<'py>(
         &mut self,
         py: Python<'py>,
-        x: f64,
-        y: f64,
-        speed: f64,
+        #[pyo3(from_py_with = real_arg)] x: f64,
+        #[pyo3(from_py_with = real_arg)] y: f64,
+        #[pyo3(from_py_with = real_arg)] speed: f64,
         slow_to_stop: bool,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         mobile2d::check_in_workspace("target", [x, y]).py_err()?;
@@ -145,7 +145,7 @@ impl PyMobile2D {
 fn mobile2d_dataset<'py>(
     py: Python<'py>,
     name: &str,
-    seed: i128,
+    #[pyo3(from_py_with = int_arg)] seed: i128,
 ) -> PyResult<Bound<'py, PyArray3<f64>>> {
     let seed = nonneg_u64("seed", seed)?;
     let d = dataset(name, seed).py_err()?;
