@@ -2,6 +2,7 @@
 write sane outputs, the metrics behave. Uses the shipped network when present, else a fresh
 (untrained) one; nothing here asserts a paper number (see docs/results-exp2.md for the runs)."""
 
+import csv
 import json
 import os
 
@@ -114,9 +115,19 @@ def test_exp2a_quick_writes_results(net, small_data, tmp_path):
         s = exp2a.run(net, str(tmp_path), n_place=1, n_swing=1, iterations=3, steps=99, gif=True,
                       data=small_data, verbose=False)
     doc = json.loads((tmp_path / "exp2a.json").read_text())
+    # Experiment 1's layout: version and machine, then config, timing, summary and files
     assert doc["package_version"] == tglean_rs.__version__ and doc["package_build"] == tglean_rs.__build__
-    assert doc["network_epoch"] == net.epoch and doc["quick"] is False
-    assert len(doc["trials"]) == 2 and (tmp_path / "exp2a.csv").exists()
+    assert {"experiment", "python", "machine", "cpus", "config", "timing", "summary", "files"} <= set(doc)
+    cfg = doc["config"]
+    assert cfg["network_epoch"] == net.epoch and cfg["quick"] is False and cfg["seed"] == 0
+    assert (cfg["n_place"], cfg["n_swing"], cfg["iterations"], cfg["offset"]) == (1, 1, 3, True)
+    assert doc["summary"]["place_nrmsd"] == s["place_nrmsd"] and "place_nrmsd" not in cfg
+    assert doc["timing"]["total_seconds"] > 0
+    with open(tmp_path / "exp2a.csv") as f:
+        assert len(list(csv.DictReader(f))) == 2
+    assert {"exp2a.csv", "exp2a_traces.npz", "place_episode.gif", "exp2a.png"} <= set(doc["files"])
+    assert all((tmp_path / f).exists() for f in doc["files"])
+    assert not list(tmp_path.glob(".*.tmp*"))  # the atomic writes leave nothing behind
     assert np.isfinite(s["place_nrmsd"]) and s["place_nrmsd"] >= 0
     assert np.isfinite(s["swing_nrmsd"]) and s["swing_nrmsd"] >= 0
     assert s["gif"] and os.path.exists(s["gif"])
@@ -129,7 +140,10 @@ def test_exp2b_quick_writes_results(net, small_data, tmp_path):
                       demos=small_data, scaling=sc, verbose=False)
         assert 0 <= s["place_correct"] <= 2 and 0 <= s["swing_correct"] <= 2
         doc = json.loads((tmp_path / f"exp2b_{source}.json").read_text())
-        assert len(doc["trials"]) == 4
+        assert doc["config"]["source"] == source and doc["config"]["n_each"] == 2
+        assert doc["summary"]["place_correct"] == s["place_correct"]
+        with open(tmp_path / f"exp2b_{source}.csv") as f:
+            assert len(list(csv.DictReader(f))) == 4
     with pytest.warns(UserWarning, match="exp2b: no input scaling for network"):  # a Network, no scaling
         exp2b.run(net, str(tmp_path), n_each=1, iterations=2, steps=10, demos=small_data, verbose=False)
 

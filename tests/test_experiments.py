@@ -641,3 +641,22 @@ def test_best_of_probability_is_exact():
     assert exp1d.best_of_probability(short, fe, 1) == pytest.approx(short.mean())
     with pytest.raises(ValueError, match="b = 10"):
         exp1d.best_of_probability(short, fe, 10)
+
+
+def test_results_files_are_replaced_whole(tmp_path):
+    """A write interrupted midway (Ctrl-C while a row is written) leaves the previous CSV and
+    JSON as they were, and no temporary file; before, the CSV was truncated at its header."""
+
+    class Interrupting:
+        def __str__(self):
+            raise KeyboardInterrupt
+
+    res = common.Results(tmp_path, "r", dict(seed=1))
+    res.add(a=1, b=2.5)
+    res.write()
+    before = {p.name: p.read_text() for p in tmp_path.iterdir()}
+    assert set(before) == {"r.csv", "r.json"}
+    res.rows = [dict(a=2, b=Interrupting())]
+    with pytest.raises(KeyboardInterrupt):
+        res.write()
+    assert {p.name: p.read_text() for p in tmp_path.iterdir()} == before

@@ -15,8 +15,9 @@ import os
 import platform
 import time
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence
+from typing import IO, Any, Callable, Dict, Iterable, Iterator, List, Optional, Sequence
 
 import numpy as np
 
@@ -46,7 +47,9 @@ def workers() -> int:
 class Results:
     """Collects trial rows and a summary, writes ``<name>.csv`` and ``<name>.json`` in ``out``."""
 
-    def __init__(self, out: Path, name: str, config: Dict[str, Any]):
+    def __init__(self, out: Path, name: str, config: Dict[str, Any], started: Optional[float] = None):
+        """``started``: the run's ``time.perf_counter()`` at its start, when the results are
+        collected after the run (the default: now)."""
         self.out = Path(out)
         self.out.mkdir(parents=True, exist_ok=True)
         self.name = name
@@ -55,7 +58,7 @@ class Results:
         self.summary: Dict[str, Any] = {}
         self.timing: Dict[str, float] = {}
         self.files: List[str] = []
-        self._t0 = time.perf_counter()
+        self._t0 = time.perf_counter() if started is None else started
 
     def add(self, **row: Any) -> None:
         self.rows.append(row)
@@ -94,7 +97,7 @@ class Results:
             keys: List[str] = []
             for r in self.rows:
                 keys += [k for k in r if k not in keys]
-            with open(self.out / f"{self.name}.csv", "w", newline="") as fh:
+            with _replacing(self.out / f"{self.name}.csv", newline="") as fh:
                 w = csv.DictWriter(fh, fieldnames=keys)
                 w.writeheader()
                 for r in self.rows:
@@ -114,8 +117,23 @@ class Results:
             "files": sorted(set(self.files + [f"{self.name}.csv"] if self.rows else self.files)),
         }
         path = self.out / f"{self.name}.json"
-        path.write_text(json.dumps(doc, indent=2))
+        with _replacing(path) as fh:
+            fh.write(json.dumps(doc, indent=2))
         return path
+
+
+@contextmanager
+def _replacing(path: Path, newline: Optional[str] = None) -> Iterator[IO[str]]:
+    """A text file that replaces ``path`` once written whole: an interrupted write (Ctrl-C,
+    a full disk) leaves the previous file, not half of a new one."""
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    try:
+        with open(tmp, "w", newline=newline) as fh:
+            yield fh
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
 
 
 def _plain(v: Any) -> Any:
@@ -129,6 +147,8 @@ def _plain(v: Any) -> Any:
         return float(v)
     if isinstance(v, (np.integer,)):
         return int(v)
+    if isinstance(v, np.bool_):
+        return bool(v)
     if isinstance(v, Path):
         return str(v)
     if isinstance(v, float) and not np.isfinite(v):

@@ -165,7 +165,7 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
         hold_gain: float = 0.0, head_weight: float = 1.0,
         gif: bool = True, data: Optional[dict] = None, scaling: Optional[dict] = None,
         verbose: bool = True, quick: bool = False) -> dict:
-    t_start = time.time()
+    t_start = time.perf_counter()
     net, net_path = hl.load_network(network)
     data = data if data is not None else hl.teaching_data()
     st = _setup(net, network, data, scaling, iterations=iterations, head_weight=head_weight, steps=steps,
@@ -204,17 +204,22 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
             print(f"swing {k}: obj ({xy[0]:.3f},{xy[1]:+.3f}) NRMSD {row['swing_nrmsd']:.5f} (closest teach "
                   f"{row['closest_teach']}; vs the teacher at this position {row['swing_nrmsd_same_position']:.5f}) "
                   f"held {row['held_through_swing']} events {res.grasp_events}", flush=True)
-    summary = _summary(st, rows, timings, (place_err, swing_err, swing_same),
-                       dict(network=net_path, network_epoch=int(net.epoch), quick=quick, seed=seed,
-                            teaching_trajectories=len(data["goal"]),
-                            iterations=iterations, steps=steps, hold_gain=hold_gain, head_weight=head_weight))
-    summary.update(gif=gif_path, wall_s=time.time() - t_start)
-    hl.write_results(out_dir, "exp2a", rows, summary)
-    np.savez_compressed(os.path.join(out_dir, "exp2a_traces.npz"), **traces)
+    config = _config(st, dict(network=net_path, network_epoch=int(net.epoch), quick=quick, seed=seed,
+                              n_place=n_place, n_swing=n_swing, teaching_trajectories=len(data["goal"]),
+                              iterations=iterations, steps=steps, offset=offset, hold_gain=hold_gain,
+                              head_weight=head_weight, gif=gif))
+    results = _summary(st, rows, timings, (place_err, swing_err, swing_same))
+    traces_path = os.path.join(out_dir, "exp2a_traces.npz")
+    np.savez_compressed(traces_path, **traces)
+    res = hl.write_results(out_dir, "exp2a", rows, config, results, t_start,
+                           [f for f in (gif_path, traces_path) if f])
     try:
         _plot(rows, traces, os.path.join(out_dir, "exp2a.png"), st.c)
+        res.file("exp2a.png")
     except Exception as e:  # a figure is a convenience; the numbers are in the JSON
         print(f"(no figure: {e})")
+    res.write()
+    summary = dict(config, **results, gif=gif_path, wall_s=res.timing["total_seconds"])
     if verbose:
         print(f"2A: place NRMSD {summary['place_nrmsd']} (paper 0.10053), swing NRMSD {summary['swing_nrmsd']} "
               f"(paper 0.01514; teacher's floor {summary['swing_nrmsd_teacher_floor']}, vs the teacher at the same "
@@ -281,19 +286,20 @@ def _swing_trial(st: _Setup, k: int, xy, pseed: int):
     return row, res, st.raw[j] if j >= 0 else np.zeros((0,))
 
 
-def _summary(st: _Setup, rows, timings, errors, run_config: dict) -> dict:
+def _config(st: _Setup, run_config: dict) -> dict:
+    """exp2a.json's config: the run's arguments and the settings derived from the network and
+    the teaching data (scaling, squeeze offset)."""
+    return dict(run_config, scaling={"lo": st.lo.tolist(), "hi": st.hi.tolist()}, window=100, lr=0.1,
+                squeeze_offset=st.off.tolist() if st.off is not None else None)
+
+
+def _summary(st: _Setup, rows, timings, errors) -> dict:
     """exp2a.json's summary: the place and swing NRMSDs, their context and the step timings."""
     place_err, swing_err, swing_same = errors
     goal_range_m = (np.nanmax(st.goals_t) - np.nanmin(st.goals_t)) * st.c["goal_y_max"]
     plan = np.array([t["plan_mean_s"] for t in timings]) if timings else np.array([np.nan])
     phys = np.array([t["physics_mean_s"] for t in timings]) if timings else np.array([np.nan])
-    rc = run_config
     return {
-        "network": rc["network"], "network_epoch": rc["network_epoch"], "quick": rc["quick"], "seed": rc["seed"],
-        "iterations": rc["iterations"], "teaching_trajectories": rc["teaching_trajectories"],
-        "scaling": {"lo": st.lo.tolist(), "hi": st.hi.tolist()},
-        "window": 100, "lr": 0.1, "steps": rc["steps"], "hold_gain": rc["hold_gain"], "head_weight": rc["head_weight"],
-        "squeeze_offset": st.off.tolist() if st.off is not None else None,
         "place_nrmsd": float(np.sqrt(np.mean(np.square(place_err))) / goal_range_m) if place_err else None,
         "place_rms_error_m": float(np.sqrt(np.mean(np.square(place_err)))) if place_err else None,
         "goal_range_m": float(goal_range_m),
@@ -306,7 +312,7 @@ def _summary(st: _Setup, rows, timings, errors, run_config: dict) -> dict:
         # the teacher scores at an untrained position).
         "swing_nrmsd_same_position": float(np.mean(swing_same)) if swing_same else None,
         "swing_nrmsd_teacher_floor": swing_floor(st.raw[st.swing_idx], st.dmin, st.dmax),
-        "timing": {"plan_mean_s": float(plan.mean()), "physics_mean_s": float(phys.mean()),
+        "step_timing": {"plan_mean_s": float(plan.mean()), "physics_mean_s": float(phys.mean()),
                    "plan_max_s": float(max(t["plan_max_s"] for t in timings)) if timings else None,
                    "physics_max_s": float(max(t["physics_max_s"] for t in timings)) if timings else None,
                    "period_s": hw.CONTROL_PERIOD},
@@ -322,14 +328,14 @@ def realtime_run(network=None, out_dir: str = "results/exp2a", goal=0.3, object_
     then the loop sleeps the rest of each period. Returns the calibration, the timing and the
     placement error."""
 
-    net, _ = hl.load_network(network)
+    net, net_path = hl.load_network(network)
     data = data if data is not None else hl.teaching_data()
     sc = hl.scaling_for(network)
     lo, hi = (np.asarray(sc["lo"]), np.asarray(sc["hi"])) if sc else (np.asarray(data["lo"]), np.asarray(data["hi"]))
     cal = hl.calibrate_iterations(net, lambda: hw.Humanoid(object_xy, goal), lo, hi,
                                   max_iterations=max_iterations, margin=margin, goal=goal)
     w = hw.Humanoid(object_xy, goal)
-    t0 = time.time()
+    started, t0 = time.perf_counter(), time.time()
     # The calibrated count, with the period (less a physics allowance) as a per-call guard.
     budget = margin * hw.CONTROL_PERIOD - 0.01
     res = hl.run_closed_loop(_planner(net, cal["iterations"], seed), w, goal, lo, hi, steps=99,
@@ -341,7 +347,10 @@ def realtime_run(network=None, out_dir: str = "results/exp2a", goal=0.3, object_
            "object_xy": list(object_xy),
            "error_m": float(np.hypot(p[0] - c["goal_x"], p[1] - goal * c["goal_y_max"])),
            "grasp_events": res.grasp_events}
-    hl.write_results(out_dir, "exp2a_realtime", [], out)
+    config = dict(network=net_path, network_epoch=int(net.epoch), goal=goal,
+                  object_xy=list(object_xy), seed=seed, margin=margin, max_iterations=max_iterations, steps=99)
+    hl.write_results(out_dir, "exp2a_realtime", [], config,
+                     {k: v for k, v in out.items() if k not in config}, started)
     if verbose:
         t = out["timing"]
         print(f"real time: {cal['iterations']} iterations/step; plan {1e3 * t['plan_mean_s']:.1f} ms "

@@ -91,7 +91,7 @@ def run(network=None, out_dir: str = "results/exp2b", n_each: int = 5, data_seed
         scaling: Optional[dict] = None, verbose: bool = True, quick: bool = False) -> dict:
     if source not in ("teacher", "still"):
         raise ValueError("source must be 'teacher' or 'still'")
-    t_start = time.time()
+    t_start = time.perf_counter()
     net, net_path = hl.load_network(network)
     sc = scaling or hl.scaling_for(network)
     if not sc:
@@ -120,20 +120,26 @@ def run(network=None, out_dir: str = "results/exp2b", n_each: int = 5, data_seed
         traces[f"observed_{i}"] = obs
     np_ = sum(r["correct"] for r in rows if r["kind"] == "place")
     ns = sum(r["correct"] for r in rows if r["kind"] == "swing")
-    summary = {"network": net_path, "network_epoch": int(net.epoch), "quick": quick,
-               "scaling": {"lo": lo.tolist(), "hi": hi.tolist()},
-               "source": source, "data_seed": data_seed, "seed": seed,
-               "iterations": iterations, "window": 100, "lr": 0.1, "alpha_tol": alpha_tol,
-               "min_stable": min_stable, "place_correct": int(np_), "swing_correct": int(ns),
+    config = {"network": net_path, "network_epoch": int(net.epoch), "quick": quick,
+              "scaling": {"lo": lo.tolist(), "hi": hi.tolist()},
+              "source": source, "n_each": n_each, "data_seed": data_seed, "demos_given": demos is not None,
+              "seed": seed, "iterations": iterations, "steps": steps, "window": 100, "lr": 0.1,
+              "alpha_tol": alpha_tol, "min_stable": min_stable}
+    results = {"place_correct": int(np_), "swing_correct": int(ns),
                "place_category_correct": int(sum(r["category_correct"] for r in rows if r["kind"] == "place")),
-               "n_each": n_each, "step_mean_s": float(np.mean(plan_t)), "period_s": hw.CONTROL_PERIOD,
-               "paper": {"place": 0.6, "swing": 1.0}, "wall_s": time.time() - t_start}
-    hl.write_results(out_dir, f"exp2b_{source}", rows, summary)
-    np.savez_compressed(f"{out_dir}/exp2b_{source}_traces.npz", **traces)
+               "step_mean_s": float(np.mean(plan_t)), "period_s": hw.CONTROL_PERIOD,
+               "paper": {"place": 0.6, "swing": 1.0}}
+    name = f"exp2b_{source}"
+    traces_path = f"{out_dir}/{name}_traces.npz"
+    np.savez_compressed(traces_path, **traces)
+    res = hl.write_results(out_dir, name, rows, config, results, t_start, [traces_path])
     try:
-        _plot(rows, traces, f"{out_dir}/exp2b_{source}.png", source)
+        _plot(rows, traces, f"{out_dir}/{name}.png", source)
+        res.file(f"{name}.png")
     except Exception as e:  # a figure is a convenience; the numbers are in the JSON
         print(f"(no figure: {e})")
+    res.write()
+    summary = dict(config, **results, wall_s=res.timing["total_seconds"])
     if verbose:
         print(f"2B ({source}): place {np_}/{n_each} (category {summary['place_category_correct']}), swing {ns}/{n_each}")
     return summary

@@ -385,36 +385,21 @@ class Snapshot:
         return self._poses
 
 
-def write_results(out_dir: str, name: str, rows: List[dict], summary: dict) -> dict:
-    """Writes ``name.csv`` (one row per trial) and ``name.json`` (summary + rows + version)."""
-    import csv
-    import json
-    import os
-    import platform
+def write_results(out_dir: str, name: str, rows: List[dict], config: dict, summary: dict,
+                  started: float, files: Sequence[str] = ()):
+    """Writes ``name.csv`` (one row per trial) and ``name.json`` in Experiment 1's layout
+    (``tglean_rs.experiments.common.Results``: the package version and build, the machine, ``config``,
+    ``timing`` from ``started`` (a ``time.perf_counter()``), ``summary`` and ``files``); returns
+    the Results, to register more files and write again."""
+    from pathlib import Path
 
-    import tglean_rs
+    from tglean_rs.experiments.common import Results
 
-    os.makedirs(out_dir, exist_ok=True)
-    if rows:
-        keys = list(rows[0].keys())
-        with open(os.path.join(out_dir, f"{name}.csv"), "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=keys)
-            w.writeheader()
-            for r in rows:
-                w.writerow({k: r.get(k) for k in keys})
-    doc = {"experiment": name, "package_version": tglean_rs.__version__, "package_build": tglean_rs.__build__,
-           "python": platform.python_version(), "machine": platform.machine(),
-           "time": time.strftime("%Y-%m-%d %H:%M:%S"), **summary, "trials": rows}
-
-    def conv(o):
-        if isinstance(o, (np.floating, np.integer)):
-            return o.item()
-        if isinstance(o, np.ndarray):
-            return o.tolist()
-        if isinstance(o, np.bool_):
-            return bool(o)
-        raise TypeError(type(o))
-
-    with open(os.path.join(out_dir, f"{name}.json"), "w") as f:
-        json.dump(doc, f, indent=2, default=conv)
-    return doc
+    res = Results(Path(out_dir), name, config, started=started)
+    for r in rows:
+        res.add(**r)
+    res.summary = dict(summary)
+    for f in files:
+        res.file(Path(f))
+    res.write()
+    return res
