@@ -65,6 +65,20 @@ def test_reference_outputs_reproduced(reference_dir):
     assert not bad, bad
 
 
+def test_an_imported_network_records_where_it_came_from(reference_dir, data_dir, tmp_path):
+    """from_libpvrnn's network names the authors' checkpoint (epoch 0 alone did not tell an
+    imported network from an untrained one), through training and a checkpoint."""
+    net = Network.from_libpvrnn(reference_dir / "parameters", NetworkConfig.experiment1())
+    where = str((reference_dir / "parameters").resolve())
+    assert net.provenance == f"imported from the authors' library (LibPvrnn) checkpoint {where}"
+    assert net.epoch == 0
+    net.train(np.load(data_dir / "2dagent_a.npy"), epochs=1)
+    net.save(tmp_path / "n.tgl")
+    back = Network.load(tmp_path / "n.tgl")
+    assert back.provenance == net.provenance and back.epoch == 1
+    assert Network(NetworkConfig.experiment1()).provenance is None
+
+
 # ---- 3. training follows (or beats) the reference's learning curve ------------------------
 
 

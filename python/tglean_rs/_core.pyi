@@ -99,7 +99,12 @@ class Network:
     def config(self, config: NetworkConfig) -> None:
         """Changes the training settings only (``net.config = net.config.with_train(lr=1e-4)``)."""
     @property
-    def epoch(self) -> int: ...
+    def epoch(self) -> int:
+        """Epochs trained by this package (an imported network starts at 0)."""
+    @property
+    def provenance(self) -> Optional[str]:
+        """The authors' checkpoint directory of a network imported by ``from_libpvrnn`` (kept
+        through training and checkpoints); None for one made here."""
     @property
     def trained_lengths(self) -> Optional[List[int]]:
         """The lengths its posterior was trained on when some were shorter (else None)."""

@@ -178,7 +178,17 @@ pub fn load(dir: &Path, config: NetworkConfig) -> Result<Network> {
         lengths: None,
         a: latent,
     });
+    net.provenance = Some(provenance(dir));
     Ok(net)
+}
+
+/// What an imported network records of its origin: the directory, absolute where it resolves.
+fn provenance(dir: &Path) -> String {
+    let at = std::fs::canonicalize(dir).unwrap_or_else(|_| dir.to_path_buf());
+    format!(
+        "imported from the authors' library (LibPvrnn) checkpoint {}",
+        at.display()
+    )
 }
 
 /// Layer `l`'s weights and biases (`W.npz`, `B.npz`) into `net`, and its posterior A (`A.npz`,

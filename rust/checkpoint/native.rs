@@ -75,6 +75,9 @@ fn serialize(net: &Network, optimizer: bool, posterior: bool) -> Result<Vec<u8>>
     meta.insert("config".to_string(), net.config.to_toml());
     meta.insert("seed".to_string(), net.seed.to_string());
     meta.insert("epoch".to_string(), net.epoch.to_string());
+    if let Some(p) = &net.provenance {
+        meta.insert("provenance".to_string(), p.clone());
+    }
     if let Some(p) = net.posterior.as_ref().filter(|_| posterior) {
         meta.insert("posterior_sequences".to_string(), p.n_seq.to_string());
         meta.insert("posterior_steps".to_string(), p.steps.to_string());
@@ -201,6 +204,7 @@ pub fn from_bytes(data: &[u8]) -> Result<Network> {
     let config = NetworkConfig::from_toml_str(r.get("config")?)?;
     let mut net = Network::new(config, r.num("seed")?)?;
     net.epoch = r.num("epoch")?;
+    net.provenance = r.meta.get("provenance").cloned();
     for (name, range, shape) in net.arch.tensors() {
         let v = r.tensor(&name, &shape)?;
         net.weights[range].copy_from_slice(&v);
@@ -381,6 +385,15 @@ mod tests {
         let net = Network::new(NetworkConfig::two_layers([6, 4], [2, 2], 0.01), 3).unwrap();
         let b = to_bytes(&net).unwrap();
         (net, b)
+    }
+
+    #[test]
+    fn provenance_is_kept_and_none_stays_none() {
+        let (mut net, b) = bytes_of_a_net();
+        assert_eq!(from_bytes(&b).unwrap().provenance, None);
+        net.provenance = Some("imported from somewhere".into());
+        let back = from_bytes(&to_bytes(&net).unwrap()).unwrap();
+        assert_eq!(back.provenance.as_deref(), Some("imported from somewhere"));
     }
 
     #[test]

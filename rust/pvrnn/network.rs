@@ -38,8 +38,11 @@ pub struct Network {
     pub train_state: Option<TrainState>,
     /// The seed of initialisation and of the training noise.
     pub seed: u64,
-    /// Epochs trained so far.
+    /// Epochs trained so far by this package (an imported network starts at 0).
     pub epoch: u64,
+    /// Where the weights came from when not from [`Network::new`]: an imported checkpoint of
+    /// the authors' library names its directory. Kept through training and checkpoints.
+    pub provenance: Option<String>,
 }
 
 impl Network {
@@ -58,6 +61,7 @@ impl Network {
             train_state: None,
             seed,
             epoch: 0,
+            provenance: None,
         })
     }
 

@@ -575,7 +575,8 @@ impl PyNetwork {
             .set_config(&config.inner)
             .py_err()
     }
-    /// Training epochs run so far (over every `train` call and resume).
+    /// Training epochs run so far by this package (over every `train` call and resume; an
+    /// imported network starts at 0).
     #[getter]
     fn epoch(slf: &Bound<'_, Self>) -> PyResult<u64> {
         Ok(shared(slf, "Network")?.inner.epoch)
@@ -590,6 +591,12 @@ impl PyNetwork {
             .posterior
             .as_ref()
             .and_then(|p| p.lengths.clone()))
+    }
+    /// Where its weights came from when not from `Network(config, seed)`: for a network
+    /// imported by `from_libpvrnn` (and its checkpoints), the authors' checkpoint directory.
+    #[getter]
+    fn provenance(slf: &Bound<'_, Self>) -> PyResult<Option<String>> {
+        Ok(shared(slf, "Network")?.inner.provenance.clone())
     }
     /// The seed of its initial weights and training noise.
     #[getter]
