@@ -12,13 +12,41 @@ use crate::pvrnn::data::to_time_major;
 use crate::pvrnn::network::{Network, TrainedLatent};
 use crate::pvrnn::Tape;
 
-/// Reads one float32 .npy array from any reader; returns (shape, values).
+/// Reads one float32 .npy array from any reader; returns (shape, values in C order). An array
+/// stored in Fortran order (numpy writes a transposed view so) is reordered, not taken as is.
 fn read_npy<R: Read>(reader: R, path: &Path, name: &str) -> Result<(Vec<usize>, Vec<f32>)> {
     let bad = |e: std::io::Error| Error::format(path, format!("{name}: {e}"));
     let npy = npyz::NpyFile::new(reader).map_err(bad)?;
     let shape: Vec<usize> = npy.shape().iter().map(|&s| s as usize).collect();
+    let fortran = npy.order() == npyz::Order::Fortran;
     let values = npy.into_vec::<f32>().map_err(bad)?;
-    Ok((shape, values))
+    Ok(match fortran {
+        true => (shape.clone(), fortran_to_c(&values, &shape)),
+        false => (shape, values),
+    })
+}
+
+/// The values of an array stored in Fortran (column-major) order, in C (row-major) order.
+fn fortran_to_c(values: &[f32], shape: &[usize]) -> Vec<f32> {
+    let mut out = vec![0.0; values.len()];
+    let mut index = vec![0usize; shape.len()];
+    for v in out.iter_mut() {
+        // the Fortran offset of the C-order index: the first axis has stride 1
+        let (mut at, mut stride) = (0, 1);
+        for (&i, &n) in index.iter().zip(shape) {
+            at += i * stride;
+            stride *= n;
+        }
+        *v = values[at];
+        for axis in (0..shape.len()).rev() {
+            index[axis] += 1;
+            if index[axis] < shape[axis] {
+                break;
+            }
+            index[axis] = 0;
+        }
+    }
+    out
 }
 
 /// An .npz archive (stored, uncompressed zip, as LibPvrnn and `numpy.savez` write it).
@@ -70,9 +98,17 @@ struct DataBlock {
     raw_max: f64,
 }
 
+/// The `[save]` block of metadata.toml: how the weight matrices are laid out.
+#[derive(Debug, serde::Deserialize)]
+#[serde(rename_all = "camelCase")]
+struct SaveBlock {
+    row_major_w: Option<bool>,
+}
+
 #[derive(Debug, serde::Deserialize)]
 struct Metadata {
     data: DataBlock,
+    save: Option<SaveBlock>,
 }
 
 /// Reads `metadata.toml` from the checkpoint directory or, as the authors' runs lay it out,
@@ -90,6 +126,22 @@ fn read_metadata(dir: &Path) -> Result<DataBlock> {
     }
     let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
     let m: Metadata = toml::from_str(&text).map_err(|e| Error::format(&path, e.to_string()))?;
+    if m.save.and_then(|s| s.row_major_w) == Some(false) {
+        // spec/model.md defines the layout of rowMajorW = true only
+        return Err(Error::format(
+            &path,
+            "[save] rowMajorW = false: only checkpoints saved with rowMajorW = true (h-input = W @ x) can be read",
+        ));
+    }
+    if m.data.n_seq == 0 || m.data.seq_len == 0 {
+        return Err(Error::format(
+            &path,
+            format!(
+                "[data] nSeq = {}, seqLen = {}: a trained checkpoint has at least one sequence of one step",
+                m.data.n_seq, m.data.seq_len
+            ),
+        ));
+    }
     Ok(m.data)
 }
 
@@ -230,6 +282,14 @@ fn load_layer(
         mu.extend(a.array(&format!("AMu_{seq}"), &[steps, la.z])?);
         sg.extend(a.array(&format!("ASigma_{seq}"), &[steps, la.z])?);
     }
+    if a.has(&format!("AMu_{n_seq}")) {
+        return Err(Error::format(
+            ldir.join("A.npz"),
+            format!(
+                "holds more sequences than metadata.toml's nSeq = {n_seq} (AMu_{n_seq} is there)"
+            ),
+        ));
+    }
     let (rm, rs) = net.arch.latent_slots(rows, l);
     latent[rm].copy_from_slice(&to_time_major(&mu, steps, n_seq, la.z));
     latent[rs].copy_from_slice(&to_time_major(&sg, steps, n_seq, la.z));
@@ -255,4 +315,31 @@ fn load_output_layer(net: &mut Network, sm: &Path) -> Result<()> {
     net.weights[net.arch.w_out.clone()].copy_from_slice(&wv);
     net.weights[net.arch.b_out.clone()].copy_from_slice(&bv);
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fortran_order_is_reordered_to_c_order() {
+        // a 2 x 3 x 4 array with value 100 i + 10 j + k, stored with the first axis fastest
+        let shape = [2, 3, 4];
+        let mut fortran = Vec::new();
+        for k in 0..4 {
+            for j in 0..3 {
+                for i in 0..2 {
+                    fortran.push((100 * i + 10 * j + k) as f32);
+                }
+            }
+        }
+        let c = fortran_to_c(&fortran, &shape);
+        let want: Vec<f32> = (0..2)
+            .flat_map(|i| {
+                (0..3).flat_map(move |j| (0..4).map(move |k| (100 * i + 10 * j + k) as f32))
+            })
+            .collect();
+        assert_eq!(c, want);
+        assert_eq!(fortran_to_c(&[1.0, 2.0], &[2]), [1.0, 2.0]);
+    }
 }
