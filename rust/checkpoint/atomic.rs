@@ -6,6 +6,7 @@ use std::ffi::OsStr;
 use std::fs::{self, File};
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use crate::error::{Error, Result};
 
@@ -13,7 +14,25 @@ use crate::error::{Error, Result};
 /// before it starts that its checkpoint could not be written (a FileNotFoundError naming the
 /// directory).
 pub fn check_target(path: &Path) -> Result<()> {
-    target(path).map(|_| ())
+    let path = &through_links(path)?;
+    target(path)?;
+    replaced_permissions(path).map(|_| ())
+}
+
+/// The permissions of the file at `path` that a write is to replace (None: no file there); a
+/// PermissionDenied error naming `path` when it is read-only.
+fn replaced_permissions(path: &Path) -> Result<Option<fs::Permissions>> {
+    match fs::metadata(path) {
+        Ok(m) if m.permissions().readonly() => {
+            let e = std::io::Error::new(
+                std::io::ErrorKind::PermissionDenied,
+                "a read-only file: not replaced",
+            );
+            Err(Error::io(path, e))
+        }
+        Ok(m) => Ok(Some(m.permissions())),
+        Err(_) => Ok(None),
+    }
 }
 
 /// The directory (".", for a bare name) and file name of `path`, once [`check_target`]'s
@@ -44,20 +63,24 @@ fn target(path: &Path) -> Result<(PathBuf, &OsStr)> {
     Ok((dir, name))
 }
 
-/// Writes `bytes` to `path` atomically.
+/// Writes `bytes` to `path` atomically. As an `open(path, "w")` would: a read-only file is
+/// refused (PermissionDenied), the replaced file's permissions are kept, and a symbolic link is
+/// written through (its target is replaced; the link stays). Errors name `path`, not the
+/// temporary file.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let path = &through_links(path)?;
     let (dir, name) = target(path)?;
-    let tmp = dir.join(format!(
-        ".{}.tmp-{}",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
+    let kept = replaced_permissions(path)?;
+    let tmp = dir.join(temporary_name(name));
     let result = (|| {
-        let mut f = File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
-        f.write_all(bytes).map_err(|e| Error::io(&tmp, e))?;
-        f.sync_all().map_err(|e| Error::io(&tmp, e))?;
+        let mut f = File::create(&tmp)?;
+        f.write_all(bytes)?;
+        if let Some(perm) = kept {
+            f.set_permissions(perm)?;
+        }
+        f.sync_all()?;
         drop(f);
-        fs::rename(&tmp, path).map_err(|e| Error::io(path, e))?;
+        fs::rename(&tmp, path)?;
         if let Ok(d) = File::open(&dir) {
             let _ = d.sync_all();
         }
@@ -66,7 +89,40 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     if result.is_err() {
         let _ = fs::remove_file(&tmp);
     }
-    result
+    result.map_err(|e| Error::io(path, e))
+}
+
+/// The file a symbolic link at `path` leads to (following every link, also a dangling one's
+/// last); `path` itself when it is no link.
+fn through_links(path: &Path) -> Result<PathBuf> {
+    let mut at = path.to_path_buf();
+    for _ in 0..40 {
+        match fs::symlink_metadata(&at) {
+            Ok(m) if m.file_type().is_symlink() => {
+                let to = fs::read_link(&at).map_err(|e| Error::io(&at, e))?;
+                at = match at.parent() {
+                    Some(parent) if to.is_relative() => parent.join(to),
+                    _ => to,
+                };
+            }
+            _ => return Ok(at),
+        }
+    }
+    let e = std::io::Error::other("too many levels of symbolic links");
+    Err(Error::io(path, e))
+}
+
+/// A hidden temporary file name beside the target, unique within the process (threads saving
+/// to the same path at once each get their own) and short enough for any file system's
+/// 255-byte limit, whatever the target's name.
+fn temporary_name(name: &OsStr) -> String {
+    static NEXT: AtomicU64 = AtomicU64::new(0);
+    let n = NEXT.fetch_add(1, Ordering::Relaxed);
+    let mut stem = name.to_string_lossy().into_owned();
+    while stem.len() > 200 {
+        stem.pop();
+    }
+    format!(".{stem}.tmp-{}-{n}", std::process::id())
 }
 
 #[cfg(test)]
@@ -93,36 +149,94 @@ mod tests {
         assert!(err.contains("is not a file path"), "{err}");
     }
 
-    #[test]
-    fn failed_write_keeps_the_previous_file() {
-        use std::os::unix::fs::MetadataExt;
-        let dir = std::env::temp_dir().join(format!("tglean-atomic-{}", std::process::id()));
+    /// A fresh directory for one test.
+    fn scratch(what: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("tglean-atomic-{what}-{}", std::process::id()));
+        let _ = fs::remove_dir_all(&dir);
         fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    fn tmp_files(dir: &Path) -> Vec<String> {
+        fs::read_dir(dir)
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| n.contains(".tmp-"))
+            .collect()
+    }
+
+    #[test]
+    fn a_write_replaces_the_file_whole_and_a_read_only_one_not_at_all() {
+        use std::os::unix::fs::{MetadataExt, PermissionsExt};
+        let dir = scratch("replace");
         let target = dir.join("ck.bin");
         write_atomic(&target, b"first").unwrap();
         let ino = fs::metadata(&target).unwrap().ino();
+        fs::set_permissions(&target, fs::Permissions::from_mode(0o600)).unwrap();
         write_atomic(&target, b"second").unwrap();
         assert_eq!(fs::read(&target).unwrap(), b"second");
-        // a new file renamed into place, not the old one rewritten in place
+        // a new file renamed into place, not the old one rewritten in place; its mode kept
         assert_ne!(fs::metadata(&target).unwrap().ino(), ino);
-        let tmp_files = || -> Vec<String> {
-            fs::read_dir(&dir)
-                .unwrap()
-                .filter_map(|e| e.ok())
-                .map(|e| e.file_name().to_string_lossy().into_owned())
-                .filter(|n| n.contains(".tmp-"))
-                .collect()
+        assert_eq!(fs::metadata(&target).unwrap().mode() & 0o777, 0o600);
+        assert!(tmp_files(&dir).is_empty(), "temporary files left behind");
+        // a read-only file is refused as open(.., "w") refuses it (also for root), named
+        fs::set_permissions(&target, fs::Permissions::from_mode(0o444)).unwrap();
+        let err = write_atomic(&target, b"third").unwrap_err();
+        let Error::Io { path, source } = &err else {
+            panic!("{err}")
         };
-        assert!(tmp_files().is_empty(), "temporary files left behind");
-        // The same target's write fails (its temporary's name is taken by a directory): the
-        // error names the temporary, the previous content stays.
-        let tmp = dir.join(format!(".ck.bin.tmp-{}", std::process::id()));
-        fs::create_dir_all(tmp.join("x")).unwrap();
-        let err = write_atomic(&target, b"third").unwrap_err().to_string();
-        assert!(err.contains(".ck.bin.tmp-"), "{err}");
+        assert_eq!(source.kind(), std::io::ErrorKind::PermissionDenied);
+        assert!(
+            path == &target && !err.to_string().contains(".tmp-"),
+            "{err}"
+        );
         assert_eq!(fs::read(&target).unwrap(), b"second");
-        fs::remove_dir_all(&tmp).unwrap();
-        assert!(tmp_files().is_empty());
+        assert!(tmp_files(&dir).is_empty());
+        // and a long run finds out before it starts
+        assert!(check_target(&target).is_err() && check_target(&dir.join("new.bin")).is_ok());
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_link_is_written_through_and_kept() {
+        let dir = scratch("link");
+        let real = dir.join("real.bin");
+        write_atomic(&real, b"old").unwrap();
+        std::os::unix::fs::symlink("real.bin", dir.join("link.bin")).unwrap();
+        write_atomic(&dir.join("link.bin"), b"new").unwrap();
+        assert!(fs::symlink_metadata(dir.join("link.bin"))
+            .unwrap()
+            .file_type()
+            .is_symlink());
+        assert_eq!(fs::read(&real).unwrap(), b"new");
+        // a dangling link gets its target created
+        std::os::unix::fs::symlink("later.bin", dir.join("dangling.bin")).unwrap();
+        write_atomic(&dir.join("dangling.bin"), b"x").unwrap();
+        assert_eq!(fs::read(dir.join("later.bin")).unwrap(), b"x");
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn long_names_and_threads_saving_at_once_get_their_own_temporaries() {
+        let dir = scratch("names");
+        let long = dir.join("x".repeat(250));
+        write_atomic(&long, b"long").unwrap();
+        assert_eq!(fs::read(&long).unwrap(), b"long");
+        let shared = dir.join("shared.bin");
+        std::thread::scope(|s| {
+            for t in 0..4u8 {
+                let shared = &shared;
+                s.spawn(move || {
+                    for _ in 0..50 {
+                        write_atomic(shared, &[t; 64]).unwrap();
+                    }
+                });
+            }
+        });
+        let got = fs::read(&shared).unwrap();
+        assert!(got.len() == 64 && got.iter().all(|&b| b == got[0]), "torn");
+        assert!(tmp_files(&dir).is_empty());
         fs::remove_dir_all(&dir).unwrap();
     }
 }

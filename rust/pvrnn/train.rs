@@ -279,10 +279,12 @@ fn all_finite(v: &[f32]) -> bool {
     acc.iter().chain(tail).all(|x| x.is_finite())
 }
 
-/// Trains `net` on `data` for `epochs` more epochs, calling `observer` after each one (it may
-/// stop the run; the state stays consistent). Returns the learning curve of the epochs run.
-/// On divergence ([`Error::Diverged`]) the network keeps its last finite state, which a
-/// checkpointed run also writes before it returns the error.
+/// Trains `net` on `data` for `epochs` more epochs, calling `observer` after each one and its
+/// periodic checkpoint (it may read the checkpoint; it may stop the run; the state stays
+/// consistent). Returns the learning curve of the epochs run. On divergence
+/// ([`Error::Diverged`]) the network keeps its last finite state, which a checkpointed run
+/// also writes before it returns the error. A periodic checkpoint that cannot be written ends
+/// the run with its error, after the observer has seen that epoch (the network holds it).
 pub fn train(
     net: &mut Network,
     data: &Dataset,
@@ -308,9 +310,14 @@ pub fn train(
         };
         if let Some(c) = checkpointing {
             if c.every > 0 && net.epoch.is_multiple_of(c.every) {
-                crate::checkpoint::save(net, c.path)?;
+                if let Err(e) = crate::checkpoint::save(net, c.path) {
+                    // the epoch ran (the network holds it): its observer still sees it
+                    let _ = observer(&log);
+                    return Err(e);
+                }
             }
         }
+        // after the epoch's checkpoint: the observer may read it
         let stop = observer(&log) == Control::Stop;
         curve.push(log);
         if stop {

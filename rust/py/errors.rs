@@ -6,7 +6,7 @@
 
 use pyo3::exceptions::{
     PyFileNotFoundError, PyIOError, PyIsADirectoryError, PyKeyboardInterrupt, PyNotADirectoryError,
-    PyValueError,
+    PyPermissionError, PyValueError,
 };
 use pyo3::prelude::*;
 
@@ -62,6 +62,9 @@ pub fn to_py(err: Error) -> PyErr {
         }
         Error::Io { ref source, .. } if source.kind() == std::io::ErrorKind::NotADirectory => {
             PyNotADirectoryError::new_err(msg)
+        }
+        Error::Io { ref source, .. } if source.kind() == std::io::ErrorKind::PermissionDenied => {
+            PyPermissionError::new_err(msg)
         }
         Error::Io { .. } => PyIOError::new_err(msg),
         Error::Format { .. } => CheckpointError::new_err(msg),

@@ -416,7 +416,9 @@ impl PyNetwork {
     /// saves every `save_every` epochs (default: the config's `train.save_every`; 0: only at
     /// the end) and at the end. A non-finite loss or gradient stops it
     /// with NonFiniteError before that epoch's update: the network (and the checkpoint) keeps
-    /// the last finite state, and the error's `curve` holds the epochs that ran.
+    /// the last finite state, and the error's `curve` holds the epochs that ran. A checkpoint
+    /// that cannot be written (a full disk, a directory made read-only) stops it with the
+    /// OSError, whose `curve` holds the epochs that ran; the network keeps their state.
     ///
     /// `lengths` (one int per sequence, each 1..=steps) trains on sequences of different
     /// lengths padded to a common one: the rows after each end may hold anything (NaN too)
@@ -625,7 +627,8 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
 }
 
 /// A training run's outcome for Python: its learning curve, or the exception (divergence, a
-/// callback's, Ctrl-C) with the epochs that did run as its `curve`.
+/// callback's, Ctrl-C, a checkpoint that could not be written) with the epochs that did run as
+/// its `curve`.
 fn training_outcome<'py>(
     py: Python<'py>,
     result: crate::error::Result<Vec<EpochLog>>,
@@ -637,6 +640,16 @@ fn training_outcome<'py>(
         Ok(curve) => curve,
         Err(e @ Error::Diverged { .. }) => {
             let err = to_py(e);
+            err.value(py)
+                .setattr("curve", curve_dict(py, seen, n_layers)?)?;
+            return Err(err);
+        }
+        Err(Error::Io { path, source }) if !seen.is_empty() => {
+            // a checkpoint that could not be written: the run stops, its state and curve stay
+            let why = format!(
+                "{source} (writing the checkpoint at epoch {epoch}; the Network keeps its trained state: save it elsewhere)"
+            );
+            let err = to_py(Error::io(path, std::io::Error::new(source.kind(), why)));
             err.value(py)
                 .setattr("curve", curve_dict(py, seen, n_layers)?)?;
             return Err(err);
