@@ -148,6 +148,25 @@ def test_exp2b_quick_writes_results(net, small_data, tmp_path):
         exp2b.run(net, str(tmp_path), n_each=1, iterations=2, steps=10, demos=small_data, verbose=False)
 
 
+def test_exp2_refuses_bad_runs_before_any_episode(net, small_data, tmp_path, monkeypatch):
+    """An --out that was a file failed after every episode had run; a 5-dim network with a
+    dim index error; --hold-gain nan with "joint targets contains a non-finite value"."""
+    ran = []
+    monkeypatch.setattr(exp2a, "_place_trial", lambda *a, **k: ran.append(a) or (_ for _ in ()).throw(AssertionError))
+    (tmp_path / "afile").write_text("x")
+    for out in ("afile", "afile/sub"):
+        with pytest.raises(NotADirectoryError, match=f"output directory .*{out}: .*afile is a file"):
+            exp2a.run(net, str(tmp_path / out), n_place=1, n_swing=0, data=small_data, verbose=False)
+        with pytest.raises(NotADirectoryError, match="afile is a file"):
+            exp2b.run(net, str(tmp_path / out), n_each=1, demos=small_data, verbose=False)
+    with pytest.raises(ValueError, match="hold_gain = nan must be a finite number"):
+        exp2a.run(net, str(tmp_path / "o"), hold_gain=float("nan"), data=small_data, verbose=False)
+    flat = tglean_rs.Network(tglean_rs.NetworkConfig.experiment1(), 0)
+    with pytest.raises(ValueError, match="5 dims; Experiment 2 needs the humanoid's 20"):
+        exp2a.run(flat, str(tmp_path / "o"), data=small_data, verbose=False)
+    assert not ran
+
+
 def test_cli_has_exp2_subcommands(capsys):
     from tglean_rs import cli
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 import time
 from pathlib import Path
 
@@ -13,7 +14,7 @@ import numpy as np
 import pytest
 
 import tglean_rs
-from tglean_rs import Network, __build__, __version__
+from tglean_rs import Network, NetworkConfig, __build__, __version__
 from tglean_rs.experiments import common, exp1a, exp1b, exp1c, exp1d
 from tglean_rs.worlds import mobile2d
 
@@ -401,6 +402,101 @@ def test_cli_train_that_diverges_writes_its_curve_and_fails(tmp_path, capsys):
     assert len(curve.read_text().splitlines()) == 2  # header + epoch 1
     assert json.loads((tmp_path / "c.json").read_text())["diverged"].startswith("training diverged")
     assert Network.load(tmp_path / "n.tgl").epoch == 1
+
+
+def test_cli_train_never_writes_over_its_inputs(tmp_path, capsys, monkeypatch):
+    """`--curve victim.npy` turned the training data into CSV, `--curve ck.tgl` destroyed the
+    checkpoint being resumed, `--out data.npy` overwrote the data; all exited 0."""
+    from tglean_rs.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    np.save("victim.npy", mobile2d.dataset("lr8")[:, :10])
+    assert main(["train", "--data", "victim.npy", "--epochs", "1", "--quiet", "--out", "res.tgl"]) == 0
+    before = {f: open(f, "rb").read() for f in ("victim.npy", "res.tgl")}
+    small = ["--epochs", "1", "--quiet"]
+    for argv, says in [
+        (["--data", "victim.npy", "--out", "n.tgl", "--curve", "victim.npy"], "--curve victim.npy would overwrite --data"),
+        (["--data", "victim.npy", "--out", "victim.npy"], "--out victim.npy would overwrite --data"),
+        (["--data", "victim.npy", "--out", "./sub/../victim.npy"], "would overwrite --data victim.npy"),
+        (["--data", "victim.npy", "--resume", "res.tgl", "--out", "n.tgl", "--curve", "res.tgl"],
+         "--curve res.tgl would overwrite --resume"),
+        (["--data", "victim.npy", "--out", "n.tgl", "--curve", "n.tgl"], "--out n.tgl is also --curve n.tgl"),
+        (["--data", "victim.npy", "--out", "n.json", "--curve", "n.csv"], "--out n.json is also --curve's record n.json"),
+    ]:
+        os.makedirs("sub", exist_ok=True)
+        assert main(["train", *argv, *small]) == 2, argv
+        assert says in capsys.readouterr().err, argv
+        assert {f: open(f, "rb").read() for f in before} == before, argv
+    os.symlink("victim.npy", "link.npy")  # the same file under another name
+    assert main(["train", "--data", "link.npy", "--out", "victim.npy", *small]) == 2
+    assert "would overwrite --data link.npy" in capsys.readouterr().err
+    # resuming into the checkpoint itself is what --out may do
+    assert main(["train", "--data", "victim.npy", "--resume", "res.tgl", "--out", "res.tgl", *small]) == 0
+    assert Network.load("res.tgl").epoch == 2
+
+
+def test_cli_dataset_names_and_files(tmp_path, capsys, monkeypatch):
+    """A file named like a dataset was trained on silently, a directory so named was an
+    errno; complex data trained with a numpy warning."""
+    from tglean_rs.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    os.mkdir("a")  # a results directory named like the dataset: the dataset is meant
+    assert main(["train", "--data", "a", "--epochs", "1", "--quiet", "--out", "n.tgl"]) == 0
+    np.save("lr.npy", np.zeros((2, 5, 5)))
+    os.rename("lr.npy", "lr")
+    assert main(["train", "--data", "lr", "--epochs", "1", "--quiet", "--out", "n.tgl"]) == 2
+    assert "both a dataset name and a file here; write ./lr for the file" in capsys.readouterr().err
+    np.save("c.npy", np.zeros((2, 5, 5), complex))
+    assert main(["train", "--data", "c.npy", "--epochs", "1", "--quiet", "--out", "n.tgl"]) == 2
+    assert "want an array of real numbers, got dtype complex128" in capsys.readouterr().err
+
+
+def test_a_checkpoint_that_cannot_be_written_stops_training_with_its_curve(tmp_path):
+    """A periodic save that failed (its directory gone) raised with no curve, the epochs lost."""
+    import shutil
+
+    ck_dir = tmp_path / "ck"
+    ck_dir.mkdir()
+    net = Network(NetworkConfig.experiment1(), seed=0)
+    gone = lambda epoch, rec, kld: shutil.rmtree(ck_dir) if epoch == 3 else None  # noqa: E731
+    with pytest.raises(FileNotFoundError, match="writing the checkpoint at epoch 5; the Network keeps") as e:
+        net.train(mobile2d.dataset("lr8"), epochs=20, checkpoint=ck_dir / "n.tgl", save_every=5,
+                  callback=gone, callback_every=1)
+    assert list(e.value.curve["epoch"]) == [1, 2, 3, 4, 5] and net.epoch == 5
+
+
+def test_cli_train_whose_checkpoint_fails_writes_its_curve(tmp_path, capsys, monkeypatch):
+    from tglean_rs.cli import main
+
+    def failing(self, data, **kw):
+        err = PermissionError("n.tgl: Permission denied (writing the checkpoint at epoch 2)")
+        err.curve = {"epoch": [1, 2], "rec_err": np.array([0.1, 0.05]), "kld": np.zeros((2, 3))}
+        raise err
+
+    monkeypatch.setattr(Network, "train", failing)
+    curve = tmp_path / "c.csv"
+    assert main(["train", "--data", "lr8", "--epochs", "5", "--quiet", "--curve", str(curve),
+                 "--out", str(tmp_path / "n.tgl")]) == 2
+    out = capsys.readouterr()
+    assert "stopped (checkpoint not written) after 2 epochs" in out.out and "Permission denied" in out.err
+    assert len(curve.read_text().splitlines()) == 3  # header + 2 epochs
+    assert "Permission denied" in json.loads((tmp_path / "c.json").read_text())["checkpoint_error"]
+
+
+def test_cli_output_paths_under_a_file_are_named(tmp_path, capsys):
+    """`--out afile` said "[Errno 17] File exists: 'afile'"."""
+    from tglean_rs.cli import main
+
+    (tmp_path / "afile").write_text("x")
+    for argv in (["infer", "--out", str(tmp_path / "afile")],
+                 ["train", "--data", "lr8", "--epochs", "1", "--quiet", "--out", str(tmp_path / "afile" / "n.tgl")]):
+        assert main(argv) == 2, argv
+        assert "afile is a file" in capsys.readouterr().err, argv
+    assert (tmp_path / "afile").read_text() == "x"
+    np.save(tmp_path / "empty.npy", np.zeros((0, 5, 2)))
+    assert main(["infer", "--data", str(tmp_path / "empty.npy"), "--out", str(tmp_path / "o")]) == 2
+    assert "the set has 0 trajectories (none to infer)" in capsys.readouterr().err
 
 
 def test_cli_infer_refuses_empty_or_flat_data(tmp_path, capsys):

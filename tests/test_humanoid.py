@@ -54,6 +54,10 @@ def test_bad_input_raises_python_exceptions():
         h.reset((0.3,), 0.0)
     with pytest.raises(ValueError, match="goal must be a float in .* or 'swing', got 'dance'"):
         h.reset((0.3, 0.0), "dance")
+    with pytest.raises(ValueError, match="goal must be a float in .* got True"):  # was goal 1.0
+        humanoid.Humanoid((0.3, 0.0), True)
+    with pytest.raises(TypeError, match="not bools"):
+        h.step([True] + [0.0] * 13)
     with pytest.raises(ValueError, match="n_place \\+ n_swing must be >= 1"):
         humanoid.dataset(n_place=0, n_swing=0)
     # refused before anything is allocated (it used to abort the process)

@@ -366,6 +366,30 @@ def test_killed_save_leaves_previous_checkpoint(tmp_path):
     assert set(seeds) <= {0, 1} and 1 in seeds, seeds  # the child's saves did land
 
 
+def test_a_save_is_refused_where_open_would_be_and_keeps_mode_and_links(tmp_path):
+    """The rename-based save replaced a read-only file, reset a 0600 file to 0644 and turned a
+    symbolic link into a file (the link's target kept its old network)."""
+    net0, net1 = Network(NetworkConfig.experiment1(), seed=0), Network(NetworkConfig.experiment1(), seed=1)
+    ro = tmp_path / "ro.tgl"
+    net0.save(ro)
+    ro.chmod(0o444)
+    with pytest.raises(PermissionError, match=r"ro.tgl: a read-only file: not replaced") as e:
+        net1.save(ro)
+    assert ".tmp-" not in str(e.value) and Network.load(ro).seed == 0
+    with pytest.raises(PermissionError, match="ro.tgl"):  # before the first epoch, not after
+        net1.train(toy_data(dims=5), epochs=1, checkpoint=ro)
+    assert net1.epoch == 0
+    private = tmp_path / "private.tgl"
+    net0.save(private)
+    private.chmod(0o600)
+    net1.save(private)
+    assert (private.stat().st_mode & 0o777) == 0o600 and Network.load(private).seed == 1
+    (tmp_path / "link.tgl").symlink_to("private.tgl")
+    net0.save(tmp_path / "link.tgl")
+    assert (tmp_path / "link.tgl").is_symlink() and Network.load(private).seed == 0
+    assert not [f for f in os.listdir(tmp_path) if ".tmp-" in f]
+
+
 def test_ctrl_c_stops_cleanly_and_keeps_state(tmp_path):
     path = tmp_path / "ck.tgl"
     # A background job (nohup, `&`) inherits SIGINT ignored and Python then installs no
@@ -495,6 +519,50 @@ def test_an_authors_checkpoint_with_a_non_finite_posterior_is_refused(tmp_path, 
     np.savez(lib / "layer1" / "A.npz", **arrays)
     with pytest.raises(tglean_rs.NonFiniteError, match="checkpoint posterior A"):
         Network.from_libpvrnn(lib, NetworkConfig.experiment1())
+
+
+def _copy_of_the_authors_checkpoint(reference_dir, tmp_path):
+    import shutil
+
+    shutil.copy(reference_dir / "metadata.toml", tmp_path)
+    lib = tmp_path / "parameters"
+    shutil.copytree(reference_dir / "parameters", lib)
+    return lib
+
+
+def test_authors_arrays_saved_in_fortran_order_load_as_the_same_weights(tmp_path, reference_dir):
+    """numpy writes a transposed view in Fortran order; such a file was read as if in C order,
+    so the network got the transposed matrix without a word (the prior output moved by 1.9)."""
+    want = Network.from_libpvrnn(reference_dir / "parameters", NetworkConfig.experiment1())
+    lib = _copy_of_the_authors_checkpoint(reference_dir, tmp_path)
+    with np.load(lib / "layer1" / "W.npz") as z:
+        arrays = {k: z[k].copy() for k in z.files}
+    for k in ("Wdh", "Wzh"):
+        arrays[k] = np.asfortranarray(arrays[k])
+    np.savez(lib / "layer1" / "W.npz", **arrays)
+    np.save(lib / "smLayer" / "W.npy", np.asfortranarray(np.load(lib / "smLayer" / "W.npy")))
+    with np.load(lib / "layer1" / "W.npz") as z:
+        assert np.isfortran(z["Wdh"]) and not np.allclose(z["Wdh"], z["Wdh"].T)  # a real test
+    got = Network.from_libpvrnn(lib, NetworkConfig.experiment1())
+    for name, value in want.parameters().items():
+        assert np.array_equal(got.parameters()[name], value), name
+
+
+def test_authors_metadata_that_disagrees_with_the_files_is_refused(tmp_path, reference_dir):
+    lib = _copy_of_the_authors_checkpoint(reference_dir, tmp_path)
+    meta = (tmp_path / "metadata.toml").read_text()
+    cases = [
+        (meta.replace("rowMajorW = true", "rowMajorW = false"), "rowMajorW = false"),
+        (meta.replace("nSeq = 27", "nSeq = 26"), r"more sequences than metadata.toml's nSeq = 26"),
+        (meta.replace("nSeq = 27", "nSeq = 0"), "nSeq = 0"),
+    ]
+    for text, says in cases:
+        assert text != meta
+        (tmp_path / "metadata.toml").write_text(text)
+        with pytest.raises(tglean_rs.CheckpointError, match=says):
+            Network.from_libpvrnn(lib, NetworkConfig.experiment1())
+    (tmp_path / "metadata.toml").write_text(meta)
+    Network.from_libpvrnn(lib, NetworkConfig.experiment1())
 
 
 def test_a_callback_that_uses_the_network_being_trained_is_told_why():

@@ -108,6 +108,25 @@ def test_bad_input_raises_clear_errors():
         w.step()
     with pytest.raises(ValueError, match="not both"):
         w.step((0.5, 0.5), heading=0.0)
+    with pytest.raises(ValueError, match=r"target must be \(x, y\), got 3 values"):
+        w.step((0.5, 0.5, 0.5))
+    # bools are no numbers here (the wrapper took float(True) = 1.0)
+    for call in (lambda: w.step((True, 0.5)), lambda: w.step(heading=0.0, speed=True),
+                 lambda: w.reset(0.5, 0.1, True), lambda: w.overlaps_at(np.True_, 0.5)):
+        with pytest.raises(TypeError, match="not a bool"):
+            call()
+
+
+def test_overlaps_at_says_where_the_agent_cannot_be():
+    """Outside the workspace no collider reaches, and overlaps_at said False where reset
+    refuses the position."""
+    w = Mobile2D()
+    for x, y in ((-0.5, 0.5), (0.5, 1.2), (2.0, -3.0)):
+        assert w.overlaps_at(x, y), (x, y)
+        with pytest.raises(tglean_rs.RangeError):
+            w.reset(x, y)
+    assert w.overlaps_at(0.5, 0.5) and w.overlaps_at(0.0, 0.3)  # the obstacle, a wall
+    assert not w.overlaps_at(0.5, 0.2)
 
 
 def test_cli_generate_writes_npy(tmp_path):

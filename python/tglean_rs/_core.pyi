@@ -86,7 +86,8 @@ class Network:
     ) -> Dict[str, Any]:
         """Returns {"epoch": list[int], "rec_err": (epochs,), "kld": (epochs, layers)}.
         ``lengths``: each sequence's length; the rows after its end are padding (NaN allowed)
-        left out of the free energy."""
+        left out of the free energy. A run stopped by Ctrl-C, divergence or a checkpoint that
+        cannot be written raises with ``.curve``, the epochs that ran (their state is kept)."""
     def posterior(self, eps_scale: float = 1.0, seed: int = 0) -> Dict[str, Any]:
         """{"x", "softmax", "layers": [{"d", "mu_p", "sigma_p", "mu_q", "sigma_q", "kl"}]}."""
     def prior(self, steps: int, eps_scale: float = 1.0, seed: int = 0, samples: int = 1) -> Dict[str, Any]:
@@ -300,7 +301,8 @@ class Mobile2D:
     ) -> npt.NDArray[np.float64]: ...
     def observe(self) -> npt.NDArray[np.float64]: ...
     def positions(self) -> npt.NDArray[np.float64]: ...
-    def overlaps_at(self, x: float, y: float) -> bool: ...
+    def overlaps_at(self, x: float, y: float) -> bool:
+        """True where the agent cannot be: in the obstacle or a wall, or outside the workspace."""
     @property
     def position(self) -> tuple[float, float]: ...
     @property

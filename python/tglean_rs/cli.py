@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from typing import Callable, List, Optional
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 
 def positive_int(text: str) -> int:
@@ -45,7 +45,7 @@ def _generate(args: argparse.Namespace) -> int:
         print(f"tglean: error: --out {out} is a directory (give the file to write)", file=sys.stderr)
         return 2
     data = mobile2d.dataset(args.set, seed=args.seed)
-    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    _output_dir(Path(out).parent)
     with open(out, "wb") as fh:  # the name as given (np.save on a name would append ".npy")
         np.save(fh, data)
     print(f"wrote {out}: {data.shape} {data.dtype}")
@@ -76,25 +76,73 @@ def _sidecar(path: str, record: dict) -> str:
 
     import tglean_rs
 
-    p = Path(path)
-    side = p.with_suffix(".json")
-    if side == p:
-        side = p.with_name(p.name + ".meta.json")
+    side = _sidecar_path(path)
     doc = {"package_version": tglean_rs.__version__, "package_build": tglean_rs.__build__,
            "python": platform.python_version(), **record}
     side.write_text(json.dumps(doc, indent=2, default=str))
     return str(side)
 
 
-def _load_data(spec: str):
-    import numpy as np
+def _output_dir(path):
+    """``experiments.common.output_dir``: makes it, or names the file in the way."""
+    from tglean_rs.experiments.common import output_dir
+
+    return output_dir(path)
+
+
+def _sidecar_path(path: str):
+    """Where :func:`_sidecar` writes the record of the results file ``path``."""
+    from pathlib import Path
+
+    p = Path(path)
+    side = p.with_suffix(".json")
+    return side if side != p else p.with_name(p.name + ".meta.json")
+
+
+def _data_file(spec: str) -> Optional[str]:
+    """The file ``--data spec`` names, or None when it names a dataset. A dataset's name wins
+    over a directory of that name; a file of that name is ambiguous (an error: write ``./name``
+    for the file)."""
     from pathlib import Path
 
     from tglean_rs.worlds import mobile2d
 
-    if Path(spec).suffix == ".npy" or Path(spec).exists():
-        return _load_npy(spec)
-    return mobile2d.dataset(spec)
+    if spec in mobile2d.DATASET_NAMES:
+        if Path(spec).is_file():
+            raise ValueError(f"--data {spec}: both a dataset name and a file here; write ./{spec} for the file")
+        return None
+    return spec
+
+
+def _load_data(spec: str):
+    from tglean_rs.worlds import mobile2d
+
+    path = _data_file(spec)
+    if path is None:
+        return mobile2d.dataset(spec)
+    data = _load_npy(path)
+    if data.dtype.kind not in "iuf":
+        raise ValueError(f"{path}: want an array of real numbers, got dtype {data.dtype}")
+    return data
+
+
+def _check_outputs(outputs: Dict[str, Optional[str]], inputs: Dict[str, Optional[str]],
+                   allowed: Sequence[Tuple[str, str]] = ()) -> Optional[str]:
+    """Why a command would overwrite one of its inputs or write two outputs to one file (the
+    same path, or the same file through a link), else None. ``allowed``: (output, input) pairs
+    that may be the same file (``train --out`` over ``--resume``)."""
+    def same(a: str, b: str) -> bool:
+        if os.path.realpath(a) == os.path.realpath(b):
+            return True
+        return os.path.exists(a) and os.path.exists(b) and os.path.samefile(a, b)
+
+    named = [(k, v, True) for k, v in outputs.items() if v] + [(k, v, False) for k, v in inputs.items() if v]
+    for i, (role, path, _) in enumerate(named):
+        for other, opath, is_out in named[:i]:
+            if is_out and (other, role) not in allowed and same(path, opath):
+                verb = "is also" if role in outputs else "would overwrite"
+                return f"{other} {opath} {verb} {role} {path}: give each file its own name"
+    return None
 
 
 def _load_npy(path: str):
@@ -167,6 +215,15 @@ def _train(args: argparse.Namespace) -> int:
         print("tglean: error: --config and --seed do not apply with --resume (the checkpoint holds its "
               "network, settings and seed)", file=sys.stderr)
         return 2
+    clash = _check_outputs(
+        {"--out": args.out, "--curve": args.curve,
+         "--curve's record": str(_sidecar_path(args.curve)) if args.curve else None},
+        {"--data": _data_file(args.data), "--resume": args.resume, "--config": args.config,
+         "--lengths": args.lengths if args.lengths and os.path.isfile(args.lengths) else None},
+        allowed=[("--out", "--resume")])
+    if clash:
+        print(f"tglean: error: {clash}", file=sys.stderr)
+        return 2
     cfg = NetworkConfig.from_toml(args.config) if args.config else NetworkConfig.experiment1()
     data = _load_data(args.data)
     lengths = _load_lengths(args.lengths) if args.lengths is not None else None
@@ -182,7 +239,7 @@ def _train(args: argparse.Namespace) -> int:
         if args.until <= net.epoch:
             same = args.resume and Path(args.out).exists() and Path(args.out).samefile(args.resume)
             if not same:
-                Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+                _output_dir(Path(args.out).parent)
                 net.save(args.out)
             print(f"nothing to train: the network is at epoch {net.epoch}, at or past --until {args.until}; "
                   + (f"{args.out} is left as it is" if same else f"wrote it to {args.out} as it is"))
@@ -196,7 +253,7 @@ def _train(args: argparse.Namespace) -> int:
             print(f"tglean: error: {f} is a directory (give the file to write)", file=sys.stderr)
             return 2
         if f:
-            Path(f).parent.mkdir(parents=True, exist_ok=True)
+            _output_dir(Path(f).parent)
     from tglean_rs import NonFiniteError
 
     t0 = time.perf_counter()
@@ -209,17 +266,19 @@ def _train(args: argparse.Namespace) -> int:
                           save_every=save_every, lengths=lengths)
     except KeyboardInterrupt as stop:
         curve, interrupted = getattr(stop, "curve", None) or none_ran, True
-    except NonFiniteError as stop:
+    except (NonFiniteError, OSError) as stop:
         if not hasattr(stop, "curve"):
-            raise  # bad data, not a divergence
+            raise  # bad data, a checkpoint path refused before the first epoch
         curve, diverged = stop.curve, stop
     dt = time.perf_counter() - t0
     if not interrupted and diverged is None:
         net.save(args.out)
     n = len(curve["rec_err"])
     final = f"final rec_err {curve['rec_err'][-1]:.3e}" if n else "no epochs run"
-    what = "interrupted (Ctrl-C) after" if interrupted else "diverged after" if diverged else "trained"
-    wrote = f"; wrote {args.out}" if not interrupted or n else ""  # the core saved what it ran
+    failed = isinstance(diverged, OSError)  # its checkpoint could not be written
+    what = ("interrupted (Ctrl-C) after" if interrupted else "stopped (checkpoint not written) after" if failed
+            else "diverged after" if diverged else "trained")
+    wrote = f"; wrote {args.out}" if (not interrupted or n) and not failed else ""  # the core saved what it ran
     print(f"{what} {n} epochs on {args.data} {tuple(data.shape)} in {dt:.1f} s "
           f"({1e3 * dt / max(n, 1):.2f} ms/epoch; now at epoch {net.epoch}); {final}{wrote}")
     if args.curve:
@@ -230,7 +289,9 @@ def _train(args: argparse.Namespace) -> int:
                                      "resume": args.resume, "seed": net.seed, "epochs_run": n,
                                      "lengths": lengths,
                                      "network_config": net.config.to_toml(), "seconds": round(dt, 3),
-                                     "interrupted": interrupted, "diverged": str(diverged) if diverged else None})
+                                     "interrupted": interrupted,
+                                     "diverged": str(diverged) if diverged and not failed else None,
+                                     "checkpoint_error": str(diverged) if failed else None})
         print(f"wrote {args.curve} and {side}")
     if diverged is not None:
         print(f"tglean: error: {diverged}", file=sys.stderr)
@@ -300,7 +361,7 @@ def _plan(args: argparse.Namespace) -> int:
     net = _network(args.network)
     if _not_2d(net, "plan"):
         return 2
-    Path(args.out).mkdir(parents=True, exist_ok=True)  # before the episode, not found unwritable after it
+    _output_dir(args.out)  # before the episode, not found unwritable after it
     cat = CATEGORIES[args.category]
     gx = args.goal_x if cat == 1.0 else 0.0
     planner = Planner(net, iterations=args.iterations, seed=args.seed, ttm=args.ttm, samples=args.samples,
@@ -388,14 +449,15 @@ def _infer(args: argparse.Namespace) -> int:
     net = _network(args.network)
     if _not_2d(net, "infer"):
         return 2
-    Path(args.out).mkdir(parents=True, exist_ok=True)  # before the inference, not found unwritable after it
+    _output_dir(args.out)  # before the inference, not found unwritable after it
     data = _load_npy(args.data) if args.data else mobile2d.dataset(args.set, args.data_seed)
     if data.ndim not in (2, 3) or data.shape[-2] == 0 or data.shape[-1] < 2:
         print(f"tglean: error: --data {args.data}: shape {data.shape}, want (steps, >=2) or (n, steps, >=2) "
               "with at least one step", file=sys.stderr)
         return 2
     if data.ndim == 3 and not args.index < len(data):
-        print(f"tglean: error: --index {args.index}: the set has {len(data)} trajectories (0-{len(data) - 1})",
+        which = f"(0-{len(data) - 1})" if len(data) else "(none to infer)"
+        print(f"tglean: error: --index {args.index}: the set has {len(data)} trajectories {which}",
               file=sys.stderr)
         return 2
     seq = data[args.index] if data.ndim == 3 else data

@@ -66,7 +66,8 @@ impl PyHumanoidWorld {
     }
 
     /// One control step (0.1 s) toward 14 joint targets (radians; clamped to the limits).
-    fn step(&mut self, targets: Vec<f64>) -> PyResult<()> {
+    fn step(&mut self, targets: Vec<Real>) -> PyResult<()> {
+        let targets: Vec<f64> = targets.into_iter().map(|v| v.0).collect();
         self.inner.step(&targets).py_err()
     }
 

@@ -30,7 +30,12 @@ impl PyMobile2D {
 
     /// Puts the agent at (x, y) with `heading`, at rest; clears the history and the controller.
     #[pyo3(signature = (x = mobile2d::START[0], y = mobile2d::START[1], heading = 0.0), text_signature = "($self, x=0.5, y=0.1, heading=0.0)")]
-    fn reset(&mut self, x: f64, y: f64, heading: f64) -> PyResult<()> {
+    fn reset(
+        &mut self,
+        #[pyo3(from_py_with = real_arg)] x: f64,
+        #[pyo3(from_py_with = real_arg)] y: f64,
+        #[pyo3(from_py_with = real_arg)] heading: f64,
+    ) -> PyResult<()> {
         self.world.reset([x, y], heading).py_err()?;
         self.controller = Controller::new();
         Ok(())
@@ -95,8 +100,13 @@ impl PyMobile2D {
         PyArray1::from_vec(py, flat).reshape([h.len(), 2])
     }
 
-    /// Whether the agent's ball at (x, y) would overlap the obstacle or a wall.
-    fn overlaps_at(&self, x: f64, y: f64) -> PyResult<bool> {
+    /// Whether the agent's ball cannot be at (x, y): it would overlap the obstacle or a wall,
+    /// or lie outside the workspace (where `reset` refuses it too).
+    fn overlaps_at(
+        &self,
+        #[pyo3(from_py_with = real_arg)] x: f64,
+        #[pyo3(from_py_with = real_arg)] y: f64,
+    ) -> PyResult<bool> {
         crate::error::check_finite("position", &[x, y]).py_err()?;
         Ok(self.world.overlaps_at([x, y]))
     }

@@ -317,9 +317,13 @@ impl Mobile2D {
         None
     }
 
-    /// Whether the agent's ball at `position` would overlap the obstacle or a wall, as the
-    /// physics world sees it.
+    /// Whether the agent's ball cannot be at `position`: it would overlap the obstacle or a
+    /// wall, as the physics world sees it, or its centre lies outside the workspace (past the
+    /// walls, where no collider reaches; [`Mobile2D::reset`] refuses such positions too).
     pub fn overlaps_at(&self, position: [f64; 2]) -> bool {
+        if check_in_workspace("position", position).is_err() {
+            return true;
+        }
         let filter = QueryFilter::default().exclude_rigid_body(self.agent);
         let queries = self.physics.query_pipeline_with_filter(filter);
         overlaps(&queries, &*self.agent_shape, position)
@@ -389,6 +393,16 @@ mod tests {
         assert!((obs[1] - 0.6403).abs() < 1e-4, "{obs:?}");
         let back = from_polar(obs);
         assert!((back[0] - START[0]).abs() < 1e-12 && (back[1] - START[1]).abs() < 1e-12);
+    }
+
+    #[test]
+    fn outside_the_workspace_counts_as_overlapping() {
+        let w = Mobile2D::new();
+        for p in [[-0.5, 0.5], [0.5, 1.2], [1.5, 1.5], [0.5, -0.01]] {
+            assert!(w.overlaps_at(p), "{p:?}");
+        }
+        assert!(!w.overlaps_at([0.5, 0.2]) && w.overlaps_at([0.5, 0.5]));
+        assert!(w.overlaps_at([0.0, 0.5]), "the wall");
     }
 
     #[test]

@@ -44,14 +44,26 @@ def workers() -> int:
     return int(os.environ.get("TGLEAN_WORKERS", WORKERS))
 
 
+def output_dir(path: Any) -> Path:
+    """Makes the output directory ``path`` (and its parents) and returns it; a clear
+    NotADirectoryError naming the file in the way when ``path`` or one of its parents is a
+    file (``mkdir`` says only "File exists")."""
+    out = Path(path)
+    for p in [out, *out.parents]:
+        if p.exists() and not p.is_dir():
+            what = "is a file" if p == out else f"is a file, so {out} cannot be made"
+            raise NotADirectoryError(f"output directory {out}: {p} {what}")
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
 class Results:
     """Collects trial rows and a summary, writes ``<name>.csv`` and ``<name>.json`` in ``out``."""
 
     def __init__(self, out: Path, name: str, config: Dict[str, Any], started: Optional[float] = None):
         """``started``: the run's ``time.perf_counter()`` at its start, when the results are
         collected after the run (the default: now)."""
-        self.out = Path(out)
-        self.out.mkdir(parents=True, exist_ok=True)
+        self.out = output_dir(out)
         self.name = name
         self.config = dict(config)
         self.rows: List[Dict[str, Any]] = []
@@ -249,7 +261,7 @@ def train_one(dataset: str, seed: int, epochs: int, path: Optional[Path] = None,
     curve = net.train(data, epochs=epochs)
     dt = time.perf_counter() - t0
     if path is not None:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        output_dir(Path(path).parent)
         net.save(Path(path))
     rec = float(curve["rec_err"][-1]) if len(curve["rec_err"]) else float("nan")
     if log:

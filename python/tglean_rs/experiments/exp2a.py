@@ -27,6 +27,7 @@ from typing import Optional
 
 import numpy as np
 
+from tglean_rs.experiments import common
 from tglean_rs.experiments import humanoid_loop as hl
 from tglean_rs.worlds import humanoid as hw
 
@@ -166,6 +167,10 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
         gif: bool = True, data: Optional[dict] = None, scaling: Optional[dict] = None,
         verbose: bool = True, quick: bool = False) -> dict:
     t_start = time.perf_counter()
+    for name, v in (("hold_gain", hold_gain), ("head_weight", head_weight)):
+        if not np.isfinite(v) or v < 0:
+            raise ValueError(f"{name} = {v} must be a finite number >= 0")
+    common.output_dir(out_dir)  # before the episodes, not found unwritable after them
     net, net_path = hl.load_network(network)
     data = data if data is not None else hl.teaching_data()
     st = _setup(net, network, data, scaling, iterations=iterations, head_weight=head_weight, steps=steps,
@@ -185,7 +190,6 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
                   f"{row['final_y']:+.3f},{row['final_z']:.3f}) err {100 * row['error_m']:.2f} cm events "
                   f"{res.grasp_events} plan {timings[-1]['plan_mean_s'] * 1e3:.0f} ms", flush=True)
         if frames:
-            os.makedirs(out_dir, exist_ok=True)
             snaps = [hl.Snapshot(P, o, g) for P, o in frames]
             gif_path = os.path.join(out_dir, "place_episode.gif")
             hw.render_frames(snaps, os.path.join(out_dir, "frames"), every=5, gif=gif_path, prefix="place")
@@ -328,6 +332,7 @@ def realtime_run(network=None, out_dir: str = "results/exp2a", goal=0.3, object_
     then the loop sleeps the rest of each period. Returns the calibration, the timing and the
     placement error."""
 
+    common.output_dir(out_dir)
     net, net_path = hl.load_network(network)
     data = data if data is not None else hl.teaching_data()
     sc = hl.scaling_for(network)

@@ -28,6 +28,7 @@ from typing import Optional
 
 import numpy as np
 
+from tglean_rs.experiments import common
 from tglean_rs.experiments import humanoid_loop as hl
 from tglean_rs.worlds import humanoid as hw
 
@@ -92,6 +93,7 @@ def run(network=None, out_dir: str = "results/exp2b", n_each: int = 5, data_seed
     if source not in ("teacher", "still"):
         raise ValueError("source must be 'teacher' or 'still'")
     t_start = time.perf_counter()
+    common.output_dir(out_dir)  # before the demonstrations, not found unwritable after them
     net, net_path = hl.load_network(network)
     sc = scaling or hl.scaling_for(network)
     if not sc:

@@ -306,10 +306,15 @@ def load_network(network=None):
     from tglean_rs.experiments import common
 
     if isinstance(network, tglean_rs.Network):
-        return network, None
-    if is_shipped(network):
+        net, name = network, None
+    elif is_shipped(network):
         return common.load_shipped("exp2"), SHIPPED_NET
-    return common.load_network(network), str(network)
+    else:
+        net, name = common.load_network(network), str(network)
+    if net.config.dims != SCALED_DIMS:
+        raise ValueError(f"network {name or 'given'}: {net.config.dims} dims; Experiment 2 needs the "
+                         f"humanoid's {SCALED_DIMS} (14 joints, 2 head angles, the 3-dim goal, the marker)")
+    return net, name
 
 
 def load_scaling(path: Optional[str] = None) -> dict:

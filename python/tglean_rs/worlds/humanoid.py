@@ -30,7 +30,7 @@ Goal = Union[float, str, None]
 def _goal_arg(goal: Goal) -> Optional[float]:
     if goal is None or (isinstance(goal, str) and goal == "swing"):
         return None
-    if isinstance(goal, str):
+    if isinstance(goal, (str, bool, np.bool_)):
         raise ValueError(f"goal must be a float in [-1, 1] (place) or 'swing', got {goal!r}")
     return float(goal)
 
@@ -79,6 +79,8 @@ class Humanoid:
     def step(self, targets: Sequence[float]) -> dict:
         """One 0.1 s control step toward the 14 joint targets (radians, clamped to the joint
         limits); returns :meth:`observe`'s dict."""
+        if any(isinstance(v, (bool, np.bool_)) for v in np.asarray(targets, dtype=object).ravel()):
+            raise TypeError("targets: want numbers (radians), not bools")
         t = np.asarray(targets, dtype=np.float64)
         if t.ndim != 1:
             raise _core.ShapeError(f"targets: expected a 1-D array of {N_JOINTS} joint targets, got shape {t.shape}")

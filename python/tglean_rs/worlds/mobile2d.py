@@ -64,11 +64,13 @@ class Mobile2D(_core.Mobile2D):
         if target is not None:
             if heading is not None or speed is not None:
                 raise ValueError("give either target or heading/speed, not both")
-            x, y = (float(v) for v in target)
-            return self.step_toward(x, y, max_step)
+            xy = list(target)
+            if len(xy) != 2:
+                raise ValueError(f"target must be (x, y), got {len(xy)} values")
+            return self.step_toward(xy[0], xy[1], max_step)  # the binding checks each number
         if heading is None or speed is None:
             raise ValueError("give a target (x, y), or both heading and speed")
-        return self.step_heading(float(heading), float(speed))
+        return self.step_heading(heading, speed)
 
 
 def dataset(name: str, seed: int = 0) -> np.ndarray:
