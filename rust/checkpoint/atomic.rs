@@ -10,26 +10,43 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use crate::error::{Error, Result};
 
-/// Checks that `path` names a file in an existing directory, so that a long run can find out
-/// before it starts that its checkpoint could not be written (a FileNotFoundError naming the
-/// directory).
+/// Checks that `path` could be written: a file path in an existing directory that takes new
+/// files, and no file there that [`write_atomic`] would refuse. A long run finds out so before
+/// it starts (FileNotFoundError naming the directory, PermissionError naming the file or the
+/// directory), not at its first checkpoint.
 pub fn check_target(path: &Path) -> Result<()> {
     let path = &through_links(path)?;
-    target(path)?;
-    replaced_permissions(path).map(|_| ())
+    let (dir, name) = target(path)?;
+    replaced_permissions(path)?;
+    let probe = dir.join(temporary_name(name));
+    let made = fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&probe);
+    match made {
+        Ok(_) => fs::remove_file(&probe).map_err(|e| Error::io(&probe, e)),
+        Err(e) => Err(Error::io(dir, e)),
+    }
 }
 
-/// The permissions of the file at `path` that a write is to replace (None: no file there); a
-/// PermissionDenied error naming `path` when it is read-only.
+/// The permissions of the file at `path` that a write is to replace (None: no file there). A
+/// PermissionDenied error naming `path` when the file is read-only (no write permission bit:
+/// refused even where the user, root, could write it) or this user cannot open it for
+/// writing (someone else's file in a shared directory, which a rename would take over).
 fn replaced_permissions(path: &Path) -> Result<Option<fs::Permissions>> {
+    let refused = |why: &str| {
+        let e = std::io::Error::new(std::io::ErrorKind::PermissionDenied, why.to_string());
+        Err(Error::io(path, e))
+    };
     match fs::metadata(path) {
-        Ok(m) if m.permissions().readonly() => {
-            let e = std::io::Error::new(
-                std::io::ErrorKind::PermissionDenied,
-                "a read-only file: not replaced",
-            );
-            Err(Error::io(path, e))
-        }
+        Ok(m) if m.permissions().readonly() => refused("a read-only file: not replaced"),
+        Ok(m) if m.is_file() => match fs::OpenOptions::new().write(true).open(path) {
+            Ok(_) => Ok(Some(m.permissions())),
+            Err(e) if e.kind() == std::io::ErrorKind::PermissionDenied => {
+                refused("not writable by this user: not replaced")
+            }
+            Err(e) => Err(Error::io(path, e)),
+        },
         Ok(m) => Ok(Some(m.permissions())),
         Err(_) => Ok(None),
     }
@@ -63,21 +80,25 @@ fn target(path: &Path) -> Result<(PathBuf, &OsStr)> {
     Ok((dir, name))
 }
 
-/// Writes `bytes` to `path` atomically. As an `open(path, "w")` would: a read-only file is
-/// refused (PermissionDenied), the replaced file's permissions are kept, and a symbolic link is
-/// written through (its target is replaced; the link stays). Errors name `path`, not the
-/// temporary file.
+/// Writes `bytes` to `path` atomically. A file that is read-only or not writable by this user
+/// is refused (PermissionDenied; see [`replaced_permissions`]), the replaced file's
+/// permissions are kept, and a symbolic link is written through (its target is replaced; the
+/// link stays). Errors name `path`, not the temporary file.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let path = &through_links(path)?;
     let (dir, name) = target(path)?;
     let kept = replaced_permissions(path)?;
     let tmp = dir.join(temporary_name(name));
     let result = (|| {
-        let mut f = File::create(&tmp)?;
-        f.write_all(bytes)?;
+        // a new file (not one planted at the name), given the kept mode before any byte
+        let mut f = fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&tmp)?;
         if let Some(perm) = kept {
             f.set_permissions(perm)?;
         }
+        f.write_all(bytes)?;
         f.sync_all()?;
         drop(f);
         fs::rename(&tmp, path)?;
@@ -180,7 +201,7 @@ mod tests {
         assert_ne!(fs::metadata(&target).unwrap().ino(), ino);
         assert_eq!(fs::metadata(&target).unwrap().mode() & 0o777, 0o600);
         assert!(tmp_files(&dir).is_empty(), "temporary files left behind");
-        // a read-only file is refused as open(.., "w") refuses it (also for root), named
+        // a read-only file is refused (also for root, who could write it), named
         fs::set_permissions(&target, fs::Permissions::from_mode(0o444)).unwrap();
         let err = write_atomic(&target, b"third").unwrap_err();
         let Error::Io { path, source } = &err else {

@@ -303,7 +303,7 @@ pub fn train(
             Ok(log) => log,
             Err(e) => {
                 if let Some(c) = checkpointing {
-                    crate::checkpoint::save(net, c.path)?;
+                    crate::checkpoint::save(net, c.path).map_err(|save| after(save, &e))?;
                 }
                 return Err(e);
             }
@@ -328,6 +328,18 @@ pub fn train(
         crate::checkpoint::save(net, c.path)?;
     }
     Ok(curve)
+}
+
+/// A checkpoint's error `save` that came while ending the run on `cause` (a divergence): the
+/// save's error, which names the file, with the cause in its message.
+fn after(save: Error, cause: &Error) -> Error {
+    match save {
+        Error::Io { path, source } => {
+            let why = format!("{source}, writing the checkpoint after: {cause}");
+            Error::io(path, std::io::Error::new(source.kind(), why))
+        }
+        other => other,
+    }
 }
 
 #[cfg(test)]
