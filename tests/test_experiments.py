@@ -7,6 +7,7 @@ import csv
 import json
 import math
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -448,8 +449,12 @@ def test_cli_dataset_names_and_files(tmp_path, capsys, monkeypatch):
     assert main(["train", "--data", "lr", "--epochs", "1", "--quiet", "--out", "n.tgl"]) == 2
     assert "both a dataset name and a file here; write ./lr for the file" in capsys.readouterr().err
     np.save("c.npy", np.zeros((2, 5, 5), complex))
-    assert main(["train", "--data", "c.npy", "--epochs", "1", "--quiet", "--out", "n.tgl"]) == 2
-    assert "want an array of real numbers, got dtype complex128" in capsys.readouterr().err
+    for cmd in (["train", "--data", "c.npy", "--epochs", "1", "--quiet", "--out", "n.tgl"],
+                ["infer", "--data", "c.npy", "--out", "o"]):
+        assert main(cmd) == 2, cmd
+        assert "want an array of real numbers, got dtype complex128" in capsys.readouterr().err, cmd
+    assert main(["train", "--data", "lr3", "--epochs", "1", "--quiet", "--out", "n.tgl"]) == 2
+    assert "--data lr3: neither a dataset (known: a, ar, lr" in capsys.readouterr().err
 
 
 def test_a_checkpoint_that_cannot_be_written_stops_training_with_its_curve(tmp_path):
@@ -466,6 +471,58 @@ def test_a_checkpoint_that_cannot_be_written_stops_training_with_its_curve(tmp_p
     assert list(e.value.curve["epoch"]) == [1, 2, 3, 4, 5] and net.epoch == 5
 
 
+def test_what_else_stopped_the_epoch_whose_checkpoint_failed_comes_first(tmp_path):
+    """A callback's error (or Ctrl-C) in that epoch was dropped for the OSError; a divergence
+    whose checkpoint failed was reported as the OSError alone."""
+    import shutil
+
+    ck_dir = tmp_path / "ck"
+    ck_dir.mkdir()
+
+    def callback(epoch, rec, kld):
+        if epoch == 3:
+            shutil.rmtree(ck_dir)
+        if epoch == 5:
+            raise ValueError("the callback's own error")
+
+    net = Network(NetworkConfig.experiment1(), seed=0)
+    with pytest.raises(ValueError, match="the callback's own error") as e:
+        net.train(mobile2d.dataset("lr8"), epochs=20, checkpoint=ck_dir / "n.tgl", save_every=5,
+                  callback=callback, callback_every=1)
+    assert isinstance(e.value.__context__, FileNotFoundError) and len(e.value.curve["epoch"]) == 5
+    ck_dir.mkdir()
+    hot = Network(NetworkConfig.experiment1().with_train(lr=10.0), seed=0)
+    gone = lambda epoch, rec, kld: shutil.rmtree(ck_dir)  # noqa: E731
+    with pytest.raises(FileNotFoundError, match="writing the checkpoint after: training diverged at epoch 2"):
+        hot.train(mobile2d.dataset("a"), epochs=20, checkpoint=ck_dir / "n.tgl", save_every=0,
+                  callback=gone, callback_every=1)
+
+
+def test_a_directory_that_takes_no_files_is_found_before_training(tmp_path):
+    """As a user who cannot write there (root writes anywhere): the run used to train to the
+    end and then find it could not save."""
+    import shutil
+    import subprocess
+
+    if os.geteuid() != 0 or not shutil.which("setpriv"):
+        pytest.skip("needs root and setpriv to run as another user")
+    import tempfile
+
+    base = Path(tempfile.mkdtemp(prefix="tglean-ro-"))  # pytest's own is root's alone (0700)
+    base.chmod(0o755)
+    ro = base / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    script = ("import tglean_rs, numpy as np\n"
+              "net = tglean_rs.Network(tglean_rs.NetworkConfig.experiment1())\n"
+              f"try:\n    net.train(np.zeros((1, 5, 5)), epochs=1, checkpoint={str(ro / 'n.tgl')!r})\n"
+              "except PermissionError as e:\n    print('refused', net.epoch, e)\n")
+    out = subprocess.run(["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups", sys.executable, "-c",
+                          script], capture_output=True, text=True, timeout=60)
+    shutil.rmtree(base)
+    assert out.stdout.startswith("refused 0 ") and str(ro) in out.stdout, (out.stdout, out.stderr)
+
+
 def test_cli_train_whose_checkpoint_fails_writes_its_curve(tmp_path, capsys, monkeypatch):
     from tglean_rs.cli import main
 
@@ -475,11 +532,19 @@ def test_cli_train_whose_checkpoint_fails_writes_its_curve(tmp_path, capsys, mon
         raise err
 
     monkeypatch.setattr(Network, "train", failing)
+    monkeypatch.setenv("TMPDIR", str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", None)  # read TMPDIR again
     curve = tmp_path / "c.csv"
     assert main(["train", "--data", "lr8", "--epochs", "5", "--quiet", "--curve", str(curve),
                  "--out", str(tmp_path / "n.tgl")]) == 2
     out = capsys.readouterr()
     assert "stopped (checkpoint not written) after 2 epochs" in out.out and "Permission denied" in out.err
+    rescued = list((tmp_path / "tmp").glob("n.rescue-*.tgl"))
+    assert len(rescued) == 1 and f"the trained state (epoch 0) is in {rescued[0]}" in out.err
+    assert Network.load(rescued[0]).epoch == 0  # the (mock-)trained network
     assert len(curve.read_text().splitlines()) == 3  # header + 2 epochs
     assert "Permission denied" in json.loads((tmp_path / "c.json").read_text())["checkpoint_error"]
 
@@ -756,3 +821,16 @@ def test_results_files_are_replaced_whole(tmp_path):
     with pytest.raises(KeyboardInterrupt):
         res.write()
     assert {p.name: p.read_text() for p in tmp_path.iterdir()} == before
+    # a link is written through, a mode kept
+    (tmp_path / "r.json").chmod(0o600)
+    (tmp_path / "kept").mkdir()
+    (tmp_path / "r.json").rename(tmp_path / "kept" / "r.json")
+    (tmp_path / "r.json").symlink_to(tmp_path / "kept" / "r.json")
+    res.rows = [dict(a=3)]
+    res.write()
+    assert (tmp_path / "r.json").is_symlink() and (tmp_path / "kept" / "r.json").stat().st_mode & 0o777 == 0o600
+    assert json.loads((tmp_path / "kept" / "r.json").read_text())["experiment"] == "r"
+    (tmp_path / "r.csv").chmod(0o444)
+    with pytest.raises(PermissionError, match="r.csv: a read-only file"):
+        res.write()
+    assert not list(tmp_path.glob(".*tmp*"))

@@ -58,6 +58,12 @@ def test_bad_input_raises_python_exceptions():
         humanoid.Humanoid((0.3, 0.0), True)
     with pytest.raises(TypeError, match="not bools"):
         h.step([True] + [0.0] * 13)
+    for call in (lambda: humanoid.Humanoid((0.3, 0.0), 0.0, tracking_noise=True),
+                 lambda: humanoid.Humanoid((0.3, 0.0), 0.0, noise_seed=np.True_),
+                 lambda: humanoid.Humanoid((0.3, False)), lambda: h.reset((0.3, False)),
+                 lambda: humanoid.teach((0.3, False), 0.0)):
+        with pytest.raises(TypeError, match="not a bool"):
+            call()
     with pytest.raises(ValueError, match="n_place \\+ n_swing must be >= 1"):
         humanoid.dataset(n_place=0, n_swing=0)
     # refused before anything is allocated (it used to abort the process)

@@ -285,6 +285,13 @@ def test_bools_are_refused_where_numbers_are_taken():
                 call(v)
             if sys.version_info >= (3, 11):  # exception notes
                 assert e.value.__notes__ == [f"while processing '{arg}'"], arg
+    for call, says in ((lambda: Planner(net, lr=np.array(True)), "not a bool"),
+                       (lambda: Planner(net, iterations=2).step(obs, (0.4, True)), r"goal\[1\] is one"),
+                       (lambda: Planner(net, iterations=2).step(np.array([True, False]), goal), "observation is one"),
+                       (lambda: GoalInferencer(net, iterations=2).run([[0.1, 0.2], [0.3, np.True_]]),
+                        r"observations\[1, 1\] is one")):
+        with pytest.raises(TypeError, match=says):
+            call()
     assert Planner(net, iterations=np.int64(2), samples=np.int32(2), lr=np.float32(0.04),
                    kappa=1, sensory_dims=[np.int64(0), 1]).step(obs, goal).iterations == 2
 

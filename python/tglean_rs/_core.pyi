@@ -72,7 +72,10 @@ class Network:
         w from ``config`` (default Experiment 1's); ``epoch`` starts at 0 (not stored there)."""
     @staticmethod
     def load(path: _Path) -> Network: ...
-    def save(self, path: _Path, optimizer: bool = True, posterior: bool = True) -> None: ...
+    def save(self, path: _Path, optimizer: bool = True, posterior: bool = True) -> None:
+        """Writes the checkpoint atomically (a new file renamed over the old; its mode kept, a
+        link written through); a read-only file, or one this user cannot write, raises
+        PermissionError."""
     def train(
         self,
         data: _npt.ArrayLike,
@@ -104,8 +107,9 @@ class Network:
         """Epochs trained by this package (an imported network starts at 0)."""
     @property
     def provenance(self) -> Optional[str]:
-        """The authors' checkpoint directory of a network imported by ``from_libpvrnn`` (kept
-        through training and checkpoints); None for one made here."""
+        """For a network imported by ``from_libpvrnn`` (kept through training and checkpoints):
+        "imported from the authors' library (LibPvrnn) checkpoint DIR", DIR absolute; None for
+        one made here."""
     @property
     def trained_lengths(self) -> Optional[List[int]]:
         """The lengths its posterior was trained on when some were shorter (else None)."""

@@ -111,6 +111,9 @@ def _data_file(spec: str) -> Optional[str]:
         if Path(spec).is_file():
             raise ValueError(f"--data {spec}: both a dataset name and a file here; write ./{spec} for the file")
         return None
+    if not Path(spec).exists() and not Path(spec).suffix and os.sep not in spec and "/" not in spec:
+        raise ValueError(f"--data {spec}: neither a dataset (known: {', '.join(mobile2d.DATASET_NAMES)}) "
+                         "nor a file")
     return spec
 
 
@@ -120,10 +123,7 @@ def _load_data(spec: str):
     path = _data_file(spec)
     if path is None:
         return mobile2d.dataset(spec)
-    data = _load_npy(path)
-    if data.dtype.kind not in "iuf":
-        raise ValueError(f"{path}: want an array of real numbers, got dtype {data.dtype}")
-    return data
+    return _load_npy(path)
 
 
 def _check_outputs(outputs: Dict[str, Optional[str]], inputs: Dict[str, Optional[str]],
@@ -158,6 +158,8 @@ def _load_npy(path: str):
         raise ValueError(f"{path}: not a readable .npy array ({err or type(err).__name__})") from None
     if not isinstance(data, np.ndarray):  # an .npz archive
         raise ValueError(f"{path}: an .npz archive, want one .npy array")
+    if data.dtype.kind not in "iuf":  # complex, bool, strings: numpy would cast or warn
+        raise ValueError(f"{path}: want an array of real numbers, got dtype {data.dtype}")
     return data
 
 
@@ -178,10 +180,7 @@ def _load_lengths(spec: str) -> List[int]:
     elif Path(spec).is_file():
         try:
             if spec.lower().endswith(".npy"):
-                arr = _load_npy(spec)
-                if arr.dtype.kind not in "iuf":
-                    raise ValueError(f"want an array of whole numbers, got dtype {arr.dtype}")
-                values = arr.ravel().tolist()
+                values = _load_npy(spec).ravel().tolist()
             else:
                 text = Path(spec).read_text()
                 tokens = re.sub(r"#.*", " ", text).replace(",", " ").split()
@@ -276,6 +275,7 @@ def _train(args: argparse.Namespace) -> int:
     n = len(curve["rec_err"])
     final = f"final rec_err {curve['rec_err'][-1]:.3e}" if n else "no epochs run"
     failed = isinstance(diverged, OSError)  # its checkpoint could not be written
+    rescue = _rescue(net, args.out) if failed else None
     what = ("interrupted (Ctrl-C) after" if interrupted else "stopped (checkpoint not written) after" if failed
             else "diverged after" if diverged else "trained")
     wrote = f"; wrote {args.out}" if (not interrupted or n) and not failed else ""  # the core saved what it ran
@@ -295,8 +295,26 @@ def _train(args: argparse.Namespace) -> int:
         print(f"wrote {args.curve} and {side}")
     if diverged is not None:
         print(f"tglean: error: {diverged}", file=sys.stderr)
+        if failed:
+            print(f"tglean: the trained state (epoch {net.epoch}) is in {rescue}" if rescue else
+                  "tglean: the trained state could not be saved anywhere", file=sys.stderr)
         return 2
     return 130 if interrupted else 0
+
+
+def _rescue(net, out: str) -> Optional[str]:
+    """Saves ``net`` in the temporary directory when its checkpoint ``out`` could not be
+    written (a full disk, a directory gone): the trained epochs are not lost with the process.
+    Returns the path, or None when that fails too."""
+    import tempfile
+    from pathlib import Path
+
+    path = Path(tempfile.gettempdir()) / f"{Path(out).stem}.rescue-{os.getpid()}.tgl"
+    try:
+        net.save(path)
+    except OSError:
+        return None
+    return str(path)
 
 
 def add_train(subparsers: argparse._SubParsersAction) -> None:

@@ -4,7 +4,7 @@ use numpy::prelude::*;
 use numpy::{PyArray1, PyArrayDyn, PyReadonlyArrayDyn};
 use pyo3::exceptions::{PyRuntimeError, PyTypeError};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyDict, PyList, PyTuple};
 use pyo3::{Borrowed, PyClass};
 
 use super::errors::to_py;
@@ -17,6 +17,11 @@ pub fn f64_array(
     name: &str,
     ndim: Option<usize>,
 ) -> PyResult<(Vec<f64>, Vec<usize>)> {
+    if let Some(at) = bool_inside(obj)? {
+        return Err(PyTypeError::new_err(format!(
+            "{name}: want numbers, not bools ({name}{at} is one)"
+        )));
+    }
     let np = obj.py().import("numpy")?;
     let arr = np
         .call_method1("ascontiguousarray", (obj, "float64"))
@@ -145,9 +150,30 @@ pub fn real_arg(obj: &Bound<'_, PyAny>) -> PyResult<f64> {
     obj.extract::<Real>().map(|v| v.0)
 }
 
-/// The floats of an optional list of [`Real`]s.
-pub fn reals(v: Option<Vec<Real>>) -> Option<Vec<f64>> {
-    v.map(|v| v.into_iter().map(|r| r.0).collect())
+/// An optional float argument (`#[pyo3(from_py_with = opt_real_arg)] kappa: Option<f64>`):
+/// None kept, else [`Real`]'s check.
+pub fn opt_real_arg(obj: &Bound<'_, PyAny>) -> PyResult<Option<f64>> {
+    match obj.is_none() {
+        true => Ok(None),
+        false => real_arg(obj).map(Some),
+    }
+}
+
+/// A list of floats (positions, joint targets), each with [`Real`]'s check.
+pub fn real_list_arg(obj: &Bound<'_, PyAny>) -> PyResult<Vec<f64>> {
+    Ok(obj
+        .extract::<Vec<Real>>()?
+        .into_iter()
+        .map(|v| v.0)
+        .collect())
+}
+
+/// An optional list of floats (`dim_weights`): None kept, else [`real_list_arg`].
+pub fn opt_real_list_arg(obj: &Bound<'_, PyAny>) -> PyResult<Option<Vec<f64>>> {
+    match obj.is_none() {
+        true => Ok(None),
+        false => real_list_arg(obj).map(Some),
+    }
 }
 
 /// A TypeError for a Python bool or numpy bool where `want` (an int, a number) is expected.
@@ -161,10 +187,44 @@ fn refuse_bool(obj: &Borrowed<'_, '_, PyAny>, want: &str) -> PyResult<()> {
     Ok(())
 }
 
-/// Whether `obj` is a Python bool or a numpy bool (`numpy.bool_`, named `bool` in numpy 2).
+/// Whether `obj` is a Python bool, a numpy bool (`numpy.bool_`, named `bool` in numpy 2) or a
+/// 0-d numpy bool array.
 fn is_bool(obj: &Bound<'_, PyAny>) -> PyResult<bool> {
     let kind = obj.get_type().name()?.to_string();
-    Ok(kind == "bool" || kind == "bool_")
+    Ok(kind == "bool" || kind == "bool_" || (kind == "ndarray" && bool_dtype(obj)?))
+}
+
+/// Whether `obj` has a numpy bool dtype.
+fn bool_dtype(obj: &Bound<'_, PyAny>) -> PyResult<bool> {
+    match obj.getattr("dtype") {
+        Ok(dtype) => Ok(dtype.getattr("kind")?.extract::<String>()? == "b"),
+        Err(_) => Ok(false),
+    }
+}
+
+/// Where an array-like holds a bool: "" for a bool array (or a bool), "[i, j]" for an entry
+/// of nested lists or tuples; None when it holds none. numpy casts bools to 1.0 and 0.0.
+fn bool_inside(obj: &Bound<'_, PyAny>) -> PyResult<Option<String>> {
+    if is_bool(obj)? || bool_dtype(obj)? {
+        return Ok(Some(String::new()));
+    }
+    let items: Vec<Bound<'_, PyAny>> = if let Ok(list) = obj.cast::<PyList>() {
+        list.iter().collect()
+    } else if let Ok(tuple) = obj.cast::<PyTuple>() {
+        tuple.iter().collect()
+    } else {
+        return Ok(None);
+    };
+    for (i, item) in items.iter().enumerate() {
+        if let Some(at) = bool_inside(item)? {
+            let inner = at.trim_start_matches('[').trim_end_matches(']');
+            return Ok(Some(match inner.is_empty() {
+                true => format!("[{i}]"),
+                false => format!("[{i}, {inner}]"),
+            }));
+        }
+    }
+    Ok(None)
 }
 
 /// A count or seed from Python (an int >= 0). The bindings take these as i128: a negative or

@@ -5,7 +5,7 @@ use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use super::convert::{int_arg, nonneg, nonneg_u64, real_arg, Real};
+use super::convert::{int_arg, nonneg, nonneg_u64, opt_real_arg, real_arg, real_list_arg};
 use super::errors::IntoPy;
 use super::interrupt;
 use crate::error::Error;
@@ -42,13 +42,11 @@ impl PyHumanoidWorld {
     #[new]
     #[pyo3(signature = (object_xy, goal=None, tracking_noise=0.0, noise_seed=0))]
     fn new(
-        object_xy: Vec<Real>,
-        goal: Option<Real>,
+        #[pyo3(from_py_with = real_list_arg)] object_xy: Vec<f64>,
+        #[pyo3(from_py_with = opt_real_arg)] goal: Option<f64>,
         #[pyo3(from_py_with = real_arg)] tracking_noise: f64,
         #[pyo3(from_py_with = int_arg)] noise_seed: i128,
     ) -> PyResult<Self> {
-        let object_xy: Vec<f64> = object_xy.into_iter().map(|v| v.0).collect();
-        let goal = goal.map(|v| v.0);
         let noise_seed = nonneg_u64("noise_seed", noise_seed)?;
         if !tracking_noise.is_finite() || tracking_noise < 0.0 {
             return Err(Error::Config(format!(
@@ -66,8 +64,7 @@ impl PyHumanoidWorld {
     }
 
     /// One control step (0.1 s) toward 14 joint targets (radians; clamped to the limits).
-    fn step(&mut self, targets: Vec<Real>) -> PyResult<()> {
-        let targets: Vec<f64> = targets.into_iter().map(|v| v.0).collect();
+    fn step(&mut self, #[pyo3(from_py_with = real_list_arg)] targets: Vec<f64>) -> PyResult<()> {
         self.inner.step(&targets).py_err()
     }
 
@@ -149,11 +146,9 @@ fn targets_and_paths<'a>(trajs: impl IntoIterator<Item = &'a Trajectory>) -> (Ve
 #[pyo3(signature = (object_xy, goal=None))]
 fn humanoid_teach<'py>(
     py: Python<'py>,
-    object_xy: Vec<Real>,
-    goal: Option<Real>,
+    #[pyo3(from_py_with = real_list_arg)] object_xy: Vec<f64>,
+    #[pyo3(from_py_with = opt_real_arg)] goal: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let object_xy: Vec<f64> = object_xy.into_iter().map(|v| v.0).collect();
-    let goal = goal.map(|v| v.0);
     let (at, goal) = (xy(&object_xy)?, goal_of(goal));
     let t = py
         .detach(|| teach(&WorldConfig::default(), at, goal, 0))

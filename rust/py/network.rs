@@ -10,7 +10,7 @@ use pyo3::types::{IntoPyDict, PyDict};
 
 use super::convert::{
     array_f32, array_f64, count_list, dict, exclusive, f64_array, int_arg, nonneg, nonneg_u64,
-    positive, real_arg, shared, Int, Real, BUSY,
+    opt_real_arg, positive, real_arg, shared, Int, BUSY,
 };
 use super::errors::{to_py, IntoPy};
 use super::interrupt;
@@ -120,17 +120,13 @@ impl PyNetworkConfig {
     #[pyo3(signature = (lr = None, beta1 = None, beta2 = None, adam_eps = None, epochs = None, save_every = None))]
     fn with_train(
         &self,
-        lr: Option<Real>,
-        beta1: Option<Real>,
-        beta2: Option<Real>,
-        adam_eps: Option<Real>,
+        #[pyo3(from_py_with = opt_real_arg)] lr: Option<f64>,
+        #[pyo3(from_py_with = opt_real_arg)] beta1: Option<f64>,
+        #[pyo3(from_py_with = opt_real_arg)] beta2: Option<f64>,
+        #[pyo3(from_py_with = opt_real_arg)] adam_eps: Option<f64>,
         epochs: Option<Int>,
         save_every: Option<Int>,
     ) -> PyResult<Self> {
-        let lr = lr.map(|v| v.0);
-        let beta1 = beta1.map(|v| v.0);
-        let beta2 = beta2.map(|v| v.0);
-        let adam_eps = adam_eps.map(|v| v.0);
         let train = changed_train(
             &self.inner.train,
             (lr, beta1, beta2, adam_eps),
@@ -595,7 +591,8 @@ impl PyNetwork {
             .and_then(|p| p.lengths.clone()))
     }
     /// Where its weights came from when not from `Network(config, seed)`: for a network
-    /// imported by `from_libpvrnn` (and its checkpoints), the authors' checkpoint directory.
+    /// imported by `from_libpvrnn` (and its checkpoints), a line naming the authors'
+    /// checkpoint directory ("imported from the authors' library (LibPvrnn) checkpoint DIR").
     #[getter]
     fn provenance(slf: &Bound<'_, Self>) -> PyResult<Option<String>> {
         Ok(shared(slf, "Network")?.inner.provenance.clone())
@@ -650,9 +647,17 @@ fn training_outcome<'py>(
                 "{source} (writing the checkpoint at epoch {epoch}; the Network keeps its trained state: save it elsewhere)"
             );
             let err = to_py(Error::io(path, std::io::Error::new(source.kind(), why)));
-            err.value(py)
-                .setattr("curve", curve_dict(py, seen, n_layers)?)?;
-            return Err(err);
+            let curve = curve_dict(py, seen, n_layers)?;
+            err.value(py).setattr("curve", &curve)?;
+            // what stopped that epoch too (Ctrl-C, the callback's error) comes first
+            return Err(match interrupted {
+                Some(first) => {
+                    first.value(py).setattr("curve", &curve)?;
+                    first.set_context(py, Some(err));
+                    first
+                }
+                None => err,
+            });
         }
         Err(e) => return Err(to_py(e)),
     };

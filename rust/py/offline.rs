@@ -4,7 +4,8 @@
 use pyo3::prelude::*;
 
 use super::convert::{
-    dim_list, f64_array, int_arg, nonneg_u64, opt_dim, positive, real_arg, reals, Int, Real,
+    dim_list, f64_array, int_arg, nonneg_u64, opt_dim, opt_real_arg, opt_real_list_arg, positive,
+    real_arg, Int,
 };
 use super::errors::{to_py, IntoPy};
 use super::interrupt;
@@ -38,17 +39,14 @@ fn regress_sequence(
     #[pyo3(from_py_with = real_arg)] lr: f64,
     #[pyo3(from_py_with = int_arg)] samples: i128,
     #[pyo3(from_py_with = int_arg)] seed: i128,
-    kappa: Option<Real>,
+    #[pyo3(from_py_with = opt_real_arg)] kappa: Option<f64>,
     #[pyo3(from_py_with = real_arg)] distal_threshold: f64,
-    time_budget: Option<Real>,
+    #[pyo3(from_py_with = opt_real_arg)] time_budget: Option<f64>,
     calibrated_decode: bool,
-    dim_weights: Option<Vec<Real>>,
+    #[pyo3(from_py_with = opt_real_list_arg)] dim_weights: Option<Vec<f64>>,
     prior_init: bool,
     #[pyo3(from_py_with = int_arg)] threads: i128,
 ) -> PyResult<PyStepResult> {
-    let kappa = kappa.map(|v| v.0);
-    let time_budget = time_budget.map(|v| v.0);
-    let dim_weights = reals(dim_weights);
     let net = &network.inner;
     let dims = net.arch.dims;
     let observed = dim_list("observed_dims", observed_dims)?.unwrap_or_else(|| (0..dims).collect());

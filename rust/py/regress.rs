@@ -9,7 +9,7 @@ use pyo3::types::PyBool;
 
 use super::convert::{
     array_f64, at_least, dim_list, exclusive, f64_array, int_arg, nonneg, nonneg_u64, opt_dim,
-    positive, real_arg, reals, shared, Int, Real,
+    opt_real_arg, opt_real_list_arg, positive, real_arg, shared, Int,
 };
 use super::errors::{to_py, IntoPy};
 use super::interrupt;
@@ -319,22 +319,19 @@ impl PyPlanner {
         #[pyo3(from_py_with = int_arg)] samples: i128,
         #[pyo3(from_py_with = real_arg)] ttm: f64,
         #[pyo3(from_py_with = int_arg)] seed: i128,
-        kappa: Option<Real>,
+        #[pyo3(from_py_with = opt_real_arg)] kappa: Option<f64>,
         #[pyo3(from_py_with = real_arg)] distal_threshold: f64,
         sensory_dims: Option<Vec<Int>>,
         goal_dims: Option<Vec<Int>>,
         marker_dim: Option<Int>,
         smooth: bool,
-        time_budget: Option<Real>,
+        #[pyo3(from_py_with = opt_real_arg)] time_budget: Option<f64>,
         calibrated_decode: bool,
-        dim_weights: Option<Vec<Real>>,
+        #[pyo3(from_py_with = opt_real_list_arg)] dim_weights: Option<Vec<f64>>,
         prior_init: bool,
         #[pyo3(from_py_with = int_arg)] threads: i128,
         commit: bool,
     ) -> PyResult<Self> {
-        let kappa = kappa.map(|v| v.0);
-        let time_budget = time_budget.map(|v| v.0);
-        let dim_weights = reals(dim_weights);
         let window = at_least("window", window, 2)?;
         let iterations = positive("iterations", iterations)?;
         let samples = positive("samples", samples)?;
@@ -392,9 +389,8 @@ impl PyPlanner {
         observation: &Bound<'_, PyAny>,
         goal: &Bound<'_, PyAny>,
         iterations: Option<Int>,
-        time_budget: Option<Real>,
+        #[pyo3(from_py_with = opt_real_arg)] time_budget: Option<f64>,
     ) -> PyResult<PyStepResult> {
-        let time_budget = time_budget.map(|v| v.0);
         let mut guard = exclusive(slf, "Planner")?;
         let this = &mut *guard;
         let iterations = iterations.map(|v| positive("iterations", v)).transpose()?;
@@ -485,20 +481,17 @@ impl PyGoalInferencer {
         #[pyo3(from_py_with = real_arg)] lr: f64,
         #[pyo3(from_py_with = int_arg)] samples: i128,
         #[pyo3(from_py_with = int_arg)] seed: i128,
-        kappa: Option<Real>,
+        #[pyo3(from_py_with = opt_real_arg)] kappa: Option<f64>,
         #[pyo3(from_py_with = real_arg)] distal_threshold: f64,
         observed_dims: Option<Vec<Int>>,
         goal_dims: Option<Vec<Int>>,
         marker_dim: Option<Int>,
-        time_budget: Option<Real>,
+        #[pyo3(from_py_with = opt_real_arg)] time_budget: Option<f64>,
         calibrated_decode: bool,
-        dim_weights: Option<Vec<Real>>,
+        #[pyo3(from_py_with = opt_real_list_arg)] dim_weights: Option<Vec<f64>>,
         #[pyo3(from_py_with = int_arg)] restarts: i128,
         #[pyo3(from_py_with = int_arg)] threads: i128,
     ) -> PyResult<Self> {
-        let kappa = kappa.map(|v| v.0);
-        let time_budget = time_budget.map(|v| v.0);
-        let dim_weights = reals(dim_weights);
         let window = at_least("window", window, 2)?;
         let iterations = positive("iterations", iterations)?;
         let samples = positive("samples", samples)?;
@@ -547,9 +540,8 @@ impl PyGoalInferencer {
         py: Python<'_>,
         observation: &Bound<'_, PyAny>,
         iterations: Option<Int>,
-        time_budget: Option<Real>,
+        #[pyo3(from_py_with = opt_real_arg)] time_budget: Option<f64>,
     ) -> PyResult<PyStepResult> {
-        let time_budget = time_budget.map(|v| v.0);
         let mut guard = exclusive(slf, "GoalInferencer")?;
         let this = &mut *guard;
         let iterations = iterations.map(|v| positive("iterations", v)).transpose()?;

@@ -123,6 +123,7 @@ class Results:
             "cpus": os.cpu_count(),
             "workers": workers(),
             "load_average_at_end": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
+            "written_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "config": _plain(self.config),
             "timing": self.timing,
             "summary": _plain(self.summary),
@@ -137,14 +138,28 @@ class Results:
 @contextmanager
 def _replacing(path: Path, newline: Optional[str] = None) -> Iterator[IO[str]]:
     """A text file that replaces ``path`` once written whole: an interrupted write (Ctrl-C,
-    a full disk) leaves the previous file, not half of a new one."""
+    a full disk) leaves the previous file, not half of a new one. As ``Network.save``: a
+    symbolic link is written through, a read-only file (or one this user cannot write) is
+    refused with a PermissionError, and the replaced file keeps its mode."""
+    path = Path(os.path.realpath(path))
+    mode = 0o666
+    if path.exists():
+        mode = path.stat().st_mode & 0o7777
+        if not mode & 0o222 or not os.access(path, os.W_OK):
+            raise PermissionError(f"{path}: a read-only file: not replaced")
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    made = False
     try:
-        with open(tmp, "w", newline=newline) as fh:
+        # a new file (not one planted at the name), with the kept mode before any byte
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, mode)
+        made = True
+        os.fchmod(fd, mode)  # os.open's mode passes through the umask
+        with open(fd, "w", newline=newline) as fh:
             yield fh
         os.replace(tmp, path)
+        made = False
     finally:
-        if tmp.exists():
+        if made:
             tmp.unlink()
 
 

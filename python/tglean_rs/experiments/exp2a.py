@@ -215,14 +215,8 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
     results = _summary(st, rows, timings, (place_err, swing_err, swing_same))
     traces_path = os.path.join(out_dir, "exp2a_traces.npz")
     np.savez_compressed(traces_path, **traces)
-    res = hl.write_results(out_dir, "exp2a", rows, config, results, t_start,
-                           [f for f in (gif_path, traces_path) if f])
-    try:
-        _plot(rows, traces, os.path.join(out_dir, "exp2a.png"), st.c)
-        res.file("exp2a.png")
-    except Exception as e:  # a figure is a convenience; the numbers are in the JSON
-        print(f"(no figure: {e})")
-    res.write()
+    res = hl.results(out_dir, "exp2a", rows, config, results, t_start, [f for f in (gif_path, traces_path) if f])
+    hl.write_with_figure(res, lambda path: _plot(rows, traces, path, st.c), "exp2a.png")
     summary = dict(config, **results, gif=gif_path, wall_s=res.timing["total_seconds"])
     if verbose:
         print(f"2A: place NRMSD {summary['place_nrmsd']} (paper 0.10053), swing NRMSD {summary['swing_nrmsd']} "
@@ -332,6 +326,7 @@ def realtime_run(network=None, out_dir: str = "results/exp2a", goal=0.3, object_
     then the loop sleeps the rest of each period. Returns the calibration, the timing and the
     placement error."""
 
+    started = time.perf_counter()
     common.output_dir(out_dir)
     net, net_path = hl.load_network(network)
     data = data if data is not None else hl.teaching_data()
@@ -340,7 +335,7 @@ def realtime_run(network=None, out_dir: str = "results/exp2a", goal=0.3, object_
     cal = hl.calibrate_iterations(net, lambda: hw.Humanoid(object_xy, goal), lo, hi,
                                   max_iterations=max_iterations, margin=margin, goal=goal)
     w = hw.Humanoid(object_xy, goal)
-    started, t0 = time.perf_counter(), time.time()
+    t0 = time.time()
     # The calibrated count, with the period (less a physics allowance) as a per-call guard.
     budget = margin * hw.CONTROL_PERIOD - 0.01
     res = hl.run_closed_loop(_planner(net, cal["iterations"], seed), w, goal, lo, hi, steps=99,
@@ -348,16 +343,16 @@ def realtime_run(network=None, out_dir: str = "results/exp2a", goal=0.3, object_
                              time_budget=budget)
     c = hw.constants()
     p = res.object_position[-1]
-    out = {"calibration": cal, "timing": res.timing(), "wall_s": time.time() - t0, "goal": goal,
+    out = {"calibration": cal, "step_timing": res.timing(), "wall_s": time.time() - t0, "goal": goal,
            "object_xy": list(object_xy),
            "error_m": float(np.hypot(p[0] - c["goal_x"], p[1] - goal * c["goal_y_max"])),
            "grasp_events": res.grasp_events}
     config = dict(network=net_path, network_epoch=int(net.epoch), goal=goal,
                   object_xy=list(object_xy), seed=seed, margin=margin, max_iterations=max_iterations, steps=99)
-    hl.write_results(out_dir, "exp2a_realtime", [], config,
-                     {k: v for k, v in out.items() if k not in config}, started)
+    hl.results(out_dir, "exp2a_realtime", [], config, {k: v for k, v in out.items() if k not in config},
+               started).write()
     if verbose:
-        t = out["timing"]
+        t = out["step_timing"]
         print(f"real time: {cal['iterations']} iterations/step; plan {1e3 * t['plan_mean_s']:.1f} ms "
               f"(max {1e3 * t['plan_max_s']:.1f}), physics {1e3 * t['physics_mean_s']:.1f} ms "
               f"(max {1e3 * t['physics_max_s']:.1f}), within period {100 * t['fraction_within_period']:.0f}%, "

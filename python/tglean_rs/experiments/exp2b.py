@@ -134,13 +134,8 @@ def run(network=None, out_dir: str = "results/exp2b", n_each: int = 5, data_seed
     name = f"exp2b_{source}"
     traces_path = f"{out_dir}/{name}_traces.npz"
     np.savez_compressed(traces_path, **traces)
-    res = hl.write_results(out_dir, name, rows, config, results, t_start, [traces_path])
-    try:
-        _plot(rows, traces, f"{out_dir}/{name}.png", source)
-        res.file(f"{name}.png")
-    except Exception as e:  # a figure is a convenience; the numbers are in the JSON
-        print(f"(no figure: {e})")
-    res.write()
+    res = hl.results(out_dir, name, rows, config, results, t_start, [traces_path])
+    hl.write_with_figure(res, lambda path: _plot(rows, traces, path, source), f"{name}.png")
     summary = dict(config, **results, wall_s=res.timing["total_seconds"])
     if verbose:
         print(f"2B ({source}): place {np_}/{n_each} (category {summary['place_category_correct']}), swing {ns}/{n_each}")

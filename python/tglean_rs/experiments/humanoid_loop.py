@@ -390,12 +390,12 @@ class Snapshot:
         return self._poses
 
 
-def write_results(out_dir: str, name: str, rows: List[dict], config: dict, summary: dict,
-                  started: float, files: Sequence[str] = ()):
-    """Writes ``name.csv`` (one row per trial) and ``name.json`` in Experiment 1's layout
-    (``tglean_rs.experiments.common.Results``: the package version and build, the machine, ``config``,
-    ``timing`` from ``started`` (a ``time.perf_counter()``), ``summary`` and ``files``); returns
-    the Results, to register more files and write again."""
+def results(out_dir: str, name: str, rows: List[dict], config: dict, summary: dict,
+            started: float, files: Sequence[str] = ()):
+    """The Results of a run (``tglean_rs.experiments.common.Results``, Experiment 1's layout:
+    ``name.csv`` with one row per trial, ``name.json`` with the package version and build, the
+    machine, ``config``, ``timing`` from ``started`` (a ``time.perf_counter()``), ``summary``
+    and ``files``), not yet written: :func:`write_with_figure` or its ``write()`` writes it."""
     from pathlib import Path
 
     from tglean_rs.experiments.common import Results
@@ -406,5 +406,18 @@ def write_results(out_dir: str, name: str, rows: List[dict], config: dict, summa
     res.summary = dict(summary)
     for f in files:
         res.file(Path(f))
-    res.write()
     return res
+
+
+def write_with_figure(res, draw: Callable[[str], None], filename: str) -> None:
+    """Writes ``res``, then draws ``draw(path)`` into ``filename`` beside it and writes it again
+    with the figure (``Results.write_with_figures``). A figure that fails is recorded in the
+    JSON as ``figures_error`` and printed; the run goes on (the numbers are in the tables)."""
+    def figure():
+        draw(str(res.out / filename))
+        res.file(res.out / filename)
+
+    try:
+        res.write_with_figures(figure)
+    except Exception as e:
+        print(f"(no figure: {e})")

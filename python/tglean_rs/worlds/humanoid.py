@@ -27,6 +27,17 @@ N_JOINTS = 14
 Goal = Union[float, str, None]
 
 
+def _number(name: str, v) -> float:
+    """``v`` as a float; a bool (``float(True)`` is 1.0) is a TypeError naming ``name``."""
+    if isinstance(v, (bool, np.bool_)):
+        raise TypeError(f"{name}: want a number, not a bool ({v})")
+    return float(v)
+
+
+def _xy(object_xy) -> list:
+    return [_number("object_xy", v) for v in object_xy]
+
+
 def _goal_arg(goal: Goal) -> Optional[float]:
     if goal is None or (isinstance(goal, str) and goal == "swing"):
         return None
@@ -60,7 +71,9 @@ class Humanoid:
 
     def __init__(self, object_xy: Sequence[float] = (0.3, 0.0), goal: Goal = 0.0,
                  tracking_noise: float = 0.0, noise_seed: int = 0):
-        self.tracking_noise = float(tracking_noise)
+        self.tracking_noise = _number("tracking_noise", tracking_noise)
+        if isinstance(noise_seed, (bool, np.bool_)):
+            raise TypeError(f"noise_seed: want an int, not a bool ({noise_seed})")
         self.noise_seed = int(noise_seed)
         self._world = None
         self.object_xy, self.goal = tuple(object_xy), goal
@@ -70,7 +83,7 @@ class Humanoid:
         """A fresh scene: the object at ``object_xy``, the task ``goal`` (a place position,
         ``"swing"``, or None for a swing as elsewhere); each left out: the current scene's.
         Returns the observation."""
-        xy = [float(v) for v in (self.object_xy if object_xy is None else object_xy)]
+        xy = _xy(self.object_xy if object_xy is None else object_xy)
         goal = self.goal if goal is KEEP else goal
         self._world = _core.HumanoidWorld(xy, _goal_arg(goal), self.tracking_noise, self.noise_seed)
         self.object_xy, self.goal = tuple(xy), goal  # a refused scene leaves the current one
@@ -133,7 +146,7 @@ def teach(object_xy: Sequence[float], goal: Goal) -> dict:
     or ``"swing"``), as one row of :func:`dataset` would hold it: ``raw`` (100, 20),
     ``targets`` (99, 14), ``object_path`` (100, 3), ``success``, ``reason``, ``place_error``
     (metres; NaN for a swing), ``distal_step``. Deterministic."""
-    return _core.humanoid_teach([float(v) for v in object_xy], _goal_arg(goal))
+    return _core.humanoid_teach(_xy(object_xy), _goal_arg(goal))
 
 
 def _bounds(name: str, lo, hi):
