@@ -159,7 +159,7 @@ def test_exp2_refuses_bad_runs_before_any_episode(net, small_data, tmp_path, mon
             exp2a.run(net, str(tmp_path / out), n_place=1, n_swing=0, data=small_data, verbose=False)
         with pytest.raises(NotADirectoryError, match="afile is a file"):
             exp2b.run(net, str(tmp_path / out), n_each=1, demos=small_data, verbose=False)
-    with pytest.raises(ValueError, match="hold_gain = nan must be a finite number"):
+    with pytest.raises(ValueError, match=r"hold_gain = nan must be in \[0, 10\]"):
         exp2a.run(net, str(tmp_path / "o"), hold_gain=float("nan"), data=small_data, verbose=False)
     flat = tglean_rs.Network(tglean_rs.NetworkConfig.experiment1(), 0)
     with pytest.raises(ValueError, match="5 dims; Experiment 2 needs the humanoid's 20"):
@@ -207,3 +207,13 @@ def test_a_network_is_evaluated_with_its_own_scaling(tmp_path):
     assert hl.dim_weights() is None
     w = hl.dim_weights(4.0)
     assert len(w) == 20 and w[14] == w[15] == 4.0 and sum(w) == 18 + 8
+
+
+def test_quick_keeps_the_options_given_and_records_its_data(tmp_path):
+    """`exp2b --quick --iterations 50` ran 20 iterations; the record said demos_given: true
+    whatever the demonstrations were."""
+    exp2b.main(["--quick", "--iterations", "3", "--source", "teacher", "--out", str(tmp_path)])
+    cfg = json.loads((tmp_path / "exp2b_teacher.json").read_text())["config"]
+    assert (cfg["iterations"], cfg["n_each"], cfg["quick"]) == (3, 1, True)
+    assert cfg["demos"] == "generated (data_seed 1, 1 each)"
+    assert json.loads((tmp_path / "exp2b_teacher.json").read_text())["status"] == "complete"

@@ -834,3 +834,93 @@ def test_results_files_are_replaced_whole(tmp_path):
     with pytest.raises(PermissionError, match="r.csv: a read-only file"):
         res.write()
     assert not list(tmp_path.glob(".*tmp*"))
+
+
+def test_a_results_json_says_whether_its_run_finished(tmp_path):
+    """An interrupted run left the previous run's complete-looking JSON and CSV; a figure of
+    an earlier run stayed listed in files."""
+    res = common.Results(tmp_path, "r", dict(seed=1))
+    res.add(a=1)
+    res.finish()
+    assert json.loads((tmp_path / "r.json").read_text())["status"] == "complete"
+    (tmp_path / "old.png").write_text("an earlier run's figure")
+    os.utime(tmp_path / "old.png", (1e9, 1e9))
+    again = common.Results(tmp_path, "r", dict(seed=2))  # a new run into the same directory
+    doc = json.loads((tmp_path / "r.json").read_text())
+    assert doc["status"] == "incomplete" and doc["config"]["seed"] == 2
+    assert not (tmp_path / "r.csv").exists()  # the replaced run's rows are gone with its JSON
+
+    def draw():
+        again.file(tmp_path / "old.png")
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        again.write_with_figures(draw)
+    doc = json.loads((tmp_path / "r.json").read_text())
+    assert doc["status"] == "incomplete" and "old.png" not in doc["files"]
+
+
+def test_results_files_take_the_umask_and_are_checked_together(tmp_path):
+    res = common.Results(tmp_path, "r", dict(seed=1))
+    res.add(a=1)
+    res.finish()
+    old = os.umask(0o022)
+    try:
+        assert {p.name: p.stat().st_mode & 0o777 for p in tmp_path.iterdir()} == {"r.csv": 0o644, "r.json": 0o644}
+    finally:
+        os.umask(old)
+    (tmp_path / "r.json").chmod(0o444)
+    before = (tmp_path / "r.csv").read_text()
+    res.add(a=2)
+    with pytest.raises(PermissionError, match="r.json"):
+        res.write()
+    assert (tmp_path / "r.csv").read_text() == before  # not replaced beside the old JSON
+    with pytest.raises(PermissionError, match="r.json"):  # a new run finds out at its start
+        common.Results(tmp_path, "r", dict(seed=2))
+
+
+def test_a_cached_network_is_checked_and_recorded(tmp_path):
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    assert common.network_source("a", 0, 5, cache) == f"a seed 0, 5 epochs: trained here, saved to {cache / 'a_seed0_e5.tgl'}"
+    import shutil
+
+    shutil.copy(common.DATA_DIR / "exp1b_a.tgl", cache / "a_seed0_e5.tgl")  # 100,000 epochs, not 5
+    assert common.network_source("a", 0, 5, cache).endswith(f"loaded from {cache / 'a_seed0_e5.tgl'}")
+    with pytest.raises(ValueError, match="is at epoch 100000 with seed 0, not the 5 epochs and seed 0"):
+        common.get_network("a", 0, 5, cache)
+
+
+def test_exp1d_splits_any_sample_count_over_its_calls(tmp_path):
+    """--samples 3 ran 2 (3 // 2 per call); --samples 1 failed with samples = 0."""
+    for n in (3, 1):
+        s = exp1d.run(tmp_path / str(n), quick=True, quiet=True, network=[str(common.DATA_DIR / "exp1b_a.tgl")],
+                      samples=n, iterations=2)
+        with open(tmp_path / str(n) / "exp1d.csv") as f:
+            rows = list(csv.DictReader(f))
+        assert rows and all(int(r["samples"]) == n for r in rows), (n, rows)
+
+
+def test_bad_environment_and_episode_arguments_are_named(monkeypatch, tmp_path, capsys):
+    from tglean_rs import Planner, run_episode
+    from tglean_rs.cli import main
+    from tglean_rs.worlds import Mobile2D
+
+    for bad in ("abc", "", "1.5", "0", "-3"):
+        monkeypatch.setenv("TGLEAN_WORKERS", bad)
+        with pytest.raises(ValueError, match=f"TGLEAN_WORKERS = {bad!r}: want a whole number"):
+            common.workers()
+    monkeypatch.delenv("TGLEAN_WORKERS")
+    net = common.load_shipped("exp1b")
+    for kw, says in ((dict(max_steps=2.5), "max_steps = 2.5 must be a whole number"),
+                     (dict(step_size=float("nan")), "step_size = nan must be a distance")):
+        with pytest.raises(ValueError, match=says):
+            run_episode(Planner(net, iterations=1), Mobile2D(), goal=(0.4, 1.0), **kw)
+    assert main(["exp1c", "--quick", "--network", "exp2", "--out", str(tmp_path / "c")]) == 2
+    assert "network exp2: 20 dims; Experiment 1 needs the 2D agent's 5" in capsys.readouterr().err
+    assert main(["bench", "--epochs", "3"]) == 2
+    assert "tglean bench -- --repeats 7" in capsys.readouterr().err
+    assert main(["exp1d", "--quick", "--out", ""]) == 2
+    assert "--out is empty" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="output directory: an empty name"):
+        common.output_dir("")

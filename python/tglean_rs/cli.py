@@ -406,7 +406,8 @@ def _plan(args: argparse.Namespace) -> int:
     for i, ((x, y), r) in enumerate(zip(ep.positions, ep.results)):
         res.add(step=i + 1, x=x, y=y, goal_x=r.goal_x, category=r.category, distal_step=r.distal_step,
                 free_energy=r.free_energy)
-    res.summary = {"calls": len(ep.results), "final_position": fp, "stopped": ep.stopped}
+    res.summary = {"calls": len(ep.results), "final_position": fp, "stop_rule_fired": ep.stopped,
+                   "ended_by_stop_rule": bool(ep.stopped and stop)}
     if cat == 1.0:
         res.summary.update(error=err, nrmsd=err / 0.6)
     res.time("episode_seconds", dt)
@@ -419,7 +420,7 @@ def _plan(args: argparse.Namespace) -> int:
                                   res.out / f"plan_{args.category}.gif")
         for f in files:
             res.file(f)
-    print(f"wrote {png}, {res.name}.csv (per call) and {res.write()} (config, seed, version)")
+    print(f"wrote {png}, {res.name}.csv (per call) and {res.finish()} (config, seed, version)")
     return 0
 
 
@@ -510,7 +511,7 @@ def _infer(args: argparse.Namespace) -> int:
     figures.inference_timeline(results, str(timeline), truth_x=seq[:, 2] if seq.shape[1] >= 3 else None)
     figures.episode_frame(mobile2d.from_polar(seq[:, :2]), results, len(results) - 1, None, observed_only=True,
                           path=str(frame))
-    print(f"wrote {res.out}/infer_timeline.png, infer_last.png, infer.csv (per step) and {res.write()} "
+    print(f"wrote {res.out}/infer_timeline.png, infer_last.png, infer.csv (per step) and {res.finish()} "
           "(config, seed, version)")
     return 0
 
@@ -649,8 +650,14 @@ def _bench(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     script = Path(__file__).resolve().parents[2] / "benches" / "bench.py"
+    rest = args.rest[1:] if args.rest[:1] == ["--"] else args.rest
     if script.exists() and not args.builtin:
-        sys.argv = [str(script)] + args.rest
+        if args.epochs is not None or args.iterations is not None:
+            print("tglean: error: --epochs and --iterations are the built-in timing's (--builtin); "
+                  "benches/bench.py takes its own options after --, e.g. tglean bench -- --repeats 7",
+                  file=sys.stderr)
+            return 2
+        sys.argv = [str(script)] + rest
         runpy.run_path(str(script), run_name="__main__")
         return 0
     from tglean_rs import Network, NetworkConfig, Planner
@@ -658,17 +665,22 @@ def _bench(args: argparse.Namespace) -> int:
 
     data = mobile2d.dataset("a")
     net = Network(NetworkConfig.experiment1(), seed=0)
+    if rest:
+        print(f"tglean: error: the built-in timing takes no arguments after -- (got {' '.join(rest)})",
+              file=sys.stderr)
+        return 2
+    epochs, iterations = args.epochs or 200, args.iterations or 200
     net.train(data, epochs=5)
     t0 = time.perf_counter()
-    net.train(data, epochs=args.epochs)
-    tr = (time.perf_counter() - t0) / args.epochs
-    pl = Planner(net, iterations=args.iterations)
+    net.train(data, epochs=epochs)
+    tr = (time.perf_counter() - t0) / epochs
+    pl = Planner(net, iterations=iterations)
     obs = Mobile2D().observe()
     pl.step(obs, (0.35, 1.0))
     t0 = time.perf_counter()
     for _ in range(3):
         pl.step(obs, (0.35, 1.0))
-    it = (time.perf_counter() - t0) / (3 * args.iterations)
+    it = (time.perf_counter() - t0) / (3 * iterations)
     print(f"training (Experiment 1, dataset a, 27 x 70): {1e3 * tr:.2f} ms/epoch")
     print(f"planning (window 70, 1 sample): {1e3 * it:.3f} ms/iteration ({1e3 * it * 500:.0f} ms per 500-iteration step)")
     return 0
@@ -679,9 +691,11 @@ def add_bench(subparsers: argparse._SubParsersAction) -> None:
     built-in timing of training and planning."""
     p = subparsers.add_parser("bench", help="time training and planning")
     p.add_argument("--builtin", action="store_true", help="the built-in timing even when benches/bench.py exists")
-    p.add_argument("--epochs", type=positive_int, default=200)
-    p.add_argument("--iterations", type=positive_int, default=200)
-    p.add_argument("rest", nargs=argparse.REMAINDER, help="arguments for benches/bench.py")
+    p.add_argument("--epochs", type=positive_int, default=None, help="the built-in timing's epochs (default 200)")
+    p.add_argument("--iterations", type=positive_int, default=None,
+                   help="the built-in timing's iterations per call (default 200)")
+    p.add_argument("rest", nargs=argparse.REMAINDER,
+                   help="after --: arguments for benches/bench.py (tglean bench -- --repeats 7)")
     p.set_defaults(func=_bench)
 
 
@@ -752,6 +766,9 @@ def main(argv: Optional[List[str]] = None) -> int:
         mod = importlib.import_module(f"tglean_rs.experiments.{argv[0]}")
         return _run(lambda: int(mod.main(argv[1:]) or 0))
     args = build_parser().parse_args(argv)
+    if getattr(args, "out", None) == "":
+        print("tglean: error: --out is empty (give a path; . for the current directory)", file=sys.stderr)
+        return 2
     return _run(lambda: args.func(args))
 
 
@@ -764,7 +781,8 @@ def _run(job: Callable[[], int]) -> int:
         print(f"tglean: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("tglean: interrupted (Ctrl-C); results already written are kept", file=sys.stderr)
+        print("tglean: interrupted (Ctrl-C); results already written are kept (their JSON says "
+              "status: incomplete)", file=sys.stderr)
         return 130
 
 

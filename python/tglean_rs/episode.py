@@ -109,8 +109,10 @@ def run_episode(
         steps = min(max_steps, len(trajectory))
     else:
         raise TypeError(f"agent must be a Planner or a GoalInferencer, got {type(agent).__name__}")
-    if max_steps < 1:
-        raise ValueError("max_steps must be >= 1")
+    if isinstance(max_steps, (bool, np.bool_)) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
+        raise ValueError(f"max_steps = {max_steps!r} must be a whole number >= 1")
+    if isinstance(step_size, (bool, np.bool_)) or not 0 < step_size <= 1.5:  # NaN too
+        raise ValueError(f"step_size = {step_size!r} must be a distance in (0, 1.5]")
     agent.reset()
     if trajectory is None or len(trajectory) == 0:
         world.reset()

@@ -40,14 +40,26 @@ WORKERS = max(1, min(2, os.cpu_count() or 1))
 
 
 def workers() -> int:
-    """Worker threads for independent networks/episodes (``TGLEAN_WORKERS`` overrides)."""
-    return int(os.environ.get("TGLEAN_WORKERS", WORKERS))
+    """Worker threads for independent networks/episodes (``TGLEAN_WORKERS`` overrides: a whole
+    number >= 1, else a ValueError naming it)."""
+    given = os.environ.get("TGLEAN_WORKERS")
+    if given is None:
+        return WORKERS
+    try:
+        n = int(given)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise ValueError(f"TGLEAN_WORKERS = {given!r}: want a whole number of threads >= 1")
+    return n
 
 
 def output_dir(path: Any) -> Path:
     """Makes the output directory ``path`` (and its parents) and returns it; a clear
     NotADirectoryError naming the file in the way when ``path`` or one of its parents is a
     file (``mkdir`` says only "File exists")."""
+    if str(path) == "":
+        raise ValueError("output directory: an empty name (give a directory; . for the current one)")
     out = Path(path)
     for p in [out, *out.parents]:
         if p.exists() and not p.is_dir():
@@ -58,7 +70,12 @@ def output_dir(path: Any) -> Path:
 
 
 class Results:
-    """Collects trial rows and a summary, writes ``<name>.csv`` and ``<name>.json`` in ``out``."""
+    """Collects trial rows and a summary, writes ``<name>.csv`` and ``<name>.json`` in ``out``.
+
+    The JSON's ``status`` is ``"incomplete"`` from the start (it is written at once, replacing
+    a previous run's, whose CSV is removed) until :meth:`finish` or a
+    :meth:`write_with_figures` that draws to its end make it ``"complete"``: a run that was
+    interrupted or failed never leaves a JSON that looks finished, nor another run's."""
 
     def __init__(self, out: Path, name: str, config: Dict[str, Any], started: Optional[float] = None):
         """``started``: the run's ``time.perf_counter()`` at its start, when the results are
@@ -70,7 +87,19 @@ class Results:
         self.summary: Dict[str, Any] = {}
         self.timing: Dict[str, float] = {}
         self.files: List[str] = []
+        self.status = "incomplete"
         self._t0 = time.perf_counter() if started is None else started
+        self._wall0 = time.time() - (time.perf_counter() - self._t0)
+        check_writable(self.out, self.name)  # found unwritable now, not after the run
+        stale = self.out / f"{self.name}.csv"
+        if stale.exists():
+            stale.unlink()
+        self.write()
+
+    def finish(self) -> Path:
+        """Marks the run complete and writes it."""
+        self.status = "complete"
+        return self.write()
 
     def add(self, **row: Any) -> None:
         self.rows.append(row)
@@ -94,28 +123,35 @@ class Results:
             made = draw()
         except BaseException as err:
             self.summary["figures_error"] = f"{type(err).__name__}: {err}"
-            self.files = [f for f in self.files if (self.out / f).exists()]  # those drawn
+            self.files = [f for f in self.files if self._made_by_this_run(self.out / f)]  # those drawn
             self.write()
             raise
         if timing_key:
             self.time(timing_key, time.perf_counter() - t0)
-        self.write()
+        self.finish()
         return made
 
+    def _made_by_this_run(self, path: Path) -> bool:
+        """Whether ``path`` exists and was written since this run began (not a previous run's
+        figure of the same name)."""
+        return path.exists() and path.stat().st_mtime >= self._wall0 - 1.0
+
     def write(self) -> Path:
+        check_writable(self.out, self.name)  # both or neither: a CSV never beside another run's JSON
         self.timing.pop("total_seconds", None)  # always the last key
         self.timing["total_seconds"] = round(time.perf_counter() - self._t0, 3)
         if self.rows:
             keys: List[str] = []
             for r in self.rows:
                 keys += [k for k in r if k not in keys]
-            with _replacing(self.out / f"{self.name}.csv", newline="") as fh:
+            with replacing(self.out / f"{self.name}.csv", newline="") as fh:
                 w = csv.DictWriter(fh, fieldnames=keys)
                 w.writeheader()
                 for r in self.rows:
                     w.writerow({k: _plain(v) for k, v in r.items()})
         doc = {
             "experiment": self.name,
+            "status": self.status,
             "package_version": tglean_rs.__version__,
             "package_build": tglean_rs.__build__,
             "python": platform.python_version(),
@@ -130,30 +166,47 @@ class Results:
             "files": sorted(set(self.files + [f"{self.name}.csv"] if self.rows else self.files)),
         }
         path = self.out / f"{self.name}.json"
-        with _replacing(path) as fh:
+        with replacing(path) as fh:
             fh.write(json.dumps(doc, indent=2))
         return path
 
 
+def check_writable(out: Path, name: str) -> None:
+    """A PermissionError when ``name``'s results (``.csv``, ``.json``) in ``out`` could not be
+    replaced: for runs that collect their :class:`Results` after the work, to check first."""
+    for suffix in (".csv", ".json"):
+        _check_replaceable(Path(out) / f"{name}{suffix}")
+
+
+def _check_replaceable(path: Path) -> Optional[int]:
+    """The mode of the file at ``path`` that a write is to replace (None: no file there); a
+    PermissionError when it is read-only or this user cannot write it (as ``Network.save``)."""
+    path = Path(os.path.realpath(path))
+    if not path.exists():
+        return None
+    mode = path.stat().st_mode & 0o7777
+    if not mode & 0o222 or not os.access(path, os.W_OK):
+        raise PermissionError(f"{path}: a read-only file: not replaced")
+    return mode
+
+
 @contextmanager
-def _replacing(path: Path, newline: Optional[str] = None) -> Iterator[IO[str]]:
+def replacing(path: Path, newline: Optional[str] = None) -> Iterator[IO[str]]:
     """A text file that replaces ``path`` once written whole: an interrupted write (Ctrl-C,
     a full disk) leaves the previous file, not half of a new one. As ``Network.save``: a
     symbolic link is written through, a read-only file (or one this user cannot write) is
     refused with a PermissionError, and the replaced file keeps its mode."""
     path = Path(os.path.realpath(path))
-    mode = 0o666
-    if path.exists():
-        mode = path.stat().st_mode & 0o7777
-        if not mode & 0o222 or not os.access(path, os.W_OK):
-            raise PermissionError(f"{path}: a read-only file: not replaced")
+    kept = _check_replaceable(path)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     made = False
     try:
-        # a new file (not one planted at the name), with the kept mode before any byte
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, mode)
+        # a new file (not one planted at the name); a replaced file's mode before any byte, a
+        # new one's from the umask
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
         made = True
-        os.fchmod(fd, mode)  # os.open's mode passes through the umask
+        if kept is not None:
+            os.fchmod(fd, kept)
         with open(fd, "w", newline=newline) as fh:
             yield fh
         os.replace(tmp, path)
@@ -243,6 +296,16 @@ def trained_goal_xs(data: np.ndarray) -> np.ndarray:
 SHIPPED_NAMES = {"1b": "exp1b", "exp1b": "exp1b", "1a": "exp1a", "exp1a": "exp1a", "exp2": "exp2"}
 
 
+def load_network_2d(spec) -> Network:
+    """:func:`load_network` for Experiment 1: a ValueError naming ``spec`` when it is not one of
+    the 2D agent's 5-dim networks (the humanoid's is Experiment 2's)."""
+    net = load_network(spec)
+    if net.config.dims != 5:
+        raise ValueError(f"network {spec}: {net.config.dims} dims; Experiment 1 needs the 2D agent's 5 "
+                         "(bearing, distance, goal x, category, marker); exp2a / exp2b take the humanoid's")
+    return net
+
+
 def load_network(spec) -> Network:
     """A network given by the user: a shipped name (``1b``/``exp1b``, ``1a``/``exp1a``,
     ``exp2``), a ``.tgl`` file (``Network.load``) or a directory of the authors' library
@@ -316,17 +379,34 @@ def parallel(fn: Callable[..., Any], jobs: Iterable[tuple], n: Optional[int] = N
             _core._request_stop(False)  # only once no job of ours runs
 
 
+def cached_path(dataset: str, seed: int, epochs: int, cache: Optional[Path]) -> Optional[Path]:
+    """Where :func:`get_network` keeps that network: ``cache/<dataset>_seed<seed>_e<epochs>.tgl``."""
+    return None if cache is None else Path(cache) / f"{dataset}_seed{seed}_e{epochs}.tgl"
+
+
+def network_source(dataset: str, seed: int, epochs: int, cache: Optional[Path]) -> str:
+    """What :func:`get_network` is about to do for that network, for the results' config: load
+    it from the cache or train it (and save it there). Asked before it runs."""
+    path = cached_path(dataset, seed, epochs, cache)
+    what = f"{dataset} seed {seed}, {epochs} epochs"
+    if path is not None and path.exists():
+        return f"{what}: loaded from {path}"
+    return f"{what}: trained here" + (f", saved to {path}" if path is not None else "")
+
+
 def get_network(dataset: str, seed: int, epochs: int, cache: Optional[Path],
                 log: Optional[Callable[[str], None]] = None) -> Network:
-    """A trained network: loaded from ``cache/<dataset>_seed<seed>_e<epochs>.tgl`` when there,
-    else trained (and saved there)."""
-    path = None
-    if cache is not None:
-        path = Path(cache) / f"{dataset}_seed{seed}_e{epochs}.tgl"
-        if path.exists():
-            if log:
-                log(f"  loaded {path}")
-            return Network.load(path)
+    """A trained network: loaded from :func:`cached_path` when there (a ValueError when the
+    file holds another network than its name says), else trained (and saved there)."""
+    path = cached_path(dataset, seed, epochs, cache)
+    if path is not None and path.exists():
+        net = Network.load(path)
+        if (net.epoch, net.seed) != (epochs, seed):
+            raise ValueError(f"cached network {path} is at epoch {net.epoch} with seed {net.seed}, not the "
+                             f"{epochs} epochs and seed {seed} its name says: remove it to train it again")
+        if log:
+            log(f"  loaded {path}")
+        return net
     return train_one(dataset, seed, epochs, path, log)["network"]
 
 

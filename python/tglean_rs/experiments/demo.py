@@ -33,7 +33,7 @@ def run(out: Path = Path("tglean_demo"), seed: Optional[int] = None, iterations:
     out = Path(out)
     res = Results(out, "demo", dict(seed=seed, iterations=iterations, network=network or "shipped exp1b_a.tgl",
                                     cycle_steps=cycle_steps))
-    net = common.load_network(network) if network else common.load_shipped("exp1b")
+    net = common.load_network_2d(network) if network else common.load_shipped("exp1b")
     data = mobile2d.dataset("a")
     gx = float(common.untrained_goals(1, seed, common.trained_goal_xs(data))[0])
     obs_set = mobile2d.dataset("gi_reach", seed % 1000)

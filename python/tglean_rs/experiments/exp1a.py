@@ -55,6 +55,7 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, goal_seed:
     # the biggest datasets first, so the two workers finish together
     jobs.sort(key=lambda j: -len(mobile2d.dataset(j[0])))
     log(f"1A: {len(jobs)} networks, {p['epochs']} epochs each, {common.workers()} workers")
+    res.config["networks"] = [common.network_source(*j[:4]) for j in jobs]
     nets = dict(zip([(j[0], j[1]) for j in jobs], common.parallel(common.get_network, jobs)))
     res.time("training_seconds", time.perf_counter() - t0)
 
@@ -78,12 +79,11 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, goal_seed:
                 nrmsd=err / common.GOAL_RANGE, arrival_call=arrival + 1,
                 residual_fe=ep.results[arrival].free_energy, last_call_fe=ep.results[-1].free_energy, seconds=dt)
     table = [_dataset_row(ds, [r for r in res.rows if r["dataset"] == ds], seeds, log) for ds in datasets]
-    with open(res.file(out / "exp1a_table.csv"), "w", newline="") as fh:
+    with common.replacing(res.file(out / "exp1a_table.csv"), newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(table[0]))
         w.writeheader()
         w.writerows(table)
-    res.summary = {"table": table, "goals": goals,
-                   "training_rec_err": None}
+    res.summary = {"table": table, "goals": goals}
     res.write_with_figures(lambda: _figure(table, res, out))
     return res.summary
 

@@ -71,12 +71,12 @@ def _network(p: Dict[str, Any], network: Optional[str], seed: int, cache: Path, 
     """(network, where it came from): the given checkpoint, the shipped 1B network (epochs <= 0)
     or one trained on ``a`` (cached)."""
     if network:
-        return common.load_network(network), str(network)
+        return common.load_network_2d(network), str(network)
     if p["epochs"] <= 0:
         return common.load_shipped("exp1b"), "shipped exp1b_a.tgl"
-    log(f"1B: training on a for {p['epochs']} epochs (seed {seed})")
-    net = common.get_network("a", seed, p["epochs"], cache, log)
-    return net, f"trained a seed {seed} {p['epochs']} epochs"
+    source = common.network_source("a", seed, p["epochs"], cache)
+    log(f"1B: network on a for {p['epochs']} epochs (seed {seed})")
+    return common.get_network("a", seed, p["epochs"], cache, log), source
 
 
 def _episodes(net, p: Dict[str, Any], goals) -> list:

@@ -76,10 +76,16 @@ def enters_box(xy: np.ndarray, box=mobile2d.OBSTACLE) -> bool:
     return bool(np.any(t0 < t1))
 
 
-def route(plan: np.ndarray) -> Tuple[str, bool]:
+def positions(plan: np.ndarray) -> np.ndarray:
+    """A plan's decoded positions (W, 2), from its (bearing, distance) rows."""
+    return mobile2d.from_polar(np.asarray(plan)[:, :2])
+
+
+def route(plan: np.ndarray, xy: Optional[np.ndarray] = None) -> Tuple[str, bool]:
     """(side, through) of a plan: 'left' / 'right' of x = 0.5 where it first reaches y >= 0.5
-    ('none' when it never does), and whether its path enters the obstacle."""
-    xy = mobile2d.from_polar(np.asarray(plan)[:, :2])
+    ('none' when it never does), and whether its path enters the obstacle. ``xy``: its
+    :func:`positions`, when already at hand."""
+    xy = positions(plan) if xy is None else xy
     idx = np.nonzero(xy[:, 1] >= 0.5)[0]
     side = "none" if len(idx) == 0 else ("left" if xy[idx[0], 0] < 0.5 else "right")
     return side, enters_box(xy)
@@ -103,12 +109,13 @@ def classify(plans: np.ndarray, gx: float, through: bool = True) -> np.ndarray:
     return labels([route(p) for p in plans], gx, through)
 
 
-def marker_lead(plan: np.ndarray, gx: float) -> Optional[int]:
+def marker_lead(plan: np.ndarray, gx: float, xy: Optional[np.ndarray] = None) -> Optional[int]:
     """Rows from the decoded distal marker's peak (over rows 1.., as the distal softmax) to the
     plan's arrival, its first row within ``ARRIVAL_RADIUS`` of (gx, 0.9); None when the plan
-    never arrives. Positive: the marker comes first."""
+    never arrives. Positive: the marker comes first. ``xy`` as for :func:`route`."""
     plan = np.asarray(plan)
-    d = np.hypot(*(mobile2d.from_polar(plan[:, :2]) - (gx, common.GOAL_Y)).T)
+    xy = positions(plan) if xy is None else xy
+    d = np.hypot(*(xy - (gx, common.GOAL_Y)).T)
     if not np.any(d < ARRIVAL_RADIUS):
         return None
     return int(np.argmax(d < ARRIVAL_RADIUS)) - (int(np.argmax(plan[1:, mobile2d.MARKER])) + 1)
@@ -151,6 +158,8 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, quiet: boo
     res = Results(out, "exp1d", dict(p, goals=list(goals), ttm_k=TTM_K, seeds=seeds, quick=quick,
                                      dataset="given checkpoints" if given else "ar", networks_given=given))
     t0 = time.perf_counter()
+    if not given:
+        res.config["network_sources"] = [common.network_source("ar", s, p["epochs"], cache) for s in seeds]
     nets = _networks(p, given, seeds, cache, log)
     res.time("training_seconds", time.perf_counter() - t0)
     t1 = time.perf_counter()
@@ -165,34 +174,40 @@ def _networks(p: Dict[str, Any], given, seeds, cache: Path, log) -> list:
     """The given checkpoints, loaded, or ``p["networks"]`` networks trained on ``ar`` (cached)."""
     if given:
         log(f"1D: {len(given)} given networks (nothing trained; --epochs and --cache unused): {', '.join(given)}")
-        return [common.load_network(n) for n in given]
+        return [common.load_network_2d(n) for n in given]
     log(f"1D: {len(seeds)} networks on ar, {p['epochs']} epochs")
     return common.parallel(common.get_network, [("ar", s, p["epochs"], cache, log) for s in seeds])
 
 
 def _plan_cells(nets: list, p: Dict[str, Any], goals) -> Dict[tuple, Dict[str, Any]]:
-    """Every (network, goal, condition) cell's samples: ``p["chunks"]`` planning calls of
-    ``samples / chunks`` batched samples from the start, each with its own seed. Returns per
+    """Every (network, goal, condition) cell's samples: ``p["chunks"]`` planning calls (at most
+    ``samples``) of ``samples / chunks`` batched samples from the start (the remainder spread
+    over the first calls), each with its own seed. Returns per
     cell the labels (all, and of the first 40 plans kept for the figure), the plans kept, the
     free energies, the planning seconds, the goal x, the side rule's P(short) per call and every
     plan's :func:`marker_lead`."""
     start = np.asarray(Mobile2D().observe(), dtype=np.float64)
-    per = p["samples"] // p["chunks"]
+    chunks = min(p["chunks"], p["samples"])  # each call plans at least one sample
+
+    def per(chunk: int) -> int:
+        """The samples of call ``chunk``: ``samples`` split as equally as they go."""
+        return p["samples"] // chunks + (chunk < p["samples"] % chunks)
 
     def one(ni: int, gi: int, g: float, ttm: float, chunk: int):
         ts = time.perf_counter()
-        pl = Planner(nets[ni], iterations=p["iterations"], samples=per, ttm=ttm, prior_init=p["prior_init"],
+        pl = Planner(nets[ni], iterations=p["iterations"], samples=per(chunk), ttm=ttm, prior_init=p["prior_init"],
                      seed=10_000 * ni + 1000 * gi + 10 * chunk + (1 if ttm else 0))
         r = pl.step(start, (g, REACH))
         plans = np.asarray(r.plans)
-        routes = [route(p) for p in plans]  # once, for both rules
+        xys = [positions(p) for p in plans]  # once, for the routes and the marker leads
+        routes = [route(p, xy) for p, xy in zip(plans, xys)]  # once, for both rules
         side_short = float(np.mean(labels(routes, g, through=False) == "short"))
-        leads = [marker_lead(p, g) for p in plans]
+        leads = [marker_lead(p, g, xy) for p, xy in zip(plans, xys)]
         return ni, gi, g, ttm, chunk, labels(routes, g), plans[:40], np.asarray(r.free_energies), \
             time.perf_counter() - ts, side_short, leads
 
     jobs = [(ni, gi, float(g), ttm, c) for ni in range(len(nets)) for gi, g in enumerate(goals)
-            for ttm in (0.0, TTM_K) for c in range(p["chunks"])]
+            for ttm in (0.0, TTM_K) for c in range(chunks)]
     agg: Dict[tuple, Dict[str, Any]] = {}
     for ni, gi, g, ttm, c, cls, plans, fes, dt, side, leads in common.parallel(one, jobs):
         a = agg.setdefault((ni, gi, ttm), {"cls": [], "cls40": [], "plans": [], "fe": [], "sec": 0.0, "g": g,

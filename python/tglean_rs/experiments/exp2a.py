@@ -167,10 +167,10 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
         gif: bool = True, data: Optional[dict] = None, scaling: Optional[dict] = None,
         verbose: bool = True, quick: bool = False) -> dict:
     t_start = time.perf_counter()
-    for name, v in (("hold_gain", hold_gain), ("head_weight", head_weight)):
-        if not np.isfinite(v) or v < 0:
-            raise ValueError(f"{name} = {v} must be a finite number >= 0")
-    common.output_dir(out_dir)  # before the episodes, not found unwritable after them
+    for name, v, most in (("hold_gain", hold_gain, 10.0), ("head_weight", head_weight, 1e6)):
+        if not (0 <= v <= most):  # NaN too
+            raise ValueError(f"{name} = {v} must be in [0, {most:g}]")
+    common.check_writable(common.output_dir(out_dir), "exp2a")  # before the episodes, not after them
     net, net_path = hl.load_network(network)
     data = data if data is not None else hl.teaching_data()
     st = _setup(net, network, data, scaling, iterations=iterations, head_weight=head_weight, steps=steps,
@@ -210,6 +210,7 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
                   f"held {row['held_through_swing']} events {res.grasp_events}", flush=True)
     config = _config(st, dict(network=net_path, network_epoch=int(net.epoch), quick=quick, seed=seed,
                               n_place=n_place, n_swing=n_swing, teaching_trajectories=len(data["goal"]),
+                              teaching_data=hl.data_source(data),
                               iterations=iterations, steps=steps, offset=offset, hold_gain=hold_gain,
                               head_weight=head_weight, gif=gif))
     results = _summary(st, rows, timings, (place_err, swing_err, swing_same))
@@ -320,17 +321,17 @@ def _summary(st: _Setup, rows, timings, errors) -> dict:
 
 def realtime_run(network=None, out_dir: str = "results/exp2a", goal=0.3, object_xy=(0.3, 0.0),
                  seed: int = 0, margin: float = 0.8, max_iterations: int = 100, data=None,
-                 verbose: bool = True) -> dict:
+                 scaling: Optional[dict] = None, verbose: bool = True, quick: bool = False) -> dict:
     """One grasp-place episode paced to the wall clock: the iterations per step are calibrated so
     that planning + physics fit into ``margin`` x the control period (at most ``max_iterations``),
     then the loop sleeps the rest of each period. Returns the calibration, the timing and the
     placement error."""
 
     started = time.perf_counter()
-    common.output_dir(out_dir)
+    common.check_writable(common.output_dir(out_dir), "exp2a_realtime")
     net, net_path = hl.load_network(network)
     data = data if data is not None else hl.teaching_data()
-    sc = hl.scaling_for(network)
+    sc = scaling or hl.scaling_for(network)
     lo, hi = (np.asarray(sc["lo"]), np.asarray(sc["hi"])) if sc else (np.asarray(data["lo"]), np.asarray(data["hi"]))
     cal = hl.calibrate_iterations(net, lambda: hw.Humanoid(object_xy, goal), lo, hi,
                                   max_iterations=max_iterations, margin=margin, goal=goal)
@@ -347,10 +348,11 @@ def realtime_run(network=None, out_dir: str = "results/exp2a", goal=0.3, object_
            "object_xy": list(object_xy),
            "error_m": float(np.hypot(p[0] - c["goal_x"], p[1] - goal * c["goal_y_max"])),
            "grasp_events": res.grasp_events}
-    config = dict(network=net_path, network_epoch=int(net.epoch), goal=goal,
-                  object_xy=list(object_xy), seed=seed, margin=margin, max_iterations=max_iterations, steps=99)
+    config = dict(network=net_path, network_epoch=int(net.epoch), goal=goal, quick=quick,
+                  object_xy=list(object_xy), seed=seed, margin=margin, max_iterations=max_iterations, steps=99,
+                  scaling={"lo": lo.tolist(), "hi": hi.tolist()}, teaching_data=hl.data_source(data))
     hl.results(out_dir, "exp2a_realtime", [], config, {k: v for k, v in out.items() if k not in config},
-               started).write()
+               started).finish()
     if verbose:
         t = out["step_timing"]
         print(f"real time: {cal['iterations']} iterations/step; plan {1e3 * t['plan_mean_s']:.1f} ms "
@@ -371,10 +373,10 @@ def main(argv=None):
                     help="the network's scaling.json (default: the one beside the checkpoint, the "
                          "shipped one for the shipped network, else the teaching data's)")
     ap.add_argument("--out", default="results/exp2a")
-    ap.add_argument("--n-place", type=positive_int, default=10)
-    ap.add_argument("--n-swing", type=positive_int, default=3)
+    ap.add_argument("--n-place", type=positive_int, default=None, help="default 10 (--quick: 1)")
+    ap.add_argument("--n-swing", type=positive_int, default=None, help="default 3 (--quick: 1)")
     ap.add_argument("--seed", type=nonnegative_int, default=0)
-    ap.add_argument("--iterations", type=positive_int, default=100)
+    ap.add_argument("--iterations", type=positive_int, default=None, help="default 100 (--quick: 20)")
     ap.add_argument("--steps", type=positive_int, default=99)
     ap.add_argument("--no-offset", action="store_true")
     ap.add_argument("--hold-gain", type=float, default=0.0,
@@ -384,17 +386,23 @@ def main(argv=None):
                          "joint (Planner dim_weights; 1 = the spec's objective)")
     ap.add_argument("--no-gif", action="store_true")
     ap.add_argument("--quick", action="store_true",
-                    help="1 place + 1 swing, 20 iterations, a teaching set of 12 place + 8 swing (seconds)")
+                    help="1 place + 1 swing, 20 iterations, a teaching set of 12 place + 8 swing (seconds); "
+                         "options given explicitly are kept")
     ap.add_argument("--realtime", action="store_true", help="also one wall-clock-paced episode")
     a = ap.parse_args(argv)
+    sizes = dict(n_place=1, n_swing=1, iterations=20) if a.quick else dict(n_place=10, n_swing=3, iterations=100)
+    for k, v in sizes.items():
+        if getattr(a, k) is None:
+            setattr(a, k, v)
     data = None
     if a.quick:  # the full teaching set takes about a minute to regenerate: a small one will do
-        a.n_place, a.n_swing, a.iterations = 1, 1, 20
         data = hw.dataset(seed=0, n_place=QUICK_TEACHING[0], n_swing=QUICK_TEACHING[1])
+        data["source"] = f"regenerated (seed 0, {QUICK_TEACHING[0]} place + {QUICK_TEACHING[1]} swing: --quick)"
+    scaling = hl.scaling_for(a.network, a.scaling)  # a bad --scaling is found before any episode
     if a.realtime:
-        realtime_run(a.network, a.out, seed=a.seed)
+        realtime_run(a.network, a.out, seed=a.seed, data=data, scaling=scaling, quick=a.quick)
     run(a.network, a.out, n_place=a.n_place, n_swing=a.n_swing, seed=a.seed, iterations=a.iterations,
-        steps=a.steps, offset=not a.no_offset, scaling=hl.scaling_for(a.network, a.scaling), hold_gain=a.hold_gain, head_weight=a.head_weight,
+        steps=a.steps, offset=not a.no_offset, scaling=scaling, hold_gain=a.hold_gain, head_weight=a.head_weight,
         gif=not a.no_gif, quick=a.quick, data=data)
 
 

@@ -93,7 +93,7 @@ def run(network=None, out_dir: str = "results/exp2b", n_each: int = 5, data_seed
     if source not in ("teacher", "still"):
         raise ValueError("source must be 'teacher' or 'still'")
     t_start = time.perf_counter()
-    common.output_dir(out_dir)  # before the demonstrations, not found unwritable after them
+    common.check_writable(common.output_dir(out_dir), f"exp2b_{source}")  # before the demonstrations
     net, net_path = hl.load_network(network)
     sc = scaling or hl.scaling_for(network)
     if not sc:
@@ -124,7 +124,9 @@ def run(network=None, out_dir: str = "results/exp2b", n_each: int = 5, data_seed
     ns = sum(r["correct"] for r in rows if r["kind"] == "swing")
     config = {"network": net_path, "network_epoch": int(net.epoch), "quick": quick,
               "scaling": {"lo": lo.tolist(), "hi": hi.tolist()},
-              "source": source, "n_each": n_each, "data_seed": data_seed, "demos_given": demos is not None,
+              "source": source, "n_each": n_each, "data_seed": data_seed,
+              "demos": (str(demos.get("source", "given")) if demos is not None
+                        else f"generated (data_seed {data_seed}, {n_each} each)"),
               "seed": seed, "iterations": iterations, "steps": steps, "window": 100, "lr": 0.1,
               "alpha_tol": alpha_tol, "min_stable": min_stable}
     results = {"place_correct": int(np_), "swing_correct": int(ns),
@@ -202,18 +204,21 @@ def main(argv=None):
     ap.add_argument("--scaling", default=None,
                     help="the network's scaling.json (default: the one beside the checkpoint, else "
                          "the shipped one)")
-    ap.add_argument("--n-each", type=positive_int, default=5)
+    ap.add_argument("--n-each", type=positive_int, default=None, help="default 5 (--quick: 1)")
     ap.add_argument("--data-seed", type=nonnegative_int, default=1)
     ap.add_argument("--source", default="both", choices=["teacher", "still", "both"])
-    ap.add_argument("--iterations", type=positive_int, default=100)
-    ap.add_argument("--quick", action="store_true", help="1 demonstration each, 20 iterations")
+    ap.add_argument("--iterations", type=positive_int, default=None, help="default 100 (--quick: 20)")
+    ap.add_argument("--quick", action="store_true",
+                    help="1 demonstration each, 20 iterations (options given explicitly are kept)")
     a = ap.parse_args(argv)
-    if a.quick:
-        a.n_each, a.iterations = 1, 20
+    for k, quick, full in (("n_each", 1, 5), ("iterations", 20, 100)):
+        if getattr(a, k) is None:
+            setattr(a, k, quick if a.quick else full)
+    scaling = hl.scaling_for(a.network, a.scaling)
     demos = hw.dataset(seed=a.data_seed, n_place=a.n_each, n_swing=a.n_each)
+    demos["source"] = f"generated (data_seed {a.data_seed}, {a.n_each} each)"  # as run() would make them
     for s in (["teacher", "still"] if a.source == "both" else [a.source]):
-        run(a.network, a.out, a.n_each, a.data_seed, s, a.iterations, demos=demos,
-            scaling=hl.scaling_for(a.network, a.scaling), quick=a.quick)
+        run(a.network, a.out, a.n_each, a.data_seed, s, a.iterations, demos=demos, scaling=scaling, quick=a.quick)
 
 
 if __name__ == "__main__":

@@ -364,17 +364,26 @@ def scaling_for(network=None, path: Optional[str] = None) -> Optional[dict]:
 
 
 def teaching_data(path: Optional[str] = None, seed: int = 0) -> dict:
-    """The teaching data: ``results/exp2/dataset.npz`` written by the training script if it
-    exists (or ``path``), else regenerated (deterministic from ``seed``; about 1-2 minutes)."""
+    """The teaching data: ``results/exp2/dataset.npz`` (relative to the current directory)
+    written by the training script if it exists (or ``path``), else regenerated (deterministic
+    from ``seed``; about 1-2 minutes). Its ``source`` says which (the runs record it)."""
     import os
 
     p = path or os.path.join("results", "exp2", "dataset.npz")
     if os.path.exists(p):
         d = dict(np.load(p))
         d["goal"] = [None if np.isnan(g) else float(g) for g in d["goal"]]
+        d["source"] = os.path.abspath(p)
         return d
     d = hw.dataset(seed=seed)
+    d["source"] = f"regenerated (seed {seed})"
     return d
+
+
+def data_source(data: dict) -> str:
+    """Where a teaching set came from, for the results' config: its file, ``regenerated (seed
+    S)``, or ``given`` for one passed in without a record."""
+    return str(data.get("source", "given"))
 
 
 class Snapshot:
@@ -410,14 +419,15 @@ def results(out_dir: str, name: str, rows: List[dict], config: dict, summary: di
 
 
 def write_with_figure(res, draw: Callable[[str], None], filename: str) -> None:
-    """Writes ``res``, then draws ``draw(path)`` into ``filename`` beside it and writes it again
-    with the figure (``Results.write_with_figures``). A figure that fails is recorded in the
-    JSON as ``figures_error`` and printed; the run goes on (the numbers are in the tables)."""
-    def figure():
+    """Writes ``res``, then draws ``draw(path)`` into ``filename`` beside it and finishes it
+    with the figure. A figure that fails is recorded in the JSON as ``figures_error`` and
+    printed, and the run goes on (the numbers are in the tables); an error writing the tables
+    is the run's, and goes on."""
+    res.write()
+    try:
         draw(str(res.out / filename))
         res.file(res.out / filename)
-
-    try:
-        res.write_with_figures(figure)
-    except Exception as e:
+    except Exception as e:  # a figure is a convenience
+        res.summary["figures_error"] = f"{type(e).__name__}: {e}"
         print(f"(no figure: {e})")
+    res.finish()
