@@ -217,3 +217,20 @@ def test_quick_keeps_the_options_given_and_records_its_data(tmp_path):
     assert (cfg["iterations"], cfg["n_each"], cfg["quick"]) == (3, 1, True)
     assert cfg["demos"] == "generated (data_seed 1, 1 each)"
     assert json.loads((tmp_path / "exp2b_teacher.json").read_text())["status"] == "complete"
+
+
+def test_an_interrupted_exp2_run_does_not_leave_the_previous_complete_json(net, small_data, tmp_path, monkeypatch):
+    sc = {"lo": small_data["lo"], "hi": small_data["hi"]}
+    kw = dict(n_each=1, source="teacher", iterations=2, steps=10, demos=small_data, scaling=sc, verbose=False)
+    exp2b.run(net, str(tmp_path), **kw)
+    assert json.loads((tmp_path / "exp2b_teacher.json").read_text())["status"] == "complete"
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(exp2b, "_infer_demo", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        exp2b.run(net, str(tmp_path), **dict(kw, seed=5))
+    doc = json.loads((tmp_path / "exp2b_teacher.json").read_text())
+    assert doc["status"] == "incomplete" and doc["config"]["seed"] == 5
+    assert (tmp_path / "exp2b_teacher.csv").read_text() == ""

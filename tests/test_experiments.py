@@ -848,7 +848,7 @@ def test_a_results_json_says_whether_its_run_finished(tmp_path):
     again = common.Results(tmp_path, "r", dict(seed=2))  # a new run into the same directory
     doc = json.loads((tmp_path / "r.json").read_text())
     assert doc["status"] == "incomplete" and doc["config"]["seed"] == 2
-    assert not (tmp_path / "r.csv").exists()  # the replaced run's rows are gone with its JSON
+    assert (tmp_path / "r.csv").read_text() == ""  # the replaced run's rows are gone with its JSON
 
     def draw():
         again.file(tmp_path / "old.png")
@@ -861,21 +861,30 @@ def test_a_results_json_says_whether_its_run_finished(tmp_path):
 
 
 def test_results_files_take_the_umask_and_are_checked_together(tmp_path):
-    res = common.Results(tmp_path, "r", dict(seed=1))
-    res.add(a=1)
-    res.finish()
     old = os.umask(0o022)
     try:
-        assert {p.name: p.stat().st_mode & 0o777 for p in tmp_path.iterdir()} == {"r.csv": 0o644, "r.json": 0o644}
+        res = common.Results(tmp_path, "r", dict(seed=1))
+        res.add(a=1)
+        res.finish()
     finally:
         os.umask(old)
+    assert {p.name: p.stat().st_mode & 0o777 for p in tmp_path.iterdir()} == {"r.csv": 0o644, "r.json": 0o644}
+    # a rerun keeps a replaced file's mode and writes through a link, the emptied CSV too
+    (tmp_path / "r.csv").chmod(0o640)
+    (tmp_path / "kept.json").write_text((tmp_path / "r.json").read_text())
+    (tmp_path / "r.json").unlink()
+    (tmp_path / "r.json").symlink_to("kept.json")
+    common.Results(tmp_path, "r", dict(seed=1))
+    assert (tmp_path / "r.csv").stat().st_mode & 0o777 == 0o640 and (tmp_path / "r.csv").read_text() == ""
+    assert (tmp_path / "r.json").is_symlink() and json.loads((tmp_path / "kept.json").read_text())["status"] == "incomplete"
+    res.finish()
     (tmp_path / "r.json").chmod(0o444)
     before = (tmp_path / "r.csv").read_text()
     res.add(a=2)
-    with pytest.raises(PermissionError, match="r.json"):
+    with pytest.raises(PermissionError, match="kept.json: a read-only file"):  # r.json's target
         res.write()
     assert (tmp_path / "r.csv").read_text() == before  # not replaced beside the old JSON
-    with pytest.raises(PermissionError, match="r.json"):  # a new run finds out at its start
+    with pytest.raises(PermissionError, match="kept.json: a read-only file"):  # a new run finds out at its start
         common.Results(tmp_path, "r", dict(seed=2))
 
 
@@ -887,8 +896,13 @@ def test_a_cached_network_is_checked_and_recorded(tmp_path):
 
     shutil.copy(common.DATA_DIR / "exp1b_a.tgl", cache / "a_seed0_e5.tgl")  # 100,000 epochs, not 5
     assert common.network_source("a", 0, 5, cache).endswith(f"loaded from {cache / 'a_seed0_e5.tgl'}")
-    with pytest.raises(ValueError, match="is at epoch 100000 with seed 0, not the 5 epochs and seed 0"):
+    with pytest.raises(ValueError, match="is at epoch 100000 with seed 0 and 27 trained sequences, not the 5 epochs"):
         common.get_network("a", 0, 5, cache)
+    shutil.copy(common.DATA_DIR / "exp1b_a.tgl", cache / "lr8_seed0_e100000.tgl")  # a's network under lr8's name
+    with pytest.raises(ValueError, match="27 trained sequences, not the 100000 epochs, seed 0 and 4 sequences of lr8"):
+        common.get_network("lr8", 0, 100000, cache)
+    shutil.copy(common.DATA_DIR / "exp1b_a.tgl", cache / "a_seed0_e100000.tgl")  # the right one loads
+    assert common.get_network("a", 0, 100000, cache).epoch == 100000
 
 
 def test_exp1d_splits_any_sample_count_over_its_calls(tmp_path):
@@ -924,3 +938,14 @@ def test_bad_environment_and_episode_arguments_are_named(monkeypatch, tmp_path, 
     assert "--out is empty" in capsys.readouterr().err
     with pytest.raises(ValueError, match="output directory: an empty name"):
         common.output_dir("")
+
+
+def test_a_refused_network_leaves_the_previous_results(tmp_path):
+    """A typo or the humanoid's network emptied a finished run's CSV and JSON before failing."""
+    kw = dict(quick=True, quiet=True, samples=2, iterations=2)
+    exp1d.run(tmp_path, network=[str(common.DATA_DIR / "exp1b_a.tgl")], **kw)
+    before = {f: (tmp_path / f).read_text() for f in ("exp1d.csv", "exp1d.json")}
+    for bad in ("exp2", str(tmp_path / "nowhere.tgl")):
+        with pytest.raises((ValueError, FileNotFoundError)):
+            exp1d.run(tmp_path, network=[bad], **kw)
+        assert {f: (tmp_path / f).read_text() for f in before} == before, bad

@@ -73,7 +73,7 @@ class Results:
     """Collects trial rows and a summary, writes ``<name>.csv`` and ``<name>.json`` in ``out``.
 
     The JSON's ``status`` is ``"incomplete"`` from the start (it is written at once, replacing
-    a previous run's, whose CSV is removed) until :meth:`finish` or a
+    a previous run's, whose CSV is emptied) until :meth:`finish` or a
     :meth:`write_with_figures` that draws to its end make it ``"complete"``: a run that was
     interrupted or failed never leaves a JSON that looks finished, nor another run's."""
 
@@ -91,10 +91,12 @@ class Results:
         self._t0 = time.perf_counter() if started is None else started
         self._wall0 = time.time() - (time.perf_counter() - self._t0)
         check_writable(self.out, self.name)  # found unwritable now, not after the run
+        workers()  # a bad TGLEAN_WORKERS too
+        self.write()  # the incomplete JSON first: a previous run's never outlives its rows
         stale = self.out / f"{self.name}.csv"
-        if stale.exists():
-            stale.unlink()
-        self.write()
+        if stale.exists():  # emptied in place (its mode and links kept), not removed
+            with replacing(stale, newline=""):
+                pass
 
     def finish(self) -> Path:
         """Marks the run complete and writes it."""
@@ -401,9 +403,15 @@ def get_network(dataset: str, seed: int, epochs: int, cache: Optional[Path],
     path = cached_path(dataset, seed, epochs, cache)
     if path is not None and path.exists():
         net = Network.load(path)
-        if (net.epoch, net.seed) != (epochs, seed):
-            raise ValueError(f"cached network {path} is at epoch {net.epoch} with seed {net.seed}, not the "
-                             f"{epochs} epochs and seed {seed} its name says: remove it to train it again")
+        try:
+            held = len(net.latent()[0][0])  # the sequences its posterior holds
+        except (ValueError, IndexError):  # no posterior
+            held = 0
+        want = len(mobile2d.dataset(dataset))
+        if (net.epoch, net.seed, held) != (epochs, seed, want):
+            raise ValueError(f"cached network {path} is at epoch {net.epoch} with seed {net.seed} and "
+                             f"{held} trained sequences, not the {epochs} epochs, seed {seed} and {want} "
+                             f"sequences of {dataset} its name says: remove it to train it again")
         if log:
             log(f"  loaded {path}")
         return net

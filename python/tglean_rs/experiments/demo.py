@@ -31,9 +31,9 @@ def run(out: Path = Path("tglean_demo"), seed: Optional[int] = None, iterations:
     if seed is None:
         seed = int(np.random.default_rng().integers(0, 2**31 - 1))
     out = Path(out)
+    net = common.load_network_2d(network) if network else common.load_shipped("exp1b")  # checked first
     res = Results(out, "demo", dict(seed=seed, iterations=iterations, network=network or "shipped exp1b_a.tgl",
                                     cycle_steps=cycle_steps))
-    net = common.load_network_2d(network) if network else common.load_shipped("exp1b")
     data = mobile2d.dataset("a")
     gx = float(common.untrained_goals(1, seed, common.trained_goal_xs(data))[0])
     obs_set = mobile2d.dataset("gi_reach", seed % 1000)

@@ -51,11 +51,12 @@ def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int
     p = dict(QUICK if quick else FULL)
     p.update({k: v for k, v in overrides.items() if v is not None})
     out = Path(out)
+    given = common.load_network_2d(network) if network else None  # checked before the results are begun
     res = Results(out, "exp1b", dict(p, seed=seed, goal_seed=goal_seed, network=network, quick=quick,
                                      dataset="a", planner="Planner(window=70, lr=0.04, kappa=1/W)"))
     data = mobile2d.dataset("a")
     t0 = time.perf_counter()
-    net, res.config["network_source"] = _network(p, network, seed, cache or out / "networks", log)
+    net, res.config["network_source"] = _network(p, network, given, seed, cache or out / "networks", log)
     res.time("network_seconds", time.perf_counter() - t0)
     goals = common.untrained_goals(p["goals"], goal_seed, common.trained_goal_xs(data))
     t1 = time.perf_counter()
@@ -67,11 +68,11 @@ def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int
     return res.summary
 
 
-def _network(p: Dict[str, Any], network: Optional[str], seed: int, cache: Path, log):
-    """(network, where it came from): the given checkpoint, the shipped 1B network (epochs <= 0)
-    or one trained on ``a`` (cached)."""
-    if network:
-        return common.load_network_2d(network), str(network)
+def _network(p: Dict[str, Any], network: Optional[str], given, seed: int, cache: Path, log):
+    """(network, where it came from): ``given``, the checkpoint ``network`` loaded, the shipped
+    1B network (epochs <= 0) or one trained on ``a`` (cached)."""
+    if given is not None:
+        return given, str(network)
     if p["epochs"] <= 0:
         return common.load_shipped("exp1b"), "shipped exp1b_a.tgl"
     source = common.network_source("a", seed, p["epochs"], cache)

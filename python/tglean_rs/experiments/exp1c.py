@@ -107,8 +107,8 @@ def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int
     if overrides.get("restarts") is None:  # the default fits any sample count (restarts < samples)
         p["restarts"] = min(p["restarts"], p["samples"] - 1)
     out = Path(out)
+    net = common.load_network_2d(network) if network else common.load_shipped("exp1b")  # checked first
     res = Results(out, "exp1c", dict(p, seed=seed, network=network or "shipped exp1b_a.tgl", quick=quick))
-    net = common.load_network_2d(network) if network else common.load_shipped("exp1b")
     sets = trajectories(seed, quick)
 
     def one(k: int, s: Dict[str, Any]):

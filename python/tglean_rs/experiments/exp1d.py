@@ -155,12 +155,14 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, quiet: boo
     if given:  # nothing is trained: the config records what was run
         p.update(networks=len(given), epochs=None)
     seeds = list(range(len(given) if given else p["networks"]))
+    loaded = [common.load_network_2d(n) for n in given] if given else None  # checked before the results begin
     res = Results(out, "exp1d", dict(p, goals=list(goals), ttm_k=TTM_K, seeds=seeds, quick=quick,
                                      dataset="given checkpoints" if given else "ar", networks_given=given))
     t0 = time.perf_counter()
+    res.config["calls_per_cell"] = min(p["chunks"], p["samples"])  # as _plan_cells splits the samples
     if not given:
         res.config["network_sources"] = [common.network_source("ar", s, p["epochs"], cache) for s in seeds]
-    nets = _networks(p, given, seeds, cache, log)
+    nets = _networks(p, given, loaded, seeds, cache, log)
     res.time("training_seconds", time.perf_counter() - t0)
     t1 = time.perf_counter()
     agg = _plan_cells(nets, p, goals)
@@ -170,11 +172,11 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, quiet: boo
     return res.summary
 
 
-def _networks(p: Dict[str, Any], given, seeds, cache: Path, log) -> list:
-    """The given checkpoints, loaded, or ``p["networks"]`` networks trained on ``ar`` (cached)."""
+def _networks(p: Dict[str, Any], given, loaded, seeds, cache: Path, log) -> list:
+    """The given checkpoints (``loaded``), or ``p["networks"]`` networks trained on ``ar`` (cached)."""
     if given:
         log(f"1D: {len(given)} given networks (nothing trained; --epochs and --cache unused): {', '.join(given)}")
-        return [common.load_network_2d(n) for n in given]
+        return loaded
     log(f"1D: {len(seeds)} networks on ar, {p['epochs']} epochs")
     return common.parallel(common.get_network, [("ar", s, p["epochs"], cache, log) for s in seeds])
 
@@ -235,7 +237,9 @@ def _tables(agg, res: Results, seeds: list, given: Optional[list], n_goals: int,
         cls, fe = np.concatenate(a["cls"]), np.concatenate(a["fe"])
         ps, pl, pn, pt = (float(np.mean(cls == k)) for k in ("short", "long", "none", "through"))
         P[1 if ttm else 0, ni, gi] = ps
-        PS[1 if ttm else 0, ni, gi] = float(np.mean(a["side"]))  # equal chunks: the cell's mean
+        sizes = [len(c) for c in a["cls"]]  # each call's samples: its fraction's weight
+        PS[1 if ttm else 0, ni, gi] = float(np.mean(a["side"]) if len(set(sizes)) == 1
+                                            else np.average(a["side"], weights=sizes))
         best = {b: best_of_probability(cls == "short", fe, b) for b in bests}
         for b, v in best.items():
             PB[b][1 if ttm else 0, ni, gi] = v

@@ -175,6 +175,12 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
     data = data if data is not None else hl.teaching_data()
     st = _setup(net, network, data, scaling, iterations=iterations, head_weight=head_weight, steps=steps,
                 offset=offset, hold_gain=hold_gain)
+    config = _config(st, dict(network=net_path, network_epoch=int(net.epoch), quick=quick, seed=seed,
+                              n_place=n_place, n_swing=n_swing, teaching_trajectories=len(data["goal"]),
+                              teaching_data=hl.data_source(data),
+                              iterations=iterations, steps=steps, offset=offset, hold_gain=hold_gain,
+                              head_weight=head_weight, gif=gif))
+    written = hl.results(out_dir, "exp2a", [], config, {}, t_start)  # status incomplete until the end
     rng = np.random.default_rng(seed + 2000)
     rows, timings, traces = [], [], {}
     gif_path = None
@@ -208,17 +214,12 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
             print(f"swing {k}: obj ({xy[0]:.3f},{xy[1]:+.3f}) NRMSD {row['swing_nrmsd']:.5f} (closest teach "
                   f"{row['closest_teach']}; vs the teacher at this position {row['swing_nrmsd_same_position']:.5f}) "
                   f"held {row['held_through_swing']} events {res.grasp_events}", flush=True)
-    config = _config(st, dict(network=net_path, network_epoch=int(net.epoch), quick=quick, seed=seed,
-                              n_place=n_place, n_swing=n_swing, teaching_trajectories=len(data["goal"]),
-                              teaching_data=hl.data_source(data),
-                              iterations=iterations, steps=steps, offset=offset, hold_gain=hold_gain,
-                              head_weight=head_weight, gif=gif))
     results = _summary(st, rows, timings, (place_err, swing_err, swing_same))
     traces_path = os.path.join(out_dir, "exp2a_traces.npz")
     np.savez_compressed(traces_path, **traces)
-    res = hl.results(out_dir, "exp2a", rows, config, results, t_start, [f for f in (gif_path, traces_path) if f])
-    hl.write_with_figure(res, lambda path: _plot(rows, traces, path, st.c), "exp2a.png")
-    summary = dict(config, **results, gif=gif_path, wall_s=res.timing["total_seconds"])
+    hl.fill(written, rows, results, [f for f in (gif_path, traces_path) if f])
+    hl.write_with_figure(written, lambda path: _plot(rows, traces, path, st.c), "exp2a.png")
+    summary = dict(config, **results, gif=gif_path, wall_s=written.timing["total_seconds"])
     if verbose:
         print(f"2A: place NRMSD {summary['place_nrmsd']} (paper 0.10053), swing NRMSD {summary['swing_nrmsd']} "
               f"(paper 0.01514; teacher's floor {summary['swing_nrmsd_teacher_floor']}, vs the teacher at the same "
@@ -333,6 +334,10 @@ def realtime_run(network=None, out_dir: str = "results/exp2a", goal=0.3, object_
     data = data if data is not None else hl.teaching_data()
     sc = scaling or hl.scaling_for(network)
     lo, hi = (np.asarray(sc["lo"]), np.asarray(sc["hi"])) if sc else (np.asarray(data["lo"]), np.asarray(data["hi"]))
+    config = dict(network=net_path, network_epoch=int(net.epoch), goal=goal, quick=quick,
+                  object_xy=list(object_xy), seed=seed, margin=margin, max_iterations=max_iterations, steps=99,
+                  scaling={"lo": lo.tolist(), "hi": hi.tolist()}, teaching_data=hl.data_source(data))
+    written = hl.results(out_dir, "exp2a_realtime", [], config, {}, started)  # incomplete until the end
     cal = hl.calibrate_iterations(net, lambda: hw.Humanoid(object_xy, goal), lo, hi,
                                   max_iterations=max_iterations, margin=margin, goal=goal)
     w = hw.Humanoid(object_xy, goal)
@@ -348,11 +353,8 @@ def realtime_run(network=None, out_dir: str = "results/exp2a", goal=0.3, object_
            "object_xy": list(object_xy),
            "error_m": float(np.hypot(p[0] - c["goal_x"], p[1] - goal * c["goal_y_max"])),
            "grasp_events": res.grasp_events}
-    config = dict(network=net_path, network_epoch=int(net.epoch), goal=goal, quick=quick,
-                  object_xy=list(object_xy), seed=seed, margin=margin, max_iterations=max_iterations, steps=99,
-                  scaling={"lo": lo.tolist(), "hi": hi.tolist()}, teaching_data=hl.data_source(data))
-    hl.results(out_dir, "exp2a_realtime", [], config, {k: v for k, v in out.items() if k not in config},
-               started).finish()
+    hl.fill(written, [], {k: v for k, v in out.items() if k not in config})
+    written.finish()
     if verbose:
         t = out["step_timing"]
         print(f"real time: {cal['iterations']} iterations/step; plan {1e3 * t['plan_mean_s']:.1f} ms "

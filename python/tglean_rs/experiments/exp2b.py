@@ -104,6 +104,15 @@ def run(network=None, out_dir: str = "results/exp2b", n_each: int = 5, data_seed
                       "teaching set", stacklevel=2)
         sc = hl.load_scaling()
     lo, hi = np.asarray(sc["lo"]), np.asarray(sc["hi"])
+    config = {"network": net_path, "network_epoch": int(net.epoch), "quick": quick,
+              "scaling": {"lo": lo.tolist(), "hi": hi.tolist()},
+              "source": source, "n_each": n_each, "data_seed": data_seed,
+              "demos": (str(demos.get("source", "given")) if demos is not None
+                        else f"generated (data_seed {data_seed}, {n_each} each)"),
+              "seed": seed, "iterations": iterations, "steps": steps, "window": 100, "lr": 0.1,
+              "alpha_tol": alpha_tol, "min_stable": min_stable}
+    name = f"exp2b_{source}"
+    written = hl.results(out_dir, name, [], config, {}, t_start)  # status incomplete until the end
     d = demos or hw.dataset(seed=data_seed, n_place=n_each, n_swing=n_each)
     rows, plan_t, traces = [], [], {}
     for i in range(len(d["goal"])):
@@ -122,23 +131,15 @@ def run(network=None, out_dir: str = "results/exp2b", n_each: int = 5, data_seed
         traces[f"observed_{i}"] = obs
     np_ = sum(r["correct"] for r in rows if r["kind"] == "place")
     ns = sum(r["correct"] for r in rows if r["kind"] == "swing")
-    config = {"network": net_path, "network_epoch": int(net.epoch), "quick": quick,
-              "scaling": {"lo": lo.tolist(), "hi": hi.tolist()},
-              "source": source, "n_each": n_each, "data_seed": data_seed,
-              "demos": (str(demos.get("source", "given")) if demos is not None
-                        else f"generated (data_seed {data_seed}, {n_each} each)"),
-              "seed": seed, "iterations": iterations, "steps": steps, "window": 100, "lr": 0.1,
-              "alpha_tol": alpha_tol, "min_stable": min_stable}
     results = {"place_correct": int(np_), "swing_correct": int(ns),
                "place_category_correct": int(sum(r["category_correct"] for r in rows if r["kind"] == "place")),
                "step_mean_s": float(np.mean(plan_t)), "period_s": hw.CONTROL_PERIOD,
                "paper": {"place": 0.6, "swing": 1.0}}
-    name = f"exp2b_{source}"
     traces_path = f"{out_dir}/{name}_traces.npz"
     np.savez_compressed(traces_path, **traces)
-    res = hl.results(out_dir, name, rows, config, results, t_start, [traces_path])
-    hl.write_with_figure(res, lambda path: _plot(rows, traces, path, source), f"{name}.png")
-    summary = dict(config, **results, wall_s=res.timing["total_seconds"])
+    hl.fill(written, rows, results, [traces_path])
+    hl.write_with_figure(written, lambda path: _plot(rows, traces, path, source), f"{name}.png")
+    summary = dict(config, **results, wall_s=written.timing["total_seconds"])
     if verbose:
         print(f"2B ({source}): place {np_}/{n_each} (category {summary['place_category_correct']}), swing {ns}/{n_each}")
     return summary

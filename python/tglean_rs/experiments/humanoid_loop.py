@@ -404,18 +404,27 @@ def results(out_dir: str, name: str, rows: List[dict], config: dict, summary: di
     """The Results of a run (``tglean_rs.experiments.common.Results``, Experiment 1's layout:
     ``name.csv`` with one row per trial, ``name.json`` with the package version and build, the
     machine, ``config``, ``timing`` from ``started`` (a ``time.perf_counter()``), ``summary``
-    and ``files``), not yet written: :func:`write_with_figure` or its ``write()`` writes it."""
+    and ``files``), its JSON written at once with status incomplete: made at the run's start,
+    :func:`fill`-ed at its end, then :func:`write_with_figure` or its ``finish()``."""
     from pathlib import Path
 
     from tglean_rs.experiments.common import Results
 
     res = Results(Path(out_dir), name, config, started=started)
+    fill(res, rows, summary, files)
+    return res
+
+
+def fill(res, rows: List[dict], summary: dict, files: Sequence[str] = ()) -> None:
+    """Puts a finished run's trial rows, summary and files into ``res`` (made by
+    :func:`results` at the run's start)."""
+    from pathlib import Path
+
     for r in rows:
         res.add(**r)
     res.summary = dict(summary)
     for f in files:
         res.file(Path(f))
-    return res
 
 
 def write_with_figure(res, draw: Callable[[str], None], filename: str) -> None:
