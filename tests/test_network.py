@@ -139,7 +139,7 @@ def test_checkpoint_round_trip_is_bit_exact(tmp_path):
     for (m1, s1), (m2, s2) in zip(net.latent(), back.latent()):
         assert np.array_equal(m1, m2) and np.array_equal(s1, s2)
     g1, g2 = net.posterior(seed=9), back.posterior(seed=9)
-    assert np.array_equal(g1["x"], g2["x"])
+    assert np.array_equal(g1["x"], g2["x"]) and g1["lengths"] is None is g2["lengths"]
 
 
 def test_slimmer_checkpoints_load_and_keep_what_they_say(tmp_path):
@@ -297,6 +297,8 @@ def test_a_run_on_sequences_of_different_lengths_resumes_from_its_checkpoint(tmp
     part.train(data, epochs=5, lengths=lengths, checkpoint=tmp_path / "p.tgl")
     resumed = Network.load(tmp_path / "p.tgl")
     assert resumed.trained_lengths == lengths and Network(small_config()).trained_lengths is None
+    assert resumed.posterior(eps_scale=0.0)["lengths"] == lengths  # which rows are past an end
+    assert whole.posterior(eps_scale=0.0)["lengths"] == lengths
     resumed.train(data, epochs=7, lengths=lengths)
     assert np.array_equal(resumed.parameters()["layer1.W_dd"], whole.parameters()["layer1.W_dd"])
     for bad, says in (([15, 10, 15], r"trained on sequences of lengths \[15, 9, 15\], not of lengths \[15, 10, 15\]"),

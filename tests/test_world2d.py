@@ -135,6 +135,10 @@ def test_cli_generate_writes_npy(tmp_path):
     out = tmp_path / "lr8.npy"
     assert cli.main(["generate", "lr8", "--out", str(out)]) == 0
     np.testing.assert_array_equal(np.load(out), mobile2d.dataset("lr8"))
+    import json
+
+    record = json.loads((tmp_path / "lr8.json").read_text())  # what was generated, and by which build
+    assert (record["set"], record["seed"], record["package_version"]) == ("lr8", 0, tglean_rs.__version__)
     bare = tmp_path / "lr8_bare"  # written under the name given (np.save alone appends .npy)
     assert cli.main(["generate", "lr8", "--out", str(bare)]) == 0
     assert bare.exists() and not (tmp_path / "lr8_bare.npy").exists()

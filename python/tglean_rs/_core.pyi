@@ -92,7 +92,9 @@ class Network:
         left out of the free energy. A run stopped by Ctrl-C, divergence or a checkpoint that
         cannot be written raises with ``.curve``, the epochs that ran (their state is kept)."""
     def posterior(self, eps_scale: float = 1.0, seed: int = 0) -> Dict[str, Any]:
-        """{"x", "softmax", "layers": [{"d", "mu_p", "sigma_p", "mu_q", "sigma_q", "kl"}]}."""
+        """{"x", "softmax", "layers": [{"d", "mu_p", "sigma_p", "mu_q", "sigma_q", "kl"}], "lengths"}:
+        "lengths" is each sequence's trained length when some were shorter (rows past an end are
+        generated from A = 0), else None."""
     def prior(self, steps: int, eps_scale: float = 1.0, seed: int = 0, samples: int = 1) -> Dict[str, Any]:
         """{"x", "softmax", "layers": [{"d", "mu_p", "sigma_p"}]}."""
     def parameters(self) -> Dict[str, _F32]: ...

@@ -48,7 +48,8 @@ def _generate(args: argparse.Namespace) -> int:
     _output_dir(Path(out).parent)
     with open(out, "wb") as fh:  # the name as given (np.save on a name would append ".npy")
         np.save(fh, data)
-    print(f"wrote {out}: {data.shape} {data.dtype}")
+    side = _sidecar(out, {"command": "generate", "set": args.set, "seed": args.seed, "shape": list(data.shape)})
+    print(f"wrote {out}: {data.shape} {data.dtype} (and {side}: set, seed, version)")
     return 0
 
 

@@ -490,7 +490,9 @@ impl PyNetwork {
 
     /// Regenerates every training sequence from its trained posterior A. Returns {"x" (decoded),
     /// "softmax", "layers": [{"d", "mu_p", "sigma_p", "mu_q", "sigma_q", "kl"} per layer, bottom
-    /// first]}, arrays (sequences, steps, ...). `eps_scale=0` gives z = mu.
+    /// first], "lengths"}, arrays (sequences, steps, ...). `eps_scale=0` gives z = mu.
+    /// "lengths": each sequence's trained length when some were shorter (rows past an end come
+    /// from A = 0, not from training), else None.
     #[pyo3(signature = (eps_scale = 1.0, seed = 0))]
     fn posterior<'py>(
         slf: &Bound<'py, Self>,
@@ -504,7 +506,10 @@ impl PyNetwork {
         let g = py
             .detach(|| generate::posterior(net, eps_scale, seed))
             .py_err()?;
-        generation_dict(py, g, net, true)
+        let out = generation_dict(py, g, net, true)?;
+        let lengths = net.posterior.as_ref().and_then(|p| p.lengths.clone());
+        out.set_item("lengths", lengths)?;
+        Ok(out)
     }
 
     /// Generates `steps` steps from the prior for `samples` samples. Returns {"x", "softmax",

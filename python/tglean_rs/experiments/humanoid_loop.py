@@ -327,7 +327,7 @@ def load_scaling(path: Optional[str] = None) -> dict:
     with open(path) as f:
         try:
             s = json.load(f)
-        except json.JSONDecodeError as err:
+        except (json.JSONDecodeError, UnicodeDecodeError) as err:
             raise ValueError(f"scaling file {path}: not JSON ({err})") from None
     if not isinstance(s, dict):
         raise ValueError(f"scaling file {path}: want an object with 'lo' and 'hi', got {type(s).__name__}")
