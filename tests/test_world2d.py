@@ -137,8 +137,13 @@ def test_cli_generate_writes_npy(tmp_path):
     np.testing.assert_array_equal(np.load(out), mobile2d.dataset("lr8"))
     import json
 
-    record = json.loads((tmp_path / "lr8.json").read_text())  # what was generated, and by which build
+    record = json.loads((tmp_path / "lr8.npy.json").read_text())  # what was generated, and by which build
     assert (record["set"], record["seed"], record["package_version"]) == ("lr8", 0, tglean_rs.__version__)
+    assert cli.main(["generate", "lr8", "--out", str(out)]) == 0  # its own earlier record is replaced
+    (tmp_path / "other.npy.json").write_text('{"command": "train"}')  # another's is not
+    assert cli.main(["generate", "lr8", "--out", str(tmp_path / "other.npy")]) == 2
+    assert json.loads((tmp_path / "other.npy.json").read_text()) == {"command": "train"}
+    assert not (tmp_path / "other.npy").exists()  # refused before the data is written
     bare = tmp_path / "lr8_bare"  # written under the name given (np.save alone appends .npy)
     assert cli.main(["generate", "lr8", "--out", str(bare)]) == 0
     assert bare.exists() and not (tmp_path / "lr8_bare.npy").exists()

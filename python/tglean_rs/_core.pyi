@@ -93,8 +93,8 @@ class Network:
         cannot be written raises with ``.curve``, the epochs that ran (their state is kept)."""
     def posterior(self, eps_scale: float = 1.0, seed: int = 0) -> Dict[str, Any]:
         """{"x", "softmax", "layers": [{"d", "mu_p", "sigma_p", "mu_q", "sigma_q", "kl"}], "lengths"}:
-        "lengths" is each sequence's trained length when some were shorter (rows past an end are
-        generated from A = 0), else None."""
+        "lengths" is each sequence's trained length when some were shorter (rows past an end come
+        from an A training never updates: 0, or an imported network's), else None."""
     def prior(self, steps: int, eps_scale: float = 1.0, seed: int = 0, samples: int = 1) -> Dict[str, Any]:
         """{"x", "softmax", "layers": [{"d", "mu_p", "sigma_p"}]}."""
     def parameters(self) -> Dict[str, _F32]: ...

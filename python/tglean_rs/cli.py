@@ -45,12 +45,35 @@ def _generate(args: argparse.Namespace) -> int:
         print(f"tglean: error: --out {out} is a directory (give the file to write)", file=sys.stderr)
         return 2
     data = mobile2d.dataset(args.set, seed=args.seed)
+    special = os.path.exists(out) and not os.path.isfile(out)  # /dev/null, a pipe: no record beside it
+    side = None if special else _generate_record_path(out)  # checked before the data is written
     _output_dir(Path(out).parent)
     with open(out, "wb") as fh:  # the name as given (np.save on a name would append ".npy")
         np.save(fh, data)
-    side = _sidecar(out, {"command": "generate", "set": args.set, "seed": args.seed, "shape": list(data.shape)})
+    if side is None:
+        print(f"wrote {out}: {data.shape} {data.dtype}")
+        return 0
+    _sidecar(out, {"command": "generate", "set": args.set, "seed": args.seed, "shape": list(data.shape)}, side)
     print(f"wrote {out}: {data.shape} {data.dtype} (and {side}: set, seed, version)")
     return 0
+
+
+def _generate_record_path(out: str):
+    """Where ``generate`` puts its record: ``<out>.json`` (``a.npy.json``: its own name, so that
+    no other command's record is taken). A file of that name that is not an earlier record of
+    ``generate`` is refused, named."""
+    import json
+    from pathlib import Path
+
+    side = Path(out).with_name(Path(out).name + ".json")
+    if side.exists():
+        try:
+            earlier = json.loads(side.read_text()).get("command")
+        except (ValueError, UnicodeDecodeError, AttributeError):
+            earlier = None
+        if earlier != "generate":
+            raise FileExistsError(f"{side}: exists and is not a record of tglean generate (not replaced)")
+    return side
 
 
 def add_generate(subparsers: argparse._SubParsersAction) -> None:
@@ -68,19 +91,21 @@ def add_generate(subparsers: argparse._SubParsersAction) -> None:
 
 # ------------------------------------------------------------------------------------ train
 
-def _sidecar(path: str, record: dict) -> str:
+def _sidecar(path: str, record: dict, side=None) -> str:
     """Writes ``record`` with the package version as JSON beside the results file ``path``
-    (``<stem>.json``, or ``<name>.meta.json`` when the file is itself .json)."""
+    (``side``, by default ``<stem>.json``, or ``<name>.meta.json`` when the file is itself
+    .json), replaced whole as the results files are (a read-only one is refused)."""
     import json
     import platform
-    from pathlib import Path
 
     import tglean_rs
+    from tglean_rs.experiments.common import replacing
 
-    side = _sidecar_path(path)
+    side = side or _sidecar_path(path)
     doc = {"package_version": tglean_rs.__version__, "package_build": tglean_rs.__build__,
            "python": platform.python_version(), **record}
-    side.write_text(json.dumps(doc, indent=2, default=str))
+    with replacing(side) as fh:
+        fh.write(json.dumps(doc, indent=2, default=str))
     return str(side)
 
 

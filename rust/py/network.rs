@@ -492,7 +492,7 @@ impl PyNetwork {
     /// "softmax", "layers": [{"d", "mu_p", "sigma_p", "mu_q", "sigma_q", "kl"} per layer, bottom
     /// first], "lengths"}, arrays (sequences, steps, ...). `eps_scale=0` gives z = mu.
     /// "lengths": each sequence's trained length when some were shorter (rows past an end come
-    /// from A = 0, not from training), else None.
+    /// from an A that training never updates: 0, or an imported network's), else None.
     #[pyo3(signature = (eps_scale = 1.0, seed = 0))]
     fn posterior<'py>(
         slf: &Bound<'py, Self>,

@@ -79,7 +79,7 @@ class Results:
 
     def __init__(self, out: Path, name: str, config: Dict[str, Any], started: Optional[float] = None):
         """``started``: the run's ``time.perf_counter()`` at its start, when the results are
-        collected after the run (the default: now)."""
+        made after some of its work (the default: now)."""
         self.out = output_dir(out)
         self.name = name
         self.config = dict(config)
@@ -175,7 +175,8 @@ class Results:
 
 def check_writable(out: Path, name: str) -> None:
     """A PermissionError when ``name``'s results (``.csv``, ``.json``) in ``out`` could not be
-    replaced: for runs that collect their :class:`Results` after the work, to check first."""
+    replaced. :class:`Results` checks it when made and at every write; a run that prepares
+    long before it makes its Results (Experiment 2 builds its teaching data) checks it first."""
     for suffix in (".csv", ".json"):
         _check_replaceable(Path(out) / f"{name}{suffix}")
 
@@ -405,7 +406,7 @@ def get_network(dataset: str, seed: int, epochs: int, cache: Optional[Path],
         net = Network.load(path)
         try:
             held = len(net.latent()[0][0])  # the sequences its posterior holds
-        except (ValueError, IndexError):  # no posterior
+        except ValueError:  # no posterior
             held = 0
         want = len(mobile2d.dataset(dataset))
         if (net.epoch, net.seed, held) != (epochs, seed, want):

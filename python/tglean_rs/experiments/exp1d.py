@@ -159,7 +159,7 @@ def run(out: Path, quick: bool = False, cache: Optional[Path] = None, quiet: boo
     res = Results(out, "exp1d", dict(p, goals=list(goals), ttm_k=TTM_K, seeds=seeds, quick=quick,
                                      dataset="given checkpoints" if given else "ar", networks_given=given))
     t0 = time.perf_counter()
-    res.config["calls_per_cell"] = min(p["chunks"], p["samples"])  # as _plan_cells splits the samples
+    res.config["calls_per_cell"] = calls_per_cell(p)
     if not given:
         res.config["network_sources"] = [common.network_source("ar", s, p["epochs"], cache) for s in seeds]
     nets = _networks(p, given, loaded, seeds, cache, log)
@@ -181,6 +181,12 @@ def _networks(p: Dict[str, Any], given, loaded, seeds, cache: Path, log) -> list
     return common.parallel(common.get_network, [("ar", s, p["epochs"], cache, log) for s in seeds])
 
 
+def calls_per_cell(p: Dict[str, Any]) -> int:
+    """The planning calls of a cell: ``p["chunks"]``, fewer when there are fewer samples (each
+    call plans at least one)."""
+    return min(p["chunks"], p["samples"])
+
+
 def _plan_cells(nets: list, p: Dict[str, Any], goals) -> Dict[tuple, Dict[str, Any]]:
     """Every (network, goal, condition) cell's samples: ``p["chunks"]`` planning calls (at most
     ``samples``) of ``samples / chunks`` batched samples from the start (the remainder spread
@@ -189,7 +195,7 @@ def _plan_cells(nets: list, p: Dict[str, Any], goals) -> Dict[tuple, Dict[str, A
     free energies, the planning seconds, the goal x, the side rule's P(short) per call and every
     plan's :func:`marker_lead`."""
     start = np.asarray(Mobile2D().observe(), dtype=np.float64)
-    chunks = min(p["chunks"], p["samples"])  # each call plans at least one sample
+    chunks = calls_per_cell(p)
 
     def per(chunk: int) -> int:
         """The samples of call ``chunk``: ``samples`` split as equally as they go."""

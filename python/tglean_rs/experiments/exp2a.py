@@ -170,7 +170,7 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
     for name, v, most in (("hold_gain", hold_gain, 10.0), ("head_weight", head_weight, 1e6)):
         if not (0 <= v <= most):  # NaN too
             raise ValueError(f"{name} = {v} must be in [0, {most:g}]")
-    common.check_writable(common.output_dir(out_dir), "exp2a")  # before the episodes, not after them
+    common.check_writable(common.output_dir(out_dir), "exp2a")  # before the teaching data is built
     net, net_path = hl.load_network(network)
     data = data if data is not None else hl.teaching_data()
     st = _setup(net, network, data, scaling, iterations=iterations, head_weight=head_weight, steps=steps,
@@ -180,7 +180,7 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
                               teaching_data=hl.data_source(data),
                               iterations=iterations, steps=steps, offset=offset, hold_gain=hold_gain,
                               head_weight=head_weight, gif=gif))
-    written = hl.results(out_dir, "exp2a", [], config, {}, t_start)  # status incomplete until the end
+    written = hl.results(out_dir, "exp2a", config, t_start)  # status incomplete until the end
     rng = np.random.default_rng(seed + 2000)
     rows, timings, traces = [], [], {}
     gif_path = None
@@ -329,7 +329,7 @@ def realtime_run(network=None, out_dir: str = "results/exp2a", goal=0.3, object_
     placement error."""
 
     started = time.perf_counter()
-    common.check_writable(common.output_dir(out_dir), "exp2a_realtime")
+    common.check_writable(common.output_dir(out_dir), "exp2a_realtime")  # before the data is built
     net, net_path = hl.load_network(network)
     data = data if data is not None else hl.teaching_data()
     sc = scaling or hl.scaling_for(network)
@@ -337,7 +337,7 @@ def realtime_run(network=None, out_dir: str = "results/exp2a", goal=0.3, object_
     config = dict(network=net_path, network_epoch=int(net.epoch), goal=goal, quick=quick,
                   object_xy=list(object_xy), seed=seed, margin=margin, max_iterations=max_iterations, steps=99,
                   scaling={"lo": lo.tolist(), "hi": hi.tolist()}, teaching_data=hl.data_source(data))
-    written = hl.results(out_dir, "exp2a_realtime", [], config, {}, started)  # incomplete until the end
+    written = hl.results(out_dir, "exp2a_realtime", config, started)  # incomplete until the end
     cal = hl.calibrate_iterations(net, lambda: hw.Humanoid(object_xy, goal), lo, hi,
                                   max_iterations=max_iterations, margin=margin, goal=goal)
     w = hw.Humanoid(object_xy, goal)

@@ -93,7 +93,7 @@ def run(network=None, out_dir: str = "results/exp2b", n_each: int = 5, data_seed
     if source not in ("teacher", "still"):
         raise ValueError("source must be 'teacher' or 'still'")
     t_start = time.perf_counter()
-    common.check_writable(common.output_dir(out_dir), f"exp2b_{source}")  # before the demonstrations
+    common.check_writable(common.output_dir(out_dir), f"exp2b_{source}")  # before the network is loaded
     net, net_path = hl.load_network(network)
     sc = scaling or hl.scaling_for(network)
     if not sc:
@@ -112,7 +112,7 @@ def run(network=None, out_dir: str = "results/exp2b", n_each: int = 5, data_seed
               "seed": seed, "iterations": iterations, "steps": steps, "window": 100, "lr": 0.1,
               "alpha_tol": alpha_tol, "min_stable": min_stable}
     name = f"exp2b_{source}"
-    written = hl.results(out_dir, name, [], config, {}, t_start)  # status incomplete until the end
+    written = hl.results(out_dir, name, config, t_start)  # status incomplete until the end
     d = demos or hw.dataset(seed=data_seed, n_place=n_each, n_swing=n_each)
     rows, plan_t, traces = [], [], {}
     for i in range(len(d["goal"])):

@@ -399,8 +399,7 @@ class Snapshot:
         return self._poses
 
 
-def results(out_dir: str, name: str, rows: List[dict], config: dict, summary: dict,
-            started: float, files: Sequence[str] = ()):
+def results(out_dir: str, name: str, config: dict, started: float):
     """The Results of a run (``tglean_rs.experiments.common.Results``, Experiment 1's layout:
     ``name.csv`` with one row per trial, ``name.json`` with the package version and build, the
     machine, ``config``, ``timing`` from ``started`` (a ``time.perf_counter()``), ``summary``
@@ -410,9 +409,7 @@ def results(out_dir: str, name: str, rows: List[dict], config: dict, summary: di
 
     from tglean_rs.experiments.common import Results
 
-    res = Results(Path(out_dir), name, config, started=started)
-    fill(res, rows, summary, files)
-    return res
+    return Results(Path(out_dir), name, config, started=started)
 
 
 def fill(res, rows: List[dict], summary: dict, files: Sequence[str] = ()) -> None:
