@@ -5,7 +5,7 @@ use numpy::{PyArray1, PyArrayDyn, PyReadonlyArrayDyn};
 use pyo3::exceptions::{PyRuntimeError, PyTypeError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
-use pyo3::{Borrowed, PyClass};
+use pyo3::PyClass;
 
 use super::errors::to_py;
 use crate::error::Error;
@@ -103,109 +103,92 @@ pub fn dict(py: Python<'_>) -> Bound<'_, PyDict> {
     PyDict::new(py)
 }
 
-/// An int argument from Python: an int or a numpy int, not a bool. PyO3's own conversion takes
-/// `True` as 1, so `samples=True` would run one sample; this one raises a TypeError, which PyO3
-/// prefixes with the argument's name. Counts, seeds and dims are taken as `Int`, then checked by
-/// [`nonneg`], [`positive`] or [`at_least`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Int(pub i128);
-
-impl<'a, 'py> FromPyObject<'a, 'py> for Int {
-    type Error = PyErr;
-
-    fn extract(obj: Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
-        refuse_bool(&obj, "an int")?;
-        obj.extract::<i128>().map(Int)
-    }
-}
-
-impl From<Int> for i128 {
-    fn from(v: Int) -> i128 {
-        v.0
-    }
-}
-
-/// A float argument from Python: a float, an int or a numpy number, not a bool (`lr=True` would
-/// be a step size of 1). A bool raises a TypeError, prefixed by PyO3 with the argument's name.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Real(pub f64);
-
-impl<'a, 'py> FromPyObject<'a, 'py> for Real {
-    type Error = PyErr;
-
-    fn extract(obj: Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
-        refuse_bool(&obj, "a number")?;
-        obj.extract::<f64>().map(Real)
-    }
-}
-
-/// An int argument with a default (`#[pyo3(from_py_with = int_arg)] seed: i128`): [`Int`]'s
-/// check, for arguments whose default must stay a literal so that `help()` shows it.
+/// An int argument (`#[pyo3(from_py_with = int_arg)] seed: i128`): an int or a numpy int,
+/// not a bool. PyO3's own conversion takes `True` as 1, so `samples=True` would run one
+/// sample; this raises a TypeError, which PyO3 notes with the argument's name. Counts, seeds
+/// and dims are taken so, then checked by [`nonneg`], [`positive`] or [`at_least`]. Taken
+/// through `from_py_with`, an argument's default stays a literal that `help()` shows.
 pub fn int_arg(obj: &Bound<'_, PyAny>) -> PyResult<i128> {
-    obj.extract::<Int>().map(|v| v.0)
+    refuse_bool(obj, "an int")?;
+    obj.extract::<i128>()
 }
 
-/// A float argument with a default, as [`int_arg`]: [`Real`]'s check.
+/// A float argument, as [`int_arg`]: a float, an int or a numpy number, not a bool (`lr=True`
+/// would be a step size of 1).
 pub fn real_arg(obj: &Bound<'_, PyAny>) -> PyResult<f64> {
-    obj.extract::<Real>().map(|v| v.0)
+    refuse_bool(obj, "a number")?;
+    obj.extract::<f64>()
 }
 
-/// An optional float argument (`#[pyo3(from_py_with = opt_real_arg)] kappa: Option<f64>`):
-/// None kept, else [`Real`]'s check.
+/// An optional int argument (`iterations=None`): None kept, else [`int_arg`].
+pub fn opt_int_arg(obj: &Bound<'_, PyAny>) -> PyResult<Option<i128>> {
+    optional(obj, int_arg)
+}
+
+/// An optional float argument (`kappa=None`): None kept, else [`real_arg`].
 pub fn opt_real_arg(obj: &Bound<'_, PyAny>) -> PyResult<Option<f64>> {
-    match obj.is_none() {
-        true => Ok(None),
-        false => real_arg(obj).map(Some),
-    }
+    optional(obj, real_arg)
 }
 
-/// A list of floats (positions, joint targets), each with [`Real`]'s check.
+/// An optional list of ints (`sensory_dims=None`): None kept, else each entry by [`int_arg`].
+pub fn opt_int_list_arg(obj: &Bound<'_, PyAny>) -> PyResult<Option<Vec<i128>>> {
+    optional(obj, |o| list_of(o, int_arg))
+}
+
+/// A list of floats (positions, joint targets), each entry by [`real_arg`].
 pub fn real_list_arg(obj: &Bound<'_, PyAny>) -> PyResult<Vec<f64>> {
-    Ok(obj
-        .extract::<Vec<Real>>()?
-        .into_iter()
-        .map(|v| v.0)
-        .collect())
+    list_of(obj, real_arg)
 }
 
-/// An optional list of floats (`dim_weights`): None kept, else [`real_list_arg`].
+/// An optional list of floats (`dim_weights=None`): None kept, else [`real_list_arg`].
 pub fn opt_real_list_arg(obj: &Bound<'_, PyAny>) -> PyResult<Option<Vec<f64>>> {
+    optional(obj, real_list_arg)
+}
+
+fn optional<T>(
+    obj: &Bound<'_, PyAny>,
+    take: impl Fn(&Bound<'_, PyAny>) -> PyResult<T>,
+) -> PyResult<Option<T>> {
     match obj.is_none() {
         true => Ok(None),
-        false => real_list_arg(obj).map(Some),
+        false => take(obj).map(Some),
     }
+}
+
+/// Every entry of a sequence (PyO3's `Vec` extraction: a str is refused) by `take`.
+fn list_of<T>(
+    obj: &Bound<'_, PyAny>,
+    take: impl Fn(&Bound<'_, PyAny>) -> PyResult<T>,
+) -> PyResult<Vec<T>> {
+    let items: Vec<Bound<'_, PyAny>> = obj.extract()?;
+    items.iter().map(take).collect()
 }
 
 /// A TypeError for a Python bool or numpy bool where `want` (an int, a number) is expected.
-fn refuse_bool(obj: &Borrowed<'_, '_, PyAny>, want: &str) -> PyResult<()> {
-    if is_bool(obj.as_any())? {
+fn refuse_bool(obj: &Bound<'_, PyAny>, want: &str) -> PyResult<()> {
+    if is_bool(obj)? {
         return Err(PyTypeError::new_err(format!(
-            "want {want}, not a bool ({})",
-            obj.as_any()
+            "want {want}, not a bool ({obj})"
         )));
     }
     Ok(())
 }
 
 /// Whether `obj` is a Python bool, a numpy bool (`numpy.bool_`, named `bool` in numpy 2) or a
-/// 0-d numpy bool array.
+/// numpy bool array. Only an ndarray's dtype is read, so that the entries of a long list cost
+/// no failed attribute lookup each.
 fn is_bool(obj: &Bound<'_, PyAny>) -> PyResult<bool> {
-    let kind = obj.get_type().name()?.to_string();
-    Ok(kind == "bool" || kind == "bool_" || (kind == "ndarray" && bool_dtype(obj)?))
-}
-
-/// Whether `obj` has a numpy bool dtype.
-fn bool_dtype(obj: &Bound<'_, PyAny>) -> PyResult<bool> {
-    match obj.getattr("dtype") {
-        Ok(dtype) => Ok(dtype.getattr("kind")?.extract::<String>()? == "b"),
-        Err(_) => Ok(false),
-    }
+    Ok(match obj.get_type().name()?.to_string().as_str() {
+        "bool" | "bool_" => true,
+        "ndarray" => obj.getattr("dtype")?.getattr("kind")?.extract::<String>()? == "b",
+        _ => false,
+    })
 }
 
 /// Where an array-like holds a bool: "" for a bool array (or a bool), "[i, j]" for an entry
 /// of nested lists or tuples; None when it holds none. numpy casts bools to 1.0 and 0.0.
 fn bool_inside(obj: &Bound<'_, PyAny>) -> PyResult<Option<String>> {
-    if is_bool(obj)? || bool_dtype(obj)? {
+    if is_bool(obj)? {
         return Ok(Some(String::new()));
     }
     let items: Vec<Bound<'_, PyAny>> = if let Ok(list) = obj.cast::<PyList>() {
@@ -230,21 +213,19 @@ fn bool_inside(obj: &Bound<'_, PyAny>) -> PyResult<Option<String>> {
 /// A count or seed from Python (an int >= 0). The bindings take these as i128: a negative or
 /// too large one is then a ValueError naming `name`, where PyO3's conversion to an unsigned
 /// type raises an OverflowError that names nothing.
-pub fn nonneg(name: &str, v: impl Into<i128>) -> PyResult<usize> {
-    let v = v.into();
+pub fn nonneg(name: &str, v: i128) -> PyResult<usize> {
     usize::try_from(v).map_err(|_| out_of_range(name, v, usize::MAX as u128))
 }
 
 /// A count that must be at least 1 (iterations, samples, threads): as [`nonneg`], with a message
 /// that says so for 0 and negative values.
-pub fn positive(name: &str, v: impl Into<i128>) -> PyResult<usize> {
+pub fn positive(name: &str, v: i128) -> PyResult<usize> {
     at_least(name, v, 1)
 }
 
 /// A count that must be at least `least` (a window: 2): as [`nonneg`], with a message that
 /// names the least value for every value below it.
-pub fn at_least(name: &str, v: impl Into<i128>, least: usize) -> PyResult<usize> {
-    let v = v.into();
+pub fn at_least(name: &str, v: i128, least: usize) -> PyResult<usize> {
     if v < least as i128 {
         return Err(to_py(Error::InvalidArgument(format!(
             "{name} = {v} must be >= {least}"
@@ -301,7 +282,7 @@ fn count_entry(entry: &str, item: &Bound<'_, PyAny>) -> PyResult<usize> {
 /// A list of raw dims from Python (each an int >= 0), None kept: a negative entry is a
 /// ValueError naming `name[i]` (PyO3's conversion to usize raises an OverflowError naming
 /// nothing).
-pub fn dim_list(name: &str, v: Option<Vec<Int>>) -> PyResult<Option<Vec<usize>>> {
+pub fn dim_list(name: &str, v: Option<Vec<i128>>) -> PyResult<Option<Vec<usize>>> {
     v.map(|v| {
         v.into_iter()
             .enumerate()
@@ -312,13 +293,12 @@ pub fn dim_list(name: &str, v: Option<Vec<Int>>) -> PyResult<Option<Vec<usize>>>
 }
 
 /// One optional raw dim from Python: None kept, a negative value a ValueError naming `name`.
-pub fn opt_dim(name: &str, v: Option<Int>) -> PyResult<Option<usize>> {
+pub fn opt_dim(name: &str, v: Option<i128>) -> PyResult<Option<usize>> {
     v.map(|d| nonneg(name, d)).transpose()
 }
 
 /// [`nonneg`] as u64 (seeds, epochs: up to 2^64 - 1).
-pub fn nonneg_u64(name: &str, v: impl Into<i128>) -> PyResult<u64> {
-    let v = v.into();
+pub fn nonneg_u64(name: &str, v: i128) -> PyResult<u64> {
     u64::try_from(v).map_err(|_| out_of_range(name, v, u64::MAX as u128))
 }
 

@@ -10,7 +10,7 @@ use pyo3::types::{IntoPyDict, PyDict};
 
 use super::convert::{
     array_f32, array_f64, count_list, dict, exclusive, f64_array, int_arg, nonneg, nonneg_u64,
-    opt_real_arg, positive, real_arg, shared, Int, BUSY,
+    opt_int_arg, opt_real_arg, positive, real_arg, shared, BUSY,
 };
 use super::errors::{to_py, IntoPy};
 use super::interrupt;
@@ -124,8 +124,8 @@ impl PyNetworkConfig {
         #[pyo3(from_py_with = opt_real_arg)] beta1: Option<f64>,
         #[pyo3(from_py_with = opt_real_arg)] beta2: Option<f64>,
         #[pyo3(from_py_with = opt_real_arg)] adam_eps: Option<f64>,
-        epochs: Option<Int>,
-        save_every: Option<Int>,
+        #[pyo3(from_py_with = opt_int_arg)] epochs: Option<i128>,
+        #[pyo3(from_py_with = opt_int_arg)] save_every: Option<i128>,
     ) -> PyResult<Self> {
         let train = changed_train(
             &self.inner.train,
@@ -170,7 +170,7 @@ fn train_dict<'py>(py: Python<'py>, t: &TrainConfig) -> PyResult<Bound<'py, PyDi
 fn changed_train(
     base: &TrainConfig,
     adam: (Option<f64>, Option<f64>, Option<f64>, Option<f64>),
-    counts: (Option<Int>, Option<Int>),
+    counts: (Option<i128>, Option<i128>),
 ) -> PyResult<TrainConfig> {
     let mut t = base.clone();
     let (lr, beta1, beta2, eps) = adam;
@@ -178,7 +178,7 @@ fn changed_train(
     t.beta1 = beta1.unwrap_or(t.beta1);
     t.beta2 = beta2.unwrap_or(t.beta2);
     t.adam_eps = eps.unwrap_or(t.adam_eps);
-    let count = |key: &str, Int(v): Int| {
+    let count = |key: &str, v: i128| {
         u64::try_from(v).map_err(|_| {
             to_py(Error::Config(format!(
                 "train.{key} = {v} must be a whole number in [0, {}]",
@@ -425,12 +425,12 @@ impl PyNetwork {
         slf: &Bound<'py, Self>,
         py: Python<'py>,
         data: &Bound<'py, PyAny>,
-        epochs: Option<Int>,
+        #[pyo3(from_py_with = opt_int_arg)] epochs: Option<i128>,
         callback: Option<Py<PyAny>>,
         #[pyo3(from_py_with = int_arg)] callback_every: i128,
         progress: bool,
         checkpoint: Option<PathBuf>,
-        save_every: Option<Int>,
+        #[pyo3(from_py_with = opt_int_arg)] save_every: Option<i128>,
         lengths: Option<Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let mut guard = exclusive(slf, "Network")?;

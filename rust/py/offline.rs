@@ -4,8 +4,8 @@
 use pyo3::prelude::*;
 
 use super::convert::{
-    dim_list, f64_array, int_arg, nonneg_u64, opt_dim, opt_real_arg, opt_real_list_arg, positive,
-    real_arg, Int,
+    dim_list, f64_array, int_arg, nonneg_u64, opt_dim, opt_int_arg, opt_int_list_arg, opt_real_arg,
+    opt_real_list_arg, positive, real_arg,
 };
 use super::errors::{to_py, IntoPy};
 use super::interrupt;
@@ -32,9 +32,9 @@ fn regress_sequence(
     py: Python<'_>,
     network: &PyNetwork,
     sequence: &Bound<'_, PyAny>,
-    observed_dims: Option<Vec<Int>>,
-    goal_dims: Option<Vec<Int>>,
-    marker_dim: Option<Int>,
+    #[pyo3(from_py_with = opt_int_list_arg)] observed_dims: Option<Vec<i128>>,
+    #[pyo3(from_py_with = opt_int_list_arg)] goal_dims: Option<Vec<i128>>,
+    #[pyo3(from_py_with = opt_int_arg)] marker_dim: Option<i128>,
     #[pyo3(from_py_with = int_arg)] iterations: i128,
     #[pyo3(from_py_with = real_arg)] lr: f64,
     #[pyo3(from_py_with = int_arg)] samples: i128,

@@ -9,7 +9,7 @@ use pyo3::types::PyBool;
 
 use super::convert::{
     array_f64, at_least, dim_list, exclusive, f64_array, int_arg, nonneg, nonneg_u64, opt_dim,
-    opt_real_arg, opt_real_list_arg, positive, real_arg, shared, Int,
+    opt_int_arg, opt_int_list_arg, opt_real_arg, opt_real_list_arg, positive, real_arg, shared,
 };
 use super::errors::{to_py, IntoPy};
 use super::interrupt;
@@ -321,9 +321,9 @@ impl PyPlanner {
         #[pyo3(from_py_with = int_arg)] seed: i128,
         #[pyo3(from_py_with = opt_real_arg)] kappa: Option<f64>,
         #[pyo3(from_py_with = real_arg)] distal_threshold: f64,
-        sensory_dims: Option<Vec<Int>>,
-        goal_dims: Option<Vec<Int>>,
-        marker_dim: Option<Int>,
+        #[pyo3(from_py_with = opt_int_list_arg)] sensory_dims: Option<Vec<i128>>,
+        #[pyo3(from_py_with = opt_int_list_arg)] goal_dims: Option<Vec<i128>>,
+        #[pyo3(from_py_with = opt_int_arg)] marker_dim: Option<i128>,
         smooth: bool,
         #[pyo3(from_py_with = opt_real_arg)] time_budget: Option<f64>,
         calibrated_decode: bool,
@@ -388,7 +388,7 @@ impl PyPlanner {
         py: Python<'_>,
         observation: &Bound<'_, PyAny>,
         goal: &Bound<'_, PyAny>,
-        iterations: Option<Int>,
+        #[pyo3(from_py_with = opt_int_arg)] iterations: Option<i128>,
         #[pyo3(from_py_with = opt_real_arg)] time_budget: Option<f64>,
     ) -> PyResult<PyStepResult> {
         let mut guard = exclusive(slf, "Planner")?;
@@ -483,9 +483,9 @@ impl PyGoalInferencer {
         #[pyo3(from_py_with = int_arg)] seed: i128,
         #[pyo3(from_py_with = opt_real_arg)] kappa: Option<f64>,
         #[pyo3(from_py_with = real_arg)] distal_threshold: f64,
-        observed_dims: Option<Vec<Int>>,
-        goal_dims: Option<Vec<Int>>,
-        marker_dim: Option<Int>,
+        #[pyo3(from_py_with = opt_int_list_arg)] observed_dims: Option<Vec<i128>>,
+        #[pyo3(from_py_with = opt_int_list_arg)] goal_dims: Option<Vec<i128>>,
+        #[pyo3(from_py_with = opt_int_arg)] marker_dim: Option<i128>,
         #[pyo3(from_py_with = opt_real_arg)] time_budget: Option<f64>,
         calibrated_decode: bool,
         #[pyo3(from_py_with = opt_real_list_arg)] dim_weights: Option<Vec<f64>>,
@@ -539,7 +539,7 @@ impl PyGoalInferencer {
         slf: &Bound<'_, Self>,
         py: Python<'_>,
         observation: &Bound<'_, PyAny>,
-        iterations: Option<Int>,
+        #[pyo3(from_py_with = opt_int_arg)] iterations: Option<i128>,
         #[pyo3(from_py_with = opt_real_arg)] time_budget: Option<f64>,
     ) -> PyResult<PyStepResult> {
         let mut guard = exclusive(slf, "GoalInferencer")?;

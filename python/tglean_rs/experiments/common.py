@@ -90,9 +90,9 @@ class Results:
         self.status = "incomplete"
         self._t0 = time.perf_counter() if started is None else started
         self._wall0 = time.time() - (time.perf_counter() - self._t0)
-        check_writable(self.out, self.name)  # found unwritable now, not after the run
-        workers()  # a bad TGLEAN_WORKERS too
-        self.write()  # the incomplete JSON first: a previous run's never outlives its rows
+        # the incomplete JSON first (a previous run's never outlives its rows); unwritable
+        # results and a bad TGLEAN_WORKERS are found here, not after the run
+        self.write()
         stale = self.out / f"{self.name}.csv"
         if stale.exists():  # emptied in place (its mode and links kept), not removed
             with replacing(stale, newline=""):
