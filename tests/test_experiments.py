@@ -499,27 +499,26 @@ def test_what_else_stopped_the_epoch_whose_checkpoint_failed_comes_first(tmp_pat
 
 
 def test_a_directory_that_takes_no_files_is_found_before_training(tmp_path):
-    """As a user who cannot write there (root writes anywhere): the run used to train to the
-    end and then find it could not save."""
+    """The run used to train to the end and then find it could not save. Root writes anywhere,
+    so as root the run drops its capabilities (it stays root, so it can still import a package
+    installed where only root can read, as in CI); any other user runs as itself."""
     import shutil
     import subprocess
 
-    if os.geteuid() != 0 or not shutil.which("setpriv"):
-        pytest.skip("needs root and setpriv to run as another user")
-    import tempfile
-
-    base = Path(tempfile.mkdtemp(prefix="tglean-ro-"))  # pytest's own is root's alone (0700)
-    base.chmod(0o755)
-    ro = base / "ro"
+    ro = tmp_path / "ro"
     ro.mkdir()
     ro.chmod(0o555)
+    prefix = []
+    if os.geteuid() == 0:
+        prefix = ["setpriv", "--bounding-set=-all", "--inh-caps=-all"]
+        if not shutil.which("setpriv") or subprocess.run(prefix + ["true"]).returncode != 0:
+            pytest.skip("as root this needs setpriv, allowed to drop capabilities")
     script = ("import tglean_rs, numpy as np\n"
               "net = tglean_rs.Network(tglean_rs.NetworkConfig.experiment1())\n"
               f"try:\n    net.train(np.zeros((1, 5, 5)), epochs=1, checkpoint={str(ro / 'n.tgl')!r})\n"
               "except PermissionError as e:\n    print('refused', net.epoch, e)\n")
-    out = subprocess.run(["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups", sys.executable, "-c",
-                          script], capture_output=True, text=True, timeout=60)
-    shutil.rmtree(base)
+    out = subprocess.run(prefix + [sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    ro.chmod(0o755)
     assert out.stdout.startswith("refused 0 ") and str(ro) in out.stdout, (out.stdout, out.stderr)
 
 
