@@ -164,7 +164,12 @@ def test_exp2_refuses_bad_runs_before_any_episode(net, small_data, tmp_path, mon
     flat = tglean_rs.Network(tglean_rs.NetworkConfig.experiment1(), 0)
     with pytest.raises(ValueError, match="5 dims; Experiment 2 needs the humanoid's 20"):
         exp2a.run(flat, str(tmp_path / "o"), data=small_data, verbose=False)
-    assert not ran
+    # planners seed + k and seed + 100 + k, inferencers seed + i: the setting named, nothing begun
+    with pytest.raises(ValueError, match=r"seed = 18446744073709551515: this run seeds .* seed <= 18446744073709551513"):
+        exp2a.run(net, str(tmp_path / "s"), n_place=1, n_swing=3, seed=2**64 - 101, data=small_data, verbose=False)
+    with pytest.raises(ValueError, match="seed = 18446744073709551615: this run seeds"):
+        exp2b.run(net, str(tmp_path / "s"), n_each=1, seed=2**64 - 1, demos=small_data, verbose=False)
+    assert not ran and not (tmp_path / "s").exists()
 
 
 def test_cli_has_exp2_subcommands(capsys):

@@ -254,11 +254,18 @@ def test_cli_refuses_bad_numbers_in_one_line(tmp_path, capsys):
                       (["plan", "--goal-x", "5"], "--goal-x: 5.0 is outside the arena's x range [0, 1]"),
                       (["infer", "--iterations", "-1"], "--iterations: -1 must be >= 1"),
                       (["exp1b", "--quick", "--plan-samples", "0"], "--plan-samples: 0 must be >= 1"),
-                      (["exp2a", "--quick", "--iterations", "0"], "--iterations: 0 must be >= 1")):
+                      (["exp2a", "--quick", "--iterations", "0"], "--iterations: 0 must be >= 1"),
+                      (["generate", "a", "--seed", str(2**64)], "--seed: 18446744073709551616 is more than a seed"),
+                      (["exp1c", "--quick", "--seed-base", str(2**64)], "--seed-base: 18446744073709551616 is more"),
+                      (["exp2b", "--quick", "--data-seed", str(2**64)], "--data-seed: 18446744073709551616 is more")):
         with pytest.raises(SystemExit) as stop:
             main(cmd + out)
         assert stop.value.code == 2, cmd
         assert says in capsys.readouterr().err, cmd
+    # a seed that fits, whose run would seed past 64 bits: the option named, no results begun
+    assert main(["exp1c", "--quick", "--seed-base", str(2**64 - 1), "--out", str(tmp_path / "c")]) == 2
+    assert "seed_base = 18446744073709551615: this run seeds" in capsys.readouterr().err
+    assert not (tmp_path / "c" / "exp1c.json").exists()
     assert main(["infer", "--index", "99"] + out) == 2
     assert "--index 99: the set has 2 trajectories (0-1)" in capsys.readouterr().err
     assert main(["train", "--data", "a", "--resume", "x.tgl", "--seed", "3", "--out", "y.tgl"]) == 2
@@ -948,3 +955,12 @@ def test_a_refused_network_leaves_the_previous_results(tmp_path):
         with pytest.raises((ValueError, FileNotFoundError)):
             exp1d.run(tmp_path, network=[bad], **kw)
         assert {f: (tmp_path / f).read_text() for f in before} == before, bad
+
+
+def test_check_seeds_takes_the_last_seed_that_fits():
+    from tglean_rs.experiments.common import check_seeds
+
+    check_seeds("seed_base", 2**64 - 6, 6)  # seeds up to 2**64 - 1: fits
+    check_seeds("seed_base", 0, 1)
+    with pytest.raises(ValueError, match=r"seed_base = 18446744073709551611: .* \(so seed_base <= 18446744073709551610\)"):
+        check_seeds("seed_base", 2**64 - 5, 6)

@@ -289,7 +289,12 @@ def test_bools_are_refused_where_numbers_are_taken():
                        (lambda: Planner(net, iterations=2).step(obs, (0.4, True)), r"goal\[1\] is one"),
                        (lambda: Planner(net, iterations=2).step(np.array([True, False]), goal), "observation is one"),
                        (lambda: GoalInferencer(net, iterations=2).run([[0.1, 0.2], [0.3, np.True_]]),
-                        r"observations\[1, 1\] is one")):
+                        r"observations\[1, 1\] is one"),
+                       # run_episode converts them itself: the bindings would see 1.0
+                       (lambda: run_episode(Planner(net, iterations=2), Mobile2D(), goal=(0.4, True)), "goal: want"),
+                       (lambda: run_episode(GoalInferencer(net, iterations=2), Mobile2D(),
+                                            trajectory=np.array([[0.5, 0.2], [True, 0.3]], dtype=object)),
+                        "trajectory: want")):
         with pytest.raises(TypeError, match=says):
             call()
     assert Planner(net, iterations=np.int64(2), samples=np.int32(2), lr=np.float32(0.04),

@@ -8,6 +8,9 @@ import os
 import sys
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
+#: The largest seed: the generators take 64 bits.
+SEED_MAX = 2**64 - 1
+
 
 def positive_int(text: str) -> int:
     """An argparse type: an integer >= 1."""
@@ -22,6 +25,14 @@ def nonnegative_int(text: str) -> int:
     v = int(text)
     if v < 0:
         raise argparse.ArgumentTypeError(f"{v} must be >= 0")
+    return v
+
+
+def seed_int(text: str) -> int:
+    """An argparse type: a seed, an integer in [0, 2**64 - 1] (the generators take 64 bits)."""
+    v = nonnegative_int(text)
+    if v > SEED_MAX:
+        raise argparse.ArgumentTypeError(f"{v} is more than a seed can be (at most 2**64 - 1)")
     return v
 
 
@@ -84,7 +95,7 @@ def add_generate(subparsers: argparse._SubParsersAction) -> None:
         "generate", help="write an Experiment 1 (2D agent) dataset as .npy"
     )
     p.add_argument("set", choices=DATASET_NAMES, help="dataset name")
-    p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the gi_* sets (default 0)")
+    p.add_argument("--seed", type=seed_int, default=0, help="seed of the gi_* sets (default 0)")
     p.add_argument("--out", default=None, help="output file (default 2dagent_<set>.npy)")
     p.set_defaults(func=_generate)
 
@@ -354,7 +365,7 @@ def add_train(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--until", type=nonnegative_int, default=None, metavar="EPOCH",
                    help="instead of --epochs: train until the network's epoch count is EPOCH "
                         "(with --resume, the epochs still to run)")
-    p.add_argument("--seed", type=nonnegative_int, default=None,
+    p.add_argument("--seed", type=seed_int, default=None,
                    help="seed of the initial weights and the noise (default 0; not with --resume)")
     p.add_argument("--out", required=True, help="checkpoint to write")
     p.add_argument("--resume", default=None,
@@ -475,7 +486,7 @@ def add_plan(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--stop", action=argparse.BooleanOptionalAction, default=None,
                    help="end the episode when the stop rule fires (default: on for a reach without --ttm; "
                         "off for cw/ccw, which have no distal step, and with --ttm, whose plans fire it early)")
-    p.add_argument("--seed", type=nonnegative_int, default=0)
+    p.add_argument("--seed", type=seed_int, default=0)
     p.add_argument("--out", default="tglean_plan")
     p.add_argument("--gif", action="store_true", help="also write an animation")
     p.set_defaults(func=_plan)
@@ -548,14 +559,14 @@ def add_infer(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--network", default=None, help="checkpoint, LibPvrnn directory, or 1b (shipped, default)")
     p.add_argument("--set", default="gi_reach", choices=["gi_reach", "gi_cycle", "gi_composite", "gi_composite_long"])
     p.add_argument("--index", type=nonnegative_int, default=0, help="which trajectory of the set")
-    p.add_argument("--data-seed", type=nonnegative_int, default=0, help="seed of the generated set")
+    p.add_argument("--data-seed", type=seed_int, default=0, help="seed of the generated set")
     p.add_argument("--data", default=None, help="a .npy (steps, >=2) or (n, steps, >=2) instead of --set")
     p.add_argument("--iterations", type=positive_int, default=500)
     p.add_argument("--samples", type=positive_int, default=1,
                    help="posterior samples per step, the lowest-free-energy one reported (exp1c: 8)")
     p.add_argument("--restarts", type=nonnegative_int, default=0,
                    help="samples restarted from A = 0 at each step, the previous step's worst (exp1c: 2)")
-    p.add_argument("--seed", type=nonnegative_int, default=0)
+    p.add_argument("--seed", type=seed_int, default=0)
     p.add_argument("--every", type=positive_int, default=5, help="print every N-th step")
     p.add_argument("--out", default="tglean_infer")
     p.set_defaults(func=_infer)
@@ -632,7 +643,7 @@ def _add_experiment(subparsers: argparse._SubParsersAction, name: str, help_: st
         p.add_argument("--restarts", type=nonnegative_int, default=None,
                        help="samples restarted from A = 0 at each step, the previous step's worst (full default 2, "
                             "quick 1; 0 = all warm-started)")
-        p.add_argument("--seed-base", dest="seed_base", type=nonnegative_int, default=None,
+        p.add_argument("--seed-base", dest="seed_base", type=seed_int, default=None,
                        help="the inferencer of trajectory k is seeded SEED_BASE + k (default 0)")
     if name in ("exp1a", "exp1b", "exp1"):
         p.add_argument("--smooth", action=argparse.BooleanOptionalAction, default=None,
@@ -738,7 +749,7 @@ def add_demo(subparsers: argparse._SubParsersAction) -> None:
     """``tglean demo``: the shipped 1B network reaches, cycles both ways and infers a goal."""
     p = subparsers.add_parser("demo", help="plan, act and infer with the shipped network (under a minute)")
     p.add_argument("--out", default="tglean_demo")
-    p.add_argument("--seed", type=nonnegative_int, default=None, help="seed of the random untrained goal (default: random)")
+    p.add_argument("--seed", type=seed_int, default=None, help="seed of the random untrained goal (default: random)")
     p.add_argument("--iterations", type=positive_int, default=300, help="planning iterations per step (paper: 500)")
     p.add_argument("--network", default=None,
                    help="instead of the shipped 1B network: a .tgl checkpoint, a directory of the authors' "

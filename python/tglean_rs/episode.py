@@ -62,6 +62,14 @@ class Episode:
         return self.positions[-1]
 
 
+def _reals(name: str, value) -> np.ndarray:
+    """``value`` as a float64 array; a bool in it (numpy would take it as 0 or 1, so the
+    bindings' own check could not see it) is a TypeError naming ``name``."""
+    if any(isinstance(v, (bool, np.bool_)) for v in np.asarray(value, dtype=object).ravel()):
+        raise TypeError(f"{name}: want numbers, not bools")
+    return np.asarray(value, dtype=np.float64)
+
+
 def run_episode(
     agent,
     world,
@@ -98,12 +106,12 @@ def run_episode(
     if isinstance(agent, Planner):
         if goal is None:
             raise ValueError("a Planner needs a goal (goal x, category)")
-        goal = np.asarray(goal, dtype=np.float64)
+        goal = _reals("goal", goal)
         steps = max_steps
     elif isinstance(agent, GoalInferencer):
         if trajectory is None:
             raise ValueError("a GoalInferencer observes a driven agent: give trajectory=(steps, 2) positions")
-        trajectory = np.asarray(trajectory, dtype=np.float64)
+        trajectory = _reals("trajectory", trajectory)
         if trajectory.ndim != 2 or trajectory.shape[1] != 2:
             raise ValueError(f"trajectory must be (steps, 2) positions, got shape {trajectory.shape}")
         steps = min(max_steps, len(trajectory))

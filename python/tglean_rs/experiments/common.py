@@ -54,6 +54,15 @@ def workers() -> int:
     return n
 
 
+def check_seeds(name: str, base: int, count: int) -> None:
+    """A run seeds ``count`` generators ``base``, ``base + 1``, ...; a ValueError naming the
+    setting ``name`` when the last of them would not fit in 64 bits (the bindings would name
+    only ``seed``)."""
+    if base + count - 1 > 2**64 - 1:
+        raise ValueError(f"{name} = {base}: this run seeds {base} .. {base + count - 1}, "
+                         f"and a seed is at most 2**64 - 1 (so {name} <= {2**64 - count})")
+
+
 def output_dir(path: Any) -> Path:
     """Makes the output directory ``path`` (and its parents) and returns it; a clear
     NotADirectoryError naming the file in the way when ``path`` or one of its parents is a

@@ -108,8 +108,9 @@ def run(out: Path, quick: bool = False, network: Optional[str] = None, seed: int
         p["restarts"] = min(p["restarts"], p["samples"] - 1)
     out = Path(out)
     net = common.load_network_2d(network) if network else common.load_shipped("exp1b")  # checked first
-    res = Results(out, "exp1c", dict(p, seed=seed, network=network or "shipped exp1b_a.tgl", quick=quick))
     sets = trajectories(seed, quick)
+    common.check_seeds("seed_base", p["seed_base"], len(sets))  # before a results file is begun
+    res = Results(out, "exp1c", dict(p, seed=seed, network=network or "shipped exp1b_a.tgl", quick=quick))
 
     def one(k: int, s: Dict[str, Any]):
         ts = time.perf_counter()

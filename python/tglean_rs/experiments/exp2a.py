@@ -170,6 +170,7 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
     for name, v, most in (("hold_gain", hold_gain, 10.0), ("head_weight", head_weight, 1e6)):
         if not (0 <= v <= most):  # NaN too
             raise ValueError(f"{name} = {v} must be in [0, {most:g}]")
+    common.check_seeds("seed", seed, max(n_place, 100 + n_swing))  # planners seed + k, seed + 100 + k
     common.check_writable(common.output_dir(out_dir), "exp2a")  # before the teaching data is built
     net, net_path = hl.load_network(network)
     data = data if data is not None else hl.teaching_data()
@@ -367,7 +368,7 @@ def realtime_run(network=None, out_dir: str = "results/exp2a", goal=0.3, object_
 def main(argv=None):
     import argparse
 
-    from tglean_rs.cli import nonnegative_int, positive_int
+    from tglean_rs.cli import nonnegative_int, positive_int, seed_int
 
     ap = argparse.ArgumentParser(prog="tglean exp2a", description="Experiment 2A on the simulated humanoid")
     ap.add_argument("--network", default=None, help="checkpoint (default: the shipped network)")
@@ -377,7 +378,7 @@ def main(argv=None):
     ap.add_argument("--out", default="results/exp2a")
     ap.add_argument("--n-place", type=positive_int, default=None, help="default 10 (--quick: 1)")
     ap.add_argument("--n-swing", type=positive_int, default=None, help="default 3 (--quick: 1)")
-    ap.add_argument("--seed", type=nonnegative_int, default=0)
+    ap.add_argument("--seed", type=seed_int, default=0)
     ap.add_argument("--iterations", type=positive_int, default=None, help="default 100 (--quick: 20)")
     ap.add_argument("--steps", type=positive_int, default=99)
     ap.add_argument("--no-offset", action="store_true")

@@ -92,6 +92,7 @@ def run(network=None, out_dir: str = "results/exp2b", n_each: int = 5, data_seed
         scaling: Optional[dict] = None, verbose: bool = True, quick: bool = False) -> dict:
     if source not in ("teacher", "still"):
         raise ValueError("source must be 'teacher' or 'still'")
+    common.check_seeds("seed", seed, len(demos["goal"]) if demos is not None else 2 * n_each)  # seed + i
     t_start = time.perf_counter()
     common.check_writable(common.output_dir(out_dir), f"exp2b_{source}")  # before the network is loaded
     net, net_path = hl.load_network(network)
@@ -197,7 +198,7 @@ def _infer_demo(net, d: dict, i: int, obs: np.ndarray, c: dict):
 def main(argv=None):
     import argparse
 
-    from tglean_rs.cli import nonnegative_int, positive_int
+    from tglean_rs.cli import nonnegative_int, positive_int, seed_int
 
     ap = argparse.ArgumentParser(prog="tglean exp2b", description="Experiment 2B on the simulated humanoid")
     ap.add_argument("--network", default=None)
@@ -206,7 +207,7 @@ def main(argv=None):
                     help="the network's scaling.json (default: the one beside the checkpoint, else "
                          "the shipped one)")
     ap.add_argument("--n-each", type=positive_int, default=None, help="default 5 (--quick: 1)")
-    ap.add_argument("--data-seed", type=nonnegative_int, default=1)
+    ap.add_argument("--data-seed", type=seed_int, default=1)
     ap.add_argument("--source", default="both", choices=["teacher", "still", "both"])
     ap.add_argument("--iterations", type=positive_int, default=None, help="default 100 (--quick: 20)")
     ap.add_argument("--quick", action="store_true",
