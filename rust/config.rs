@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-use crate::error::{Error, Result};
+use crate::error::{show, Error, Result};
 
 /// The PV-RNN's layers, bottom (next to the output) first (paper Sec. 3.1, eq. 3).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -121,6 +121,18 @@ impl Default for TrainConfig {
 /// padded copies about 2 GiB). Larger sizes are refused rather than left to abort the process
 /// when an allocation fails.
 pub const MAX_PARAMS: usize = 1 << 26;
+
+/// The largest meta-prior (w, w1): the KL terms are weighed and summed in f32, and a weight
+/// near f32's limit turns a KL of order 1 into inf.
+const MAX_WEIGHT: f64 = 1e30;
+
+/// The largest Adam step (lr times its bound) training accepts (see `validate_train`).
+const MAX_STEP: f64 = 1e6;
+
+/// `v` is finite once rounded to the f32 the network computes in.
+fn f32_finite(v: f64) -> bool {
+    (v as f32).is_finite()
+}
 
 impl NetworkConfig {
     /// The paper's Experiment 1 network (Table 1): d 60/40/20, z 6/4/2, tau 2/4/8,
@@ -246,22 +258,23 @@ impl NetworkConfig {
         if let Some(i) = l.z.iter().position(|&v| v == 0) {
             return Err(Error::Config(format!("layers.z[{i}] must be >= 1")));
         }
-        if let Some(i) = l.tau.iter().position(|&v| !(v >= 1.0 && v.is_finite())) {
+        if let Some(i) = l.tau.iter().position(|&v| !(v >= 1.0 && f32_finite(v))) {
             return Err(Error::Config(format!(
-                "layers.tau[{i}] = {} must be a finite value >= 1",
-                l.tau[i]
+                "layers.tau[{i}] = {} must be >= 1 and finite in f32 (< 3.4e38)",
+                show(l.tau[i])
             )));
         }
-        if let Some(i) = l.w.iter().position(|&v| !(v >= 0.0 && v.is_finite())) {
+        // The KL terms are weighed and summed in f32: a weight near f32's limit makes them inf
+        if let Some(i) = l.w.iter().position(|&v| !(0.0..=MAX_WEIGHT).contains(&v)) {
             return Err(Error::Config(format!(
-                "layers.w[{i}] = {} must be finite and >= 0",
-                l.w[i]
+                "layers.w[{i}] = {} must be in [0, {MAX_WEIGHT:e}] (the KL terms are summed in f32)",
+                show(l.w[i])
             )));
         }
-        if !(l.w1 >= 0.0 && l.w1.is_finite()) {
+        if !(0.0..=MAX_WEIGHT).contains(&l.w1) {
             return Err(Error::Config(format!(
-                "layers.w1 = {} must be finite and >= 0",
-                l.w1
+                "layers.w1 = {} must be in [0, {MAX_WEIGHT:e}] (the KL terms are summed in f32)",
+                show(l.w1)
             )));
         }
         Ok(())
@@ -279,10 +292,12 @@ impl NetworkConfig {
                 o.bins
             )));
         }
-        if !(o.raw_min.is_finite() && o.raw_max.is_finite() && o.raw_min < o.raw_max) {
+        // decoding computes raw_min + n (raw_max - raw_min) in f32: the span must be finite there
+        if !(o.raw_min < o.raw_max && f32_finite(o.raw_max - o.raw_min)) {
             return Err(Error::Config(format!(
-                "output.raw_min = {} must be below output.raw_max = {} (both finite)",
-                o.raw_min, o.raw_max
+                "output.raw_min = {} must be below output.raw_max = {}, their span finite in f32 (< 3.4e38)",
+                show(o.raw_min),
+                show(o.raw_max)
             )));
         }
         // The bins' references span 1.2 (-0.1..1.1), so a value halfway between two bins has
@@ -290,7 +305,7 @@ impl NetworkConfig {
         // exp underflows to 0 and the block is 0 / 0 (sigma 5e-6 for 10 bins: exponent 889,
         // NaN from the first epoch; 7e-6: 635, fine). The bound keeps the exponent <= 720.
         let sigma_min = (0.6 / (o.bins - 1) as f64).powi(2) / 720.0;
-        if !(o.sigma > sigma_min && o.sigma.is_finite()) {
+        if !(o.sigma > sigma_min && f32_finite(o.sigma)) {
             return Err(Error::Config(format!(
                 "output.sigma = {} must be finite and above {sigma_min:.3e} for {} bins (a value between two bins would encode as 0 / 0)",
                 o.sigma, o.bins
@@ -302,15 +317,22 @@ impl NetworkConfig {
     /// The `[train]` table: Adam's settings.
     fn validate_train(&self) -> Result<()> {
         let t = &self.train;
-        if !(t.lr > 0.0 && t.lr.is_finite()) {
-            return Err(Error::Config(format!("train.lr = {} must be > 0", t.lr)));
-        }
         for (key, v) in [("train.beta1", t.beta1), ("train.beta2", t.beta2)] {
             if !(0.0..1.0).contains(&v) {
                 return Err(Error::Config(format!("{key} = {v} must be in [0, 1)")));
             }
         }
-        if !(t.adam_eps > 0.0 && t.adam_eps.is_finite()) {
+        // Adam moves a weight by at most lr x max(1, (1 - beta1) / sqrt(1 - beta2)) an epoch
+        // (Kingma & Ba, sec. 2.1); past MAX_STEP the f32 weights could overflow to inf in one
+        // update, which no later check could undo (the loss and gradient are checked before it)
+        let step = t.lr * f64::max(1.0, (1.0 - t.beta1) / (1.0 - t.beta2).sqrt());
+        if !(t.lr > 0.0 && step <= MAX_STEP) {
+            return Err(Error::Config(format!(
+                "train.lr = {} must be > 0, and Adam's largest step with it (lr x max(1, (1 - beta1) / sqrt(1 - beta2)) = {step:.3e}) at most {MAX_STEP:e}",
+                show(t.lr)
+            )));
+        }
+        if !(t.adam_eps > 0.0 && f32_finite(t.adam_eps)) {
             return Err(Error::Config(format!(
                 "train.adam_eps = {} must be > 0",
                 t.adam_eps
@@ -380,5 +402,40 @@ mod tests {
         c.layers.w.pop();
         let err = c.validate().unwrap_err().to_string();
         assert!(err.contains("layers.w"), "{err}");
+    }
+
+    /// Values finite in f64 but not in the f32 the network computes in passed, then failed
+    /// later under another name (w = 1e300 as "a lower train.lr may help"), or not at all:
+    /// lr = 1e39 left every weight NaN after an epoch that returned normally.
+    #[test]
+    fn values_past_f32_are_named_where_they_are_set() {
+        let refused = |edit: &dyn Fn(&mut NetworkConfig), key: &str| {
+            let mut c = NetworkConfig::experiment1();
+            edit(&mut c);
+            let err = c.validate().unwrap_err().to_string();
+            assert!(err.contains(key), "{key}: {err}");
+        };
+        refused(&|c| c.layers.w[2] = 1e300, "layers.w[2] = 1e300");
+        refused(&|c| c.layers.w1 = 1e31, "layers.w1");
+        refused(&|c| c.layers.tau[0] = 1e39, "layers.tau[0]");
+        refused(&|c| c.output.raw_max = 1e39, "output.raw_min");
+        refused(&|c| c.output.raw_min = -1e300, "output.raw_min");
+        refused(&|c| c.output.sigma = 1e39, "output.sigma");
+        refused(&|c| c.train.lr = 1e39, "train.lr = 1e39");
+        refused(&|c| c.train.lr = 3.3e38, "train.lr");
+        refused(&|c| c.train.adam_eps = 1e39, "train.adam_eps");
+        // the step bound: lr x (1 - beta1) / sqrt(1 - beta2) = 1e5 x 1e3 with beta2 near 1
+        refused(
+            &|c| {
+                c.train.lr = 1e5;
+                c.train.beta2 = 1.0 - 1e-8;
+            },
+            "largest step",
+        );
+        let mut c = NetworkConfig::experiment1();
+        c.train.lr = 1e5; // a step of 3.2e5 at the default betas: allowed, if unwise
+        c.layers.w = vec![1e30, 0.0, 1.0];
+        c.output.raw_max = 1e30;
+        c.validate().unwrap();
     }
 }

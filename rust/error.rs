@@ -45,7 +45,7 @@ pub enum Error {
     Format { path: PathBuf, reason: String },
     /// Training met a non-finite loss or gradient at `epoch` (1-based) and stopped before
     /// applying it: the network keeps its state after epoch `epoch - 1`.
-    #[error("training diverged at epoch {epoch}: its {what} is not finite; the network keeps its state after epoch {} (a lower train.lr may help)", .epoch - 1)]
+    #[error("training diverged at epoch {epoch}: its {what} is not finite; the network keeps its state after epoch {} ({})", .epoch - 1, diverged_hint(*.epoch))]
     Diverged { epoch: u64, what: &'static str },
     /// Planning or goal inference diverged: after `iterations` iterations no sample had a finite
     /// free energy and plan. Every sample's posterior is reset to A = 0 for the next call.
@@ -88,6 +88,15 @@ impl Error {
 
 /// A number for a message: plain, or in exponent form when plain would run to many digits
 /// (1e300, not three hundred zeros).
+/// What to try after [`Error::Diverged`] at network epoch `epoch`: at the first, no update has
+/// been made yet, so the step size is not the cause.
+fn diverged_hint(epoch: u64) -> &'static str {
+    match epoch {
+        1 => "before any update: not the step size; the config's weights (layers.w, w1) or the data's scale",
+        _ => "a lower train.lr may help",
+    }
+}
+
 pub fn show(v: f64) -> String {
     match v != 0.0 && !(1e-4..1e15).contains(&v.abs()) {
         true => format!("{v:e}"),
@@ -103,5 +112,32 @@ pub fn check_finite<F: num_traits::Float>(name: &str, values: &[F]) -> Result<()
             index,
         }),
         None => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_divergence_before_any_update_does_not_blame_the_step_size() {
+        let first = Error::Diverged {
+            epoch: 1,
+            what: "loss",
+        }
+        .to_string();
+        assert!(
+            first.contains("before any update") && !first.contains("lower train.lr"),
+            "{first}"
+        );
+        let later = Error::Diverged {
+            epoch: 7,
+            what: "gradient",
+        }
+        .to_string();
+        assert!(
+            later.contains("state after epoch 6 (a lower train.lr may help)"),
+            "{later}"
+        );
     }
 }

@@ -7,6 +7,7 @@ import csv
 import json
 import math
 import os
+import stat
 import sys
 import time
 from pathlib import Path
@@ -840,6 +841,11 @@ def test_results_files_are_replaced_whole(tmp_path):
     with pytest.raises(PermissionError, match="r.csv: a read-only file"):
         res.write()
     assert not list(tmp_path.glob(".*tmp*"))
+    (tmp_path / "r.csv").unlink()
+    os.mkfifo(tmp_path / "r.csv")  # a pipe, or /dev/null through a link, is not replaced
+    with pytest.raises(OSError, match="not a regular file"):
+        res.write()
+    assert stat.S_ISFIFO(os.stat(tmp_path / "r.csv").st_mode)
 
 
 def test_a_results_json_says_whether_its_run_finished(tmp_path):

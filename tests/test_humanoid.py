@@ -64,6 +64,9 @@ def test_bad_input_raises_python_exceptions():
                  lambda: humanoid.teach((0.3, False), 0.0)):
         with pytest.raises(TypeError, match="not a bool"):
             call()
+    for seed in (1.7, "3"):  # int() took them as 1 and 3
+        with pytest.raises(TypeError, match=f"noise_seed: want an int, got {seed!r}"):
+            humanoid.Humanoid((0.3, 0.0), 0.0, noise_seed=seed)
     with pytest.raises(ValueError, match="n_place \\+ n_swing must be >= 1"):
         humanoid.dataset(n_place=0, n_swing=0)
     # refused before anything is allocated (it used to abort the process)

@@ -2,6 +2,7 @@
 
 import os
 import signal
+import stat
 import subprocess
 import sys
 import textwrap
@@ -390,6 +391,15 @@ def test_a_save_is_refused_where_open_would_be_and_keeps_mode_and_links(tmp_path
     net0.save(tmp_path / "link.tgl")
     assert (tmp_path / "link.tgl").is_symlink() and Network.load(private).seed == 0
     assert not [f for f in os.listdir(tmp_path) if ".tmp-" in f]
+    # a pipe (or a device: /dev/null was replaced by a regular file as root) is no checkpoint
+    os.mkfifo(tmp_path / "pipe")
+    (tmp_path / "to-pipe.tgl").symlink_to("pipe")
+    for target in ("pipe", "to-pipe.tgl"):
+        with pytest.raises(OSError, match="pipe: not a regular file"):
+            net0.save(tmp_path / target)
+        with pytest.raises(OSError, match="not a regular file"):
+            net1.train(toy_data(dims=5), epochs=1, checkpoint=tmp_path / target)
+    assert stat.S_ISFIFO(os.stat(tmp_path / "pipe").st_mode) and net1.epoch == 0
 
 
 def test_ctrl_c_stops_cleanly_and_keeps_state(tmp_path):
@@ -503,9 +513,36 @@ def test_sizes_from_files_and_data_are_refused_before_they_are_allocated(tmp_pat
         "[data]\nnSeq = 1000000\nseqLen = 1000000\nrawDim = 5\nrawMin = -1.25\nrawMax = 1.25\n")
     with pytest.raises(tglean_rs.CheckpointError, match="nSeq x seqLen = 1000000 x 1000000"):
         Network.from_libpvrnn(lib, NetworkConfig.experiment1())
+    # the authors' run layout: metadata.toml beside parameters/, which the error names
+    (lib / "parameters").mkdir()
+    with pytest.raises(tglean_rs.CheckpointError, match="nSeq x seqLen") as e:
+        Network.from_libpvrnn(lib / "parameters", NetworkConfig.experiment1())
+    assert f"malformed file {lib / 'metadata.toml'}:" in str(e.value)
     wide = NetworkConfig.from_toml_str("[layers]\nd=[4]\nz=[1]\ntau=[2.0]\nw=[0.001]\n[output]\ndims=5\nbins=2000\n")
     with pytest.raises(ValueError, match="training on 1 x 200000 steps needs .* working memory"):
         Network(wide, seed=0).train(np.zeros((1, 200_000, 5)), epochs=1)
+
+
+def test_a_checkpoint_without_a_crc_holding_nan_is_named_as_damaged(tmp_path):
+    """Checkpoints without a crc32 load (older ones); a NaN weight in one raised a NonFiniteError
+    that named no file."""
+    import json
+    import struct
+
+    path = tmp_path / "n.tgl"
+    Network(NetworkConfig.experiment1(), seed=0).save(path, optimizer=False, posterior=False)
+    raw = bytearray(path.read_bytes())
+    n = struct.unpack("<Q", raw[:8])[0]
+    header = json.loads(raw[8:8 + n])
+    header["__metadata__"].pop("crc32")
+    start = next(v["data_offsets"][0] for k, v in header.items() if k != "__metadata__")
+    h = json.dumps(header).encode()
+    h += b" " * ((8 - len(h) % 8) % 8)
+    body = raw[8 + n:]
+    body[start:start + 4] = struct.pack("<f", float("nan"))
+    path.write_bytes(struct.pack("<Q", len(h)) + h + body)
+    with pytest.raises(tglean_rs.CheckpointError, match=f"malformed file {path}: checkpoint weights contains a non-finite"):
+        Network.load(path)
 
 
 def test_an_authors_checkpoint_with_a_non_finite_posterior_is_refused(tmp_path, reference_dir):
@@ -519,7 +556,8 @@ def test_an_authors_checkpoint_with_a_non_finite_posterior_is_refused(tmp_path, 
     first = sorted(arrays)[0]
     arrays[first].flat[0] = np.nan
     np.savez(lib / "layer1" / "A.npz", **arrays)
-    with pytest.raises(tglean_rs.NonFiniteError, match="checkpoint posterior A"):
+    # a damaged file: a CheckpointError naming the directory (it was a NonFiniteError naming none)
+    with pytest.raises(tglean_rs.CheckpointError, match=f"malformed file {lib}: checkpoint posterior A"):
         Network.from_libpvrnn(lib, NetworkConfig.experiment1())
 
 
@@ -573,10 +611,15 @@ def test_a_callback_that_uses_the_network_being_trained_is_told_why():
         net.train(toy_data(), epochs=3, callback=lambda *a: net.epoch, callback_every=1)
     assert "this Network is in use by another call" in str(e.value.__cause__)
     assert net.epoch == 1  # the epoch before the callback is kept
-    for touch in (lambda: net.config, lambda: repr(net), lambda: net.parameters(),
-                  lambda: setattr(net, "config", net.config)):
+    # planners and inferencers on it too (PyO3 said only "Already mutably borrowed")
+    for touch in (lambda: net.config, lambda: net.parameters(), lambda: setattr(net, "config", net.config),
+                  lambda: tglean_rs.Planner(net), lambda: tglean_rs.GoalInferencer(net),
+                  lambda: tglean_rs.regress_sequence(net, np.zeros((3, 5)))):
         with pytest.raises(RuntimeError, match="the training callback used the Network being trained"):
             net.train(toy_data(), epochs=2, callback=lambda *a: touch(), callback_every=1)
+    seen = []  # a repr never raises: a debugger or a log line may ask
+    net.train(toy_data(), epochs=1, callback=lambda *a: seen.append(repr(net)), callback_every=1)
+    assert seen == ["Network(is in use by another call)"] and repr(net).startswith("Network(d=")
     with pytest.raises(ValueError, match="callback_every = -1 must be >= 1"):
         net.train(toy_data(), epochs=1, callback=print, callback_every=-1)
 
@@ -588,6 +631,39 @@ def test_callback_can_stop_training():
 
 
 # ---- 5. bad input ---------------------------------------------------------------------------
+
+
+def test_configs_and_errors_pickle_and_copy():
+    """A NetworkConfig could not be copied or pickled, and the package's exceptions pickled as
+    "_core.ShapeError", which no process could import (a worker's error was lost)."""
+    import copy
+    import pickle
+
+    cfg = NetworkConfig.experiment1().with_train(lr=0.002)
+    for again in (copy.copy(cfg), copy.deepcopy(cfg), pickle.loads(pickle.dumps(cfg))):
+        assert again == cfg and again.train["lr"] == 0.002
+    for cls in (tglean_rs.ShapeError, tglean_rs.ConfigError, tglean_rs.NonFiniteError, tglean_rs.RangeError,
+                tglean_rs.CheckpointError):
+        assert cls.__module__ == "tglean_rs._core"
+        back = pickle.loads(pickle.dumps(cls("the message")))
+        assert type(back) is cls and str(back) == "the message"
+
+
+def test_config_values_past_f32_are_refused_by_name():
+    """w = 1e300 trained as "diverged (a lower train.lr may help)"; lr = 1e39 left every weight
+    NaN after an epoch that returned normally."""
+    base = NetworkConfig.experiment1().to_toml()
+    for old, new, says in (("w = [0.0001, 0.0005, 0.001]", "w = [0.0001, 0.0005, 1e300]", r"layers.w\[2\] = 1e300"),
+                           ("raw_max = 1.25", "raw_max = 1e39", "output.raw_min"),
+                           ("lr = 0.001", "lr = 1e39", "train.lr = 1e39")):
+        assert old in base, old
+        with pytest.raises(tglean_rs.ConfigError, match=says):
+            NetworkConfig.from_toml_str(base.replace(old, new))
+    with pytest.raises(tglean_rs.ConfigError, match="Adam's largest step"):
+        NetworkConfig.experiment1().with_train(lr=3.3e38)
+    # the largest weight trains (w = 1e30: the KL terms stay finite in f32)
+    huge_w = NetworkConfig.from_toml_str(base.replace("w = [0.0001, 0.0005, 0.001]", "w = [1e30, 1e30, 1e30]"))
+    assert np.isfinite(Network(huge_w, seed=0).train(toy_data(n=2, dims=5), epochs=2)["rec_err"]).all()
 
 
 def test_bad_inputs_raise_named_errors(tmp_path):
@@ -609,8 +685,10 @@ def test_bad_inputs_raise_named_errors(tmp_path):
     bad[0, 0, 0] = 1.3
     with pytest.raises(tglean_rs.RangeError, match="softmax range"):
         net.train(bad, epochs=1)
+    with pytest.raises(TypeError, match="data: want real numbers, got an array of <U1"):
+        net.train([["a"]], epochs=1)  # numpy would parse "0.5": strings are refused by type
     with pytest.raises(ValueError, match="float array"):
-        net.train([["a"]], epochs=1)
+        net.train([[0.1, 0.2], [0.3]], epochs=1)  # ragged
     with pytest.raises(FileNotFoundError):
         Network.load(tmp_path / "missing.tgl")
     good = tmp_path / "good.tgl"

@@ -1,6 +1,7 @@
 """The regression engine through the Python API: closed-loop reaching and goal inference with
 the authors' network and with a network trained by this project, batched samples, bad input."""
 
+import re
 import sys
 from pathlib import Path
 
@@ -653,3 +654,22 @@ def test_a_stop_request_ends_calls_before_they_change_anything():
     assert r.iterations == 2 and p.observed == 1
     # as if the stopped calls had never been made
     assert np.array_equal(r.plan, Planner(net, iterations=2).step([-0.6, 0.6], [0.4, 1.0]).plan)
+
+
+def test_inputs_that_numpy_would_bend_are_refused_by_type():
+    """numpy took "0.5" as 0.5, dropped an imaginary part with a warning, turned None into NaN
+    (reported as a shape or non-finite error) and read a masked array's masked values."""
+    net = small_net()
+    p = Planner(net, iterations=2)
+    obs, goal = [-0.6747, 0.6403], (0.4, 1.0)
+    for bad_obs, says in ((np.array([-0.6 + 5j, 0.6]), "observation: want real numbers, got an array of complex128"),
+                          (["-0.6", "0.6"], "observation: want real numbers, got an array of <U4"),
+                          ([-0.6, None], "observation: want real numbers, got an array of object"),
+                          (np.ma.array(obs, mask=[True, False]), "observation: a masked array")):
+        with pytest.raises(TypeError, match=re.escape(says)):
+            p.step(bad_obs, goal)
+    with pytest.raises(TypeError, match="goal: want real numbers, got None"):
+        p.step(obs, None)
+    assert p.step(np.array(obs, dtype=np.float32), np.array([0.4, 1])).iterations == 2  # f32, ints: fine
+    with pytest.raises(ValueError, match="trajectory is for a GoalInferencer"):
+        run_episode(Planner(net, iterations=2), Mobile2D(), goal=goal, trajectory=[[0.2, 0.2]])

@@ -61,6 +61,8 @@ class NetworkConfig:
         save_every: Optional[int] = None,
     ) -> NetworkConfig:
         """A copy with the given ``[train]`` settings changed."""
+    def __reduce__(self) -> Tuple[Callable[[str], NetworkConfig], Tuple[str]]:
+        """Pickling and ``copy`` go through :meth:`to_toml` / :meth:`from_toml_str`."""
 
 class Network:
     """A PV-RNN: train, generate, save/load, import of LibPvrnn checkpoints."""

@@ -106,6 +106,9 @@ def run_episode(
     if isinstance(agent, Planner):
         if goal is None:
             raise ValueError("a Planner needs a goal (goal x, category)")
+        if trajectory is not None:
+            raise ValueError("trajectory is for a GoalInferencer (the positions its observed agent "
+                             "moves through); a Planner's episode starts at the world's start")
         goal = _reals("goal", goal)
         steps = max_steps
     elif isinstance(agent, GoalInferencer):

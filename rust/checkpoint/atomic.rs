@@ -32,18 +32,25 @@ pub fn check_target(path: &Path) -> Result<()> {
 /// The permissions of the file at `path` that a write is to replace (None: no file there). A
 /// PermissionDenied error naming `path` when the file is read-only (no write permission bit:
 /// refused even where the user, root, could write it) or this user cannot open it for
-/// writing (someone else's file in a shared directory, which a rename would take over).
+/// writing (someone else's file in a shared directory, which a rename would take over); an
+/// InvalidInput error when it is no regular file (a device such as /dev/null, a pipe or a
+/// socket, which the rename would replace by a regular file).
 fn replaced_permissions(path: &Path) -> Result<Option<fs::Permissions>> {
-    let refused = |why: &str| {
-        let e = std::io::Error::new(std::io::ErrorKind::PermissionDenied, why.to_string());
+    let refused = |kind: std::io::ErrorKind, why: &str| {
+        let e = std::io::Error::new(kind, why.to_string());
         Err(Error::io(path, e))
     };
+    let denied = std::io::ErrorKind::PermissionDenied;
     match fs::metadata(path) {
-        Ok(m) if m.permissions().readonly() => refused("a read-only file: not replaced"),
+        Ok(m) if !m.is_file() && !m.is_dir() => refused(
+            std::io::ErrorKind::InvalidInput,
+            "not a regular file (a device, pipe or socket): not replaced",
+        ),
+        Ok(m) if m.permissions().readonly() => refused(denied, "a read-only file: not replaced"),
         Ok(m) if m.is_file() => match fs::OpenOptions::new().write(true).open(path) {
             Ok(_) => Ok(Some(m.permissions())),
-            Err(e) if e.kind() == std::io::ErrorKind::PermissionDenied => {
-                refused("not writable by this user: not replaced")
+            Err(e) if e.kind() == denied => {
+                refused(denied, "not writable by this user: not replaced")
             }
             Err(e) => Err(Error::io(path, e)),
         },
@@ -235,6 +242,30 @@ mod tests {
         std::os::unix::fs::symlink("later.bin", dir.join("dangling.bin")).unwrap();
         write_atomic(&dir.join("dangling.bin"), b"x").unwrap();
         assert_eq!(fs::read(dir.join("later.bin")).unwrap(), b"x");
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_device_pipe_or_socket_is_not_replaced() {
+        // a socket stands for them all (a FIFO or /dev/null would need mkfifo or root): the
+        // rename would have put a regular file in its place
+        let dir = scratch("special");
+        let sock = dir.join("s.sock");
+        let _listener = std::os::unix::net::UnixListener::bind(&sock).unwrap();
+        std::os::unix::fs::symlink("s.sock", dir.join("to-sock.bin")).unwrap();
+        for target in [sock.clone(), dir.join("to-sock.bin")] {
+            let err = write_atomic(&target, b"x").unwrap_err();
+            assert!(
+                matches!(&err, Error::Io { source, .. } if source.kind() == std::io::ErrorKind::InvalidInput)
+            );
+            assert!(err.to_string().contains("not a regular file"), "{err}");
+            assert!(check_target(&target).is_err());
+        }
+        assert!(
+            !fs::metadata(&sock).unwrap().is_file(),
+            "the socket is still there"
+        );
+        assert!(tmp_files(&dir).is_empty());
         fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -112,8 +112,8 @@ struct Metadata {
 }
 
 /// Reads `metadata.toml` from the checkpoint directory or, as the authors' runs lay it out,
-/// from its parent.
-fn read_metadata(dir: &Path) -> Result<DataBlock> {
+/// from its parent; returns its `[data]` block and the file read.
+fn read_metadata(dir: &Path) -> Result<(DataBlock, PathBuf)> {
     let mut path = dir.join("metadata.toml");
     if !path.exists() {
         if let Some(parent) = dir
@@ -142,7 +142,7 @@ fn read_metadata(dir: &Path) -> Result<DataBlock> {
             ),
         ));
     }
-    Ok(m.data)
+    Ok((m.data, path))
 }
 
 /// The directory holding `layer1/`: `dir`, or its `parameters/` (the authors' run directory:
@@ -182,7 +182,7 @@ pub fn load(dir: &Path, config: NetworkConfig) -> Result<Network> {
         )
     };
     let has_layers = dir.join("layer1").is_dir();
-    let meta = match read_metadata(dir) {
+    let (meta, meta_path) = match read_metadata(dir) {
         Err(Error::Io { .. }) if !has_layers => return Err(not_one()),
         meta => meta?,
     };
@@ -199,7 +199,7 @@ pub fn load(dir: &Path, config: NetworkConfig) -> Result<Network> {
     // a posterior no training tape could hold is refused before it is allocated
     let what = format!("nSeq x seqLen = {n_seq} x {steps}");
     Tape::<f32>::check_size(&net.arch, steps, n_seq, &what)
-        .map_err(|e| Error::format(dir.join("metadata.toml"), e.to_string()))?;
+        .map_err(|e| Error::format(&meta_path, e.to_string()))?;
     if !has_layers {
         return Err(not_one());
     }
@@ -222,8 +222,9 @@ pub fn load(dir: &Path, config: NetworkConfig) -> Result<Network> {
         ));
     }
     load_output_layer(&mut net, &dir.join("smLayer"))?;
-    crate::error::check_finite("checkpoint weights", &net.weights)?;
-    crate::error::check_finite("checkpoint posterior A", &latent)?;
+    let damaged = |e: Error| Error::format(dir, e.to_string());
+    crate::error::check_finite("checkpoint weights", &net.weights).map_err(damaged)?;
+    crate::error::check_finite("checkpoint posterior A", &latent).map_err(damaged)?;
     net.posterior = Some(TrainedLatent {
         n_seq,
         steps,

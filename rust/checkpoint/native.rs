@@ -182,6 +182,8 @@ pub fn load(path: &Path) -> Result<Network> {
     let data = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     from_bytes(&data).map_err(|e| match e {
         Error::Format { reason, .. } | Error::Config(reason) => Error::format(path, reason),
+        // a NaN weight in a file without a crc32 (an old or hand-made one): the file is damaged
+        e @ Error::NonFinite { .. } => Error::format(path, e.to_string()),
         other => other,
     })
 }

@@ -77,10 +77,11 @@ pub fn prior(
     seed: u64,
 ) -> Result<Generation> {
     check_scale(eps_scale)?;
-    if steps == 0 || batch == 0 {
-        return Err(Error::InvalidArgument(
-            "steps and samples must be >= 1".into(),
-        ));
+    if let Some((name, _)) = [("steps", steps), ("samples", batch)]
+        .into_iter()
+        .find(|&(_, n)| n == 0)
+    {
+        return Err(Error::InvalidArgument(format!("{name} = 0 must be >= 1")));
     }
     let what = format!("prior generation of {batch} samples x {steps} steps");
     let mut tape = Tape::<f32>::try_new(&net.arch, steps, batch, &what)?;

@@ -23,13 +23,16 @@ pub fn f64_array(
         )));
     }
     let np = obj.py().import("numpy")?;
+    let not_floats = |e: PyErr| {
+        to_py(Error::InvalidArgument(format!(
+            "{name} is not a float array: {e}"
+        )))
+    };
+    let given = np.call_method1("asarray", (obj,)).map_err(not_floats)?;
+    real_kind(&np, obj, &given, name)?;
     let arr = np
-        .call_method1("ascontiguousarray", (obj, "float64"))
-        .map_err(|e| {
-            to_py(Error::InvalidArgument(format!(
-                "{name} is not a float array: {e}"
-            )))
-        })?;
+        .call_method1("ascontiguousarray", (given, "float64"))
+        .map_err(not_floats)?;
     let arr: PyReadonlyArrayDyn<f64> = arr.extract()?;
     let shape = arr.shape().to_vec();
     if let Some(n) = ndim {
@@ -42,6 +45,34 @@ pub fn f64_array(
         }
     }
     Ok((arr.as_array().iter().copied().collect(), shape))
+}
+
+/// A TypeError naming `name` unless `given` (numpy's reading of `obj`) holds real numbers:
+/// numpy would parse strings ("0.5"), drop an imaginary part with a warning, turn None into
+/// NaN, and read a masked array's masked values as if they were data.
+fn real_kind(
+    np: &Bound<'_, PyModule>,
+    obj: &Bound<'_, PyAny>,
+    given: &Bound<'_, PyAny>,
+    name: &str,
+) -> PyResult<()> {
+    if obj.is_instance(&np.getattr("ma")?.getattr("MaskedArray")?)? {
+        return Err(PyTypeError::new_err(format!(
+            "{name}: a masked array is not read with its mask; fill the masked values first"
+        )));
+    }
+    let dtype = given.getattr("dtype")?;
+    let kind: String = dtype.getattr("kind")?.extract()?;
+    if matches!(kind.as_str(), "f" | "i" | "u") {
+        return Ok(());
+    }
+    let what = match kind.as_str() {
+        "O" if given.getattr("ndim")?.extract::<usize>()? == 0 => format!("{}", obj.repr()?),
+        _ => format!("an array of {}", dtype.str()?),
+    };
+    Err(PyTypeError::new_err(format!(
+        "{name}: want real numbers, got {what}"
+    )))
 }
 
 /// Loads numpy's C API at import. rust-numpy loads it at the first array made, importing

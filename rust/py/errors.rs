@@ -13,31 +13,31 @@ use pyo3::prelude::*;
 use crate::error::Error;
 
 pyo3::create_exception!(
-    _core,
+    tglean_rs._core,
     ConfigError,
     PyValueError,
     "An invalid or unknown configuration key or value."
 );
 pyo3::create_exception!(
-    _core,
+    tglean_rs._core,
     ShapeError,
     PyValueError,
     "An array of the wrong shape."
 );
 pyo3::create_exception!(
-    _core,
+    tglean_rs._core,
     NonFiniteError,
     PyValueError,
     "An input holding NaN or infinity, or training or a planning/inference call that diverged."
 );
 pyo3::create_exception!(
-    _core,
+    tglean_rs._core,
     RangeError,
     PyValueError,
     "An input value outside its allowed range."
 );
 pyo3::create_exception!(
-    _core,
+    tglean_rs._core,
     CheckpointError,
     PyValueError,
     "A malformed checkpoint or data file."

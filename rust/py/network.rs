@@ -141,6 +141,12 @@ impl PyNetworkConfig {
         self.inner == other.inner
     }
 
+    /// Pickling, `copy.copy` and `copy.deepcopy` go through the TOML text (a plain value).
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
+        let rebuild = slf.get_type().getattr("from_toml_str")?;
+        Ok((rebuild, (slf.borrow().to_toml(),)))
+    }
+
     fn __repr__(&self) -> String {
         let (l, t) = (&self.inner.layers, &self.inner.train);
         format!(
@@ -613,12 +619,18 @@ impl PyNetwork {
         Ok(shared(slf, "Network")?.inner.arch.n_params)
     }
 
-    fn __repr__(slf: &Bound<'_, Self>) -> PyResult<String> {
-        let net = &shared(slf, "Network")?.inner;
-        Ok(format!(
-            "Network(d={:?}, z={:?}, epoch={}, seed={})",
-            net.config.layers.d, net.config.layers.z, net.epoch, net.seed
-        ))
+    /// Never raises (a debugger or a log line may ask while the network trains).
+    fn __repr__(slf: &Bound<'_, Self>) -> String {
+        match slf.try_borrow() {
+            Ok(net) => {
+                let net = &net.inner;
+                format!(
+                    "Network(d={:?}, z={:?}, epoch={}, seed={})",
+                    net.config.layers.d, net.config.layers.z, net.epoch, net.seed
+                )
+            }
+            Err(_) => format!("Network({BUSY})"),
+        }
     }
 }
 

@@ -5,7 +5,7 @@ use pyo3::prelude::*;
 
 use super::convert::{
     dim_list, f64_array, int_arg, nonneg_u64, opt_dim, opt_int_arg, opt_int_list_arg, opt_real_arg,
-    opt_real_list_arg, positive, real_arg,
+    opt_real_list_arg, positive, real_arg, shared,
 };
 use super::errors::{to_py, IntoPy};
 use super::interrupt;
@@ -30,7 +30,7 @@ use crate::regress::RegressConfig;
 #[allow(clippy::too_many_arguments)]
 fn regress_sequence(
     py: Python<'_>,
-    network: &PyNetwork,
+    network: &Bound<'_, PyNetwork>,
     sequence: &Bound<'_, PyAny>,
     #[pyo3(from_py_with = opt_int_list_arg)] observed_dims: Option<Vec<i128>>,
     #[pyo3(from_py_with = opt_int_list_arg)] goal_dims: Option<Vec<i128>>,
@@ -47,6 +47,7 @@ fn regress_sequence(
     prior_init: bool,
     #[pyo3(from_py_with = int_arg)] threads: i128,
 ) -> PyResult<PyStepResult> {
+    let network = shared(network, "Network")?; // the busy message, not PyO3's
     let net = &network.inner;
     let dims = net.arch.dims;
     let observed = dim_list("observed_dims", observed_dims)?.unwrap_or_else(|| (0..dims).collect());

@@ -312,7 +312,7 @@ impl PyPlanner {
     #[pyo3(signature = (network, window = 70, iterations = 500, lr = 0.04, samples = 1, ttm = 0.0, seed = 0, kappa = None, distal_threshold = 0.5, sensory_dims = None, goal_dims = None, marker_dim = None, smooth = false, time_budget = None, calibrated_decode = false, dim_weights = None, prior_init = false, threads = 1, commit = true))]
     #[allow(clippy::too_many_arguments)]
     fn new(
-        network: &PyNetwork,
+        network: &Bound<'_, PyNetwork>,
         #[pyo3(from_py_with = int_arg)] window: i128,
         #[pyo3(from_py_with = int_arg)] iterations: i128,
         #[pyo3(from_py_with = real_arg)] lr: f64,
@@ -332,6 +332,7 @@ impl PyPlanner {
         #[pyo3(from_py_with = int_arg)] threads: i128,
         commit: bool,
     ) -> PyResult<Self> {
+        let network = shared(network, "Network")?; // the busy message, not PyO3's
         let window = at_least("window", window, 2)?;
         let iterations = positive("iterations", iterations)?;
         let samples = positive("samples", samples)?;
@@ -341,7 +342,7 @@ impl PyPlanner {
         let goal_dims = dim_list("goal_dims", goal_dims)?;
         let marker_dim = opt_dim("marker_dim", marker_dim)?;
         let roles = roles_for(
-            network,
+            &network,
             "sensory_dims",
             sensory_dims,
             goal_dims,
@@ -475,7 +476,7 @@ impl PyGoalInferencer {
     #[pyo3(signature = (network, window = 70, iterations = 500, lr = 0.04, samples = 1, seed = 0, kappa = None, distal_threshold = 0.5, observed_dims = None, goal_dims = None, marker_dim = None, time_budget = None, calibrated_decode = false, dim_weights = None, restarts = 0, threads = 1))]
     #[allow(clippy::too_many_arguments)]
     fn new(
-        network: &PyNetwork,
+        network: &Bound<'_, PyNetwork>,
         #[pyo3(from_py_with = int_arg)] window: i128,
         #[pyo3(from_py_with = int_arg)] iterations: i128,
         #[pyo3(from_py_with = real_arg)] lr: f64,
@@ -492,6 +493,7 @@ impl PyGoalInferencer {
         #[pyo3(from_py_with = int_arg)] restarts: i128,
         #[pyo3(from_py_with = int_arg)] threads: i128,
     ) -> PyResult<Self> {
+        let network = shared(network, "Network")?; // the busy message, not PyO3's
         let window = at_least("window", window, 2)?;
         let iterations = positive("iterations", iterations)?;
         let samples = positive("samples", samples)?;
@@ -502,7 +504,7 @@ impl PyGoalInferencer {
         let goal_dims = dim_list("goal_dims", goal_dims)?;
         let marker_dim = opt_dim("marker_dim", marker_dim)?;
         let roles = roles_for(
-            network,
+            &network,
             "observed_dims",
             observed_dims.clone(),
             goal_dims,

@@ -10,9 +10,11 @@ Every experiment writes into its output directory:
 from __future__ import annotations
 
 import csv
+import errno
 import json
 import os
 import platform
+import stat
 import time
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
@@ -192,11 +194,17 @@ def check_writable(out: Path, name: str) -> None:
 
 def _check_replaceable(path: Path) -> Optional[int]:
     """The mode of the file at ``path`` that a write is to replace (None: no file there); a
-    PermissionError when it is read-only or this user cannot write it (as ``Network.save``)."""
+    PermissionError when it is read-only or this user cannot write it, an OSError when it is no
+    regular file (a device such as /dev/null, a pipe, a socket or a directory, which the rename
+    would replace or fail on), as ``Network.save``."""
     path = Path(os.path.realpath(path))
     if not path.exists():
         return None
-    mode = path.stat().st_mode & 0o7777
+    st = path.stat()
+    if not stat.S_ISREG(st.st_mode):
+        raise OSError(errno.EINVAL, "not a regular file (a device, pipe, socket or directory): not replaced",
+                      str(path))
+    mode = st.st_mode & 0o7777
     if not mode & 0o222 or not os.access(path, os.W_OK):
         raise PermissionError(f"{path}: a read-only file: not replaced")
     return mode

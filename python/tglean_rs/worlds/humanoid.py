@@ -74,6 +74,8 @@ class Humanoid:
         self.tracking_noise = _number("tracking_noise", tracking_noise)
         if isinstance(noise_seed, (bool, np.bool_)):
             raise TypeError(f"noise_seed: want an int, not a bool ({noise_seed})")
+        if not isinstance(noise_seed, (int, np.integer)):  # int() would take 1.7 as 1, "3" as 3
+            raise TypeError(f"noise_seed: want an int, got {noise_seed!r}")
         self.noise_seed = int(noise_seed)
         self._world = None
         self.object_xy, self.goal = tuple(object_xy), goal
