@@ -292,10 +292,13 @@ impl NetworkConfig {
                 o.bins
             )));
         }
-        // decoding computes raw_min + n (raw_max - raw_min) in f32: the span must be finite there
-        if !(o.raw_min < o.raw_max && f32_finite(o.raw_max - o.raw_min)) {
+        // Decoded values reach raw_min + n (raw_max - raw_min) for n in -0.1..1.1 (the bins'
+        // references) and are returned as f32: that whole range must be finite there
+        let span = o.raw_max - o.raw_min;
+        let (lo, hi) = (o.raw_min - 0.1 * span, o.raw_max + 0.1 * span);
+        if !(o.raw_min < o.raw_max && f32_finite(lo) && f32_finite(hi)) {
             return Err(Error::Config(format!(
-                "output.raw_min = {} must be below output.raw_max = {}, their span finite in f32 (< 3.4e38)",
+                "output.raw_min = {} must be below output.raw_max = {}, and the decodable range (0.1 of the span beyond each) finite in f32 (within 3.4e38)",
                 show(o.raw_min),
                 show(o.raw_max)
             )));
@@ -318,8 +321,12 @@ impl NetworkConfig {
     fn validate_train(&self) -> Result<()> {
         let t = &self.train;
         for (key, v) in [("train.beta1", t.beta1), ("train.beta2", t.beta2)] {
-            if !(0.0..1.0).contains(&v) {
-                return Err(Error::Config(format!("{key} = {v} must be in [0, 1)")));
+            // Adam runs in f32: a beta within 2^-25 of 1 rounds to 1 there and its moment
+            // never moves (beta2: every step divides by adam_eps alone)
+            if !((0.0..1.0).contains(&v) && (v as f32) < 1.0) {
+                return Err(Error::Config(format!(
+                    "{key} = {v} must be in [0, 1), and below 1 in f32 (at most 1 - 2^-24)"
+                )));
             }
         }
         // Adam moves a weight by at most lr x max(1, (1 - beta1) / sqrt(1 - beta2)) an epoch
@@ -334,8 +341,8 @@ impl NetworkConfig {
         }
         if !(t.adam_eps > 0.0 && f32_finite(t.adam_eps)) {
             return Err(Error::Config(format!(
-                "train.adam_eps = {} must be > 0",
-                t.adam_eps
+                "train.adam_eps = {} must be > 0 and finite in f32 (< 3.4e38)",
+                show(t.adam_eps)
             )));
         }
         Ok(())
@@ -423,12 +430,24 @@ mod tests {
         refused(&|c| c.output.sigma = 1e39, "output.sigma");
         refused(&|c| c.train.lr = 1e39, "train.lr = 1e39");
         refused(&|c| c.train.lr = 3.3e38, "train.lr");
-        refused(&|c| c.train.adam_eps = 1e39, "train.adam_eps");
-        // the step bound: lr x (1 - beta1) / sqrt(1 - beta2) = 1e5 x 1e3 with beta2 near 1
+        refused(
+            &|c| c.train.adam_eps = 1e39,
+            "train.adam_eps = 1e39 must be > 0 and finite in f32",
+        );
+        refused(&|c| c.train.beta2 = 1.0 - 1e-9, "train.beta2");
+        // raw_max finite in f32 but the decodable range past it not
+        refused(
+            &|c| {
+                c.output.raw_min = 1e38;
+                c.output.raw_max = 3.3e38;
+            },
+            "decodable range",
+        );
+        // the step bound: lr x (1 - beta1) / sqrt(1 - beta2) = 1e5 x 316 with beta2 near 1
         refused(
             &|c| {
                 c.train.lr = 1e5;
-                c.train.beta2 = 1.0 - 1e-8;
+                c.train.beta2 = 1.0 - 1e-7;
             },
             "largest step",
         );

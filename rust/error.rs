@@ -86,8 +86,6 @@ impl Error {
     }
 }
 
-/// A number for a message: plain, or in exponent form when plain would run to many digits
-/// (1e300, not three hundred zeros).
 /// What to try after [`Error::Diverged`] at network epoch `epoch`: at the first, no update has
 /// been made yet, so the step size is not the cause.
 fn diverged_hint(epoch: u64) -> &'static str {
@@ -97,6 +95,8 @@ fn diverged_hint(epoch: u64) -> &'static str {
     }
 }
 
+/// A number for a message: plain, or in exponent form when plain would run to many digits
+/// (1e300, not three hundred zeros).
 pub fn show(v: f64) -> String {
     match v != 0.0 && !(1e-4..1e15).contains(&v.abs()) {
         true => format!("{v:e}"),

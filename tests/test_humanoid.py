@@ -64,6 +64,9 @@ def test_bad_input_raises_python_exceptions():
                  lambda: humanoid.teach((0.3, False), 0.0)):
         with pytest.raises(TypeError, match="not a bool"):
             call()
+    for targets in (["0.1"] * 14, np.ma.array([0.0] * 14, mask=[True] * 14)):  # parsed; masked values read
+        with pytest.raises(TypeError, match="targets: "):
+            h.step(targets)
     for seed in (1.7, "3"):  # int() took them as 1 and 3
         with pytest.raises(TypeError, match=f"noise_seed: want an int, got {seed!r}"):
             humanoid.Humanoid((0.3, 0.0), 0.0, noise_seed=seed)

@@ -664,12 +664,32 @@ def test_inputs_that_numpy_would_bend_are_refused_by_type():
     obs, goal = [-0.6747, 0.6403], (0.4, 1.0)
     for bad_obs, says in ((np.array([-0.6 + 5j, 0.6]), "observation: want real numbers, got an array of complex128"),
                           (["-0.6", "0.6"], "observation: want real numbers, got an array of <U4"),
-                          ([-0.6, None], "observation: want real numbers, got an array of object"),
-                          (np.ma.array(obs, mask=[True, False]), "observation: a masked array")):
+                          ([-0.6, None], "observation: want real numbers, got None in it"),
+                          (np.ma.array(obs, mask=[True, False]), "observation: a masked array"),
+                          ([np.ma.array([0.1], mask=[False]), np.ma.array([0.2], mask=[True])],
+                           "a masked array with masked values (observation[1])")):
         with pytest.raises(TypeError, match=re.escape(says)):
             p.step(bad_obs, goal)
     with pytest.raises(TypeError, match="goal: want real numbers, got None"):
         p.step(obs, None)
-    assert p.step(np.array(obs, dtype=np.float32), np.array([0.4, 1])).iterations == 2  # f32, ints: fine
+    # what numpy reads as real numbers still passes: f32, ints, an object array of reals (big
+    # ints, Fractions, Decimals, a frame's nullable floats), a masked array with nothing masked
+    from decimal import Decimal
+    from fractions import Fraction
+
+    first = Planner(net, iterations=2, seed=3).step(obs, goal).plan
+    for same_obs, same_goal in ((np.array(obs, dtype=np.float32), np.array([0.4, 1])),
+                                (np.array(obs, dtype=object), [Fraction(2, 5), 10**0]),
+                                (np.ma.array(obs, mask=[False, False]), [Decimal("0.4"), 1])):
+        again = Planner(net, iterations=2, seed=3).step(same_obs, same_goal).plan
+        assert np.allclose(again, first, atol=1e-6)
+    # run_episode converts goal and trajectory itself: the same refusals there
+    for kw, says in ((dict(goal=["0.4", "1"]), "goal: want real numbers"),
+                     (dict(goal=np.array([0.4 + 3j, 1.0])), "goal: want real numbers"),
+                     (dict(goal=np.ma.array([0.4, 1.0], mask=[0, 1])), "goal: a masked array")):
+        with pytest.raises(TypeError, match=says):
+            run_episode(Planner(net, iterations=2), Mobile2D(), **kw)
+    with pytest.raises(TypeError, match="trajectory: want real numbers"):
+        run_episode(GoalInferencer(net, iterations=2), Mobile2D(), trajectory=[["0.5", "0.2"], ["0.5", "0.25"]])
     with pytest.raises(ValueError, match="trajectory is for a GoalInferencer"):
         run_episode(Planner(net, iterations=2), Mobile2D(), goal=goal, trajectory=[[0.2, 0.2]])

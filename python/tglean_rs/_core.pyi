@@ -77,7 +77,7 @@ class Network:
     def save(self, path: _Path, optimizer: bool = True, posterior: bool = True) -> None:
         """Writes the checkpoint atomically (a new file renamed over the old; its mode kept, a
         link written through); a read-only file, or one this user cannot write, raises
-        PermissionError."""
+        PermissionError; a target that is no regular file (a device, pipe or socket) OSError."""
     def train(
         self,
         data: _npt.ArrayLike,

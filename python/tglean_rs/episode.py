@@ -7,6 +7,7 @@ from typing import List, Optional, Sequence
 
 import numpy as np
 
+from tglean_rs._checks import real_array
 from tglean_rs._core import GoalInferencer, Planner, StepResult
 
 
@@ -62,14 +63,6 @@ class Episode:
         return self.positions[-1]
 
 
-def _reals(name: str, value) -> np.ndarray:
-    """``value`` as a float64 array; a bool in it (numpy would take it as 0 or 1, so the
-    bindings' own check could not see it) is a TypeError naming ``name``."""
-    if any(isinstance(v, (bool, np.bool_)) for v in np.asarray(value, dtype=object).ravel()):
-        raise TypeError(f"{name}: want numbers, not bools")
-    return np.asarray(value, dtype=np.float64)
-
-
 def run_episode(
     agent,
     world,
@@ -109,12 +102,12 @@ def run_episode(
         if trajectory is not None:
             raise ValueError("trajectory is for a GoalInferencer (the positions its observed agent "
                              "moves through); a Planner's episode starts at the world's start")
-        goal = _reals("goal", goal)
+        goal = real_array("goal", goal)
         steps = max_steps
     elif isinstance(agent, GoalInferencer):
         if trajectory is None:
             raise ValueError("a GoalInferencer observes a driven agent: give trajectory=(steps, 2) positions")
-        trajectory = _reals("trajectory", trajectory)
+        trajectory = real_array("trajectory", trajectory)
         if trajectory.ndim != 2 or trajectory.shape[1] != 2:
             raise ValueError(f"trajectory must be (steps, 2) positions, got shape {trajectory.shape}")
         steps = min(max_steps, len(trajectory))

@@ -17,10 +17,18 @@ pub fn f64_array(
     name: &str,
     ndim: Option<usize>,
 ) -> PyResult<(Vec<f64>, Vec<usize>)> {
-    if let Some(at) = bool_inside(obj)? {
-        return Err(PyTypeError::new_err(format!(
-            "{name}: want numbers, not bools ({name}{at} is one)"
-        )));
+    match odd_inside(obj)? {
+        Some((at, Odd::Bool)) => {
+            return Err(PyTypeError::new_err(format!(
+                "{name}: want numbers, not bools ({name}{at} is one)"
+            )))
+        }
+        Some((at, Odd::Masked)) => {
+            return Err(PyTypeError::new_err(format!(
+                "{name}: a masked array with masked values ({name}{at}) is not read with its mask; fill them first"
+            )))
+        }
+        None => {}
     }
     let np = obj.py().import("numpy")?;
     let not_floats = |e: PyErr| {
@@ -29,7 +37,7 @@ pub fn f64_array(
         )))
     };
     let given = np.call_method1("asarray", (obj,)).map_err(not_floats)?;
-    real_kind(&np, obj, &given, name)?;
+    real_kind(&given, name)?;
     let arr = np
         .call_method1("ascontiguousarray", (given, "float64"))
         .map_err(not_floats)?;
@@ -47,32 +55,48 @@ pub fn f64_array(
     Ok((arr.as_array().iter().copied().collect(), shape))
 }
 
-/// A TypeError naming `name` unless `given` (numpy's reading of `obj`) holds real numbers:
-/// numpy would parse strings ("0.5"), drop an imaginary part with a warning, turn None into
-/// NaN, and read a masked array's masked values as if they were data.
-fn real_kind(
-    np: &Bound<'_, PyModule>,
-    obj: &Bound<'_, PyAny>,
-    given: &Bound<'_, PyAny>,
-    name: &str,
-) -> PyResult<()> {
-    if obj.is_instance(&np.getattr("ma")?.getattr("MaskedArray")?)? {
-        return Err(PyTypeError::new_err(format!(
-            "{name}: a masked array is not read with its mask; fill the masked values first"
-        )));
-    }
+/// A TypeError naming `name` unless `given` (numpy's reading of an argument) holds real numbers:
+/// numpy would parse strings ("0.5"), drop an imaginary part with a warning and turn None into
+/// NaN. An object array (large ints, Fractions, Decimals, a frame's nullable floats) passes
+/// when none of its entries is one of those.
+fn real_kind(given: &Bound<'_, PyAny>, name: &str) -> PyResult<()> {
     let dtype = given.getattr("dtype")?;
     let kind: String = dtype.getattr("kind")?.extract()?;
-    if matches!(kind.as_str(), "f" | "i" | "u") {
-        return Ok(());
-    }
-    let what = match kind.as_str() {
-        "O" if given.getattr("ndim")?.extract::<usize>()? == 0 => format!("{}", obj.repr()?),
+    let bent = match kind.as_str() {
+        "f" | "i" | "u" => return Ok(()),
+        "O" => match bent_entry(given)? {
+            None => return Ok(()),
+            Some(entry) if given.getattr("ndim")?.extract::<usize>()? == 0 => {
+                format!("{}", entry.repr()?)
+            }
+            Some(entry) => format!("{} in it", entry.repr()?),
+        },
         _ => format!("an array of {}", dtype.str()?),
     };
     Err(PyTypeError::new_err(format!(
-        "{name}: want real numbers, got {what}"
+        "{name}: want real numbers, got {bent}"
     )))
+}
+
+/// The first entry of an object array that numpy would bend into a float (a string, bytes,
+/// None, a complex or a bool), if any.
+fn bent_entry<'py>(given: &Bound<'py, PyAny>) -> PyResult<Option<Bound<'py, PyAny>>> {
+    for entry in given.getattr("flat")?.try_iter()? {
+        let entry = entry?;
+        let odd = entry.is_none()
+            || entry.is_instance_of::<pyo3::types::PyString>()
+            || entry.is_instance_of::<pyo3::types::PyBytes>()
+            || entry.is_instance_of::<pyo3::types::PyComplex>()
+            || is_bool(&entry)?
+            || matches!(
+                entry.get_type().name()?.to_string().as_str(),
+                "complex64" | "complex128" | "clongdouble"
+            );
+        if odd {
+            return Ok(Some(entry));
+        }
+    }
+    Ok(None)
 }
 
 /// Loads numpy's C API at import. rust-numpy loads it at the first array made, importing
@@ -216,11 +240,22 @@ fn is_bool(obj: &Bound<'_, PyAny>) -> PyResult<bool> {
     })
 }
 
-/// Where an array-like holds a bool: "" for a bool array (or a bool), "[i, j]" for an entry
-/// of nested lists or tuples; None when it holds none. numpy casts bools to 1.0 and 0.0.
-fn bool_inside(obj: &Bound<'_, PyAny>) -> PyResult<Option<String>> {
+/// What numpy's float conversion would bend without a word: a bool (cast to 1.0 or 0.0) or a
+/// masked array with masked values (read as if they were data).
+enum Odd {
+    Bool,
+    Masked,
+}
+
+/// Where an array-like holds an [`Odd`] entry: "" for the array itself (a bool array, a bool,
+/// a masked array), "[i, j]" for an entry of nested lists or tuples; None when it holds none.
+fn odd_inside(obj: &Bound<'_, PyAny>) -> PyResult<Option<(String, Odd)>> {
     if is_bool(obj)? {
-        return Ok(Some(String::new()));
+        return Ok(Some((String::new(), Odd::Bool)));
+    }
+    if obj.get_type().name()? == "MaskedArray" {
+        let masked = obj.getattr("mask")?.call_method0("any")?.is_truthy()?;
+        return Ok(masked.then(|| (String::new(), Odd::Masked)));
     }
     let items: Vec<Bound<'_, PyAny>> = if let Ok(list) = obj.cast::<PyList>() {
         list.iter().collect()
@@ -230,12 +265,13 @@ fn bool_inside(obj: &Bound<'_, PyAny>) -> PyResult<Option<String>> {
         return Ok(None);
     };
     for (i, item) in items.iter().enumerate() {
-        if let Some(at) = bool_inside(item)? {
+        if let Some((at, odd)) = odd_inside(item)? {
             let inner = at.trim_start_matches('[').trim_end_matches(']');
-            return Ok(Some(match inner.is_empty() {
+            let at = match inner.is_empty() {
                 true => format!("[{i}]"),
                 false => format!("[{i}, {inner}]"),
-            }));
+            };
+            return Ok(Some((at, odd)));
         }
     }
     Ok(None)

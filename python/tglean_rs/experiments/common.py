@@ -185,8 +185,8 @@ class Results:
 
 
 def check_writable(out: Path, name: str) -> None:
-    """A PermissionError when ``name``'s results (``.csv``, ``.json``) in ``out`` could not be
-    replaced. :class:`Results` checks it when made and at every write; a run that prepares
+    """A PermissionError (or, for a device, pipe or socket there, an OSError) when ``name``'s
+    results (``.csv``, ``.json``) in ``out`` could not be replaced. :class:`Results` checks it when made and at every write; a run that prepares
     long before it makes its Results (Experiment 2 builds its teaching data) checks it first."""
     for suffix in (".csv", ".json"):
         _check_replaceable(Path(out) / f"{name}{suffix}")

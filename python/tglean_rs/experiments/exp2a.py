@@ -170,7 +170,7 @@ def run(network=None, out_dir: str = "results/exp2a", n_place: int = 10, n_swing
     for name, v, most in (("hold_gain", hold_gain, 10.0), ("head_weight", head_weight, 1e6)):
         if not (0 <= v <= most):  # NaN too
             raise ValueError(f"{name} = {v} must be in [0, {most:g}]")
-    common.check_seeds("seed", seed, max(n_place, 100 + n_swing))  # planners seed + k, seed + 100 + k
+    common.check_seeds("seed", seed, max(n_place, 100 + n_swing if n_swing else 0))  # seed + k, seed + 100 + k
     common.check_writable(common.output_dir(out_dir), "exp2a")  # before the teaching data is built
     net, net_path = hl.load_network(network)
     data = data if data is not None else hl.teaching_data()

@@ -21,6 +21,7 @@ from typing import Optional, Sequence, Union
 import numpy as np
 
 from tglean_rs import _core
+from tglean_rs._checks import real_array
 
 CONTROL_PERIOD = 0.1
 N_JOINTS = 14
@@ -94,9 +95,7 @@ class Humanoid:
     def step(self, targets: Sequence[float]) -> dict:
         """One 0.1 s control step toward the 14 joint targets (radians, clamped to the joint
         limits); returns :meth:`observe`'s dict."""
-        if any(isinstance(v, (bool, np.bool_)) for v in np.asarray(targets, dtype=object).ravel()):
-            raise TypeError("targets: want numbers (radians), not bools")
-        t = np.asarray(targets, dtype=np.float64)
+        t = real_array("targets", targets)
         if t.ndim != 1:
             raise _core.ShapeError(f"targets: expected a 1-D array of {N_JOINTS} joint targets, got shape {t.shape}")
         self._world.step(t.tolist())
