@@ -970,3 +970,31 @@ def test_check_seeds_takes_the_last_seed_that_fits():
     check_seeds("seed_base", 0, 1)
     with pytest.raises(ValueError, match=r"seed_base = 18446744073709551611: .* \(so seed_base <= 18446744073709551610\)"):
         check_seeds("seed_base", 2**64 - 5, 6)
+
+
+def test_cli_train_writes_its_curve_into_a_pipe_with_no_record_beside_it(tmp_path, capsys):
+    """`--curve /dev/stdout` wrote the curve and then a record as /dev/stdout.json, a file in
+    /dev. A pipe stands for the device here."""
+    import threading
+
+    from tglean_rs.cli import main
+
+    pipe = tmp_path / "curve"
+    os.mkfifo(pipe)
+    got = []
+    reader = threading.Thread(target=lambda: got.append(pipe.read_text()))
+    reader.start()
+    assert main(["train", "--data", "lr8", "--epochs", "2", "--quiet", "--out", str(tmp_path / "n.tgl"),
+                 "--curve", str(pipe)]) == 0
+    reader.join(timeout=30)
+    assert got and got[0].startswith("epoch,rec_err") and len(got[0].splitlines()) == 3
+    assert "no record beside a device or pipe" in capsys.readouterr().out
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["curve", "n.tgl"]
+    # a read-only curve file is found before the epochs (the curve is now replaced whole)
+    ro = tmp_path / "ro.csv"
+    ro.write_text("kept")
+    ro.chmod(0o444)
+    assert main(["train", "--data", "lr8", "--epochs", "2", "--quiet", "--out", str(tmp_path / "m.tgl"),
+                 "--curve", str(ro)]) == 2
+    assert "ro.csv: a read-only file" in capsys.readouterr().err
+    assert ro.read_text() == "kept" and not (tmp_path / "m.tgl").exists()

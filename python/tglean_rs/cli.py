@@ -56,8 +56,7 @@ def _generate(args: argparse.Namespace) -> int:
         print(f"tglean: error: --out {out} is a directory (give the file to write)", file=sys.stderr)
         return 2
     data = mobile2d.dataset(args.set, seed=args.seed)
-    special = os.path.exists(out) and not os.path.isfile(out)  # /dev/null, a pipe: no record beside it
-    side = None if special else _generate_record_path(out)  # checked before the data is written
+    side = None if _special(out) else _generate_record_path(out)  # checked before the data is written
     _output_dir(Path(out).parent)
     with open(out, "wb") as fh:  # the name as given (np.save on a name would append ".npy")
         np.save(fh, data)
@@ -125,6 +124,29 @@ def _output_dir(path):
     from tglean_rs.experiments.common import output_dir
 
     return output_dir(path)
+
+
+def _write_curve(path: str, curve: dict) -> None:
+    """The learning curve as CSV: a file replaced whole (as the results files), or written
+    into a device or pipe with one open (numpy's ``savetxt`` on a name opens it twice, which
+    ends a pipe's reader at the first close)."""
+    from pathlib import Path
+
+    import numpy as np
+
+    from tglean_rs.experiments.common import replacing
+
+    layers = curve["kld"].shape[1]
+    with (open(path, "w") if _special(path) else replacing(Path(path))) as fh:
+        np.savetxt(fh, np.column_stack([curve["epoch"], curve["rec_err"], curve["kld"]]), delimiter=",",
+                   header="epoch,rec_err," + ",".join(f"kld_layer{i + 1}" for i in range(layers)),
+                   comments="", fmt=["%d"] + ["%.6e"] * (1 + layers))
+
+
+def _special(path: str) -> bool:
+    """``path`` names a device or a pipe (``/dev/stdout``, ``/dev/null``): written into, but with
+    no record beside it (that would be a file in ``/dev``)."""
+    return os.path.exists(path) and not os.path.isfile(path)
 
 
 def _sidecar_path(path: str):
@@ -253,7 +275,7 @@ def _train(args: argparse.Namespace) -> int:
         return 2
     clash = _check_outputs(
         {"--out": args.out, "--curve": args.curve,
-         "--curve's record": str(_sidecar_path(args.curve)) if args.curve else None},
+         "--curve's record": str(_sidecar_path(args.curve)) if args.curve and not _special(args.curve) else None},
         {"--data": _data_file(args.data), "--resume": args.resume, "--config": args.config,
          "--lengths": args.lengths if args.lengths and os.path.isfile(args.lengths) else None},
         allowed=[("--out", "--resume")])
@@ -290,6 +312,10 @@ def _train(args: argparse.Namespace) -> int:
             return 2
         if f:
             _output_dir(Path(f).parent)
+    if args.curve and not _special(args.curve):  # a read-only curve file found now, not after the epochs
+        from tglean_rs.experiments.common import check_replaceable
+
+        check_replaceable(Path(args.curve))
     from tglean_rs import NonFiniteError
 
     t0 = time.perf_counter()
@@ -319,17 +345,16 @@ def _train(args: argparse.Namespace) -> int:
     print(f"{what} {n} epochs on {args.data} {tuple(data.shape)} in {dt:.1f} s "
           f"({1e3 * dt / max(n, 1):.2f} ms/epoch; now at epoch {net.epoch}); {final}{wrote}")
     if args.curve:
-        np.savetxt(args.curve, np.column_stack([curve["epoch"], curve["rec_err"], curve["kld"]]), delimiter=",",
-                   header="epoch,rec_err," + ",".join(f"kld_layer{i + 1}" for i in range(curve["kld"].shape[1])),
-                   comments="", fmt=["%d"] + ["%.6e"] * (1 + curve["kld"].shape[1]))
-        side = _sidecar(args.curve, {"command": "train", "data": args.data, "checkpoint": args.out,
-                                     "resume": args.resume, "seed": net.seed, "epochs_run": n,
-                                     "lengths": lengths,
-                                     "network_config": net.config.to_toml(), "seconds": round(dt, 3),
-                                     "interrupted": interrupted,
-                                     "diverged": str(diverged) if diverged and not failed else None,
-                                     "checkpoint_error": str(diverged) if failed else None})
-        print(f"wrote {args.curve} and {side}")
+        _write_curve(args.curve, curve)
+        record = {"command": "train", "data": args.data, "checkpoint": args.out, "resume": args.resume,
+                  "seed": net.seed, "epochs_run": n, "lengths": lengths, "network_config": net.config.to_toml(),
+                  "seconds": round(dt, 3), "interrupted": interrupted,
+                  "diverged": str(diverged) if diverged and not failed else None,
+                  "checkpoint_error": str(diverged) if failed else None}
+        if _special(args.curve):
+            print(f"wrote {args.curve} (no record beside a device or pipe)")
+        else:
+            print(f"wrote {args.curve} and {_sidecar(args.curve, record)}")
     if diverged is not None:
         print(f"tglean: error: {diverged}", file=sys.stderr)
         if failed:

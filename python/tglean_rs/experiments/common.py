@@ -189,10 +189,10 @@ def check_writable(out: Path, name: str) -> None:
     results (``.csv``, ``.json``) in ``out`` could not be replaced. :class:`Results` checks it when made and at every write; a run that prepares
     long before it makes its Results (Experiment 2 builds its teaching data) checks it first."""
     for suffix in (".csv", ".json"):
-        _check_replaceable(Path(out) / f"{name}{suffix}")
+        check_replaceable(Path(out) / f"{name}{suffix}")
 
 
-def _check_replaceable(path: Path) -> Optional[int]:
+def check_replaceable(path: Path) -> Optional[int]:
     """The mode of the file at ``path`` that a write is to replace (None: no file there); a
     PermissionError when it is read-only or this user cannot write it, an OSError when it is no
     regular file (a device such as /dev/null, a pipe, a socket or a directory, which the rename
@@ -217,7 +217,7 @@ def replacing(path: Path, newline: Optional[str] = None) -> Iterator[IO[str]]:
     symbolic link is written through, a read-only file (or one this user cannot write) is
     refused with a PermissionError, and the replaced file keeps its mode."""
     path = Path(os.path.realpath(path))
-    kept = _check_replaceable(path)
+    kept = check_replaceable(path)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     made = False
     try:
