@@ -149,6 +149,15 @@ def test_cli_generate_writes_npy(tmp_path):
     assert bare.exists() and not (tmp_path / "lr8_bare.npy").exists()
     np.testing.assert_array_equal(np.load(bare), mobile2d.dataset("lr8"))
     assert cli.main(["generate", "lr8", "--out", str(tmp_path)]) == 2  # a directory
+    # the set is replaced whole (it was written in place: a Ctrl-C left half of it), and a
+    # read-only file is refused before the set is generated; no temporary is left either way
+    out.chmod(0o444)
+    assert cli.main(["generate", "lr4", "--out", str(out)]) == 2
+    np.testing.assert_array_equal(np.load(out), mobile2d.dataset("lr8"))
+    out.chmod(0o640)
+    assert cli.main(["generate", "lr4", "--out", str(out)]) == 0
+    np.testing.assert_array_equal(np.load(out), mobile2d.dataset("lr4"))
+    assert out.stat().st_mode & 0o777 == 0o640 and not list(tmp_path.glob(".*tmp*"))
     r = subprocess.run(
         [sys.executable, "-m", "tglean_rs.cli", "generate", "nope"], capture_output=True, text=True
     )

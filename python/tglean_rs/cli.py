@@ -49,16 +49,21 @@ def _generate(args: argparse.Namespace) -> int:
 
     import numpy as np
 
+    from tglean_rs.experiments.common import check_replaceable, replacing
     from tglean_rs.worlds import mobile2d
 
     out = args.out or f"2dagent_{args.set}.npy"
     if os.path.isdir(out):
         print(f"tglean: error: --out {out} is a directory (give the file to write)", file=sys.stderr)
         return 2
-    data = mobile2d.dataset(args.set, seed=args.seed)
-    side = None if _special(out) else _generate_record_path(out)  # checked before the data is written
+    special = _special(out)
+    side = None if special else _generate_record_path(out)  # checked before the data is written
     _output_dir(Path(out).parent)
-    with open(out, "wb") as fh:  # the name as given (np.save on a name would append ".npy")
+    if not special:
+        check_replaceable(Path(out))  # a read-only file: refused before the set is generated
+    data = mobile2d.dataset(args.set, seed=args.seed)
+    # the name as given (np.save on a name would append ".npy"); a file replaced whole
+    with (open(out, "wb") if special else replacing(Path(out), binary=True)) as fh:
         np.save(fh, data)
     if side is None:
         print(f"wrote {out}: {data.shape} {data.dtype}")

@@ -211,11 +211,11 @@ def check_replaceable(path: Path) -> Optional[int]:
 
 
 @contextmanager
-def replacing(path: Path, newline: Optional[str] = None) -> Iterator[IO[str]]:
-    """A text file that replaces ``path`` once written whole: an interrupted write (Ctrl-C,
-    a full disk) leaves the previous file, not half of a new one. As ``Network.save``: a
-    symbolic link is written through, a read-only file (or one this user cannot write) is
-    refused with a PermissionError, and the replaced file keeps its mode."""
+def replacing(path: Path, newline: Optional[str] = None, binary: bool = False) -> Iterator[IO[Any]]:
+    """A text file (``binary``: a binary one) that replaces ``path`` once written whole: an
+    interrupted write (Ctrl-C, a full disk) leaves the previous file, not half of a new one.
+    As ``Network.save``: a symbolic link is written through, a read-only file (or one this
+    user cannot write) is refused with a PermissionError, and the replaced file keeps its mode."""
     path = Path(os.path.realpath(path))
     kept = check_replaceable(path)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
@@ -227,7 +227,7 @@ def replacing(path: Path, newline: Optional[str] = None) -> Iterator[IO[str]]:
         made = True
         if kept is not None:
             os.fchmod(fd, kept)
-        with open(fd, "w", newline=newline) as fh:
+        with (open(fd, "wb") if binary else open(fd, "w", newline=newline)) as fh:
             yield fh
         os.replace(tmp, path)
         made = False
