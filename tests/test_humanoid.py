@@ -1,5 +1,8 @@
 """Python face of the Experiment 2 world: API, errors, determinism, rendering."""
 
+import re
+import sys
+
 import numpy as np
 import pytest
 
@@ -67,9 +70,11 @@ def test_bad_input_raises_python_exceptions():
     for targets in (["0.1"] * 14, np.ma.array([0.0] * 14, mask=[True] * 14)):  # parsed; masked values read
         with pytest.raises(TypeError, match="targets: "):
             h.step(targets)
-    for seed in (1.7, "3"):  # int() took them as 1 and 3
-        with pytest.raises(TypeError, match=f"noise_seed: want an int, got {seed!r}"):
+    for seed in (1.7, "3"):  # int() took them as 1 and 3; the bindings' check now sees them
+        with pytest.raises(TypeError, match=re.escape(f"want an int, got {seed!r}")) as e:
             humanoid.Humanoid((0.3, 0.0), 0.0, noise_seed=seed)
+        if sys.version_info >= (3, 11):  # PyO3's exception note names the argument
+            assert e.value.__notes__ == ["while processing 'noise_seed'"]
     with pytest.raises(ValueError, match="n_place \\+ n_swing must be >= 1"):
         humanoid.dataset(n_place=0, n_swing=0)
     # refused before anything is allocated (it used to abort the process)

@@ -298,6 +298,11 @@ def test_bools_are_refused_where_numbers_are_taken():
                         "trajectory: want")):
         with pytest.raises(TypeError, match=says):
             call()
+    # other wrong types say what was given (PyO3: "'float' object cannot be interpreted as an integer")
+    for call, says in ((lambda: Planner(net, samples=1.5), "want an int, got 1.5"),
+                       (lambda: Planner(net, lr="0.04"), "want a number, got '0.04'")):
+        with pytest.raises(TypeError, match=re.escape(says)):
+            call()
     assert Planner(net, iterations=np.int64(2), samples=np.int32(2), lr=np.float32(0.04),
                    kappa=1, sensory_dims=[np.int64(0), 1]).step(obs, goal).iterations == 2
 

@@ -9,6 +9,11 @@ class NonFiniteError(ValueError): ...
 class RangeError(ValueError): ...
 class CheckpointError(ValueError): ...
 
+def _real_array(value: Any, name: str) -> Any:
+    """``value`` as a float64 array under the bindings' checks (a TypeError naming ``name``
+    for bools, strings, complex values, None, masked values), for wrappers that convert arrays
+    themselves before the bindings see them."""
+
 # --- PV-RNN (rust/py/network.rs) ---
 from os import PathLike
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union

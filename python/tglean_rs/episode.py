@@ -7,8 +7,7 @@ from typing import List, Optional, Sequence
 
 import numpy as np
 
-from tglean_rs._checks import real_array
-from tglean_rs._core import GoalInferencer, Planner, StepResult
+from tglean_rs._core import GoalInferencer, Planner, StepResult, _real_array
 
 
 @dataclass
@@ -102,12 +101,12 @@ def run_episode(
         if trajectory is not None:
             raise ValueError("trajectory is for a GoalInferencer (the positions its observed agent "
                              "moves through); a Planner's episode starts at the world's start")
-        goal = real_array("goal", goal)
+        goal = _real_array(goal, "goal")
         steps = max_steps
     elif isinstance(agent, GoalInferencer):
         if trajectory is None:
             raise ValueError("a GoalInferencer observes a driven agent: give trajectory=(steps, 2) positions")
-        trajectory = real_array("trajectory", trajectory)
+        trajectory = _real_array(trajectory, "trajectory")
         if trajectory.ndim != 2 or trajectory.shape[1] != 2:
             raise ValueError(f"trajectory must be (steps, 2) positions, got shape {trajectory.shape}")
         steps = min(max_steps, len(trajectory))

@@ -165,14 +165,41 @@ pub fn dict(py: Python<'_>) -> Bound<'_, PyDict> {
 /// through `from_py_with`, an argument's default stays a literal that `help()` shows.
 pub fn int_arg(obj: &Bound<'_, PyAny>) -> PyResult<i128> {
     refuse_bool(obj, "an int")?;
-    obj.extract::<i128>()
+    obj.extract::<i128>().map_err(|e| wanted(obj, e, "an int"))
 }
 
 /// A float argument, as [`int_arg`]: a float, an int or a numpy number, not a bool (`lr=True`
 /// would be a step size of 1).
 pub fn real_arg(obj: &Bound<'_, PyAny>) -> PyResult<f64> {
     refuse_bool(obj, "a number")?;
-    obj.extract::<f64>()
+    obj.extract::<f64>().map_err(|e| wanted(obj, e, "a number"))
+}
+
+/// PyO3's TypeError for an argument of the wrong type ("'float' object cannot be interpreted
+/// as an integer") restated with what was given (`want an int, got 1.7`); other errors (an
+/// int too large: OverflowError) kept.
+fn wanted(obj: &Bound<'_, PyAny>, err: PyErr, want: &str) -> PyErr {
+    if !err.is_instance_of::<PyTypeError>(obj.py()) {
+        return err;
+    }
+    let got = obj
+        .repr()
+        .map_or_else(|_| "?".to_string(), |r| r.to_string());
+    PyTypeError::new_err(format!("want {want}, got {got}"))
+}
+
+/// `_core._real_array(value, name)`: `value` as a float64 array under the bindings' own
+/// checks ([`f64_array`]), for the Python wrappers that must convert an array themselves
+/// (`run_episode`'s trajectory, the humanoid's joint targets) before the bindings see it.
+#[pyfunction]
+#[pyo3(name = "_real_array")]
+fn real_array<'py>(value: &Bound<'py, PyAny>, name: &str) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+    let (v, shape) = f64_array(value, name, None)?;
+    array_f64(value.py(), v, &shape)
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(real_array, m)?)
 }
 
 /// An optional int argument (`iterations=None`): None kept, else [`int_arg`].

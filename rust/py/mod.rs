@@ -18,6 +18,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", crate::VERSION)?;
     m.add("__build__", crate::BUILD)?;
     convert::init(m.py());
+    convert::register(m)?;
     interrupt::init(m.py())?;
     interrupt::register(m)?;
     errors::register(m)?;

@@ -21,22 +21,10 @@ from typing import Optional, Sequence, Union
 import numpy as np
 
 from tglean_rs import _core
-from tglean_rs._checks import real_array
 
 CONTROL_PERIOD = 0.1
 N_JOINTS = 14
 Goal = Union[float, str, None]
-
-
-def _number(name: str, v) -> float:
-    """``v`` as a float; a bool (``float(True)`` is 1.0) is a TypeError naming ``name``."""
-    if isinstance(v, (bool, np.bool_)):
-        raise TypeError(f"{name}: want a number, not a bool ({v})")
-    return float(v)
-
-
-def _xy(object_xy) -> list:
-    return [_number("object_xy", v) for v in object_xy]
 
 
 def _goal_arg(goal: Goal) -> Optional[float]:
@@ -72,12 +60,9 @@ class Humanoid:
 
     def __init__(self, object_xy: Sequence[float] = (0.3, 0.0), goal: Goal = 0.0,
                  tracking_noise: float = 0.0, noise_seed: int = 0):
-        self.tracking_noise = _number("tracking_noise", tracking_noise)
-        if isinstance(noise_seed, (bool, np.bool_)):
-            raise TypeError(f"noise_seed: want an int, not a bool ({noise_seed})")
-        if not isinstance(noise_seed, (int, np.integer)):  # int() would take 1.7 as 1, "3" as 3
-            raise TypeError(f"noise_seed: want an int, got {noise_seed!r}")
-        self.noise_seed = int(noise_seed)
+        # as given: the bindings check them (a bool, 1.7 or "3" is a TypeError; float() and
+        # int() here would take True as 1 and 1.7 as 1)
+        self.tracking_noise, self.noise_seed = tracking_noise, noise_seed
         self._world = None
         self.object_xy, self.goal = tuple(object_xy), goal
         self.reset(object_xy, goal)
@@ -86,16 +71,16 @@ class Humanoid:
         """A fresh scene: the object at ``object_xy``, the task ``goal`` (a place position,
         ``"swing"``, or None for a swing as elsewhere); each left out: the current scene's.
         Returns the observation."""
-        xy = _xy(self.object_xy if object_xy is None else object_xy)
+        xy = tuple(self.object_xy if object_xy is None else object_xy)
         goal = self.goal if goal is KEEP else goal
         self._world = _core.HumanoidWorld(xy, _goal_arg(goal), self.tracking_noise, self.noise_seed)
-        self.object_xy, self.goal = tuple(xy), goal  # a refused scene leaves the current one
+        self.object_xy, self.goal = xy, goal  # a refused scene leaves the current one
         return self.observe()
 
     def step(self, targets: Sequence[float]) -> dict:
         """One 0.1 s control step toward the 14 joint targets (radians, clamped to the joint
         limits); returns :meth:`observe`'s dict."""
-        t = real_array("targets", targets)
+        t = _core._real_array(targets, "targets")
         if t.ndim != 1:
             raise _core.ShapeError(f"targets: expected a 1-D array of {N_JOINTS} joint targets, got shape {t.shape}")
         self._world.step(t.tolist())
@@ -147,7 +132,7 @@ def teach(object_xy: Sequence[float], goal: Goal) -> dict:
     or ``"swing"``), as one row of :func:`dataset` would hold it: ``raw`` (100, 20),
     ``targets`` (99, 14), ``object_path`` (100, 3), ``success``, ``reason``, ``place_error``
     (metres; NaN for a swing), ``distal_step``. Deterministic."""
-    return _core.humanoid_teach(_xy(object_xy), _goal_arg(goal))
+    return _core.humanoid_teach(list(object_xy), _goal_arg(goal))
 
 
 def _bounds(name: str, lo, hi):
